@@ -1,0 +1,36 @@
+cmake_minimum_required(VERSION 3.20)
+project(soak VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_C_STANDARD 99)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(SOAK_WERROR "Treat warnings as errors" OFF)
+option(SOAK_SANITIZE "Build host code with AddressSanitizer and UBSan" OFF)
+option(SOAK_KERNELS_FROM_DISK "Developer: read cl/*.cl from the source tree at run time" OFF)
+option(SOAK_BUILD_TESTS "Build the test suite" ON)
+
+set(SOAK_WARNINGS -Wall -Wextra -Wpedantic)
+if(SOAK_WERROR)
+  list(APPEND SOAK_WARNINGS -Werror)
+endif()
+if(SOAK_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(OpenCL REQUIRED)
+find_package(Threads REQUIRED)
+
+add_subdirectory(lib)
+add_subdirectory(cli)
+
+if(SOAK_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,186 @@
+/* Sorting-based neighbour search (Green 2008; Ihmsen et al. 2011, "compact
+ * hashing"): cell keys in Z-order, a stable radix sort, particle reorder, the
+ * occupied cells compacted (memory O(particles), not O(domain)), and per
+ * occupied cell the index ranges of its 27 neighbour cells in a target set.
+ * "sorted" = the set's order after the sort; "user" = the caller's order. */
+#include "common.h"
+
+/* pos (user) -> keys[i] = cell key, vals[i] = i, flags[i] = 0 inside, 1 outside, 2 non-finite. */
+__kernel void ns_keys(__global const float4* pos, uint n, float4 origin, float inv_cell, int4 dims,
+                      uint4 bits, float4 domain_max, __global uint* keys, __global uint* vals,
+                      __global uchar* flags) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float4 p = pos[i];
+  keys[i] = soak_cell_key(soak_cell_of(p, origin, inv_cell, dims), bits);
+  vals[i] = i;
+  uchar f = 0;
+  if (!(isfinite(p.x) && isfinite(p.y) && isfinite(p.z))) f = 2;
+  else if (p.x < origin.x || p.y < origin.y || p.z < origin.z || p.x > domain_max.x ||
+           p.y > domain_max.y || p.z > domain_max.z) f = 1;
+  flags[i] = f;
+}
+
+/* perm (sorted -> user), src (user) -> dst (sorted): dst[i] = src[perm[i]]. */
+__kernel void ns_gather_float4(__global const uint* perm, __global const float4* src, uint n,
+                               __global float4* dst) {
+  uint i = get_global_id(0);
+  if (i < n) dst[i] = src[perm[i]];
+}
+
+__kernel void ns_gather_float(__global const uint* perm, __global const float* src, uint n,
+                              __global float* dst) {
+  uint i = get_global_id(0);
+  if (i < n) dst[i] = src[perm[i]];
+}
+
+/* perm, src (sorted) -> dst (user): dst[perm[i]] = src[i]; perm is a bijection, so no two
+ * work-items write one element. */
+__kernel void ns_scatter_float(__global const uint* perm, __global const float* src, uint n,
+                               __global float* dst) {
+  uint i = get_global_id(0);
+  if (i < n) dst[perm[i]] = src[i];
+}
+
+/* keys (sorted) -> heads[i] = 1 where a new cell starts. */
+__kernel void ns_heads(__global const uint* keys, uint n, __global uint* heads) {
+  uint i = get_global_id(0);
+  if (i < n) heads[i] = (i == 0u || keys[i] != keys[i - 1u]) ? 1u : 0u;
+}
+
+/* keys, heads, exclusive scan of heads (sorted) -> particle_cell[i], and per
+ * occupied cell c: cell_key[c], cell_range[c] = (first, one past last). */
+__kernel void ns_cells(__global const uint* keys, __global const uint* heads, __global const uint* scanned,
+                       uint n, __global uint* particle_cell, __global uint* cell_key,
+                       __global uint2* cell_range) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  uint head = heads[i];
+  uint c = scanned[i] + head - 1u;
+  particle_cell[i] = c;
+  uint k = keys[i];
+  if (head) {
+    cell_key[c] = k;
+    cell_range[c].x = i;
+  }
+  if (i == n - 1u || keys[i + 1u] != k) cell_range[c].y = i + 1u;
+}
+
+/* query cell_key (ncells in q_cells[0]), target cell_key/cell_range (t_cells[0])
+ * -> table[c * 27 + k] = target index range of neighbour cell k of query cell c. */
+__kernel void ns_table(__global const uint* q_cell_key, __global const uint* q_cells, uint q_capacity,
+                       __global const uint* t_cell_key, __global const uint2* t_cell_range,
+                       __global const uint* t_cells, int4 dims, uint4 bits, __global uint2* table) {
+  uint c = get_global_id(0);
+  if (c >= q_capacity || c >= q_cells[0]) return;
+  uint nt = t_cells[0];
+  int4 cc = soak_cell_coords(q_cell_key[c], bits);
+  uint k = 0u;
+  for (int dz = -1; dz <= 1; ++dz)
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx, ++k) {
+        int4 nb = cc + (int4)(dx, dy, dz, 0);
+        uint2 range = (uint2)(0u, 0u);
+        if (all(nb.xyz >= (int3)(0)) && all(nb.xyz < dims.xyz) && nt > 0u) {
+          uint key = soak_cell_key(nb, bits);
+          uint lo = 0u, hi = nt; /* lower_bound in the sorted keys */
+          while (lo < hi) {
+            uint mid = lo + (hi - lo) / 2u;
+            if (t_cell_key[mid] < key) lo = mid + 1u; else hi = mid;
+          }
+          if (lo < nt && t_cell_key[lo] == key) range = t_cell_range[lo];
+        }
+        table[c * 27u + k] = range;
+      }
+}
+
+/* query pos/particle_cell (sorted), table, target pos/mass (sorted) -> out[i] =
+ * sum_j m_j W(|xi - xj|, h) over |xi - xj| < h (the density-like pass). */
+__kernel void ns_density(__global const float4* qpos, __global const uint* qcell, uint n,
+                         __global const uint2* table, __global const float4* tpos,
+                         __global const float* tmass, float h, __global float* out) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float4 xi = qpos[i];
+  float h2 = h * h, sum = 0.0f;
+  __global const uint2* row = table + qcell[i] * 27u;
+  for (uint k = 0u; k < 27u; ++k) {
+    uint2 r = row[k];
+    for (uint j = r.x; j < r.y; ++j) {
+      float4 d = xi - tpos[j];
+      float r2 = d.x * d.x + d.y * d.y + d.z * d.z;
+      if (r2 < h2) sum += tmass[j] * soak_cubic_w(sqrt(r2), h);
+    }
+  }
+  out[i] = sum;
+}
+
+/* query pos/particle_cell (sorted), table, target pos (sorted) -> counts[i] = neighbours of i. */
+__kernel void ns_count(__global const float4* qpos, __global const uint* qcell, uint n,
+                       __global const uint2* table, __global const float4* tpos, float h2,
+                       __global uint* counts) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float4 xi = qpos[i];
+  uint cnt = 0u;
+  __global const uint2* row = table + qcell[i] * 27u;
+  for (uint k = 0u; k < 27u; ++k) {
+    uint2 r = row[k];
+    for (uint j = r.x; j < r.y; ++j) {
+      float4 d = xi - tpos[j];
+      cnt += (d.x * d.x + d.y * d.y + d.z * d.z < h2) ? 1u : 0u;
+    }
+  }
+  counts[i] = cnt;
+}
+
+/* as ns_count, with offsets = exclusive scan of counts -> list[offsets[i] ..) =
+ * target indices (sorted) of i's neighbours, in cell-table order. */
+__kernel void ns_fill(__global const float4* qpos, __global const uint* qcell, uint n,
+                      __global const uint2* table, __global const float4* tpos, float h2,
+                      __global const uint* offsets, __global uint* list) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float4 xi = qpos[i];
+  uint o = offsets[i];
+  __global const uint2* row = table + qcell[i] * 27u;
+  for (uint k = 0u; k < 27u; ++k) {
+    uint2 r = row[k];
+    for (uint j = r.x; j < r.y; ++j) {
+      float4 d = xi - tpos[j];
+      if (d.x * d.x + d.y * d.y + d.z * d.z < h2) list[o++] = j;
+    }
+  }
+}
+
+/* query pos (sorted), offsets (n + 1), list, target pos/mass (sorted) -> out[i],
+ * the density-like pass over compact lists. */
+__kernel void ns_density_list(__global const float4* qpos, uint n, __global const uint* offsets,
+                              __global const uint* list, __global const float4* tpos,
+                              __global const float* tmass, float h, __global float* out) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float4 xi = qpos[i];
+  float sum = 0.0f;
+  for (uint o = offsets[i]; o < offsets[i + 1u]; ++o) {
+    uint j = list[o];
+    float4 d = xi - tpos[j];
+    sum += tmass[j] * soak_cubic_w(sqrt(d.x * d.x + d.y * d.y + d.z * d.z), h);
+  }
+  out[i] = sum;
+}
+
+/* flags[0..n) (any order) -> partial[w] = (outside, non-finite) counts of chunk w. */
+__kernel void ns_count_flags(__global const uchar* flags, uint n, uint chunk, uint W,
+                             __global uint2* partial) {
+  uint w = get_global_id(0);
+  if (w >= W) return;
+  uint begin = min(w * chunk, n), end = min(begin + chunk, n);
+  uint2 c = (uint2)(0u, 0u);
+  for (uint i = begin; i < end; ++i) {
+    uchar f = flags[i];
+    c.x += f == 1 ? 1u : 0u;
+    c.y += f == 2 ? 1u : 0u;
+  }
+  partial[w] = c;
+}

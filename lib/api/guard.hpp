@@ -1,0 +1,88 @@
+// The C ABI boundary: the soak_context handle, struct_size handling, and the
+// guard that turns every exception into a status + message.
+#pragma once
+
+#include "core/cl.hpp"
+#include "core/context.hpp"
+#include "core/error.hpp"
+
+#include <soak/soak.h>
+
+#include <cstring>
+#include <memory>
+#include <new>
+#include <string>
+
+struct soak_context {
+  std::unique_ptr<soak::Context> impl;  // null when initialisation failed
+  std::string last_error;
+  soak_status last_status = SOAK_OK;
+  std::string init_error;  // why impl is null
+  soak_log_fn log_callback = nullptr;
+  void* log_user = nullptr;
+  soak_log_level log_level = SOAK_LOG_WARNING;
+
+  soak_status record(const char* fn, soak_status status, const std::string& message) {
+    last_status = status;
+    last_error = std::string(fn) + ": " + message;
+    if (log_callback && status != SOAK_OK) {
+      soak_log_level lvl = status < 0 ? SOAK_LOG_ERROR : SOAK_LOG_WARNING;
+      if (lvl <= log_level) log_callback(log_user, lvl, last_error.c_str());
+    }
+    return status;
+  }
+};
+
+namespace soak::api {
+
+// Copies a caller's input struct: struct_size must cover at least `min_size`
+// bytes (the first published layout) and at most what this library knows.
+template <class T>
+T copy_in(const T* src, size_t min_size, const char* what) {
+  if (!src) fail(SOAK_ERROR_INVALID_ARGUMENT, std::string(what) + " is NULL");
+  uint32_t n = src->struct_size;
+  if (n < min_size || n > sizeof(T))
+    fail(SOAK_ERROR_INVALID_ARGUMENT, std::string(what) + "->struct_size is " + std::to_string(n) + ", expected " +
+                                          std::to_string(sizeof(T)) + " (use its _init() function)");
+  T out{};
+  std::memcpy(&out, src, n);
+  return out;
+}
+
+// Writes an output struct up to the caller's struct_size (kept as theirs).
+template <class T>
+void copy_out(T* dst, const T& value, size_t min_size, const char* what) {
+  if (!dst) fail(SOAK_ERROR_INVALID_ARGUMENT, std::string(what) + " is NULL");
+  uint32_t n = dst->struct_size;
+  if (n < min_size)
+    fail(SOAK_ERROR_INVALID_ARGUMENT, std::string(what) + "->struct_size is " + std::to_string(n) +
+                                          ", too small (use its _init() function)");
+  size_t bytes = n < sizeof(T) ? n : sizeof(T);
+  std::memcpy(dst, &value, bytes);
+  dst->struct_size = n;
+}
+
+// Runs f() for entry point `fn`; every exception becomes a status and message.
+template <class F>
+soak_status guard(soak_context* ctx, const char* fn, F&& f) {
+  if (!ctx) return SOAK_ERROR_INVALID_ARGUMENT;
+  ctx->last_status = SOAK_OK;
+  ctx->last_error.clear();
+  if (!ctx->impl)
+    return ctx->record(fn, SOAK_ERROR_CONTEXT_FAILED, "the context failed to initialise: " + ctx->init_error);
+  try {
+    return f();
+  } catch (const Error& e) {
+    return ctx->record(fn, e.status(), e.what());
+  } catch (const cl::Error& e) {
+    return ctx->record(fn, status_from_cl(e.err()), std::string(e.what()) + " failed: " + cl_error_name(e.err()));
+  } catch (const std::bad_alloc&) {
+    return ctx->record(fn, SOAK_ERROR_OUT_OF_HOST_MEMORY, "out of host memory");
+  } catch (const std::exception& e) {
+    return ctx->record(fn, SOAK_ERROR_INTERNAL, e.what());
+  } catch (...) {
+    return ctx->record(fn, SOAK_ERROR_INTERNAL, "unknown exception");
+  }
+}
+
+}  // namespace soak::api

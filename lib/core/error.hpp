@@ -1,0 +1,33 @@
+// Internal error type: every failure inside the library is a soak::Error that
+// carries a soak_status; lib/api turns it into the returned status and message.
+#pragma once
+
+#include <soak/soak.h>
+
+#include <stdexcept>
+#include <string>
+
+namespace soak {
+
+class Error : public std::runtime_error {
+ public:
+  Error(soak_status status, const std::string& message)
+      : std::runtime_error(message), status_(status) {}
+  soak_status status() const { return status_; }
+
+ private:
+  soak_status status_;
+};
+
+[[noreturn]] inline void fail(soak_status status, const std::string& message) {
+  throw Error(status, message);
+}
+
+// "CL_INVALID_VALUE" for -30, "CL_ERROR_<n>" for codes it does not know.
+const char* cl_error_name(int code);
+
+// The soak_status an OpenCL error code maps to (allocation failures are
+// out-of-memory, build failures kernel-build, the rest SOAK_ERROR_OPENCL).
+soak_status status_from_cl(int code);
+
+}  // namespace soak

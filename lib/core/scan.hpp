@@ -1,0 +1,26 @@
+// Exclusive prefix sum of uint arrays on the device (cl/scan.cl).
+#pragma once
+
+#include "core/buffer.hpp"
+#include "core/kernel.hpp"
+
+namespace soak {
+
+class Scan {
+ public:
+  explicit Scan(Context& ctx);
+  // out[i] = sum of in[0..i) for i < n; out may be the same buffer as in.
+  // The sum of all n lands in total()[0] (on the device: read it only if needed).
+  void exclusive(const Buffer<cl_uint>& in, Buffer<cl_uint>& out, size_t n);
+  const Buffer<cl_uint>& total() const { return total_; }
+  // Number of chunks (work-items) used for n elements on this device.
+  size_t chunks_for(size_t n) const;
+
+ private:
+  Context& ctx_;
+  Kernel sums_, partials_, apply_;
+  Buffer<cl_uint> partial_, total_;
+  size_t max_chunks_;
+};
+
+}  // namespace soak

@@ -1,0 +1,251 @@
+#include "stages/neighbor_search.hpp"
+
+#include "core/error.hpp"
+
+#include <cmath>
+#include <sstream>
+
+namespace soak {
+namespace {
+
+unsigned bits_for(uint32_t dims) {
+  unsigned b = 0;
+  while ((uint64_t(1) << b) < dims) ++b;
+  return b;
+}
+
+cl_float4 f4(const float v[3]) { return cl_float4{{v[0], v[1], v[2], 0.0f}}; }
+
+}  // namespace
+
+Grid make_grid(const float lo[3], const float hi[3], float h) {
+  std::ostringstream why;
+  if (!std::isfinite(h) || !(h > 0.0f)) {
+    why << "support radius h must be finite and > 0 (got " << h << ")";
+    fail(SOAK_ERROR_INVALID_ARGUMENT, why.str());
+  }
+  Grid g{};
+  g.cell = h;
+  g.key_bits = 0;
+  const char* axis = "xyz";
+  for (int a = 0; a < 3; ++a) {
+    if (!std::isfinite(lo[a]) || !std::isfinite(hi[a]) || !(lo[a] < hi[a])) {
+      why << "domain " << axis[a] << " range [" << lo[a] << ", " << hi[a] << "] must be finite with min < max";
+      fail(SOAK_ERROR_INVALID_ARGUMENT, why.str());
+    }
+    double cells = std::ceil((double(hi[a]) - double(lo[a])) / double(h));
+    if (cells < 1) cells = 1;
+    if (cells > double(1u << 31)) {
+      why << "domain " << axis[a] << " extent " << (hi[a] - lo[a]) << " is " << cells
+          << " cells of h = " << h << "; at most 2^31 per axis";
+      fail(SOAK_ERROR_INVALID_ARGUMENT, why.str());
+    }
+    g.origin[a] = lo[a];
+    g.domain_max[a] = hi[a];
+    g.dims[a] = static_cast<uint32_t>(cells);
+    g.bits[a] = bits_for(g.dims[a]);
+    g.key_bits += g.bits[a];
+  }
+  if (g.key_bits > 32) {
+    why << "domain of " << g.dims[0] << " x " << g.dims[1] << " x " << g.dims[2] << " cells (h = " << h
+        << ") needs a " << g.key_bits << "-bit cell key; at most 32 bits (about 4e9 cells): "
+        << "shrink the domain or enlarge h";
+    fail(SOAK_ERROR_INVALID_ARGUMENT, why.str());
+  }
+  return g;
+}
+
+NeighborSearch::NeighborSearch(Context& ctx, const Grid& grid)
+    : ctx_(ctx),
+      grid_(grid),
+      scan_(ctx),
+      sort_(ctx, scan_),
+      keys_(ctx, "neighbor_search", "ns_keys"),
+      gather4_(ctx, "neighbor_search", "ns_gather_float4"),
+      gather1_(ctx, "neighbor_search", "ns_gather_float"),
+      scatter1_(ctx, "neighbor_search", "ns_scatter_float"),
+      heads_(ctx, "neighbor_search", "ns_heads"),
+      cells_(ctx, "neighbor_search", "ns_cells"),
+      table_(ctx, "neighbor_search", "ns_table"),
+      density_(ctx, "neighbor_search", "ns_density"),
+      count_(ctx, "neighbor_search", "ns_count"),
+      fill_(ctx, "neighbor_search", "ns_fill"),
+      density_list_(ctx, "neighbor_search", "ns_density_list"),
+      count_flags_(ctx, "neighbor_search", "ns_count_flags") {}
+
+size_t NeighborSearch::add_set(const std::string& name) {
+  PointSet s;
+  s.name = name;
+  s.num_cells = Buffer<cl_uint>(ctx_, 1, "ns.num_cells");
+  s.num_cells.fill(0u, 1);
+  sets_.push_back(std::move(s));
+  return sets_.size() - 1;
+}
+
+void NeighborSearch::link(size_t q, size_t t) {
+  if (q >= sets_.size() || t >= sets_.size()) fail(SOAK_ERROR_INTERNAL, "neighbour search: link of unknown set");
+  for (const Link& l : links_)
+    if (l.q == q && l.t == t) return;
+  links_.push_back(Link{q, t, Buffer<cl_uint2>(), nullptr});
+}
+
+NeighborSearch::Link& NeighborSearch::link_of(size_t q, size_t t) {
+  for (Link& l : links_)
+    if (l.q == q && l.t == t) return l;
+  fail(SOAK_ERROR_INTERNAL, "neighbour search: sets " + std::to_string(q) + " and " + std::to_string(t) +
+                                " are not linked");
+}
+
+const NeighborSearch::Link& NeighborSearch::link_of(size_t q, size_t t) const {
+  return const_cast<NeighborSearch*>(this)->link_of(q, t);
+}
+
+const Buffer<cl_uint2>& NeighborSearch::table(size_t q, size_t t) const { return link_of(q, t).table; }
+
+void NeighborSearch::update(size_t si, const Buffer<cl_float4>& positions, size_t n) {
+  PointSet& s = sets_.at(si);
+  if (positions.size() < n) fail(SOAK_ERROR_INTERNAL, "neighbour search: positions smaller than count");
+  if (n > 0xFFFFFFFFull / 27) fail(SOAK_ERROR_INVALID_ARGUMENT, "neighbour search: too many particles");
+  s.count = n;
+  auto grow = [&](auto& buf, size_t count, const char* name) {
+    if (buf.size() < count) buf = std::decay_t<decltype(buf)>(ctx_, count + count / 4, name);
+  };
+  grow(s.keys, n, "ns.keys");
+  grow(s.perm, n, "ns.perm");
+  grow(s.sorted_pos, n, "ns.sorted_pos");
+  grow(s.heads, n, "ns.heads");
+  grow(s.scanned, n, "ns.scanned");
+  grow(s.particle_cell, n, "ns.particle_cell");
+  grow(s.cell_key, n, "ns.cell_key");
+  grow(s.cell_range, n, "ns.cell_range");
+  grow(s.flags, n, "ns.flags");
+  const cl_uint nn = static_cast<cl_uint>(n);
+  const cl_float4 origin = f4(grid_.origin), dmax = f4(grid_.domain_max);
+  const cl_int4 dims{{cl_int(grid_.dims[0]), cl_int(grid_.dims[1]), cl_int(grid_.dims[2]), 0}};
+  const cl_uint4 bits{{grid_.bits[0], grid_.bits[1], grid_.bits[2], grid_.key_bits}};
+  const cl_float inv_cell = 1.0f / grid_.cell;
+  if (n == 0) {
+    s.num_cells.fill(0u, 1);
+  } else {
+    keys_.args(positions, nn, origin, inv_cell, dims, bits, dmax, s.keys, s.perm, s.flags).run(n);
+    sort_.sort(s.keys, s.perm, n, grid_.key_bits);
+    gather4_.args(s.perm, positions, nn, s.sorted_pos).run(n);
+    heads_.args(s.keys, nn, s.heads).run(n);
+    scan_.exclusive(s.heads, s.scanned, n);
+    s.num_cells.copy_from(scan_.total(), 1);
+    cells_.args(s.keys, s.heads, s.scanned, nn, s.particle_cell, s.cell_key, s.cell_range).run(n);
+  }
+  for (Link& l : links_)
+    if (l.q == si || l.t == si) rebuild_table(l);
+}
+
+void NeighborSearch::rebuild_table(Link& l) {
+  PointSet& q = sets_[l.q];
+  PointSet& t = sets_[l.t];
+  if (q.count == 0) return;
+  if (l.table.size() < q.count * 27)
+    l.table = Buffer<cl_uint2>(ctx_, (q.count + q.count / 4) * 27, "ns.table");
+  const cl_int4 dims{{cl_int(grid_.dims[0]), cl_int(grid_.dims[1]), cl_int(grid_.dims[2]), 0}};
+  const cl_uint4 bits{{grid_.bits[0], grid_.bits[1], grid_.bits[2], grid_.key_bits}};
+  // An empty target has no cell arrays yet; its num_cells is 0, so any buffer will do.
+  const Buffer<cl_uint>& tkey = t.count ? t.cell_key : t.num_cells;
+  if (t.count == 0) {
+    // Every range empty: the kernel still runs and writes (0, 0) rows.
+    if (t.cell_range.size() == 0) t.cell_range = Buffer<cl_uint2>(ctx_, 1, "ns.cell_range");
+  }
+  table_.args(q.cell_key, q.num_cells, static_cast<cl_uint>(q.count), tkey, t.cell_range, t.num_cells, dims, bits,
+              l.table)
+      .run(q.count);
+}
+
+NeighborLists& NeighborSearch::build_lists(size_t qi, size_t ti) {
+  Link& l = link_of(qi, ti);
+  if (!l.lists) l.lists = std::make_unique<NeighborLists>();
+  NeighborLists& nl = *l.lists;
+  PointSet& q = sets_[qi];
+  PointSet& t = sets_[ti];
+  const size_t n = q.count;
+  if (nl.offsets.size() < n + 1) nl.offsets = Buffer<cl_uint>(ctx_, n + 1 + n / 4, "ns.list_offsets");
+  if (n == 0 || t.count == 0) {
+    nl.offsets.fill(0u, n + 1);
+    nl.total = 0;
+    if (nl.indices.size() == 0) nl.indices = Buffer<cl_uint>(ctx_, 1, "ns.list_indices");
+    return nl;
+  }
+  const cl_uint nn = static_cast<cl_uint>(n);
+  const cl_float h2 = grid_.cell * grid_.cell;
+  // counts go to offsets[0..n), scanned in place; offsets[n] = total
+  count_.args(q.sorted_pos, q.particle_cell, nn, l.table, t.sorted_pos, h2, nl.offsets).run(n);
+  scan_.exclusive(nl.offsets, nl.offsets, n);
+  ctx_.queue().enqueueCopyBuffer(scan_.total().cl(), nl.offsets.cl(), 0, n * sizeof(cl_uint), sizeof(cl_uint));
+  nl.total = scan_.total().read_one(0);
+  if (nl.indices.size() < std::max<size_t>(nl.total, 1))
+    nl.indices = Buffer<cl_uint>(ctx_, nl.total + nl.total / 4 + 1, "ns.list_indices");
+  fill_.args(q.sorted_pos, q.particle_cell, nn, l.table, t.sorted_pos, h2, nl.offsets, nl.indices).run(n);
+  return nl;
+}
+
+void NeighborSearch::density(size_t qi, size_t ti, const Buffer<cl_float>& mass, Buffer<cl_float>& out) {
+  PointSet& q = sets_[qi];
+  PointSet& t = sets_[ti];
+  if (q.count == 0) return;
+  if (t.count == 0) {
+    out.fill(0.0f, q.count);
+    return;
+  }
+  const Link& l = link_of(qi, ti);
+  density_.args(q.sorted_pos, q.particle_cell, static_cast<cl_uint>(q.count), l.table, t.sorted_pos, mass,
+                grid_.cell, out)
+      .run(q.count);
+}
+
+void NeighborSearch::density_lists(size_t qi, size_t ti, const Buffer<cl_float>& mass, Buffer<cl_float>& out) {
+  PointSet& q = sets_[qi];
+  PointSet& t = sets_[ti];
+  if (q.count == 0) return;
+  const Link& l = link_of(qi, ti);
+  if (!l.lists) fail(SOAK_ERROR_INTERNAL, "neighbour search: density_lists before build_lists");
+  density_list_.args(q.sorted_pos, static_cast<cl_uint>(q.count), l.lists->offsets, l.lists->indices,
+                     t.count ? t.sorted_pos : q.sorted_pos, mass, grid_.cell, out)
+      .run(q.count);
+}
+
+void NeighborSearch::to_sorted(size_t si, const Buffer<cl_float>& user, Buffer<cl_float>& sorted) {
+  PointSet& s = sets_.at(si);
+  gather1_.args(s.perm, user, static_cast<cl_uint>(s.count), sorted).run(s.count);
+}
+
+void NeighborSearch::to_user(size_t si, const Buffer<cl_float>& sorted, Buffer<cl_float>& user) {
+  PointSet& s = sets_.at(si);
+  scatter1_.args(s.perm, sorted, static_cast<cl_uint>(s.count), user).run(s.count);
+}
+
+DomainReport NeighborSearch::report(size_t si) {
+  PointSet& s = sets_.at(si);
+  DomainReport r;
+  if (s.count == 0) return r;
+  const cl_uint W = static_cast<cl_uint>(scan_.chunks_for(s.count));
+  const cl_uint chunk = static_cast<cl_uint>((s.count + W - 1) / W);
+  if (flag_partial_.size() < W) flag_partial_ = Buffer<cl_uint2>(ctx_, W, "ns.flag_partial");
+  count_flags_.args(s.flags, static_cast<cl_uint>(s.count), chunk, W, flag_partial_).run(W);
+  for (const cl_uint2& p : flag_partial_.to_vector(W)) {
+    r.outside += p.s[0];
+    r.non_finite += p.s[1];
+  }
+  return r;
+}
+
+uint64_t NeighborSearch::device_bytes() const {
+  uint64_t b = 0;
+  for (const PointSet& s : sets_)
+    b += s.keys.size() * 4 + s.perm.size() * 4 + s.sorted_pos.size() * 16 + s.heads.size() * 4 +
+         s.scanned.size() * 4 + s.particle_cell.size() * 4 + s.cell_key.size() * 4 + s.cell_range.size() * 8 +
+         s.flags.size() + 4;
+  for (const Link& l : links_) {
+    b += l.table.size() * 8;
+    if (l.lists) b += l.lists->offsets.size() * 4 + l.lists->indices.size() * 4;
+  }
+  return b;
+}
+
+}  // namespace soak

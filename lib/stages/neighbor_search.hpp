@@ -1,0 +1,118 @@
+// Neighbour search stage: sorting-based, several point sets on one grid,
+// queried against each other (fluid-fluid, fluid-boundary, ...).
+//
+// Per update of a set: cell key per particle (Z-order, clamped into the grid)
+// -> stable radix sort -> reorder of positions -> occupied cells compacted ->
+// for every linked pair (query, target), per query cell the index ranges of
+// its 27 neighbour cells in the target.  Memory is O(particles): only occupied
+// cells are stored, however large the declared domain.
+#pragma once
+
+#include "core/buffer.hpp"
+#include "core/kernel.hpp"
+#include "core/scan.hpp"
+#include "core/sort.hpp"
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace soak {
+
+struct Grid {
+  float origin[3];
+  float domain_max[3];
+  float cell;         // cell edge = support radius h
+  uint32_t dims[3];   // cells per axis
+  uint32_t bits[3];   // key bits per axis
+  uint32_t key_bits;  // bits[0] + bits[1] + bits[2] <= 32
+};
+
+// Validates the domain and h (finite, h > 0, min < max, at most 2^32 cells)
+// and throws SOAK_ERROR_INVALID_ARGUMENT with the reason.
+Grid make_grid(const float domain_min[3], const float domain_max[3], float h);
+
+// One point set's sorted state.  Buffers are sized to the set's capacity.
+struct PointSet {
+  std::string name;
+  size_t count = 0;
+  Buffer<cl_uint> keys, perm;  // sorted cell keys; perm[i] = user index of sorted i
+  Buffer<cl_float4> sorted_pos;
+  Buffer<cl_uint> heads, scanned, particle_cell;
+  Buffer<cl_uint> cell_key;        // occupied cells, ascending key
+  Buffer<cl_uint2> cell_range;     // [first, one past last) sorted index
+  Buffer<cl_uint> num_cells;       // [0] = occupied cells (device side)
+  Buffer<cl_uchar> flags;          // user order: 0 inside, 1 outside, 2 non-finite
+};
+
+struct NeighborLists {
+  Buffer<cl_uint> offsets;  // query count + 1, sorted query order
+  Buffer<cl_uint> indices;  // sorted target indices
+  size_t total = 0;
+};
+
+struct DomainReport {
+  uint32_t outside = 0;     // finite but outside the declared domain (clamped)
+  uint32_t non_finite = 0;  // NaN or inf coordinates (no neighbours)
+};
+
+class NeighborSearch {
+ public:
+  NeighborSearch(Context& ctx, const Grid& grid);
+
+  const Grid& grid() const { return grid_; }
+  size_t add_set(const std::string& name);
+  PointSet& set(size_t s) { return sets_.at(s); }
+  // Query set q's particles will look up neighbours in target set t.
+  void link(size_t q, size_t t);
+
+  // Sorts set s from positions (user order, xyz used) and rebuilds the
+  // tables of every link that involves s.
+  void update(size_t s, const Buffer<cl_float4>& positions, size_t count);
+
+  // Ranges table of (q, t), valid after update() of both.
+  const Buffer<cl_uint2>& table(size_t q, size_t t) const;
+
+  // Compact lists of (q, t): count, scan, fill.  Reads back one number (the
+  // total) to size the list.
+  NeighborLists& build_lists(size_t q, size_t t);
+
+  // out (sorted q order) = sum_j m_j W(|xi - xj|, h), over the cell table or the lists.
+  void density(size_t q, size_t t, const Buffer<cl_float>& target_mass_sorted, Buffer<cl_float>& out);
+  void density_lists(size_t q, size_t t, const Buffer<cl_float>& target_mass_sorted, Buffer<cl_float>& out);
+
+  // Gathers a user-order array into sorted order of set s, and back.
+  void to_sorted(size_t s, const Buffer<cl_float>& user, Buffer<cl_float>& sorted);
+  void to_user(size_t s, const Buffer<cl_float>& sorted, Buffer<cl_float>& user);
+
+  // How many particles of set s lie outside the domain or are non-finite
+  // (one small readback).
+  DomainReport report(size_t s);
+  uint32_t num_cells(size_t s) const { return sets_.at(s).num_cells.read_one(0); }
+  uint64_t device_bytes() const;
+
+ private:
+  struct Link {
+    size_t q, t;
+    Buffer<cl_uint2> table;
+    std::unique_ptr<NeighborLists> lists;
+  };
+  void rebuild_table(Link& l);
+  Link& link_of(size_t q, size_t t);
+  const Link& link_of(size_t q, size_t t) const;
+
+  Context& ctx_;
+  Grid grid_;
+  Scan scan_;
+  RadixSort sort_;
+  Kernel keys_, gather4_, gather1_, scatter1_, heads_, cells_, table_, density_, count_, fill_,
+      density_list_, count_flags_;
+  std::vector<PointSet> sets_;
+  std::vector<Link> links_;
+  Buffer<cl_uint2> flag_partial_;
+};
+
+}  // namespace soak
