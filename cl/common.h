@@ -6,37 +6,39 @@
 /* Grid of cubic cells of edge `cell` from `origin`; dims.xyz cells per axis,
  * bits.xyz = bits per axis of the cell key, bits.w = their sum (<= 32). */
 
-/* Cell of a position, clamped into the grid.  NaN converts to 0 (saturating
- * conversion), +-inf saturate, so every particle lands in a valid cell. */
+/* Cell of a position, clamped into the grid.  fmax/fmin return the non-NaN
+ * operand, so NaN lands in cell 0 and +-inf in a border cell: every particle
+ * gets a valid cell. */
 inline int4 soak_cell_of(float4 p, float4 origin, float inv_cell, int4 dims) {
-  float4 g = (p - origin) * inv_cell;
-  int4 c = (int4)(convert_int_sat_rtn(g.x), convert_int_sat_rtn(g.y), convert_int_sat_rtn(g.z), 0);
-  return clamp(c, (int4)(0), dims - (int4)(1, 1, 1, 0));
+  float4 g = floor((p - origin) * inv_cell);
+  float4 hi = convert_float4(dims - (int4)(1, 1, 1, 0));
+  g = fmin(fmax(g, (float4)(0.0f)), hi);
+  return convert_int4(g);
 }
 
 /* Z-order (Morton) key with per-axis bit counts: bit l of x, y, z are
  * interleaved while each axis still has bits, so a tall, thin grid wastes no
- * key bits and cells close in space stay close in the key. */
-inline uint soak_cell_key(int4 c, uint4 bits) {
-  uint key = 0u, pos = 0u;
-  uint maxb = max(bits.x, max(bits.y, bits.z));
-  for (uint l = 0u; l < maxb; ++l) {
-    if (l < bits.x) { key |= (((uint)c.x >> l) & 1u) << pos; ++pos; }
-    if (l < bits.y) { key |= (((uint)c.y >> l) & 1u) << pos; ++pos; }
-    if (l < bits.z) { key |= (((uint)c.z >> l) & 1u) << pos; ++pos; }
+ * key bits and cells close in space stay close in the key.  The host builds
+ * spread[(axis * 4 + byte) * 256 + v] = key bits of value v in that byte of
+ * that axis's coordinate (lib/stages/neighbor_search.cpp, make_grid);
+ * coord_bytes = bytes of the widest coordinate (1 up to 256 cells an axis). */
+inline uint soak_cell_key(int4 c, __constant const uint* spread, uint coord_bytes) {
+  uint k = 0u;
+  for (uint j = 0u; j < coord_bytes; ++j) {
+    uint s = 8u * j;
+    k |= spread[(0u + j) * 256u + (((uint)c.x >> s) & 255u)];
+    k |= spread[(4u + j) * 256u + (((uint)c.y >> s) & 255u)];
+    k |= spread[(8u + j) * 256u + (((uint)c.z >> s) & 255u)];
   }
-  return key;
+  return k;
 }
 
-inline int4 soak_cell_coords(uint key, uint4 bits) {
-  uint x = 0u, y = 0u, z = 0u, pos = 0u;
-  uint maxb = max(bits.x, max(bits.y, bits.z));
-  for (uint l = 0u; l < maxb; ++l) {
-    if (l < bits.x) { x |= ((key >> pos) & 1u) << l; ++pos; }
-    if (l < bits.y) { y |= ((key >> pos) & 1u) << l; ++pos; }
-    if (l < bits.z) { z |= ((key >> pos) & 1u) << l; ++pos; }
-  }
-  return (int4)((int)x, (int)y, (int)z, 0);
+/* The key's bits of one axis (mask) stepped by d in {-1, 0, 1}: the masked
+ * increment fills the other axes' bits with ones so the carry skips them. */
+inline uint soak_key_axis_step(uint key, uint mask, int d) {
+  if (d > 0) return ((key | ~mask) + 1u) & mask;
+  if (d < 0) return ((key & mask) - 1u) & mask;
+  return key & mask;
 }
 
 /* Cubic spline kernel in 3D with support radius h (Monaghan 1992, in the

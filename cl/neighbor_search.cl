@@ -7,12 +7,12 @@
 
 /* pos (user) -> keys[i] = cell key, vals[i] = i, flags[i] = 0 inside, 1 outside, 2 non-finite. */
 __kernel void ns_keys(__global const float4* pos, uint n, float4 origin, float inv_cell, int4 dims,
-                      uint4 bits, float4 domain_max, __global uint* keys, __global uint* vals,
+                      __constant const uint* spread, uint coord_bytes, float4 domain_max, __global uint* keys, __global uint* vals,
                       __global uchar* flags) {
   uint i = get_global_id(0);
   if (i >= n) return;
   float4 p = pos[i];
-  keys[i] = soak_cell_key(soak_cell_of(p, origin, inv_cell, dims), bits);
+  keys[i] = soak_cell_key(soak_cell_of(p, origin, inv_cell, dims), spread, coord_bytes);
   vals[i] = i;
   uchar f = 0;
   if (!(isfinite(p.x) && isfinite(p.y) && isfinite(p.z))) f = 2;
@@ -66,32 +66,65 @@ __kernel void ns_cells(__global const uint* keys, __global const uint* heads, __
   if (i == n - 1u || keys[i + 1u] != k) cell_range[c].y = i + 1u;
 }
 
-/* query cell_key (ncells in q_cells[0]), target cell_key/cell_range (t_cells[0])
- * -> table[c * 27 + k] = target index range of neighbour cell k of query cell c. */
-__kernel void ns_table(__global const uint* q_cell_key, __global const uint* q_cells, uint q_capacity,
-                       __global const uint* t_cell_key, __global const uint2* t_cell_range,
-                       __global const uint* t_cells, int4 dims, uint4 bits, __global uint2* table) {
+#define SOAK_EMPTY_SLOT 0xFFFFFFFFu
+
+/* Fibonacci hashing of a cell key into 2^hash_bits slots. */
+inline uint ns_slot(uint key, uint hash_bits) {
+  return hash_bits == 0u ? 0u : (key * 2654435761u) >> (32u - hash_bits);
+}
+
+/* cell_key[0..nc) -> hash[slot] = cell index, open addressing with linear
+ * probing.  The integer atomic makes slot placement depend on timing, but a
+ * lookup returns the same cell however the slots were filled, so every result
+ * downstream is reproducible bit for bit. hash is pre-filled with SOAK_EMPTY_SLOT. */
+__kernel void ns_hash_insert(__global const uint* cell_key, uint nc, uint hash_bits,
+                             __global volatile uint* hash) {
   uint c = get_global_id(0);
-  if (c >= q_capacity || c >= q_cells[0]) return;
-  uint nt = t_cells[0];
-  int4 cc = soak_cell_coords(q_cell_key[c], bits);
+  if (c >= nc) return;
+  uint mask = (1u << hash_bits) - 1u;
+  uint slot = ns_slot(cell_key[c], hash_bits);
+  while (atomic_cmpxchg(&hash[slot], SOAK_EMPTY_SLOT, c) != SOAK_EMPTY_SLOT) slot = (slot + 1u) & mask;
+}
+
+/* index of the cell with `key` in (cell_key, hash), or SOAK_EMPTY_SLOT. */
+inline uint ns_find(uint key, __global const uint* cell_key, __global const uint* hash, uint hash_bits) {
+  uint mask = (1u << hash_bits) - 1u;
+  uint slot = ns_slot(key, hash_bits);
+  for (;;) {
+    uint c = hash[slot];
+    if (c == SOAK_EMPTY_SLOT || cell_key[c] == key) return c;
+    slot = (slot + 1u) & mask;
+  }
+}
+
+/* query cell_key/cell_range/pos (sorted, nq cells), target cell_key/cell_range/hash
+ * (nt cells) -> table[c * 27 + k] = target index range of neighbour cell k of query cell c. */
+__kernel void ns_table(__global const uint* q_cell_key, __global const uint2* q_cell_range,
+                       __global const float4* q_pos, uint nq, __global const uint* t_cell_key,
+                       __global const uint2* t_cell_range, __global const uint* t_hash, uint t_hash_bits,
+                       uint nt, float4 origin, float inv_cell, int4 dims, uint4 masks,
+                       __global uint2* table) {
+  uint c = get_global_id(0);
+  if (c >= nq) return;
+  uint key = q_cell_key[c];
+  /* the cell's coordinates, from any of its particles (all clamp to it) */
+  int4 cc = soak_cell_of(q_pos[q_cell_range[c].x], origin, inv_cell, dims);
   uint k = 0u;
-  for (int dz = -1; dz <= 1; ++dz)
-    for (int dy = -1; dy <= 1; ++dy)
+  for (int dz = -1; dz <= 1; ++dz) {
+    uint kz = soak_key_axis_step(key, masks.z, dz);
+    for (int dy = -1; dy <= 1; ++dy) {
+      uint kyz = kz | soak_key_axis_step(key, masks.y, dy);
       for (int dx = -1; dx <= 1; ++dx, ++k) {
         int4 nb = cc + (int4)(dx, dy, dz, 0);
         uint2 range = (uint2)(0u, 0u);
         if (all(nb.xyz >= (int3)(0)) && all(nb.xyz < dims.xyz) && nt > 0u) {
-          uint key = soak_cell_key(nb, bits);
-          uint lo = 0u, hi = nt; /* lower_bound in the sorted keys */
-          while (lo < hi) {
-            uint mid = lo + (hi - lo) / 2u;
-            if (t_cell_key[mid] < key) lo = mid + 1u; else hi = mid;
-          }
-          if (lo < nt && t_cell_key[lo] == key) range = t_cell_range[lo];
+          uint t = ns_find(kyz | soak_key_axis_step(key, masks.x, dx), t_cell_key, t_hash, t_hash_bits);
+          if (t != SOAK_EMPTY_SLOT) range = t_cell_range[t];
         }
         table[c * 27u + k] = range;
       }
+    }
+  }
 }
 
 /* query pos/particle_cell (sorted), table, target pos/mass (sorted) -> out[i] =

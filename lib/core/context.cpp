@@ -126,7 +126,7 @@ void Context::reserve_device_bytes(uint64_t bytes, const char* what) {
 
 std::string Context::cache_key(const std::string& source, const std::string& options) const {
   const soak_device_info& d = device_.info;
-  std::string key = std::string("soak-") + soak_version_string() + "|" + d.platform + "|" + d.name + "|" +
+  std::string key = "soak-" + std::to_string(SOAK_VERSION_NUMBER) + "|" + d.platform + "|" + d.name + "|" +
                     d.vendor + "|" + d.opencl_version + "|" + d.driver_version + "|" + options + "|";
   return key + hex64(fnv1a(source.data(), source.size()));
 }

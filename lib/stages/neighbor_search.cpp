@@ -2,6 +2,7 @@
 
 #include "core/error.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -52,7 +53,34 @@ Grid make_grid(const float lo[3], const float hi[3], float h) {
         << "shrink the domain or enlarge h";
     fail(SOAK_ERROR_INVALID_ARGUMENT, why.str());
   }
+  // Interleave order: level l of x, y, z while each axis has bits (cl/common.h).
+  g.spread.assign(3 * 4 * 256, 0u);
+  uint32_t pos_of[3][32];
+  uint32_t pos = 0, maxb = std::max(g.bits[0], std::max(g.bits[1], g.bits[2]));
+  for (uint32_t l = 0; l < maxb; ++l)
+    for (int a = 0; a < 3; ++a)
+      if (l < g.bits[a]) pos_of[a][l] = pos++;
+  for (int a = 0; a < 3; ++a) {
+    g.masks[a] = 0;
+    for (uint32_t l = 0; l < g.bits[a]; ++l) g.masks[a] |= 1u << pos_of[a][l];
+    for (uint32_t byte = 0; byte < 4; ++byte)
+      for (uint32_t v = 0; v < 256; ++v) {
+        uint32_t k = 0;
+        for (uint32_t b = 0; b < 8; ++b) {
+          uint32_t l = 8 * byte + b;
+          if (l < g.bits[a] && ((v >> b) & 1u)) k |= 1u << pos_of[a][l];
+        }
+        g.spread[(a * 4 + byte) * 256 + v] = k;
+      }
+  }
   return g;
+}
+
+uint32_t cell_key(const Grid& g, const uint32_t c[3]) {
+  uint32_t k = 0;
+  for (int a = 0; a < 3; ++a)
+    for (uint32_t byte = 0; byte < 4; ++byte) k |= g.spread[(a * 4 + byte) * 256 + ((c[a] >> (8 * byte)) & 255u)];
+  return k;
 }
 
 NeighborSearch::NeighborSearch(Context& ctx, const Grid& grid)
@@ -61,6 +89,7 @@ NeighborSearch::NeighborSearch(Context& ctx, const Grid& grid)
       scan_(ctx),
       sort_(ctx, scan_),
       keys_(ctx, "neighbor_search", "ns_keys"),
+      hash_insert_(ctx, "neighbor_search", "ns_hash_insert"),
       gather4_(ctx, "neighbor_search", "ns_gather_float4"),
       gather1_(ctx, "neighbor_search", "ns_gather_float"),
       scatter1_(ctx, "neighbor_search", "ns_scatter_float"),
@@ -71,13 +100,14 @@ NeighborSearch::NeighborSearch(Context& ctx, const Grid& grid)
       count_(ctx, "neighbor_search", "ns_count"),
       fill_(ctx, "neighbor_search", "ns_fill"),
       density_list_(ctx, "neighbor_search", "ns_density_list"),
-      count_flags_(ctx, "neighbor_search", "ns_count_flags") {}
+      count_flags_(ctx, "neighbor_search", "ns_count_flags"),
+      spread_(ctx, grid.spread.size(), "ns.spread") {
+  spread_.write(grid_.spread);
+}
 
 size_t NeighborSearch::add_set(const std::string& name) {
   PointSet s;
   s.name = name;
-  s.num_cells = Buffer<cl_uint>(ctx_, 1, "ns.num_cells");
-  s.num_cells.fill(0u, 1);
   sets_.push_back(std::move(s));
   return sets_.size() - 1;
 }
@@ -122,18 +152,25 @@ void NeighborSearch::update(size_t si, const Buffer<cl_float4>& positions, size_
   const cl_uint nn = static_cast<cl_uint>(n);
   const cl_float4 origin = f4(grid_.origin), dmax = f4(grid_.domain_max);
   const cl_int4 dims{{cl_int(grid_.dims[0]), cl_int(grid_.dims[1]), cl_int(grid_.dims[2]), 0}};
-  const cl_uint4 bits{{grid_.bits[0], grid_.bits[1], grid_.bits[2], grid_.key_bits}};
   const cl_float inv_cell = 1.0f / grid_.cell;
-  if (n == 0) {
-    s.num_cells.fill(0u, 1);
-  } else {
-    keys_.args(positions, nn, origin, inv_cell, dims, bits, dmax, s.keys, s.perm, s.flags).run(n);
+  s.cells = 0;
+  if (n > 0) {
+    const cl_uint coord_bytes = (std::max(grid_.bits[0], std::max(grid_.bits[1], grid_.bits[2])) + 7) / 8;
+    keys_.args(positions, nn, origin, inv_cell, dims, spread_, coord_bytes, dmax, s.keys, s.perm, s.flags).run(n);
     sort_.sort(s.keys, s.perm, n, grid_.key_bits);
     gather4_.args(s.perm, positions, nn, s.sorted_pos).run(n);
     heads_.args(s.keys, nn, s.heads).run(n);
     scan_.exclusive(s.heads, s.scanned, n);
-    s.num_cells.copy_from(scan_.total(), 1);
     cells_.args(s.keys, s.heads, s.scanned, nn, s.particle_cell, s.cell_key, s.cell_range).run(n);
+    // The one readback of a rebuild: the occupied-cell count sizes the tables.
+    s.cells = scan_.total().read_one(0);
+    // Cell hash at load <= 1/2 (Ihmsen et al. 2011 use a hash of the same size order).
+    s.hash_bits = 1;
+    while ((size_t(1) << s.hash_bits) < 2 * s.cells) ++s.hash_bits;
+    const size_t slots = size_t(1) << s.hash_bits;
+    if (s.hash.size() < slots) s.hash = Buffer<cl_uint>(ctx_, slots, "ns.cell_hash");
+    s.hash.fill(0xFFFFFFFFu, slots);
+    hash_insert_.args(s.cell_key, static_cast<cl_uint>(s.cells), s.hash_bits, s.hash).run(s.cells);
   }
   for (Link& l : links_)
     if (l.q == si || l.t == si) rebuild_table(l);
@@ -142,20 +179,17 @@ void NeighborSearch::update(size_t si, const Buffer<cl_float4>& positions, size_
 void NeighborSearch::rebuild_table(Link& l) {
   PointSet& q = sets_[l.q];
   PointSet& t = sets_[l.t];
-  if (q.count == 0) return;
-  if (l.table.size() < q.count * 27)
-    l.table = Buffer<cl_uint2>(ctx_, (q.count + q.count / 4) * 27, "ns.table");
+  if (q.cells == 0) return;
+  if (l.table.size() < q.cells * 27) l.table = Buffer<cl_uint2>(ctx_, (q.cells + q.cells / 4) * 27, "ns.table");
   const cl_int4 dims{{cl_int(grid_.dims[0]), cl_int(grid_.dims[1]), cl_int(grid_.dims[2]), 0}};
-  const cl_uint4 bits{{grid_.bits[0], grid_.bits[1], grid_.bits[2], grid_.key_bits}};
-  // An empty target has no cell arrays yet; its num_cells is 0, so any buffer will do.
-  const Buffer<cl_uint>& tkey = t.count ? t.cell_key : t.num_cells;
-  if (t.count == 0) {
-    // Every range empty: the kernel still runs and writes (0, 0) rows.
-    if (t.cell_range.size() == 0) t.cell_range = Buffer<cl_uint2>(ctx_, 1, "ns.cell_range");
-  }
-  table_.args(q.cell_key, q.num_cells, static_cast<cl_uint>(q.count), tkey, t.cell_range, t.num_cells, dims, bits,
-              l.table)
-      .run(q.count);
+  const cl_uint4 masks{{grid_.masks[0], grid_.masks[1], grid_.masks[2], 0u}};
+  // An empty target has no cell arrays yet: nt = 0 keeps the kernel from reading them.
+  const Buffer<cl_uint>& tkey = t.count ? t.cell_key : q.cell_key;
+  const Buffer<cl_uint2>& trange = t.count ? t.cell_range : q.cell_range;
+  const Buffer<cl_uint>& thash = t.count ? t.hash : q.hash;
+  table_.args(q.cell_key, q.cell_range, q.sorted_pos, static_cast<cl_uint>(q.cells), tkey, trange, thash,
+              t.hash_bits, static_cast<cl_uint>(t.cells), f4(grid_.origin), 1.0f / grid_.cell, dims, masks, l.table)
+      .run(q.cells);
 }
 
 NeighborLists& NeighborSearch::build_lists(size_t qi, size_t ti) {
@@ -239,8 +273,8 @@ uint64_t NeighborSearch::device_bytes() const {
   uint64_t b = 0;
   for (const PointSet& s : sets_)
     b += s.keys.size() * 4 + s.perm.size() * 4 + s.sorted_pos.size() * 16 + s.heads.size() * 4 +
-         s.scanned.size() * 4 + s.particle_cell.size() * 4 + s.cell_key.size() * 4 + s.cell_range.size() * 8 +
-         s.flags.size() + 4;
+         s.scanned.size() * 4 + s.particle_cell.size() * 4 + s.cell_key.size() * 4 + s.cell_range.size() * 8 + s.hash.size() * 4 +
+         s.flags.size();
   for (const Link& l : links_) {
     b += l.table.size() * 8;
     if (l.lists) b += l.lists->offsets.size() * 4 + l.lists->indices.size() * 4;

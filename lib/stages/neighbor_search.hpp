@@ -29,7 +29,13 @@ struct Grid {
   uint32_t dims[3];   // cells per axis
   uint32_t bits[3];   // key bits per axis
   uint32_t key_bits;  // bits[0] + bits[1] + bits[2] <= 32
+  uint32_t masks[3];  // key bit positions of each axis
+  // spread[(axis * 4 + byte) * 256 + v]: key bits of value v in that byte of the axis coordinate
+  std::vector<uint32_t> spread;
 };
+
+// Host twin of soak_cell_key (cl/common.h), for tests and tools.
+uint32_t cell_key(const Grid& g, const uint32_t c[3]);
 
 // Validates the domain and h (finite, h > 0, min < max, at most 2^32 cells)
 // and throws SOAK_ERROR_INVALID_ARGUMENT with the reason.
@@ -44,7 +50,9 @@ struct PointSet {
   Buffer<cl_uint> heads, scanned, particle_cell;
   Buffer<cl_uint> cell_key;        // occupied cells, ascending key
   Buffer<cl_uint2> cell_range;     // [first, one past last) sorted index
-  Buffer<cl_uint> num_cells;       // [0] = occupied cells (device side)
+  size_t cells = 0;                // occupied cells
+  Buffer<cl_uint> hash;            // 2^hash_bits slots: cell index or 0xFFFFFFFF
+  cl_uint hash_bits = 0;
   Buffer<cl_uchar> flags;          // user order: 0 inside, 1 outside, 2 non-finite
 };
 
@@ -91,7 +99,7 @@ class NeighborSearch {
   // How many particles of set s lie outside the domain or are non-finite
   // (one small readback).
   DomainReport report(size_t s);
-  uint32_t num_cells(size_t s) const { return sets_.at(s).num_cells.read_one(0); }
+  size_t num_cells(size_t s) const { return sets_.at(s).cells; }
   uint64_t device_bytes() const;
 
  private:
@@ -108,11 +116,12 @@ class NeighborSearch {
   Grid grid_;
   Scan scan_;
   RadixSort sort_;
-  Kernel keys_, gather4_, gather1_, scatter1_, heads_, cells_, table_, density_, count_, fill_,
+  Kernel keys_, hash_insert_, gather4_, gather1_, scatter1_, heads_, cells_, table_, density_, count_, fill_,
       density_list_, count_flags_;
   std::vector<PointSet> sets_;
   std::vector<Link> links_;
   Buffer<cl_uint2> flag_partial_;
+  Buffer<cl_uint> spread_;
 };
 
 }  // namespace soak
