@@ -1,0 +1,55 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+set(SOAK_TEST_ENV "SOAK_CACHE_DIR=${CMAKE_BINARY_DIR}/test-cache")
+
+function(soak_gtest name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE GTest::gtest_main)
+  target_compile_options(${name} PRIVATE ${SOAK_WARNINGS})
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "${SOAK_TEST_ENV}" LABELS unit)
+endfunction()
+
+# Internal C++ tests (primitives and stages against CPU references).
+soak_gtest(test_core core_scan.cpp core_sort.cpp core_programs.cpp fixture.cpp)
+target_link_libraries(test_core PRIVATE soak_internal)
+soak_gtest(test_neighbor_search neighbor_search.cpp fixture.cpp)
+target_link_libraries(test_neighbor_search PRIVATE soak_internal)
+
+# The C ABI through the shared library only.
+soak_gtest(test_api api.cpp)
+target_link_libraries(test_api PRIVATE soak)
+
+# The header as C99 with every warning an error.
+add_executable(test_c_header c_header.c)
+set_target_properties(test_c_header PROPERTIES C_STANDARD 99 C_EXTENSIONS OFF)
+target_compile_options(test_c_header PRIVATE -std=c99 -pedantic -Wall -Wextra -Werror)
+target_link_libraries(test_c_header PRIVATE soak)
+add_test(NAME c_header COMMAND test_c_header)
+set_tests_properties(c_header PROPERTIES ENVIRONMENT "${SOAK_TEST_ENV}" LABELS unit)
+
+# The CLI on its own output.
+add_test(NAME cli.devices COMMAND soak_cli devices)
+add_test(NAME cli.devices_json COMMAND soak_cli devices --json)
+add_test(NAME cli.bench_neighbors COMMAND soak_cli bench neighbors --n 5000 --reps 1 --json)
+set_tests_properties(cli.devices cli.devices_json PROPERTIES ENVIRONMENT "${SOAK_TEST_ENV}" LABELS unit)
+set_tests_properties(cli.bench_neighbors PROPERTIES ENVIRONMENT "${SOAK_TEST_ENV}" LABELS unit
+                     PASS_REGULAR_EXPRESSION "\"max_rel_diff_vs_cpu\"")
+
+# A second OpenCL implementation checks the kernels: oclgrind reports
+# out-of-bounds accesses, data races and uninitialised reads; any report fails.
+find_program(OCLGRIND oclgrind)
+if(OCLGRIND)
+  function(soak_oclgrind name exe filter)
+    add_test(NAME oclgrind.${name}
+             COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_oclgrind.sh ${OCLGRIND} $<TARGET_FILE:${exe}>
+                     --gtest_filter=${filter})
+    set_tests_properties(oclgrind.${name} PROPERTIES LABELS oclgrind TIMEOUT 1500
+      ENVIRONMENT "SOAK_TEST_SMALL=1;SOAK_DEVICE=;SOAK_CACHE_DIR=${CMAKE_BINARY_DIR}/oclgrind-cache")
+  endfunction()
+  soak_oclgrind(scan test_core "ScanTest.*")
+  soak_oclgrind(sort test_core "SortTest.*")
+  soak_oclgrind(neighbor_search test_neighbor_search "*")
+else()
+  message(WARNING "oclgrind not found: the kernel checks under the simulator are not registered")
+endif()
