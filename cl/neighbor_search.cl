@@ -8,17 +8,17 @@
 /* pos (user) -> keys[i] = cell key, vals[i] = i, flags[i] = 0 inside, 1 outside, 2 non-finite. */
 __kernel void ns_keys(__global const float4* pos, uint n, float4 origin, float inv_cell, int4 dims,
                       __constant const uint* spread, uint coord_bytes, float4 domain_max, __global uint* keys, __global uint* vals,
-                      __global uchar* flags) {
+                      __global uint* flags) {
   uint i = get_global_id(0);
   if (i >= n) return;
   float4 p = pos[i];
   keys[i] = soak_cell_key(soak_cell_of(p, origin, inv_cell, dims), spread, coord_bytes);
   vals[i] = i;
-  uchar f = 0;
-  if (!(isfinite(p.x) && isfinite(p.y) && isfinite(p.z))) f = 2;
-  else if (p.x < origin.x || p.y < origin.y || p.z < origin.z || p.x > domain_max.x ||
-           p.y > domain_max.y || p.z > domain_max.z) f = 1;
-  flags[i] = f;
+  /* vector relations give -1 for true (OpenCL C 6.3.d) */
+  int4 below = isless(p, origin), above = isgreater(p, domain_max), finite = isfinite(p);
+  uint outside = (uint)(below.x | below.y | below.z | above.x | above.y | above.z) & 1u;
+  uint nonfinite = (uint)(~(finite.x & finite.y & finite.z)) & 1u;
+  flags[i] = nonfinite ? 2u : outside;
 }
 
 /* perm (sorted -> user), src (user) -> dst (sorted): dst[i] = src[perm[i]]. */
@@ -204,16 +204,16 @@ __kernel void ns_density_list(__global const float4* qpos, uint n, __global cons
 }
 
 /* flags[0..n) (any order) -> partial[w] = (outside, non-finite) counts of chunk w. */
-__kernel void ns_count_flags(__global const uchar* flags, uint n, uint chunk, uint W,
+__kernel void ns_count_flags(__global const uint* flags, uint n, uint chunk, uint W,
                              __global uint2* partial) {
   uint w = get_global_id(0);
   if (w >= W) return;
   uint begin = min(w * chunk, n), end = min(begin + chunk, n);
   uint2 c = (uint2)(0u, 0u);
   for (uint i = begin; i < end; ++i) {
-    uchar f = flags[i];
-    c.x += f == 1 ? 1u : 0u;
-    c.y += f == 2 ? 1u : 0u;
+    uint f = flags[i];
+    c.x += f == 1u ? 1u : 0u;
+    c.y += f == 2u ? 1u : 0u;
   }
   partial[w] = c;
 }

@@ -9,6 +9,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <random>
 #include <cstring>
 
@@ -95,15 +96,17 @@ void expect_matches_reference(const std::vector<P>& q, const std::vector<P>& t, 
   EXPECT_EQ(mismatches, 0u);
 }
 
-Sets run_single(Context& ctx, const std::vector<P>& p, const Domain& d, NeighborSearch** keep = nullptr) {
-  static std::unique_ptr<NeighborSearch> holder;
-  holder = std::make_unique<NeighborSearch>(ctx, make_grid(d.lo, d.hi, d.h));
-  size_t s = holder->add_set("fluid");
-  holder->link(s, s);
+// One set linked to itself; the search is handed to `keep` when given.
+Sets run_single(Context& ctx, const std::vector<P>& p, const Domain& d,
+                std::unique_ptr<NeighborSearch>* keep = nullptr) {
+  auto ns = std::make_unique<NeighborSearch>(ctx, make_grid(d.lo, d.hi, d.h));
+  size_t s = ns->add_set("fluid");
+  ns->link(s, s);
   Buffer<cl_float4> pos = upload(ctx, p);
-  holder->update(s, pos, p.size());
-  if (keep) *keep = holder.get();
-  return user_lists(*holder, s, s);
+  ns->update(s, pos, p.size());
+  Sets out = user_lists(*ns, s, s);
+  if (keep) *keep = std::move(ns);
+  return out;
 }
 
 std::vector<P> uniform(size_t n, float lo, float hi, uint32_t seed) {
@@ -141,7 +144,7 @@ TEST_F(NeighborSearchTest, ZeroOneAndTwoParticles) {
 
 TEST_F(NeighborSearchTest, AllParticlesInOneCell) {
   auto p = uniform(600, 0.42f, 0.48f, 5);
-  NeighborSearch* ns = nullptr;
+  std::unique_ptr<NeighborSearch> ns;
   auto got = run_single(ctx(), p, kUnit, &ns);
   EXPECT_EQ(ns->num_cells(0), 1u);
   expect_matches_reference(p, p, kUnit.h, got);
@@ -178,7 +181,7 @@ TEST_F(NeighborSearchTest, OutsideTheDomainAndNonFiniteAreClampedAndReported) {
   p.push_back({-std::numeric_limits<float>::infinity(), 0.5f, 0.5f});
   p.push_back({1e30f, -1e30f, 1e30f});
   p.push_back({1e30f, -1e30f, 1e30f});  // two far-away twins: neighbours of each other
-  NeighborSearch* ns = nullptr;
+  std::unique_ptr<NeighborSearch> ns;
   auto got = run_single(ctx(), p, kUnit, &ns);
   expect_matches_reference(p, p, kUnit.h, got);
   size_t outside = 0;
@@ -259,7 +262,7 @@ TEST_F(NeighborSearchTest, TallMostlyEmptyDomainUsesMemoryPerParticleNotPerCell)
   auto p = uniform(soak_test::small_inputs() ? 2000 : 20000, 0.0f, 0.3f, 13);
   p.push_back({0.5f, 0.5f, 999.99f});  // one particle at the top
   uint64_t before = ctx().device_bytes();
-  NeighborSearch* ns = nullptr;
+  std::unique_ptr<NeighborSearch> ns;
   auto got = run_single(ctx(), p, d, &ns);
   EXPECT_GE(ns->grid().dims[2], 100000u);  // 1000 / 0.01f rounds up to 100001
   uint64_t used = ctx().device_bytes() - before;
@@ -316,7 +319,7 @@ TEST_F(NeighborSearchTest, SameInputTwiceIsBitwiseIdentical) {
 
 TEST_F(NeighborSearchTest, SortedOrderIsZOrderOfCells) {
   auto p = uniform(3000, 0.0f, 1.0f, 4);
-  NeighborSearch* ns = nullptr;
+  std::unique_ptr<NeighborSearch> ns;
   run_single(ctx(), p, kUnit, &ns);
   std::vector<cl_uint> keys = ns->set(0).keys.to_vector(p.size()), perm = ns->set(0).perm.to_vector(p.size());
   const Grid& g = ns->grid();

@@ -274,7 +274,7 @@ uint64_t NeighborSearch::device_bytes() const {
   for (const PointSet& s : sets_)
     b += s.keys.size() * 4 + s.perm.size() * 4 + s.sorted_pos.size() * 16 + s.heads.size() * 4 +
          s.scanned.size() * 4 + s.particle_cell.size() * 4 + s.cell_key.size() * 4 + s.cell_range.size() * 8 + s.hash.size() * 4 +
-         s.flags.size();
+         s.flags.size() * 4;
   for (const Link& l : links_) {
     b += l.table.size() * 8;
     if (l.lists) b += l.lists->offsets.size() * 4 + l.lists->indices.size() * 4;

@@ -53,7 +53,7 @@ struct PointSet {
   size_t cells = 0;                // occupied cells
   Buffer<cl_uint> hash;            // 2^hash_bits slots: cell index or 0xFFFFFFFF
   cl_uint hash_bits = 0;
-  Buffer<cl_uchar> flags;          // user order: 0 inside, 1 outside, 2 non-finite
+  Buffer<cl_uint> flags;            // user order: 0 inside, 1 outside, 2 non-finite
 };
 
 struct NeighborLists {
