@@ -1,6 +1,6 @@
 #include "core/error.hpp"
 
-#include <CL/cl.h>
+#include "core/cl.hpp"
 
 namespace soak {
 
