@@ -14,6 +14,17 @@ __kernel void scan_chunk_sums(__global const uint* in, uint n, uint chunk, uint 
   sums[w] = s;
 }
 
+/* in[0..n) -> wide[w] = sum of chunk w in 64 bits (totals that may pass 2^32). */
+__kernel void scan_chunk_sums_wide(__global const uint* in, uint n, uint chunk, uint W,
+                                   __global ulong* wide) {
+  uint w = get_global_id(0);
+  if (w >= W) return;
+  uint begin = min(w * chunk, n), end = min(begin + chunk, n);
+  ulong s = 0ul;
+  for (uint i = begin; i < end; ++i) s += in[i];
+  wide[w] = s;
+}
+
 /* sums[0..W) -> exclusive prefix of sums in place, total[0] = sum; one work-group. */
 __kernel void scan_partials(__global uint* sums, uint W, __global uint* total, __local uint* tmp) {
   uint lid = get_local_id(0), L = get_local_size(0);

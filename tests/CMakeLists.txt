@@ -12,7 +12,7 @@ endfunction()
 
 # Internal C++ tests (primitives and stages against CPU references).
 soak_gtest(test_core core_scan.cpp core_sort.cpp core_programs.cpp fixture.cpp)
-target_link_libraries(test_core PRIVATE soak_internal)
+target_link_libraries(test_core PRIVATE soak_api_static)
 soak_gtest(test_neighbor_search neighbor_search.cpp fixture.cpp)
 target_link_libraries(test_neighbor_search PRIVATE soak_internal)
 
@@ -33,8 +33,8 @@ add_test(NAME cli.devices COMMAND soak_cli devices)
 add_test(NAME cli.devices_json COMMAND soak_cli devices --json)
 add_test(NAME cli.bench_neighbors COMMAND soak_cli bench neighbors --n 5000 --reps 1 --json)
 set_tests_properties(cli.devices cli.devices_json PROPERTIES ENVIRONMENT "${SOAK_TEST_ENV}" LABELS unit)
-set_tests_properties(cli.bench_neighbors PROPERTIES ENVIRONMENT "${SOAK_TEST_ENV}" LABELS unit
-                     PASS_REGULAR_EXPRESSION "\"max_rel_diff_vs_cpu\"")
+# exit code 1 when the device and CPU densities disagree
+set_tests_properties(cli.bench_neighbors PROPERTIES ENVIRONMENT "${SOAK_TEST_ENV}" LABELS unit)
 
 # A second OpenCL implementation checks the kernels: oclgrind reports
 # out-of-bounds accesses, data races and uninitialised reads; any report fails.
@@ -49,7 +49,8 @@ if(OCLGRIND)
   endfunction()
   soak_oclgrind(scan test_core "ScanTest.*")
   soak_oclgrind(sort test_core "SortTest.*")
-  soak_oclgrind(neighbor_search test_neighbor_search "*")
+  # the 2^32-pair overflow needs ~4e9 distance checks: too slow for the simulator
+  soak_oclgrind(neighbor_search test_neighbor_search "*:-*ListsBeyond32BitsAreRefused")
 else()
   message(WARNING "oclgrind not found: the kernel checks under the simulator are not registered")
 endif()

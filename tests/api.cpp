@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <random>
 #include <string>
 #include <vector>
@@ -184,6 +185,24 @@ TEST_F(ApiTest, VersionMismatchIsDetectedAtCreation) {
   EXPECT_TRUE(contains(msg, "1." + std::to_string(SOAK_VERSION_MINOR))) << msg;
 }
 
+TEST_F(ApiTest, OtherMinorVersionsAndGarbageDescriptorsAreRefused) {
+  log_.expect_errors = true;
+  for (int delta : {-100, 100, 1 - SOAK_VERSION_NUMBER}) {  // 0.(minor-1), 0.(minor+1), 0.0.1
+    soak_context_desc d = desc();
+    d.header_version = uint32_t(int(SOAK_VERSION_NUMBER) + delta);
+    soak_context* c = nullptr;
+    EXPECT_EQ(create(d, &c), SOAK_ERROR_VERSION_MISMATCH) << d.header_version;
+  }
+  // a caller that forgot _init(): nothing in it is used, the callback included
+  soak_context_desc garbage;
+  std::memset(&garbage, 0xAB, sizeof garbage);
+  soak_context* c = nullptr;
+  EXPECT_EQ(soak_context_create(&garbage, &c), SOAK_ERROR_VERSION_MISMATCH);
+  ASSERT_NE(c, nullptr);
+  EXPECT_TRUE(contains(soak_context_last_error(c), "rebuild against")) << soak_context_last_error(c);
+  soak_context_destroy(c);
+}
+
 TEST_F(ApiTest, BadStructSizeAndNullArgumentsAreRejected) {
   log_.expect_errors = true;
   EXPECT_EQ(soak_context_create(nullptr, nullptr), SOAK_ERROR_INVALID_ARGUMENT);
@@ -279,6 +298,18 @@ TEST_F(ApiTest, BenchNeighborsValidatesInputAndComputesTheDensity) {
   bad.domain_max[2] = -5.0f;
   EXPECT_EQ(soak_bench_neighbors(c, &bad, &r), SOAK_ERROR_INVALID_ARGUMENT);
   EXPECT_TRUE(contains(soak_context_last_error(c), "domain z")) << soak_context_last_error(c);
+  bad = b;
+  bad.repetitions = 100000;
+  EXPECT_EQ(soak_bench_neighbors(c, &bad, &r), SOAK_ERROR_INVALID_ARGUMENT);
+  // nothing is written to caller memory by a call that fails
+  std::vector<float> untouched(n, -7.0f);
+  bad = b;
+  bad.density_out = untouched.data();
+  soak_neighbor_bench_result small_result;
+  soak_neighbor_bench_result_init(&small_result);
+  small_result.struct_size = 8;
+  EXPECT_EQ(soak_bench_neighbors(c, &bad, &small_result), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_EQ(untouched[0], -7.0f);
   bad = b;
   bad.struct_size = sizeof(bad) + 8;
   EXPECT_EQ(soak_bench_neighbors(c, &bad, &r), SOAK_ERROR_INVALID_ARGUMENT);

@@ -1,11 +1,13 @@
 // Program building: every embedded source builds on the device, a broken
 // source reports its build log, and the binary cache is used when valid and
 // rebuilt when stale or corrupt.
+#include "api/guard.hpp"
 #include "core/error.hpp"
 #include "core/kernel.hpp"
 #include "core/kernel_sources.hpp"
 #include "fixture.hpp"
 
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 
@@ -68,10 +70,11 @@ TEST_F(ProgramTest, UnknownProgramIsAnInternalError) {
 }
 
 TEST_F(ProgramTest, BinaryCacheIsReusedAndStaleOrCorruptEntriesAreRebuilt) {
+  soak_test::ExpectErrors expected;  // the rejected entries are warned about
   fs::path dir = fresh_dir("cache");
   ContextOptions o = soak_test::test_options();
-  std::string d = dir.string();
-  o.cache_dir = d.c_str();
+  o.cache_dir_given = true;
+  o.cache_dir = dir.string();
   auto run_scan = [](Context& c) {  // exercises a program loaded either way
     Kernel k(c, "radix_sort", "radix_iota");
     Buffer<cl_uint> v(c, 300, "test.iota");
@@ -132,18 +135,41 @@ TEST_F(ProgramTest, BinaryCacheIsReusedAndStaleOrCorruptEntriesAreRebuilt) {
     run_scan(c);
     EXPECT_EQ(c.cache_rejected(), 1u);
   }
+  // A header claiming a 1 GiB payload in a small file is rejected before any allocation.
+  {
+    std::string good;
+    {
+      std::ifstream f(entry, std::ios::binary);
+      good.assign(std::istreambuf_iterator<char>(f), {});
+    }
+    uint64_t klen;
+    std::memcpy(&klen, good.data() + 8, 8);
+    uint64_t huge = 1ull << 30;
+    std::memcpy(&good[16 + klen], &huge, 8);
+    std::ofstream(entry, std::ios::binary | std::ios::trunc) << good;
+  }
+  {
+    Context c(o);
+    run_scan(c);
+    EXPECT_EQ(c.cache_rejected(), 1u);
+    EXPECT_NE(soak_test::shared_log().warnings.back().find("size does not match"), std::string::npos)
+        << soak_test::shared_log().warnings.back();
+  }
   fs::remove_all(dir);
 }
 
 TEST_F(ProgramTest, UnwritableCacheDirectoryOnlyWarns) {
+  soak_test::ExpectErrors expected;
   fs::path dir = fresh_dir("nocache");
   fs::path file = dir / "a-file";
   std::ofstream(file) << "x";
   ContextOptions o = soak_test::test_options();
-  std::string d = (file / "sub").string();  // a directory below a regular file cannot exist
-  o.cache_dir = d.c_str();
+  o.cache_dir_given = true;
+  o.cache_dir = (file / "sub").string();  // a directory below a regular file cannot exist
   Context c(o);
   EXPECT_TRUE(c.cache_dir().empty());
+  ASSERT_FALSE(soak_test::shared_log().warnings.empty());
+  EXPECT_NE(soak_test::shared_log().warnings.back().find("program cache disabled"), std::string::npos);
   Kernel k(c, "scan", "scan_chunk_sums");
   EXPECT_GT(k.local(), 0u);
   fs::remove_all(dir);
@@ -172,4 +198,34 @@ TEST_F(ProgramTest, AllocationBeyondTheDeviceLimitIsAReadableError) {
     EXPECT_EQ(ctx().device_bytes(), before + 4000);
   }
   EXPECT_EQ(ctx().device_bytes(), before);
+}
+
+TEST_F(ProgramTest, BuildFailureCrossesTheCApiAsStatusAndMessage) {
+  // The path every entry point takes: an exception inside becomes the status,
+  // the last error (with the build log) and an error in the log callback.
+  soak_test::ExpectErrors expected;
+  soak_context_desc desc;
+  soak_context_desc_init(&desc);
+  desc.log_callback = soak_test::capture_log;
+  desc.log_user = &soak_test::shared_log();
+  soak_context* c = nullptr;
+  ASSERT_EQ(soak_context_create(&desc, &c), SOAK_OK) << soak_context_last_error(c);
+  soak_status s = soak::api::guard(c, "soak_test_entry", [&] {
+    c->impl->build_source("bad.cl", "__kernel void k(void) { int x = ; }", "-cl-std=CL1.2");
+    return SOAK_OK;
+  });
+  EXPECT_EQ(s, SOAK_ERROR_KERNEL_BUILD);
+  std::string msg = soak_context_last_error(c);
+  EXPECT_EQ(msg.rfind("soak_test_entry: building 'bad.cl'", 0), 0u) << msg;
+  EXPECT_NE(msg.find("build log"), std::string::npos) << msg;
+  EXPECT_EQ(soak_context_last_status(c), SOAK_ERROR_KERNEL_BUILD);
+  ASSERT_FALSE(soak_test::shared_log().errors.empty());
+  EXPECT_EQ(soak_test::shared_log().errors.back(), msg);
+  // a cl::Error and a std::exception are converted too
+  EXPECT_EQ(soak::api::guard(c, "f", []() -> soak_status { throw cl::Error(CL_INVALID_KERNEL_ARGS, "clEnqueueNDRangeKernel"); }),
+            SOAK_ERROR_OPENCL);
+  EXPECT_NE(std::string(soak_context_last_error(c)).find("CL_INVALID_KERNEL_ARGS"), std::string::npos);
+  EXPECT_EQ(soak::api::guard(c, "f", []() -> soak_status { throw std::runtime_error("boom"); }), SOAK_ERROR_INTERNAL);
+  EXPECT_EQ(soak::api::guard(c, "f", []() -> soak_status { throw std::bad_alloc(); }), SOAK_ERROR_OUT_OF_HOST_MEMORY);
+  soak_context_destroy(c);
 }

@@ -15,7 +15,7 @@ namespace soak_test {
 
 struct LogCapture {
   std::vector<std::string> errors, warnings, all;
-  int expected_errors = 0;  // > 0 while an ExpectErrors scope is open
+  int expected = 0;  // > 0 while an ExpectErrors scope is open
 };
 
 inline void capture_log(void* user, soak_log_level level, const char* message) {
@@ -37,18 +37,23 @@ class SoakTest : public ::testing::Test {
   }
   void TearDown() override {
     LogCapture& log = shared_log();
-    if (log.expected_errors == 0) {
-      for (const std::string& e : log.errors) ADD_FAILURE() << "the library logged an error: " << e;
-    }
+    for (const std::string& e : log.errors) ADD_FAILURE() << "the library logged an error: " << e;
+    for (const std::string& w : log.warnings) ADD_FAILURE() << "the library logged a warning: " << w;
   }
   soak::Context& ctx() { return *ctx_; }
   soak::Context* ctx_ = nullptr;
 };
 
-// Declares that the enclosed code is meant to make the library log errors.
+// Declares that the enclosed code is meant to make the library log errors or
+// warnings; what it logged is dropped when the scope closes, anything logged
+// outside such a scope fails the test.
 struct ExpectErrors {
-  ExpectErrors() { ++shared_log().expected_errors; }
-  ~ExpectErrors() { --shared_log().expected_errors; shared_log().errors.clear(); }
+  ExpectErrors() { ++shared_log().expected; }
+  ~ExpectErrors() {
+    --shared_log().expected;
+    shared_log().errors.clear();
+    shared_log().warnings.clear();
+  }
 };
 
 // Options for a context that reports into the shared log.

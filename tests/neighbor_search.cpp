@@ -389,3 +389,86 @@ TEST_F(NeighborSearchTest, SetsGrowAndShrinkBetweenUpdates) {
     expect_matches_reference(p, p, kUnit.h, user_lists(ns, s, s));
   }
 }
+
+TEST_F(NeighborSearchTest, LinkMadeAfterTheUpdatesIsBuiltOnFirstUse) {
+  NeighborSearch ns(ctx(), make_grid(kUnit.lo, kUnit.hi, kUnit.h));
+  size_t a = ns.add_set("a"), b = ns.add_set("b");
+  auto pa = uniform(500, 0.0f, 1.0f, 41), pb = uniform(300, 0.0f, 1.0f, 42);
+  Buffer<cl_float4> ba = upload(ctx(), pa), bb = upload(ctx(), pb);
+  ns.update(a, ba, pa.size());
+  ns.update(b, bb, pb.size());
+  ns.link(a, b);  // after both updates: no table yet
+  Buffer<cl_float> m(ctx(), pb.size(), "test.mass"), out(ctx(), pa.size(), "test.out");
+  m.fill(1.0f, pb.size());
+  ns.density(a, b, m, out);
+  expect_matches_reference(pa, pb, kUnit.h, user_lists(ns, a, b));
+}
+
+TEST_F(NeighborSearchTest, MisuseIsAnErrorNotACrash) {
+  NeighborSearch ns(ctx(), make_grid(kUnit.lo, kUnit.hi, kUnit.h));
+  size_t a = ns.add_set("a"), b = ns.add_set("b");
+  ns.link(a, b);
+  auto p = uniform(100, 0.0f, 1.0f, 43);
+  Buffer<cl_float4> pos = upload(ctx(), p);
+  ns.update(a, pos, p.size());
+  Buffer<cl_float> m(ctx(), 20000, "test.mass"), out(ctx(), 20000, "test.out");
+  auto status_of = [](auto&& f) {
+    try {
+      f();
+    } catch (const Error& e) {
+      return e.status();
+    }
+    return soak_status(SOAK_OK);
+  };
+  // b never updated
+  EXPECT_EQ(status_of([&] { ns.density(a, b, m, out); }), SOAK_ERROR_INTERNAL);
+  EXPECT_EQ(status_of([&] { ns.build_lists(a, b); }), SOAK_ERROR_INTERNAL);
+  // not linked
+  EXPECT_EQ(status_of([&] { ns.build_lists(b, a); }), SOAK_ERROR_INTERNAL);
+  ns.update(b, pos, p.size());
+  ns.build_lists(a, b);
+  // the set grows: the old lists are stale
+  auto big = uniform(20000, 0.0f, 1.0f, 44);
+  Buffer<cl_float4> bigpos = upload(ctx(), big);
+  ns.update(a, bigpos, big.size());
+  EXPECT_EQ(status_of([&] { ns.density_lists(a, b, m, out); }), SOAK_ERROR_INTERNAL);
+  ns.build_lists(a, b);
+  EXPECT_EQ(status_of([&] { ns.density_lists(a, b, m, out); }), SOAK_OK);
+  // output buffers too small for the set
+  Buffer<cl_float> tiny(ctx(), 10, "test.tiny");
+  EXPECT_EQ(status_of([&] { ns.density(a, b, m, tiny); }), SOAK_ERROR_INTERNAL);
+  EXPECT_EQ(status_of([&] { ns.to_user(a, tiny, out); }), SOAK_ERROR_INTERNAL);
+}
+
+TEST_F(NeighborSearchTest, DomainsBeyondFloatCellPrecisionAreRejected) {
+  // 2e7 cells an axis: float32 cell coordinates would misplace particles by
+  // whole cells and lose neighbours silently.
+  float lo[3] = {-1e6f, 0, 0}, hi[3] = {1e6f, 1, 1};
+  try {
+    make_grid(lo, hi, 0.1f);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_INVALID_ARGUMENT);
+    EXPECT_NE(std::string(e.what()).find("at most 131072"), std::string::npos) << e.what();
+  }
+  float hi2[3] = {2147483648.0f, 1, 1};
+  float lo2[3] = {0, 0, 0};
+  EXPECT_THROW(make_grid(lo2, hi2, 1.0f), Error);
+}
+
+TEST_F(NeighborSearchTest, ListsBeyond32BitsAreRefused) {
+  // 66,000 particles at one point: 4.36e9 pairs, past what uint offsets hold.
+  std::vector<P> p(66000, P{0.5f, 0.5f, 0.5f});
+  NeighborSearch ns(ctx(), make_grid(kUnit.lo, kUnit.hi, kUnit.h));
+  size_t s = ns.add_set("fluid");
+  ns.link(s, s);
+  Buffer<cl_float4> pos = upload(ctx(), p);
+  ns.update(s, pos, p.size());
+  try {
+    ns.build_lists(s, s);
+    FAIL() << "4.36e9 pairs listed";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_OUT_OF_DEVICE_MEMORY);
+    EXPECT_NE(std::string(e.what()).find("4356000000 pairs"), std::string::npos) << e.what();
+  }
+}

@@ -193,13 +193,13 @@ SOAK_API soak_status soak_context_get_stats(soak_context* ctx, soak_context_stat
 
 typedef struct soak_neighbor_bench_desc {
   uint32_t struct_size;
-  uint32_t count;           /* particles */
+  uint32_t count;           /* particles, at most 1e8 */
   const float* positions;   /* count * 3 floats (x, y, z), caller's order */
   float support_radius;     /* h: neighbours are pairs closer than h */
   float mass;               /* particle mass used by the density-like pass */
   float domain_min[3];      /* particles outside are clamped into border cells */
   float domain_max[3];
-  uint32_t repetitions;     /* timed repetitions (median reported); 0 means 5 */
+  uint32_t repetitions;     /* timed repetitions (median reported), at most 1000; 0 means 5 */
   float* density_out;       /* optional, count floats: the pass's result, caller's order */
 } soak_neighbor_bench_desc;
 
@@ -219,7 +219,7 @@ typedef struct soak_neighbor_bench_result {
   double pass_s;            /* density-like pass over the cell table, median */
   double list_build_s;      /* compact neighbour lists (count + scan + fill), median */
   double list_pass_s;       /* the same pass over the lists, median */
-  uint64_t device_bytes;    /* device memory the search held */
+  uint64_t device_bytes;    /* device memory of the run: positions, outputs, search, lists */
 } soak_neighbor_bench_result;
 
 static inline void soak_neighbor_bench_result_init(soak_neighbor_bench_result* r) {

@@ -9,11 +9,10 @@ using namespace soak::api;
 
 namespace {
 
-void write_error(char* buf, size_t size, const std::string& msg) {
+// Allocation-free, so it is safe inside catch handlers.
+void write_error(char* buf, size_t size, const char* a, const char* b = "") {
   if (!buf || size == 0) return;
-  size_t n = msg.size() < size - 1 ? msg.size() : size - 1;
-  std::memcpy(buf, msg.data(), n);
-  buf[n] = '\0';
+  std::snprintf(buf, size, "%s%s", a, b);
 }
 
 std::string version_text(uint32_t v) {
@@ -71,10 +70,10 @@ soak_status soak_devices_list(soak_device_info* infos, uint32_t capacity, uint32
       copy_out(&infos[i], devs[i].info, sizeof(soak_device_info), "infos[i]");
     return capacity < devs.size() ? SOAK_TRUNCATED : SOAK_OK;
   } catch (const Error& e) {
-    write_error(error, error_size, std::string("soak_devices_list: ") + e.what());
+    write_error(error, error_size, "soak_devices_list: ", e.what());
     return e.status();
   } catch (const cl::Error& e) {
-    write_error(error, error_size, std::string("soak_devices_list: ") + e.what() + ": " + cl_error_name(e.err()));
+    write_error(error, error_size, "soak_devices_list: OpenCL error ", cl_error_name(e.err()));
     return status_from_cl(e.err());
   } catch (const std::bad_alloc&) {
     return SOAK_ERROR_OUT_OF_HOST_MEMORY;
@@ -91,38 +90,55 @@ soak_status soak_context_create(const soak_context_desc* desc, soak_context** ou
   if (!ctx) return SOAK_ERROR_OUT_OF_HOST_MEMORY;
   *out = ctx;
   const char* fn = "soak_context_create";
-  auto init_fail = [&](soak_status st, const std::string& msg) {
-    ctx->init_error = msg;
+  auto init_fail = [&](soak_status st, const char* msg) noexcept {
+    try {
+      ctx->init_error = msg;
+    } catch (...) {
+    }
     return ctx->record(fn, st, msg);
   };
   try {
     if (!desc) return init_fail(SOAK_ERROR_INVALID_ARGUMENT, "desc is NULL");
-    // The callback first, so that every later failure reaches it.
-    if (desc->struct_size >= offsetof(soak_context_desc, log_level) + sizeof(soak_log_level)) {
-      ctx->log_callback = desc->log_callback;
-      ctx->log_user = desc->log_user;
-      ctx->log_level = desc->log_level;
-    }
-    // Version first: a different header may mean a different struct layout.
-    uint32_t hv = desc->struct_size >= 8 ? desc->header_version : 0;
-    if (hv / 100 != SOAK_VERSION_NUMBER / 100)
+    // Nothing in desc is trusted (the log callback included) until its version
+    // (at offset 4 in every layout) and size say it has this library's layout.
+    const uint32_t hv = desc->header_version, lv = SOAK_VERSION_NUMBER;
+    // Same major; 0.x: same minor (pre-1.0 minors may change the ABI); from
+    // 1.0: a header no newer than the library.
+    const bool compatible = hv / 10000 == lv / 10000 &&
+                            (lv / 10000 == 0 ? hv / 100 % 100 == lv / 100 % 100 : hv / 100 % 100 <= lv / 100 % 100);
+    if (!compatible)
       return init_fail(SOAK_ERROR_VERSION_MISMATCH,
-                       "the caller's soak.h is version " + version_text(hv) + " but the library is " +
-                           soak_version_string() + "; rebuild against the installed header");
+                       ("the caller's soak.h is version " + version_text(hv) + " but the library is " +
+                        soak_version_string() + "; rebuild against the installed header")
+                           .c_str());
+    // ...then the size of this version's layout.
+    if (desc->struct_size != sizeof(soak_context_desc))  // the first published layout
+      return init_fail(SOAK_ERROR_INVALID_ARGUMENT,
+                       ("desc->struct_size is " + std::to_string(desc->struct_size) + ", expected " +
+                        std::to_string(sizeof(soak_context_desc)) + " (use soak_context_desc_init())")
+                           .c_str());
     soak_context_desc d = copy_in(desc, sizeof(soak_context_desc), "desc");
+    ctx->log_callback = d.log_callback;
+    ctx->log_user = d.log_user;
+    ctx->log_level = d.log_level;
     ContextOptions o;
-    o.device = d.device;
+    o.device = d.device ? d.device : "";
     o.log_callback = d.log_callback;
     o.log_user = d.log_user;
     o.log_level = d.log_level;
     o.binary_cache = !(d.flags & SOAK_CONTEXT_NO_BINARY_CACHE);
-    o.cache_dir = d.cache_dir;
+    o.cache_dir_given = d.cache_dir != nullptr;
+    o.cache_dir = d.cache_dir ? d.cache_dir : "";
     ctx->impl = std::make_unique<Context>(o);
     return SOAK_OK;
   } catch (const Error& e) {
     return init_fail(e.status(), e.what());
   } catch (const cl::Error& e) {
-    return init_fail(status_from_cl(e.err()), std::string(e.what()) + " failed: " + cl_error_name(e.err()));
+    try {
+      return init_fail(status_from_cl(e.err()), (std::string(e.what()) + " failed: " + cl_error_name(e.err())).c_str());
+    } catch (...) {
+      return init_fail(status_from_cl(e.err()), cl_error_name(e.err()));
+    }
   } catch (const std::bad_alloc&) {
     return init_fail(SOAK_ERROR_OUT_OF_HOST_MEMORY, "out of host memory");
   } catch (const std::exception& e) {
@@ -143,7 +159,7 @@ void soak_context_destroy(soak_context* ctx) {
 
 const char* soak_context_last_error(const soak_context* ctx) {
   if (!ctx) return "soak_context_last_error: ctx is NULL";
-  return ctx->last_error.c_str();
+  return ctx->error_text();
 }
 
 soak_status soak_context_last_status(const soak_context* ctx) {

@@ -12,6 +12,8 @@ using namespace soak::api;
 
 namespace {
 
+constexpr uint32_t kMaxBenchParticles = 100000000;  // below the neighbour search's 2^32 / 27
+
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   size_t n = v.size();
@@ -32,9 +34,17 @@ double timed(Context& ctx, F&& f) {
 extern "C" soak_status soak_bench_neighbors(soak_context* ctx, const soak_neighbor_bench_desc* desc,
                                             soak_neighbor_bench_result* result) {
   return guard(ctx, "soak_bench_neighbors", [&] {
+    // Everything is validated before any work or any write to caller memory.
     soak_neighbor_bench_desc d = copy_in(desc, sizeof(soak_neighbor_bench_desc), "desc");
     if (!result) fail(SOAK_ERROR_INVALID_ARGUMENT, "result is NULL");
+    if (result->struct_size < sizeof(soak_neighbor_bench_result))
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "result->struct_size is " + std::to_string(result->struct_size) +
+                                            ", too small (use soak_neighbor_bench_result_init())");
     if (d.count > 0 && !d.positions) fail(SOAK_ERROR_INVALID_ARGUMENT, "desc->positions is NULL with count > 0");
+    if (d.count > kMaxBenchParticles)
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "desc->count is " + std::to_string(d.count) + ", at most " +
+                                            std::to_string(kMaxBenchParticles));
+    if (d.repetitions > 1000) fail(SOAK_ERROR_INVALID_ARGUMENT, "desc->repetitions is more than 1000");
     if (!std::isfinite(d.mass)) fail(SOAK_ERROR_INVALID_ARGUMENT, "desc->mass is not finite");
     Context& c = *ctx->impl;
     Grid grid = make_grid(d.domain_min, d.domain_max, d.support_radius);

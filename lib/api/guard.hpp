@@ -17,19 +17,33 @@ struct soak_context {
   std::unique_ptr<soak::Context> impl;  // null when initialisation failed
   std::string last_error;
   soak_status last_status = SOAK_OK;
-  std::string init_error;  // why impl is null
+  bool message_lost = false;  // host memory ran out while recording the message
+  std::string init_error;     // why impl is null
   soak_log_fn log_callback = nullptr;
   void* log_user = nullptr;
   soak_log_level log_level = SOAK_LOG_WARNING;
 
-  soak_status record(const char* fn, soak_status status, const std::string& message) {
+  const char* error_text() const {
+    return message_lost ? "out of host memory while recording the error message" : last_error.c_str();
+  }
+
+  // Never throws: it runs inside catch handlers of extern "C" functions.
+  soak_status record(const char* fn, soak_status status, const char* message) noexcept {
     last_status = status;
-    last_error = std::string(fn) + ": " + message;
+    try {
+      last_error.assign(fn).append(": ").append(message);
+      message_lost = false;
+    } catch (...) {
+      message_lost = true;
+    }
     if (log_callback && status != SOAK_OK) {
       soak_log_level lvl = status < 0 ? SOAK_LOG_ERROR : SOAK_LOG_WARNING;
-      if (lvl <= log_level) log_callback(log_user, lvl, last_error.c_str());
+      if (lvl <= log_level) log_callback(log_user, lvl, error_text());
     }
     return status;
+  }
+  soak_status record(const char* fn, soak_status status, const std::string& message) noexcept {
+    return record(fn, status, message.c_str());
   }
 };
 
@@ -64,23 +78,26 @@ void copy_out(T* dst, const T& value, size_t min_size, const char* what) {
 
 // Runs f() for entry point `fn`; every exception becomes a status and message.
 template <class F>
-soak_status guard(soak_context* ctx, const char* fn, F&& f) {
+soak_status guard(soak_context* ctx, const char* fn, F&& f) noexcept {
   if (!ctx) return SOAK_ERROR_INVALID_ARGUMENT;
   ctx->last_status = SOAK_OK;
   ctx->last_error.clear();
-  if (!ctx->impl)
-    return ctx->record(fn, SOAK_ERROR_CONTEXT_FAILED, "the context failed to initialise: " + ctx->init_error);
+  ctx->message_lost = false;
   try {
-    return f();
-  } catch (const Error& e) {
-    return ctx->record(fn, e.status(), e.what());
-  } catch (const cl::Error& e) {
-    return ctx->record(fn, status_from_cl(e.err()), std::string(e.what()) + " failed: " + cl_error_name(e.err()));
+    if (!ctx->impl)
+      return ctx->record(fn, SOAK_ERROR_CONTEXT_FAILED, "the context failed to initialise: " + ctx->init_error);
+    try {
+      return f();
+    } catch (const Error& e) {
+      return ctx->record(fn, e.status(), e.what());
+    } catch (const cl::Error& e) {
+      return ctx->record(fn, status_from_cl(e.err()), std::string(e.what()) + " failed: " + cl_error_name(e.err()));
+    }
   } catch (const std::bad_alloc&) {
     return ctx->record(fn, SOAK_ERROR_OUT_OF_HOST_MEMORY, "out of host memory");
   } catch (const std::exception& e) {
     return ctx->record(fn, SOAK_ERROR_INTERNAL, e.what());
-  } catch (...) {
+  } catch (...) {  // also a bad_alloc thrown while a message above was being built
     return ctx->record(fn, SOAK_ERROR_INTERNAL, "unknown exception");
   }
 }

@@ -86,11 +86,11 @@ std::string format_bytes(uint64_t bytes) {
 
 Context::Context(const ContextOptions& options) : options_(options) {
   devices_ = enumerate_devices();
-  device_ = select_device(devices_, options_.device);
+  device_ = select_device(devices_, options_.device.c_str());
   context_ = cl::Context(device_.device);
   queue_ = cl::CommandQueue(context_, device_.device);
   if (options_.binary_cache) {
-    cache_dir_ = options_.cache_dir ? options_.cache_dir : default_cache_dir();
+    cache_dir_ = options_.cache_dir_given ? options_.cache_dir : default_cache_dir();
     if (!cache_dir_.empty()) {
       std::error_code ec;
       fs::create_directories(cache_dir_, ec);
@@ -155,8 +155,10 @@ cl::Program Context::load_or_build(const std::string& name, const std::string& s
 #ifndef SOAK_KERNEL_DIR  // sources read from disk: included headers are not in the key, so no cache
   if (!cache_dir_.empty()) {
     file = cache_dir_ + "/" + name + "-" + hex64(fnv1a(key.data(), key.size())) + ".bin";
+    std::error_code size_ec;
+    const uint64_t file_size = fs::file_size(file, size_ec);
     std::ifstream in(file, std::ios::binary);
-    if (in) {
+    if (in && !size_ec) {
       // Entry: magic | key length | key | payload length | payload FNV-1a | payload.
       std::string why;
       std::vector<unsigned char> payload;
@@ -164,15 +166,15 @@ cl::Program Context::load_or_build(const std::string& name, const std::string& s
       uint64_t klen = 0, plen = 0, sum = 0;
       if (!in.read(magic, 8) || std::memcmp(magic, kMagic, 8) != 0) {
         why = "bad magic";
-      } else if (!in.read(reinterpret_cast<char*>(&klen), 8) || klen != key.size()) {
+      } else if (!in.read(reinterpret_cast<char*>(&klen), 8) || klen != key.size() || 32 + klen > file_size) {
         why = "stale key";
       } else {
         std::string k(klen, '\0');
         if (!in.read(&k[0], static_cast<std::streamsize>(klen)) || k != key) {
           why = "stale key";
         } else if (!in.read(reinterpret_cast<char*>(&plen), 8) || !in.read(reinterpret_cast<char*>(&sum), 8) ||
-                   plen == 0 || plen > (1ull << 30)) {
-          why = "truncated header";
+                   plen == 0 || plen != file_size - (32 + klen)) {
+          why = "size does not match the file";  // checked before anything is allocated
         } else {
           payload.resize(plen);
           if (!in.read(reinterpret_cast<char*>(payload.data()), static_cast<std::streamsize>(plen)))
@@ -207,7 +209,10 @@ cl::Program Context::load_or_build(const std::string& name, const std::string& s
       if (bins.size() == 1 && !bins[0].empty()) {
         const std::vector<unsigned char>& b = bins[0];
         uint64_t klen = key.size(), plen = b.size(), sum = fnv1a(b.data(), b.size());
-        std::string tmp = file + ".tmp" + std::to_string(static_cast<long>(getpid()));
+        // unique per process, context and write, so concurrent writers never share a file
+        std::string tmp = file + ".tmp." + std::to_string(static_cast<long>(getpid())) + "." +
+                          hex64(reinterpret_cast<uintptr_t>(this)) + "." + std::to_string(++temp_files_);
+        bool written = false;
         {
           std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
           out.write(kMagic, 8);
@@ -216,11 +221,12 @@ cl::Program Context::load_or_build(const std::string& name, const std::string& s
           out.write(reinterpret_cast<const char*>(&plen), 8);
           out.write(reinterpret_cast<const char*>(&sum), 8);
           out.write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(plen));
-          if (!out) throw std::runtime_error("write failed");
+          out.close();
+          written = static_cast<bool>(out);
         }
         std::error_code ec;
-        fs::rename(tmp, file, ec);  // atomic: readers see the old entry or the new one
-        if (ec) {
+        if (written) fs::rename(tmp, file, ec);  // atomic: readers see the old entry or the new one
+        if (!written || ec) {
           fs::remove(tmp, ec);
           log(SOAK_LOG_WARNING, "cannot write program cache entry " + file);
         }

@@ -14,13 +14,14 @@
 
 namespace soak {
 
-struct ContextOptions {
-  const char* device = nullptr;  // selection string, see soak_context_desc
+struct ContextOptions {  // owns its strings: the caller's are copied
+  std::string device;  // selection string, see soak_context_desc ("" = SOAK_DEVICE, then default)
   soak_log_fn log_callback = nullptr;
   void* log_user = nullptr;
   soak_log_level log_level = SOAK_LOG_WARNING;
   bool binary_cache = true;
-  const char* cache_dir = nullptr;  // NULL: SOAK_CACHE_DIR, XDG_CACHE_HOME/soak, HOME/.cache/soak
+  bool cache_dir_given = false;  // false: SOAK_CACHE_DIR, XDG_CACHE_HOME/soak, HOME/.cache/soak
+  std::string cache_dir;
 };
 
 class Context {
@@ -70,6 +71,7 @@ class Context {
   std::map<std::string, cl::Program> programs_;
   uint64_t device_bytes_ = 0, device_bytes_peak_ = 0;
   uint32_t programs_built_ = 0, programs_from_cache_ = 0, cache_rejected_ = 0;
+  uint64_t temp_files_ = 0;  // makes cache temp names unique within the context
 };
 
 // Human-readable byte count: "1.50 GiB".

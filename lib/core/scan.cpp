@@ -1,6 +1,7 @@
 #include "core/scan.hpp"
 
 #include <algorithm>
+#include <cstdint>
 
 namespace soak {
 
@@ -9,6 +10,7 @@ Scan::Scan(Context& ctx)
       sums_(ctx, "scan", "scan_chunk_sums"),
       partials_(ctx, "scan", "scan_partials", 256),
       apply_(ctx, "scan", "scan_chunk_apply"),
+      wide_(ctx, "scan", "scan_chunk_sums_wide"),
       total_(ctx, 1, "scan.total") {
   // Chunks: enough work-items to fill the device, few enough that the
   // single-group partials pass stays cheap (each of its items sums <= 16).
@@ -16,6 +18,17 @@ Scan::Scan(Context& ctx)
   size_t want = ctx.is_cpu() ? cu * sums_.local() : cu * 1024;
   max_chunks_ = std::max<size_t>(1, std::min(want, partials_.local() * 16));
   partial_ = Buffer<cl_uint>(ctx, max_chunks_, "scan.partial");
+  wide_partial_ = Buffer<cl_ulong>(ctx, max_chunks_, "scan.wide_partial");
+}
+
+uint64_t Scan::sum64(const Buffer<cl_uint>& in, size_t n) {
+  if (n == 0) return 0;
+  cl_uint W = static_cast<cl_uint>(chunks_for(n));
+  cl_uint chunk = static_cast<cl_uint>((n + W - 1) / W);
+  wide_.args(in, static_cast<cl_uint>(n), chunk, W, wide_partial_).run(W);
+  uint64_t total = 0;
+  for (cl_ulong v : wide_partial_.to_vector(W)) total += v;
+  return total;
 }
 
 size_t Scan::chunks_for(size_t n) const {

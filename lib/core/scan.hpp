@@ -13,13 +13,16 @@ class Scan {
   // The sum of all n lands in total()[0] (on the device: read it only if needed).
   void exclusive(const Buffer<cl_uint>& in, Buffer<cl_uint>& out, size_t n);
   const Buffer<cl_uint>& total() const { return total_; }
+  // Sum of in[0..n) in 64 bits, read back to the host (one small readback).
+  uint64_t sum64(const Buffer<cl_uint>& in, size_t n);
   // Number of chunks (work-items) used for n elements on this device.
   size_t chunks_for(size_t n) const;
 
  private:
   Context& ctx_;
-  Kernel sums_, partials_, apply_;
+  Kernel sums_, partials_, apply_, wide_;
   Buffer<cl_uint> partial_, total_;
+  Buffer<cl_ulong> wide_partial_;
   size_t max_chunks_;
 };
 

@@ -9,6 +9,8 @@
 namespace soak {
 namespace {
 
+constexpr uint32_t kMaxCellsPerAxis = 1u << 17;
+
 unsigned bits_for(uint32_t dims) {
   unsigned b = 0;
   while ((uint64_t(1) << b) < dims) ++b;
@@ -16,6 +18,16 @@ unsigned bits_for(uint32_t dims) {
 }
 
 cl_float4 f4(const float v[3]) { return cl_float4{{v[0], v[1], v[2], 0.0f}}; }
+
+// Keeps c * 27 and every index below 2^32.
+constexpr size_t kMaxParticles = 0xFFFFFFFFull / 27;
+
+template <class T>
+void check_size(const Buffer<T>& b, size_t n, const char* what) {
+  if (b.size() < n)
+    fail(SOAK_ERROR_INTERNAL, std::string("neighbour search: ") + what + " '" + b.name() + "' holds " +
+                                  std::to_string(b.size()) + " elements, needs " + std::to_string(n));
+}
 
 }  // namespace
 
@@ -36,9 +48,14 @@ Grid make_grid(const float lo[3], const float hi[3], float h) {
     }
     double cells = std::ceil((double(hi[a]) - double(lo[a])) / double(h));
     if (cells < 1) cells = 1;
-    if (cells > double(1u << 31)) {
-      why << "domain " << axis[a] << " extent " << (hi[a] - lo[a]) << " is " << cells
-          << " cells of h = " << h << "; at most 2^31 per axis";
+    // Cells are computed in float32: a coordinate g cells from the origin is
+    // off by ~g * 2^-24 cells, so pairs within that fraction of h of distance
+    // h may be missed.  2^17 cells an axis keeps it below 0.8 % of h, where
+    // the cubic spline is ~1e-6 of its peak.
+    if (cells > double(kMaxCellsPerAxis)) {
+      why << "domain " << axis[a] << " extent " << (double(hi[a]) - double(lo[a])) << " is " << cells
+          << " cells of h = " << h << "; at most " << kMaxCellsPerAxis
+          << " an axis (float32 cell coordinates): shrink the domain or enlarge h";
       fail(SOAK_ERROR_INVALID_ARGUMENT, why.str());
     }
     g.origin[a] = lo[a];
@@ -116,7 +133,7 @@ void NeighborSearch::link(size_t q, size_t t) {
   if (q >= sets_.size() || t >= sets_.size()) fail(SOAK_ERROR_INTERNAL, "neighbour search: link of unknown set");
   for (const Link& l : links_)
     if (l.q == q && l.t == t) return;
-  links_.push_back(Link{q, t, Buffer<cl_uint2>(), nullptr});
+  links_.push_back(Link{q, t, Buffer<cl_uint2>(), 0, 0, nullptr});
 }
 
 NeighborSearch::Link& NeighborSearch::link_of(size_t q, size_t t) {
@@ -126,17 +143,25 @@ NeighborSearch::Link& NeighborSearch::link_of(size_t q, size_t t) {
                                 " are not linked");
 }
 
-const NeighborSearch::Link& NeighborSearch::link_of(size_t q, size_t t) const {
-  return const_cast<NeighborSearch*>(this)->link_of(q, t);
+NeighborSearch::Link& NeighborSearch::current(size_t q, size_t t) {
+  Link& l = link_of(q, t);
+  for (size_t s : {q, t})
+    if (sets_[s].generation == 0)
+      fail(SOAK_ERROR_INTERNAL, "neighbour search: set '" + sets_[s].name + "' queried before its first update");
+  if (l.q_generation != sets_[q].generation || l.t_generation != sets_[t].generation) rebuild_table(l);
+  return l;
 }
 
-const Buffer<cl_uint2>& NeighborSearch::table(size_t q, size_t t) const { return link_of(q, t).table; }
+const Buffer<cl_uint2>& NeighborSearch::table(size_t q, size_t t) { return current(q, t).table; }
 
 void NeighborSearch::update(size_t si, const Buffer<cl_float4>& positions, size_t n) {
   PointSet& s = sets_.at(si);
   if (positions.size() < n) fail(SOAK_ERROR_INTERNAL, "neighbour search: positions smaller than count");
-  if (n > 0xFFFFFFFFull / 27) fail(SOAK_ERROR_INVALID_ARGUMENT, "neighbour search: too many particles");
+  if (n > kMaxParticles)
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "neighbour search: " + std::to_string(n) + " particles in set '" + s.name +
+                                          "', at most " + std::to_string(kMaxParticles));
   s.count = n;
+  ++s.generation;
   auto grow = [&](auto& buf, size_t count, const char* name) {
     if (buf.size() < count) buf = std::decay_t<decltype(buf)>(ctx_, count + count / 4, name);
   };
@@ -172,13 +197,17 @@ void NeighborSearch::update(size_t si, const Buffer<cl_float4>& positions, size_
     s.hash.fill(0xFFFFFFFFu, slots);
     hash_insert_.args(s.cell_key, static_cast<cl_uint>(s.cells), s.hash_bits, s.hash).run(s.cells);
   }
+  // Tables follow at once (a rebuild is keys to tables); a link whose other
+  // set was never updated is built when first used.
   for (Link& l : links_)
-    if (l.q == si || l.t == si) rebuild_table(l);
+    if ((l.q == si || l.t == si) && sets_[l.q].generation && sets_[l.t].generation) rebuild_table(l);
 }
 
 void NeighborSearch::rebuild_table(Link& l) {
   PointSet& q = sets_[l.q];
   PointSet& t = sets_[l.t];
+  l.q_generation = q.generation;
+  l.t_generation = t.generation;
   if (q.cells == 0) return;
   if (l.table.size() < q.cells * 27) l.table = Buffer<cl_uint2>(ctx_, (q.cells + q.cells / 4) * 27, "ns.table");
   const cl_int4 dims{{cl_int(grid_.dims[0]), cl_int(grid_.dims[1]), cl_int(grid_.dims[2]), 0}};
@@ -193,52 +222,65 @@ void NeighborSearch::rebuild_table(Link& l) {
 }
 
 NeighborLists& NeighborSearch::build_lists(size_t qi, size_t ti) {
-  Link& l = link_of(qi, ti);
+  Link& l = current(qi, ti);
   if (!l.lists) l.lists = std::make_unique<NeighborLists>();
   NeighborLists& nl = *l.lists;
   PointSet& q = sets_[qi];
   PointSet& t = sets_[ti];
+  nl.q_generation = q.generation;
+  nl.t_generation = t.generation;
   const size_t n = q.count;
   if (nl.offsets.size() < n + 1) nl.offsets = Buffer<cl_uint>(ctx_, n + 1 + n / 4, "ns.list_offsets");
+  if (nl.indices.size() == 0) nl.indices = Buffer<cl_uint>(ctx_, 1, "ns.list_indices");
   if (n == 0 || t.count == 0) {
     nl.offsets.fill(0u, n + 1);
     nl.total = 0;
-    if (nl.indices.size() == 0) nl.indices = Buffer<cl_uint>(ctx_, 1, "ns.list_indices");
     return nl;
   }
   const cl_uint nn = static_cast<cl_uint>(n);
   const cl_float h2 = grid_.cell * grid_.cell;
-  // counts go to offsets[0..n), scanned in place; offsets[n] = total
+  // counts -> offsets[0..n), total in 64 bits before anything is sized by it
   count_.args(q.sorted_pos, q.particle_cell, nn, l.table, t.sorted_pos, h2, nl.offsets).run(n);
-  scan_.exclusive(nl.offsets, nl.offsets, n);
-  ctx_.queue().enqueueCopyBuffer(scan_.total().cl(), nl.offsets.cl(), 0, n * sizeof(cl_uint), sizeof(cl_uint));
-  nl.total = scan_.total().read_one(0);
+  const uint64_t total = scan_.sum64(nl.offsets, n);
+  if (total > 0xFFFFFFFFull)
+    fail(SOAK_ERROR_OUT_OF_DEVICE_MEMORY,
+         "neighbour lists of '" + q.name + "' in '" + t.name + "' would hold " + std::to_string(total) +
+             " pairs (" + format_bytes(4 * total) + "), more than 2^32; the particles are far denser than h implies");
+  nl.total = size_t(total);
   if (nl.indices.size() < std::max<size_t>(nl.total, 1))
     nl.indices = Buffer<cl_uint>(ctx_, nl.total + nl.total / 4 + 1, "ns.list_indices");
+  scan_.exclusive(nl.offsets, nl.offsets, n);
+  nl.offsets.fill(static_cast<cl_uint>(total), 1, n);
   fill_.args(q.sorted_pos, q.particle_cell, nn, l.table, t.sorted_pos, h2, nl.offsets, nl.indices).run(n);
   return nl;
 }
 
 void NeighborSearch::density(size_t qi, size_t ti, const Buffer<cl_float>& mass, Buffer<cl_float>& out) {
+  const Link& l = current(qi, ti);
   PointSet& q = sets_[qi];
   PointSet& t = sets_[ti];
+  check_size(mass, t.count, "target masses");
+  check_size(out, q.count, "density output");
   if (q.count == 0) return;
   if (t.count == 0) {
     out.fill(0.0f, q.count);
     return;
   }
-  const Link& l = link_of(qi, ti);
   density_.args(q.sorted_pos, q.particle_cell, static_cast<cl_uint>(q.count), l.table, t.sorted_pos, mass,
                 grid_.cell, out)
       .run(q.count);
 }
 
 void NeighborSearch::density_lists(size_t qi, size_t ti, const Buffer<cl_float>& mass, Buffer<cl_float>& out) {
+  const Link& l = link_of(qi, ti);
   PointSet& q = sets_[qi];
   PointSet& t = sets_[ti];
+  if (!l.lists || l.lists->q_generation != q.generation || l.lists->t_generation != t.generation)
+    fail(SOAK_ERROR_INTERNAL, "neighbour search: lists of '" + q.name + "' in '" + t.name +
+                                  "' are older than the sets; call build_lists after update");
+  check_size(mass, t.count, "target masses");
+  check_size(out, q.count, "density output");
   if (q.count == 0) return;
-  const Link& l = link_of(qi, ti);
-  if (!l.lists) fail(SOAK_ERROR_INTERNAL, "neighbour search: density_lists before build_lists");
   density_list_.args(q.sorted_pos, static_cast<cl_uint>(q.count), l.lists->offsets, l.lists->indices,
                      t.count ? t.sorted_pos : q.sorted_pos, mass, grid_.cell, out)
       .run(q.count);
@@ -246,11 +288,15 @@ void NeighborSearch::density_lists(size_t qi, size_t ti, const Buffer<cl_float>&
 
 void NeighborSearch::to_sorted(size_t si, const Buffer<cl_float>& user, Buffer<cl_float>& sorted) {
   PointSet& s = sets_.at(si);
+  check_size(user, s.count, "user-order input");
+  check_size(sorted, s.count, "sorted output");
   gather1_.args(s.perm, user, static_cast<cl_uint>(s.count), sorted).run(s.count);
 }
 
 void NeighborSearch::to_user(size_t si, const Buffer<cl_float>& sorted, Buffer<cl_float>& user) {
   PointSet& s = sets_.at(si);
+  check_size(sorted, s.count, "sorted input");
+  check_size(user, s.count, "user-order output");
   scatter1_.args(s.perm, sorted, static_cast<cl_uint>(s.count), user).run(s.count);
 }
 

@@ -45,6 +45,7 @@ Grid make_grid(const float domain_min[3], const float domain_max[3], float h);
 struct PointSet {
   std::string name;
   size_t count = 0;
+  uint64_t generation = 0;  // update() count; 0 = never updated
   Buffer<cl_uint> keys, perm;  // sorted cell keys; perm[i] = user index of sorted i
   Buffer<cl_float4> sorted_pos;
   Buffer<cl_uint> heads, scanned, particle_cell;
@@ -60,6 +61,7 @@ struct NeighborLists {
   Buffer<cl_uint> offsets;  // query count + 1, sorted query order
   Buffer<cl_uint> indices;  // sorted target indices
   size_t total = 0;
+  uint64_t q_generation = 0, t_generation = 0;  // the set states they were built from
 };
 
 struct DomainReport {
@@ -81,14 +83,17 @@ class NeighborSearch {
   // tables of every link that involves s.
   void update(size_t s, const Buffer<cl_float4>& positions, size_t count);
 
-  // Ranges table of (q, t), valid after update() of both.
-  const Buffer<cl_uint2>& table(size_t q, size_t t) const;
+  // Ranges table of (q, t), rebuilt here if a set changed since; both sets
+  // must have been updated once.
+  const Buffer<cl_uint2>& table(size_t q, size_t t);
 
   // Compact lists of (q, t): count, scan, fill.  Reads back one number (the
-  // total) to size the list.
+  // 64-bit total) to size the list; more than 2^32 pairs or more than the
+  // device allows is SOAK_ERROR_OUT_OF_DEVICE_MEMORY.
   NeighborLists& build_lists(size_t q, size_t t);
 
-  // out (sorted q order) = sum_j m_j W(|xi - xj|, h), over the cell table or the lists.
+  // out (sorted q order) = sum_j m_j W(|xi - xj|, h), over the cell table or
+  // the lists (which must be built from the sets' current state).
   void density(size_t q, size_t t, const Buffer<cl_float>& target_mass_sorted, Buffer<cl_float>& out);
   void density_lists(size_t q, size_t t, const Buffer<cl_float>& target_mass_sorted, Buffer<cl_float>& out);
 
@@ -106,11 +111,12 @@ class NeighborSearch {
   struct Link {
     size_t q, t;
     Buffer<cl_uint2> table;
+    uint64_t q_generation = 0, t_generation = 0;  // the set states the table was built from
     std::unique_ptr<NeighborLists> lists;
   };
   void rebuild_table(Link& l);
+  Link& current(size_t q, size_t t);  // the link, its table rebuilt if stale
   Link& link_of(size_t q, size_t t);
-  const Link& link_of(size_t q, size_t t) const;
 
   Context& ctx_;
   Grid grid_;
