@@ -22,10 +22,6 @@ using Sets = std::vector<std::vector<uint32_t>>;  // per query (user order): sor
 
 class NeighborSearchTest : public soak_test::SoakTest {};
 
-struct Domain {
-  float lo[3], hi[3], h;
-};
-
 Buffer<cl_float4> upload(Context& ctx, const std::vector<P>& p) {
   std::vector<cl_float4> v(p.size());
   for (size_t i = 0; i < p.size(); ++i) v[i] = cl_float4{{p[i][0], p[i][1], p[i][2], 0.0f}};
@@ -52,23 +48,31 @@ Sets user_lists(NeighborSearch& ns, size_t q, size_t t) {
   return out;
 }
 
-// Brute force in double; pairs within the float rounding band of h may go
-// either way (the device compares |xi - xj|^2 < h^2 in float32).
-void expect_matches_reference(const std::vector<P>& q, const std::vector<P>& t, float h, const Sets& got,
+struct Domain {
+  float lo[3], hi[3], h;
+};
+
+// Brute force in double.  The device decides |xi - xj|^2 < h^2 in float32
+// (exact differences, so a relative error of a few eps) and finds candidates
+// through float32 cells, which can be off by ~eps * g cells at g cells from
+// the origin.  So a listed pair must be within h * (1 + 16 eps), and a pair
+// closer than h * (1 - 16 eps (2 + g)) must be listed; nothing else is allowed.
+void expect_matches_reference(const std::vector<P>& q, const std::vector<P>& t, const Domain& dom, const Sets& got,
                               const std::vector<size_t>& queries = {}) {
   ASSERT_EQ(got.size(), q.size());
-  double scale = 1.0;
-  for (const auto* set : {&q, &t})
-    for (const P& p : *set)
-      for (float c : p)
-        if (std::isfinite(c)) scale = std::max(scale, double(std::fabs(c)) / h);
-  const double band = 64.0 * std::numeric_limits<float>::epsilon() * scale;  // relative, on d^2 / h^2
+  const double h = dom.h, eps = std::numeric_limits<float>::epsilon();
+  auto cells_from_origin = [&](const P& x) {
+    double g = 0;
+    for (int a = 0; a < 3; ++a)
+      if (std::isfinite(x[a])) g = std::max(g, std::fabs(double(x[a]) - dom.lo[a]) / h);
+    return g;
+  };
   std::vector<size_t> all;
   if (queries.empty()) {
     for (size_t i = 0; i < q.size(); ++i) all.push_back(i);
   }
   const std::vector<size_t>& qs = queries.empty() ? all : queries;
-  const double h2 = double(h) * h;
+  const double h2 = h * h;
   size_t mismatches = 0;
   auto dist2 = [&](size_t i, size_t j) {
     double d2 = 0;
@@ -84,11 +88,12 @@ void expect_matches_reference(const std::vector<P>& q, const std::vector<P>& t, 
     for (uint32_t j : g) {  // everything listed is within h (up to the band)
       ASSERT_LT(j, t.size());
       double d2 = dist2(i, j);
-      if (!(d2 < h2 * (1 + band)) && ++mismatches <= 10)
+      if (!(d2 < h2 * (1 + 16 * eps)) && ++mismatches <= 10)
         ADD_FAILURE() << "query " << i << " lists " << j << " at d/h = " << std::sqrt(d2) / h;
     }
     for (size_t j = 0; j < t.size(); ++j) {  // everything within h (less the band) is listed
       double d2 = dist2(i, j);
+      double band = 16 * eps * (2 + std::max(cells_from_origin(q[i]), cells_from_origin(t[j])));
       if (d2 < h2 * (1 - band) && !std::binary_search(g.begin(), g.end(), uint32_t(j)) && ++mismatches <= 10)
         ADD_FAILURE() << "query " << i << " misses " << j << " at d/h = " << std::sqrt(d2) / h;
     }
@@ -125,7 +130,7 @@ TEST_F(NeighborSearchTest, UniformRandomMatchesBruteForce) {
   for (size_t n : {127u, 128u, 1000u, 4097u}) {
     SCOPED_TRACE(n);
     auto p = uniform(n, 0.0f, 1.0f, uint32_t(n));
-    expect_matches_reference(p, p, kUnit.h, run_single(ctx(), p, kUnit));
+    expect_matches_reference(p, p, kUnit, run_single(ctx(), p, kUnit));
   }
 }
 
@@ -135,7 +140,7 @@ TEST_F(NeighborSearchTest, ZeroOneAndTwoParticles) {
   ASSERT_EQ(one.size(), 1u);
   EXPECT_EQ(one[0], std::vector<uint32_t>{0});  // a particle is its own neighbour
   std::vector<P> near = {P{0.5f, 0.5f, 0.5f}, P{0.55f, 0.5f, 0.5f}};
-  expect_matches_reference(near, near, kUnit.h, run_single(ctx(), near, kUnit));
+  expect_matches_reference(near, near, kUnit, run_single(ctx(), near, kUnit));
   std::vector<P> far = {P{0.1f, 0.1f, 0.1f}, P{0.9f, 0.9f, 0.9f}};
   auto f = run_single(ctx(), far, kUnit);
   EXPECT_EQ(f[0], std::vector<uint32_t>{0});
@@ -147,7 +152,7 @@ TEST_F(NeighborSearchTest, AllParticlesInOneCell) {
   std::unique_ptr<NeighborSearch> ns;
   auto got = run_single(ctx(), p, kUnit, &ns);
   EXPECT_EQ(ns->num_cells(0), 1u);
-  expect_matches_reference(p, p, kUnit.h, got);
+  expect_matches_reference(p, p, kUnit, got);
 }
 
 TEST_F(NeighborSearchTest, AllParticlesAtOnePoint) {
@@ -165,7 +170,7 @@ TEST_F(NeighborSearchTest, ParticlesExactlyOnCellFaces) {
     for (int y = 0; y <= 8; ++y)
       for (int z = 0; z <= 8; z += 2) p.push_back({0.125f * x, 0.125f * y, 0.125f * z});
   auto got = run_single(ctx(), p, d);
-  expect_matches_reference(p, p, d.h, got);
+  expect_matches_reference(p, p, d, got);
   // the band is not needed here: with exact coordinates, d == h is never a neighbour
   for (size_t i = 0; i < p.size(); ++i)
     for (uint32_t j : got[i]) {
@@ -183,7 +188,7 @@ TEST_F(NeighborSearchTest, OutsideTheDomainAndNonFiniteAreClampedAndReported) {
   p.push_back({1e30f, -1e30f, 1e30f});  // two far-away twins: neighbours of each other
   std::unique_ptr<NeighborSearch> ns;
   auto got = run_single(ctx(), p, kUnit, &ns);
-  expect_matches_reference(p, p, kUnit.h, got);
+  expect_matches_reference(p, p, kUnit, got);
   size_t outside = 0;
   for (size_t i = 0; i < 800; ++i)
     for (float c : p[i]) {
@@ -216,15 +221,15 @@ TEST_F(NeighborSearchTest, TwoPointSetsAgainstEachOther) {
   Buffer<cl_float4> fp = upload(ctx(), fluid), bp = upload(ctx(), wall);
   ns.update(b, bp, wall.size());  // static set: sorted once
   ns.update(f, fp, fluid.size());
-  expect_matches_reference(fluid, wall, d.h, user_lists(ns, f, b));
-  expect_matches_reference(wall, fluid, d.h, user_lists(ns, b, f));
-  expect_matches_reference(fluid, fluid, d.h, user_lists(ns, f, f));
+  expect_matches_reference(fluid, wall, d, user_lists(ns, f, b));
+  expect_matches_reference(wall, fluid, d, user_lists(ns, b, f));
+  expect_matches_reference(fluid, fluid, d, user_lists(ns, f, f));
   // the fluid moves; the boundary is not re-sorted, its tables follow
   for (auto& x : fluid) x[2] -= 0.05f;
   Buffer<cl_float4> fp2 = upload(ctx(), fluid);
   ns.update(f, fp2, fluid.size());
-  expect_matches_reference(fluid, wall, d.h, user_lists(ns, f, b));
-  expect_matches_reference(wall, fluid, d.h, user_lists(ns, b, f));
+  expect_matches_reference(fluid, wall, d, user_lists(ns, f, b));
+  expect_matches_reference(wall, fluid, d, user_lists(ns, b, f));
 }
 
 TEST_F(NeighborSearchTest, EmptyTargetSetGivesNoNeighbours) {
@@ -248,7 +253,7 @@ TEST_F(NeighborSearchTest, HundredThousandParticles) {
   std::vector<size_t> queries;  // brute force against all n for a sample of queries
   std::mt19937 rng(1);
   for (int i = 0; i < 1500; ++i) queries.push_back(rng() % n);
-  expect_matches_reference(p, p, h, got, queries);
+  expect_matches_reference(p, p, d, got, queries);
   // symmetry over all pairs: j in N(i) <=> i in N(j)
   size_t asym = 0;
   for (size_t i = 0; i < n; ++i)
@@ -270,7 +275,7 @@ TEST_F(NeighborSearchTest, TallMostlyEmptyDomainUsesMemoryPerParticleNotPerCell)
   std::vector<size_t> queries;
   for (size_t i = 0; i < p.size(); i += 7) queries.push_back(i);
   queries.push_back(p.size() - 1);
-  expect_matches_reference(p, p, d.h, got, queries);
+  expect_matches_reference(p, p, d, got, queries);
 }
 
 TEST_F(NeighborSearchTest, DomainNeedingMoreThan32KeyBitsIsRejectedClearly) {
@@ -386,7 +391,7 @@ TEST_F(NeighborSearchTest, SetsGrowAndShrinkBetweenUpdates) {
     auto p = uniform(n, 0.0f, 1.0f, uint32_t(n) + 1);
     Buffer<cl_float4> b = upload(ctx(), p);
     ns.update(s, b, n);
-    expect_matches_reference(p, p, kUnit.h, user_lists(ns, s, s));
+    expect_matches_reference(p, p, kUnit, user_lists(ns, s, s));
   }
 }
 
@@ -401,7 +406,7 @@ TEST_F(NeighborSearchTest, LinkMadeAfterTheUpdatesIsBuiltOnFirstUse) {
   Buffer<cl_float> m(ctx(), pb.size(), "test.mass"), out(ctx(), pa.size(), "test.out");
   m.fill(1.0f, pb.size());
   ns.density(a, b, m, out);
-  expect_matches_reference(pa, pb, kUnit.h, user_lists(ns, a, b));
+  expect_matches_reference(pa, pb, kUnit, user_lists(ns, a, b));
 }
 
 TEST_F(NeighborSearchTest, MisuseIsAnErrorNotACrash) {
