@@ -53,14 +53,32 @@ std::string head_lines(const std::string& text, int lines) {
   return text.substr(0, pos) + "[... build log truncated]\n";
 }
 
-std::string source_of(const std::string& name) {
 #ifdef SOAK_KERNEL_DIR
-  // Developer build: read cl/ from disk (includes resolved by -I).
-  std::ifstream in(std::string(SOAK_KERNEL_DIR) + "/" + name + ".cl", std::ios::binary);
-  if (!in) fail(SOAK_ERROR_IO, "kernel source '" + name + ".cl' not found in " SOAK_KERNEL_DIR);
+std::string read_text(const std::string& path, const std::string& name) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) fail(SOAK_ERROR_INTERNAL, "no kernel source named '" + name + "' in " SOAK_KERNEL_DIR);
   std::stringstream ss;
   ss << in.rdbuf();
   return ss.str();
+}
+#endif
+
+std::string source_of(const std::string& name) {
+#ifdef SOAK_KERNEL_DIR
+  // Developer build: read cl/ from disk and inline `#include "x"` as
+  // lib/core/embed_kernels.cmake does, so the text (and the cache key) is
+  // exactly what an embedded build would use.
+  const std::string dir = SOAK_KERNEL_DIR;
+  std::string text = read_text(dir + "/" + name + ".cl", name + ".cl");
+  for (int depth = 0;; ++depth) {
+    size_t at = text.find("#include \"");
+    if (at == std::string::npos) break;
+    size_t end = text.find('"', at + 10);
+    if (end == std::string::npos || depth > 16) fail(SOAK_ERROR_INTERNAL, "bad #include in " + name + ".cl");
+    std::string header = text.substr(at + 10, end - at - 10);
+    text.replace(at, end + 1 - at, read_text(dir + "/" + header, header));
+  }
+  return text;
 #else
   for (size_t i = 0; i < kEmbeddedKernelCount; ++i)
     if (name == kEmbeddedKernels[i].name)
@@ -152,7 +170,6 @@ cl::Program Context::load_or_build(const std::string& name, const std::string& s
                                    const std::string& options) {
   std::string key = cache_key(source, options);
   std::string file;
-#ifndef SOAK_KERNEL_DIR  // sources read from disk: included headers are not in the key, so no cache
   if (!cache_dir_.empty()) {
     file = cache_dir_ + "/" + name + "-" + hex64(fnv1a(key.data(), key.size())) + ".bin";
     std::error_code size_ec;
@@ -200,7 +217,6 @@ cl::Program Context::load_or_build(const std::string& name, const std::string& s
       log(SOAK_LOG_WARNING, "program cache entry " + file + " not used (" + why + "); rebuilding");
     }
   }
-#endif
   cl::Program prog = build_source(name + ".cl", source, options);
   ++programs_built_;
   if (!file.empty()) {
@@ -241,10 +257,7 @@ cl::Program Context::load_or_build(const std::string& name, const std::string& s
 const cl::Program& Context::program(const std::string& name) {
   auto it = programs_.find(name);
   if (it != programs_.end()) return it->second;
-  std::string options = "-cl-std=CL1.2";
-#ifdef SOAK_KERNEL_DIR
-  options += " -I " SOAK_KERNEL_DIR;
-#endif
+  const std::string options = "-cl-std=CL1.2";
   cl::Program p = load_or_build(name, source_of(name), options);
   return programs_.emplace(name, std::move(p)).first->second;
 }
