@@ -433,7 +433,7 @@ TEST_F(NeighborSearchTest, MisuseIsAnErrorNotACrash) {
   ns.update(b, pos, p.size());
   ns.build_lists(a, b);
   // the set grows: the old lists are stale
-  auto big = uniform(20000, 0.0f, 1.0f, 44);
+  auto big = uniform(soak_test::small_inputs() ? 3000 : 20000, 0.0f, 1.0f, 44);
   Buffer<cl_float4> bigpos = upload(ctx(), big);
   ns.update(a, bigpos, big.size());
   EXPECT_EQ(status_of([&] { ns.density_lists(a, b, m, out); }), SOAK_ERROR_INTERNAL);
