@@ -54,3 +54,6 @@ if(OCLGRIND)
 else()
   message(WARNING "oclgrind not found: the kernel checks under the simulator are not registered")
 endif()
+
+soak_gtest(test_boundary boundary.cpp fixture.cpp)
+target_link_libraries(test_boundary PRIVATE soak_internal)

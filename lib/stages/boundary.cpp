@@ -1,0 +1,110 @@
+#include "stages/boundary.hpp"
+
+#include "core/error.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace soak {
+namespace {
+
+void check_spacing(float spacing, const char* what) {
+  if (!std::isfinite(spacing) || !(spacing > 0.0f))
+    fail(SOAK_ERROR_INVALID_ARGUMENT, std::string(what) + ": spacing must be finite and > 0");
+}
+
+// Fewest intervals no longer than `spacing`; the relative slack keeps float
+// inputs such as 0.1f / 0.01f (10.0000003 in double) at 10.
+int intervals(double length, double spacing) {
+  return std::max(1, int(std::ceil(length / spacing * (1.0 - 1e-6))));
+}
+
+}  // namespace
+
+std::vector<Point> sample_plane(const float o[3], const float u[3], const float v[3], float spacing) {
+  check_spacing(spacing, "plane");
+  double lu = std::sqrt(double(u[0]) * u[0] + double(u[1]) * u[1] + double(u[2]) * u[2]);
+  double lv = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
+  int nu = intervals(lu, spacing), nv = intervals(lv, spacing);
+  std::vector<Point> out;
+  out.reserve(size_t(nu + 1) * size_t(nv + 1));
+  for (int i = 0; i <= nu; ++i)
+    for (int j = 0; j <= nv; ++j) {
+      double a = double(i) / nu, b = double(j) / nv;
+      out.push_back({float(o[0] + a * u[0] + b * v[0]), float(o[1] + a * u[1] + b * v[1]),
+                     float(o[2] + a * u[2] + b * v[2])});
+    }
+  return out;
+}
+
+std::vector<Point> sample_box(const float lo[3], const float hi[3], float spacing) {
+  check_spacing(spacing, "box");
+  for (int a = 0; a < 3; ++a)
+    if (!(lo[a] < hi[a])) fail(SOAK_ERROR_INVALID_ARGUMENT, "box: min must be below max on every axis");
+  int n[3];
+  for (int a = 0; a < 3; ++a) n[a] = intervals(double(hi[a]) - lo[a], spacing);
+  // lattice points (i, j, k) with at least one index on its extreme: each once
+  std::vector<Point> out;
+  for (int i = 0; i <= n[0]; ++i)
+    for (int j = 0; j <= n[1]; ++j)
+      for (int k = 0; k <= n[2]; ++k) {
+        bool face = i == 0 || i == n[0] || j == 0 || j == n[1] || k == 0 || k == n[2];
+        if (!face) continue;
+        int idx[3] = {i, j, k};
+        Point p;
+        for (int a = 0; a < 3; ++a) p[a] = float(lo[a] + (double(hi[a]) - lo[a]) * idx[a] / n[a]);
+        out.push_back(p);
+      }
+  return out;
+}
+
+std::vector<Point> sample_sphere(const float c[3], float radius, float spacing) {
+  check_spacing(spacing, "sphere");
+  if (!std::isfinite(radius) || !(radius > 0.0f)) fail(SOAK_ERROR_INVALID_ARGUMENT, "sphere: radius must be > 0");
+  const double pi = 3.14159265358979323846;
+  size_t n = std::max<size_t>(1, size_t(std::lround(4 * pi * double(radius) * radius / (double(spacing) * spacing))));
+  const double golden = pi * (3.0 - std::sqrt(5.0));
+  std::vector<Point> out(n);
+  for (size_t i = 0; i < n; ++i) {
+    double z = 1.0 - 2.0 * (double(i) + 0.5) / double(n);
+    double rr = std::sqrt(std::max(0.0, 1.0 - z * z)), phi = golden * double(i);
+    out[i] = {float(c[0] + radius * rr * std::cos(phi)), float(c[1] + radius * rr * std::sin(phi)),
+              float(c[2] + radius * z)};
+  }
+  return out;
+}
+
+Boundary::Boundary(Context& ctx, NeighborSearch& ns, float rest_density)
+    : ctx_(ctx),
+      ns_(ns),
+      rho0_(rest_density),
+      set_(ns.add_set("boundary")),
+      psi_kernel_(ctx, "boundary", "boundary_psi") {
+  if (!std::isfinite(rest_density) || !(rest_density > 0.0f))
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "boundary: rest density must be > 0");
+  ns_.link(set_, set_);
+}
+
+void Boundary::set_points(const std::vector<Point>& points) {
+  const Grid& g = ns_.grid();
+  std::vector<cl_float4> host(points.size());
+  for (size_t i = 0; i < points.size(); ++i) {
+    for (int a = 0; a < 3; ++a)
+      if (!std::isfinite(points[i][a]) || points[i][a] < g.origin[a] || points[i][a] > g.domain_max[a])
+        fail(SOAK_ERROR_INVALID_ARGUMENT, "boundary particle " + std::to_string(i) +
+                                              " lies outside the domain or is not finite");
+    host[i] = cl_float4{{points[i][0], points[i][1], points[i][2], 0.0f}};
+  }
+  count_ = points.size();
+  if (positions_.size() < count_) positions_ = Buffer<cl_float4>(ctx_, count_, "boundary.positions");
+  if (psi_.size() < count_) psi_ = Buffer<cl_float>(ctx_, count_, "boundary.psi");
+  positions_.write(host.data(), count_);
+  ns_.update(set_, positions_, count_);
+  if (count_ == 0) return;
+  const PointSet& s = ns_.set(set_);
+  psi_kernel_.args(s.sorted_pos, s.particle_cell, static_cast<cl_uint>(count_), ns_.table(set_, set_), g.cell, rho0_,
+                   psi_)
+      .run(count_);
+}
+
+}  // namespace soak

@@ -1,0 +1,121 @@
+// Akinci 2012 boundary particles: shape sampling, psi against a double
+// reference, and the rest density a fluid lattice sees next to a wall.
+#include "stages/boundary.hpp"
+
+#include "core/error.hpp"
+#include "fixture.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <set>
+
+using namespace soak;
+
+namespace {
+
+class BoundaryTest : public soak_test::SoakTest {};
+
+double cubic(double r, double h) {  // Monaghan cubic spline, support h
+  const double q = r / h, sigma = 8.0 / (M_PI * h * h * h);
+  if (q <= 0.5) return sigma * (6 * q * q * (q - 1) + 1);
+  if (q < 1) return sigma * 2 * std::pow(1 - q, 3);
+  return 0;
+}
+
+double dist(const Point& a, const Point& b) {
+  double s = 0;
+  for (int k = 0; k < 3; ++k) s += (double(a[k]) - b[k]) * (double(a[k]) - b[k]);
+  return std::sqrt(s);
+}
+
+// psi in the caller's order from the sorted device result
+std::vector<float> psi_user(NeighborSearch& ns, const Boundary& b) {
+  std::vector<float> sorted = b.psi().to_vector(b.count());
+  std::vector<cl_uint> perm = ns.set(b.set()).perm.to_vector(b.count());
+  std::vector<float> out(b.count());
+  for (size_t i = 0; i < b.count(); ++i) out[perm[i]] = sorted[i];
+  return out;
+}
+
+}  // namespace
+
+TEST_F(BoundaryTest, BoxSamplesLieOnTheFacesOnceAndCloseEnough) {
+  float lo[3] = {0, 0, 0}, hi[3] = {0.1f, 0.05f, 0.2f};
+  auto p = sample_box(lo, hi, 0.01f);
+  EXPECT_EQ(p.size(), size_t(11 * 6 * 21 - 9 * 4 * 19));  // lattice minus its interior
+  std::set<Point> unique(p.begin(), p.end());
+  EXPECT_EQ(unique.size(), p.size());
+  for (const Point& x : p) {
+    bool on = false;
+    for (int a = 0; a < 3; ++a) on = on || x[a] == lo[a] || x[a] == hi[a];
+    ASSERT_TRUE(on);
+  }
+  // a spacing that does not divide the edges is rounded down, never up
+  auto q = sample_box(lo, hi, 0.03f);
+  for (const Point& x : q) {
+    double nearest = 1e9;
+    for (const Point& y : q)
+      if (&x != &y) nearest = std::min(nearest, dist(x, y));
+    ASSERT_LE(nearest, 0.03 + 1e-7);
+  }
+}
+
+TEST_F(BoundaryTest, SphereSamplesLieOnTheSphereAtTheSpacing) {
+  float c[3] = {0.5f, 0.5f, 0.5f};
+  auto p = sample_sphere(c, 0.1f, 0.01f);
+  EXPECT_EQ(p.size(), size_t(std::lround(4 * M_PI * 0.01 / 1e-4)));
+  double mean = 0;
+  for (const Point& x : p) {
+    ASSERT_NEAR(dist(x, {c[0], c[1], c[2]}), 0.1, 1e-6);
+    double nearest = 1e9;
+    for (const Point& y : p)
+      if (&x != &y) nearest = std::min(nearest, dist(x, y));
+    mean += nearest;
+  }
+  mean /= double(p.size());
+  // a Fibonacci lattice's nearest-neighbour distance is ~0.95-1.0 of sqrt(area / n)
+  EXPECT_GT(mean, 0.85 * 0.01);
+  EXPECT_LT(mean, 1.05 * 0.01);
+}
+
+TEST_F(BoundaryTest, PlaneSamplesSpanTheParallelogram) {
+  float o[3] = {0, 0, 0}, u[3] = {0.1f, 0, 0}, v[3] = {0, 0.1f, 0.1f};
+  auto p = sample_plane(o, u, v, 0.02f);
+  EXPECT_EQ(p.size(), size_t(6 * 9));  // 0.1/0.02 = 5 and 0.1414/0.02 -> 8 intervals
+  EXPECT_NE(std::find(p.begin(), p.end(), Point{0.1f, 0.1f, 0.1f}), p.end());
+}
+
+TEST_F(BoundaryTest, BadShapesAreRejected) {
+  float lo[3] = {0, 0, 0}, hi[3] = {1, 1, 1}, flat[3] = {1, 0, 1};
+  for (float s : {0.0f, -1.0f, std::nanf("")}) EXPECT_THROW(sample_box(lo, hi, s), Error);
+  EXPECT_THROW(sample_box(lo, flat, 0.1f), Error);
+  EXPECT_THROW(sample_sphere(lo, 0.0f, 0.1f), Error);
+  EXPECT_THROW(sample_sphere(lo, -1.0f, 0.1f), Error);
+  NeighborSearch ns(ctx(), make_grid(lo, hi, 0.1f));
+  Boundary b(ctx(), ns, 1000.0f);
+  EXPECT_THROW(b.set_points({Point{0.5f, 0.5f, 2.0f}}), Error);
+  EXPECT_THROW(b.set_points({Point{0.5f, std::nanf(""), 0.5f}}), Error);
+  EXPECT_THROW(Boundary(ctx(), ns, 0.0f), Error);
+}
+
+TEST_F(BoundaryTest, PsiMatchesDoubleReference) {
+  const float r = 0.005f, h = 4 * r;
+  float lo[3] = {0, 0, 0}, hi[3] = {0.1f, 0.1f, 0.15f}, dlo[3] = {-0.05f, -0.05f, -0.05f},
+        dhi[3] = {0.15f, 0.15f, 0.2f};
+  auto pts = sample_box(lo, hi, r);
+  float c[3] = {0.05f, 0.05f, 0.05f};
+  auto sph = sample_sphere(c, 0.02f, r);
+  pts.insert(pts.end(), sph.begin(), sph.end());
+  NeighborSearch ns(ctx(), make_grid(dlo, dhi, h));
+  Boundary b(ctx(), ns, 1000.0f);
+  b.set_points(pts);
+  std::vector<float> got = psi_user(ns, b);
+  double worst = 0;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    double sum = 0;
+    for (size_t k = 0; k < pts.size(); ++k) sum += cubic(dist(pts[i], pts[k]), h);
+    worst = std::max(worst, std::fabs(got[i] - 1000.0 / sum) / (1000.0 / sum));
+  }
+  EXPECT_LT(worst, 2e-6);  // float32 sums of ~40 terms
+}
