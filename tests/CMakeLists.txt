@@ -57,3 +57,6 @@ endif()
 
 soak_gtest(test_boundary boundary.cpp fixture.cpp)
 target_link_libraries(test_boundary PRIVATE soak_internal)
+if(OCLGRIND)
+  soak_oclgrind(boundary test_boundary "*")
+endif()

@@ -119,3 +119,49 @@ TEST_F(BoundaryTest, PsiMatchesDoubleReference) {
   }
   EXPECT_LT(worst, 2e-6);  // float32 sums of ~40 terms
 }
+
+namespace {
+
+// Max |rho / rho0 - 1| over a 20^3 fluid lattice (spacing 2r, m = rho0 (2r)^3)
+// whose outer layer sits `wall_gap` from the walls of an Akinci box container.
+double max_density_deviation(Context& ctx, float wall_gap, float boundary_spacing) {
+  const float r = 0.005f, h = 4 * r, dx = 2 * r, rho0 = 1000.0f;
+  const int n = 20;
+  const float L = 2 * wall_gap + (n - 1) * dx;
+  float lo[3] = {0, 0, 0}, hi[3] = {L, L, L}, dlo[3] = {-h, -h, -h}, dhi[3] = {L + h, L + h, L + h};
+  NeighborSearch ns(ctx, make_grid(dlo, dhi, h));
+  Boundary b(ctx, ns, rho0);
+  b.set_points(sample_box(lo, hi, boundary_spacing));
+  size_t f = ns.add_set("fluid");
+  ns.link(f, f);
+  ns.link(f, b.set());
+  std::vector<cl_float4> p;
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j)
+      for (int k = 0; k < n; ++k) p.push_back(cl_float4{{wall_gap + i * dx, wall_gap + j * dx, wall_gap + k * dx, 0}});
+  Buffer<cl_float4> pos(ctx, p.size(), "test.fluid");
+  pos.write(p);
+  ns.update(f, pos, p.size());
+  Buffer<cl_float> m(ctx, p.size(), "test.mass"), rf(ctx, p.size(), "test.rho_f"), rb(ctx, p.size(), "test.rho_b");
+  m.fill(rho0 * dx * dx * dx, p.size());
+  ns.density(f, f, m, rf);           // sum_j m_j W_ij
+  ns.density(f, b.set(), b.psi(), rb);  // + sum_k psi_k W_ik (Akinci 2012, eq. 6)
+  std::vector<float> a = rf.to_vector(p.size()), c = rb.to_vector(p.size());
+  double worst = 0;
+  for (size_t i = 0; i < p.size(); ++i) worst = std::max(worst, std::fabs((a[i] + c[i]) / rho0 - 1.0));
+  return worst;
+}
+
+}  // namespace
+
+TEST_F(BoundaryTest, FluidPlaced2_2rFromAkinciWallsStartsAtRestDensity) {
+  const float r = 0.005f;
+  // Measured: with the outer fluid layer 2.2 r from the wall samples, the
+  // density is within 0.3 % (walls sampled at r) / 0.5 % (at 2r) of rho0
+  // everywhere, corners included; the lattice interior is exact.
+  EXPECT_LT(max_density_deviation(ctx(), 2.2f * r, r), 0.01);
+  EXPECT_LT(max_density_deviation(ctx(), 2.2f * r, 2 * r), 0.01);
+  // The usual 2r gap (SPlisHSPlasH's placement) starts ~15 % overdense at the
+  // corners, ~6 % along the faces: the reason for 2.2 r.
+  EXPECT_GT(max_density_deviation(ctx(), 2.0f * r, r), 0.10);
+}
