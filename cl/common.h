@@ -54,4 +54,16 @@ inline float soak_cubic_w(float r, float h) {
   return 0.0f;
 }
 
+/* Its gradient with respect to x_i for d = x_i - x_j, r = |d| (zero at r = 0). */
+inline float4 soak_cubic_grad(float4 d, float r, float h) {
+  float q = r / h;
+  if (q > 1.0f || r <= 1e-9f * h) return (float4)(0.0f);
+  float sigma = 8.0f / (M_PI_F * h * h * h);
+  float dwdr = q <= 0.5f ? sigma * (18.0f * q * q - 12.0f * q) / h
+                         : -6.0f * sigma * (1.0f - q) * (1.0f - q) / h;
+  float4 g = d * (dwdr / r);
+  g.w = 0.0f;
+  return g;
+}
+
 #endif

@@ -34,6 +34,12 @@ __kernel void ns_gather_float(__global const uint* perm, __global const float* s
   if (i < n) dst[i] = src[perm[i]];
 }
 
+__kernel void ns_gather_uint(__global const uint* perm, __global const uint* src, uint n,
+                             __global uint* dst) {
+  uint i = get_global_id(0);
+  if (i < n) dst[i] = src[perm[i]];
+}
+
 /* perm, src (sorted) -> dst (user): dst[perm[i]] = src[i]; perm is a bijection, so no two
  * work-items write one element. */
 __kernel void ns_scatter_float(__global const uint* perm, __global const float* src, uint n,

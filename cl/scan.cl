@@ -25,6 +25,17 @@ __kernel void scan_chunk_sums_wide(__global const uint* in, uint n, uint chunk, 
   wide[w] = s;
 }
 
+/* in[0..n) floats -> fsum[w] = sum of chunk w, in index order (reproducible). */
+__kernel void scan_chunk_sums_float(__global const float* in, uint n, uint chunk, uint W,
+                                    __global float* fsum) {
+  uint w = get_global_id(0);
+  if (w >= W) return;
+  uint begin = min(w * chunk, n), end = min(begin + chunk, n);
+  float s = 0.0f;
+  for (uint i = begin; i < end; ++i) s += in[i];
+  fsum[w] = s;
+}
+
 /* sums[0..W) -> exclusive prefix of sums in place, total[0] = sum; one work-group. */
 __kernel void scan_partials(__global uint* sums, uint W, __global uint* total, __local uint* tmp) {
   uint lid = get_local_id(0), L = get_local_size(0);

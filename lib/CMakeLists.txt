@@ -13,7 +13,7 @@ add_custom_command(
 # Internal library: everything but the C entry points; tests link it directly.
 add_library(soak_internal STATIC
   core/error.cpp core/device.cpp core/context.cpp core/kernel.cpp core/scan.cpp core/sort.cpp
-  stages/neighbor_search.cpp stages/boundary.cpp
+  stages/neighbor_search.cpp stages/boundary.cpp stages/dfsph.cpp
   ${SOAK_EMBEDDED})
 target_include_directories(soak_internal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/include)
 target_link_libraries(soak_internal PUBLIC OpenCL::OpenCL)

@@ -60,3 +60,7 @@ target_link_libraries(test_boundary PRIVATE soak_internal)
 if(OCLGRIND)
   soak_oclgrind(boundary test_boundary "*")
 endif()
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+soak_gtest(test_dfsph dfsph.cpp fixture.cpp)
+target_link_libraries(test_dfsph PRIVATE soak_internal Eigen3::Eigen)

@@ -11,6 +11,7 @@ Scan::Scan(Context& ctx)
       partials_(ctx, "scan", "scan_partials", 256),
       apply_(ctx, "scan", "scan_chunk_apply"),
       wide_(ctx, "scan", "scan_chunk_sums_wide"),
+      fsums_(ctx, "scan", "scan_chunk_sums_float"),
       total_(ctx, 1, "scan.total") {
   // Chunks: enough work-items to fill the device, few enough that the
   // single-group partials pass stays cheap (each of its items sums <= 16).
@@ -19,6 +20,17 @@ Scan::Scan(Context& ctx)
   max_chunks_ = std::max<size_t>(1, std::min(want, partials_.local() * 16));
   partial_ = Buffer<cl_uint>(ctx, max_chunks_, "scan.partial");
   wide_partial_ = Buffer<cl_ulong>(ctx, max_chunks_, "scan.wide_partial");
+  float_partial_ = Buffer<cl_float>(ctx, max_chunks_, "scan.float_partial");
+}
+
+double Scan::sum(const Buffer<cl_float>& in, size_t n) {
+  if (n == 0) return 0.0;
+  cl_uint W = static_cast<cl_uint>(chunks_for(n));
+  cl_uint chunk = static_cast<cl_uint>((n + W - 1) / W);
+  fsums_.args(in, static_cast<cl_uint>(n), chunk, W, float_partial_).run(W);
+  double total = 0.0;
+  for (cl_float v : float_partial_.to_vector(W)) total += v;
+  return total;
 }
 
 uint64_t Scan::sum64(const Buffer<cl_uint>& in, size_t n) {

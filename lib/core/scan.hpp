@@ -15,14 +15,18 @@ class Scan {
   const Buffer<cl_uint>& total() const { return total_; }
   // Sum of in[0..n) in 64 bits, read back to the host (one small readback).
   uint64_t sum64(const Buffer<cl_uint>& in, size_t n);
+  // Sum of in[0..n): float partial sums in a fixed order, added in double on
+  // the host (one small readback), so the result is reproducible.
+  double sum(const Buffer<cl_float>& in, size_t n);
   // Number of chunks (work-items) used for n elements on this device.
   size_t chunks_for(size_t n) const;
 
  private:
   Context& ctx_;
-  Kernel sums_, partials_, apply_, wide_;
+  Kernel sums_, partials_, apply_, wide_, fsums_;
   Buffer<cl_uint> partial_, total_;
   Buffer<cl_ulong> wide_partial_;
+  Buffer<cl_float> float_partial_;
   size_t max_chunks_;
 };
 

@@ -109,6 +109,7 @@ NeighborSearch::NeighborSearch(Context& ctx, const Grid& grid)
       hash_insert_(ctx, "neighbor_search", "ns_hash_insert"),
       gather4_(ctx, "neighbor_search", "ns_gather_float4"),
       gather1_(ctx, "neighbor_search", "ns_gather_float"),
+      gatheru_(ctx, "neighbor_search", "ns_gather_uint"),
       scatter1_(ctx, "neighbor_search", "ns_scatter_float"),
       heads_(ctx, "neighbor_search", "ns_heads"),
       cells_(ctx, "neighbor_search", "ns_cells"),
@@ -271,17 +272,24 @@ void NeighborSearch::density(size_t qi, size_t ti, const Buffer<cl_float>& mass,
       .run(q.count);
 }
 
-void NeighborSearch::density_lists(size_t qi, size_t ti, const Buffer<cl_float>& mass, Buffer<cl_float>& out) {
-  const Link& l = link_of(qi, ti);
-  PointSet& q = sets_[qi];
-  PointSet& t = sets_[ti];
+const NeighborLists& NeighborSearch::lists(size_t qi, size_t ti) const {
+  const Link& l = const_cast<NeighborSearch*>(this)->link_of(qi, ti);
+  const PointSet& q = sets_[qi];
+  const PointSet& t = sets_[ti];
   if (!l.lists || l.lists->q_generation != q.generation || l.lists->t_generation != t.generation)
     fail(SOAK_ERROR_INTERNAL, "neighbour search: lists of '" + q.name + "' in '" + t.name +
                                   "' are older than the sets; call build_lists after update");
+  return *l.lists;
+}
+
+void NeighborSearch::density_lists(size_t qi, size_t ti, const Buffer<cl_float>& mass, Buffer<cl_float>& out) {
+  const NeighborLists& nl = lists(qi, ti);
+  PointSet& q = sets_[qi];
+  PointSet& t = sets_[ti];
   check_size(mass, t.count, "target masses");
   check_size(out, q.count, "density output");
   if (q.count == 0) return;
-  density_list_.args(q.sorted_pos, static_cast<cl_uint>(q.count), l.lists->offsets, l.lists->indices,
+  density_list_.args(q.sorted_pos, static_cast<cl_uint>(q.count), nl.offsets, nl.indices,
                      t.count ? t.sorted_pos : q.sorted_pos, mass, grid_.cell, out)
       .run(q.count);
 }
@@ -291,6 +299,20 @@ void NeighborSearch::to_sorted(size_t si, const Buffer<cl_float>& user, Buffer<c
   check_size(user, s.count, "user-order input");
   check_size(sorted, s.count, "sorted output");
   gather1_.args(s.perm, user, static_cast<cl_uint>(s.count), sorted).run(s.count);
+}
+
+void NeighborSearch::to_sorted(size_t si, const Buffer<cl_float4>& user, Buffer<cl_float4>& sorted) {
+  PointSet& s = sets_.at(si);
+  check_size(user, s.count, "user-order input");
+  check_size(sorted, s.count, "sorted output");
+  gather4_.args(s.perm, user, static_cast<cl_uint>(s.count), sorted).run(s.count);
+}
+
+void NeighborSearch::to_sorted(size_t si, const Buffer<cl_uint>& user, Buffer<cl_uint>& sorted) {
+  PointSet& s = sets_.at(si);
+  check_size(user, s.count, "user-order input");
+  check_size(sorted, s.count, "sorted output");
+  gatheru_.args(s.perm, user, static_cast<cl_uint>(s.count), sorted).run(s.count);
 }
 
 void NeighborSearch::to_user(size_t si, const Buffer<cl_float>& sorted, Buffer<cl_float>& user) {

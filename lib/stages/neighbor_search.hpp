@@ -91,6 +91,8 @@ class NeighborSearch {
   // 64-bit total) to size the list; more than 2^32 pairs or more than the
   // device allows is SOAK_ERROR_OUT_OF_DEVICE_MEMORY.
   NeighborLists& build_lists(size_t q, size_t t);
+  // The lists of (q, t) as last built; SOAK_ERROR_INTERNAL if a set changed since.
+  const NeighborLists& lists(size_t q, size_t t) const;
 
   // out (sorted q order) = sum_j m_j W(|xi - xj|, h), over the cell table or
   // the lists (which must be built from the sets' current state).
@@ -99,6 +101,8 @@ class NeighborSearch {
 
   // Gathers a user-order array into sorted order of set s, and back.
   void to_sorted(size_t s, const Buffer<cl_float>& user, Buffer<cl_float>& sorted);
+  void to_sorted(size_t s, const Buffer<cl_float4>& user, Buffer<cl_float4>& sorted);
+  void to_sorted(size_t s, const Buffer<cl_uint>& user, Buffer<cl_uint>& sorted);
   void to_user(size_t s, const Buffer<cl_float>& sorted, Buffer<cl_float>& user);
 
   // How many particles of set s lie outside the domain or are non-finite
@@ -122,7 +126,7 @@ class NeighborSearch {
   Grid grid_;
   Scan scan_;
   RadixSort sort_;
-  Kernel keys_, hash_insert_, gather4_, gather1_, scatter1_, heads_, cells_, table_, density_, count_, fill_,
+  Kernel keys_, hash_insert_, gather4_, gather1_, gatheru_, scatter1_, heads_, cells_, table_, density_, count_, fill_,
       density_list_, count_flags_;
   std::vector<PointSet> sets_;
   std::vector<Link> links_;

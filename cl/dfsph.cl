@@ -1,0 +1,154 @@
+/* Divergence-free SPH (Bender & Koschier 2015, 2017) with Akinci 2012
+ * boundaries, over compact neighbour lists.  Every array is in the fluid set's
+ * sorted order; ff_* lists index the fluid (i itself included), fb_* lists the
+ * boundary set (its own sorted order), psi_k = rho0 V_k.
+ *
+ * Per-particle masses throughout.  With kappa_i = p_i / rho_i the pressure
+ * acceleration is a_i = -sum_j m_j (kappa_i/rho_i + kappa_j/rho_j) grad W_ij
+ * - (kappa_i/rho_i) sum_k psi_k grad W_ik, and a Jacobi step on kappa_i alone
+ * changes i's density rate by -dt kappa_i / alpha_i with
+ * alpha_i = rho_i / (|sum_j m_j gW_ij + sum_k psi_k gW_ik|^2 + m_i sum_j m_j |gW_ij|^2)
+ * (the 2017 paper's alpha, whose m_j^2 becomes m_i m_j for unequal masses). */
+#include "common.h"
+
+/* x, m, lists -> rho_i = sum_j m_j W_ij + sum_k psi_k W_ik, alpha_i (0 without neighbours). */
+__kernel void dfsph_density_alpha(__global const float4* x, __global const float* m, uint n,
+                                  __global const uint* ff_off, __global const uint* ff_idx,
+                                  __global const float4* xb, __global const float* psi,
+                                  __global const uint* fb_off, __global const uint* fb_idx, float h,
+                                  __global float* rho, __global float* alpha) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float4 xi = x[i];
+  float rho_i = 0.0f, sq = 0.0f;
+  float4 g = (float4)(0.0f);
+  for (uint o = ff_off[i]; o < ff_off[i + 1u]; ++o) {
+    uint j = ff_idx[o];
+    float4 d = xi - x[j];
+    float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+    rho_i += m[j] * soak_cubic_w(r, h);
+    float4 gw = m[j] * soak_cubic_grad(d, r, h);
+    g += gw;
+    sq += dot(gw, gw) / m[j] * m[i];  /* m_i m_j |gW|^2 */
+  }
+  for (uint o = fb_off[i]; o < fb_off[i + 1u]; ++o) {
+    uint k = fb_idx[o];
+    float4 d = xi - xb[k];
+    float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+    rho_i += psi[k] * soak_cubic_w(r, h);
+    g += psi[k] * soak_cubic_grad(d, r, h);
+  }
+  float denom = dot(g, g) + sq;
+  rho[i] = rho_i;
+  alpha[i] = denom > 0.0f ? rho_i / denom : 0.0f;
+}
+
+/* x, v, m, rho, alpha, lists -> the solver residual of i and its kappa.
+ * mode 0 (divergence): e_i = max(Drho_i/Dt, 0) * dt, kappa_i = e_i alpha_i / dt^2;
+ * mode 1 (density):    e_i = max(rho_i + dt Drho_i/Dt - rho0, 0), kappa_i = e_i alpha_i / dt^2;
+ * Drho_i/Dt = sum_j m_j (v_i - v_j) . gW_ij + sum_k psi_k v_i . gW_ik (static boundary).
+ * Only compression is corrected (a free surface may expand). */
+__kernel void dfsph_residual(__global const float4* x, __global const float4* v, __global const float* m,
+                             __global const float* rho, __global const float* alpha, uint n,
+                             __global const uint* ff_off, __global const uint* ff_idx,
+                             __global const float4* xb, __global const float* psi,
+                             __global const uint* fb_off, __global const uint* fb_idx, float h, float dt,
+                             float rho0, uint mode, uint min_neighbours, __global float* kappa,
+                             __global float* err) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  /* neighbours other than i itself: a particle short of them (at a free
+   * surface) has no meaningful divergence to correct (as SPlisHSPlasH: 20 in 3D) */
+  uint neighbours = ff_off[i + 1u] - ff_off[i] - 1u + fb_off[i + 1u] - fb_off[i];
+  float4 xi = x[i], vi = v[i];
+  float rate = 0.0f;
+  for (uint o = ff_off[i]; o < ff_off[i + 1u]; ++o) {
+    uint j = ff_idx[o];
+    float4 d = xi - x[j];
+    float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+    rate += m[j] * dot(vi - v[j], soak_cubic_grad(d, r, h));
+  }
+  for (uint o = fb_off[i]; o < fb_off[i + 1u]; ++o) {
+    uint k = fb_idx[o];
+    float4 d = xi - xb[k];
+    float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+    rate += psi[k] * dot(vi, soak_cubic_grad(d, r, h));
+  }
+  float e = mode == 0u ? fmax(rate, 0.0f) * dt : fmax(rho[i] + dt * rate - rho0, 0.0f);
+  if (neighbours < min_neighbours) e = 0.0f;
+  float k = e * alpha[i] / (dt * dt);
+  kappa[i] = k;
+  err[i] = e;
+}
+
+/* x, m, rho, kappa, lists -> v_i -= dt a_i^pressure, kappa_sum_i += kappa_i (only i's
+ * own entries are written, so in place). */
+__kernel void dfsph_correct(__global const float4* x, __global float4* v, __global const float* m,
+                            __global const float* rho, __global const float* kappa,
+                            __global float* kappa_sum, uint n,
+                            __global const uint* ff_off, __global const uint* ff_idx,
+                            __global const float4* xb, __global const float* psi,
+                            __global const uint* fb_off, __global const uint* fb_idx, float h, float dt) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float4 xi = x[i];
+  float ki = kappa[i] / rho[i];
+  float4 a = (float4)(0.0f);
+  for (uint o = ff_off[i]; o < ff_off[i + 1u]; ++o) {
+    uint j = ff_idx[o];
+    float4 d = xi - x[j];
+    float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+    a += m[j] * (ki + kappa[j] / rho[j]) * soak_cubic_grad(d, r, h);
+  }
+  float4 gb = (float4)(0.0f);
+  for (uint o = fb_off[i]; o < fb_off[i + 1u]; ++o) {
+    uint k = fb_idx[o];
+    float4 d = xi - xb[k];
+    float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+    gb += psi[k] * soak_cubic_grad(d, r, h);
+  }
+  a += ki * gb;
+  v[i] -= dt * a;
+  kappa_sum[i] += kappa[i];
+}
+
+/* x, v, m, rho, lists -> v_out_i = v_i + c sum_j (m_j / rho_j) (v_j - v_i) W_ij: XSPH
+ * (Monaghan 1989; Schechter & Bridson 2012 use it as artificial viscosity). */
+__kernel void dfsph_xsph(__global const float4* x, __global const float4* v, __global const float* m,
+                         __global const float* rho, uint n, __global const uint* ff_off,
+                         __global const uint* ff_idx, float h, float c, __global float4* v_out) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float4 xi = x[i], vi = v[i], dv = (float4)(0.0f);
+  for (uint o = ff_off[i]; o < ff_off[i + 1u]; ++o) {
+    uint j = ff_idx[o];
+    float4 d = xi - x[j];
+    float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+    dv += (m[j] / rho[j]) * soak_cubic_w(r, h) * (v[j] - vi);
+  }
+  v_out[i] = vi + c * dv;
+}
+
+/* v -> v + dt g (the non-pressure accelerations of this milestone: gravity). */
+__kernel void dfsph_accelerate(__global float4* v, uint n, float4 g, float dt) {
+  uint i = get_global_id(0);
+  if (i < n) v[i] += dt * g;
+}
+
+/* x, v -> x + dt v. */
+__kernel void dfsph_advect(__global float4* x, __global const float4* v, uint n, float dt) {
+  uint i = get_global_id(0);
+  if (i < n) x[i] += dt * v[i];
+}
+
+/* kappa_sum (last step), err (residual before any pressure this step) -> kappa_i =
+ * scale * kappa_sum_i where i is compressed now, else 0 (applied by dfsph_correct, which
+ * starts this step's sum with it); kappa_sum = 0.  Warm-starting particles that are not
+ * compressed pushes them apart with nothing to stop it (measured: blow-up). */
+__kernel void dfsph_warm_start(__global float* kappa_sum, __global const float* err, uint n, float scale,
+                               __global float* kappa) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  kappa[i] = err[i] > 0.0f ? kappa_sum[i] * scale : 0.0f;
+  kappa_sum[i] = 0.0f;
+}

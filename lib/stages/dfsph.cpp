@@ -1,0 +1,233 @@
+#include "stages/dfsph.hpp"
+
+#include "core/error.hpp"
+#include "core/scan.hpp"
+
+#include <cmath>
+
+namespace soak {
+
+Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const DfsphParams& params)
+    : ctx_(ctx),
+      ns_(ns),
+      boundary_(boundary),
+      p_(params),
+      set_(ns.add_set("fluid")),
+      density_alpha_(ctx, "dfsph", "dfsph_density_alpha"),
+      residual_(ctx, "dfsph", "dfsph_residual"),
+      correct_(ctx, "dfsph", "dfsph_correct"),
+      accelerate_(ctx, "dfsph", "dfsph_accelerate"),
+      advect_(ctx, "dfsph", "dfsph_advect"),
+      warm_(ctx, "dfsph", "dfsph_warm_start"),
+      xsph_(ctx, "dfsph", "dfsph_xsph"),
+      scan_(ctx) {
+  if (!(p_.dt > 0.0f) || !std::isfinite(p_.dt)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: dt must be > 0");
+  if (!(p_.rest_density > 0.0f)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: rest density must be > 0");
+  if (p_.max_iterations < 1 || p_.min_iterations > p_.max_iterations)
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: need 1 <= max_iterations and min_iterations <= max_iterations");
+  ns_.link(set_, set_);
+  if (boundary_) ns_.link(set_, boundary_->set());
+  no_boundary_x_ = Buffer<cl_float4>(ctx, 1, "dfsph.no_boundary_x");
+  no_boundary_psi_ = Buffer<cl_float>(ctx, 1, "dfsph.no_boundary_psi");
+}
+
+void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>& v, const std::vector<float>& m) {
+  const size_t n = x.size();
+  if (!v.empty() && v.size() != n) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: velocities and positions differ in count");
+  if (!m.empty() && m.size() != n) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: masses and positions differ in count");
+  const float dx = 2.0f * ns_.grid().cell / 4.0f;  // h = 4r, spacing 2r
+  const float m0 = p_.rest_density * dx * dx * dx;
+  std::vector<cl_float4> hx(n), hv(n);
+  std::vector<cl_float> hm(n);
+  std::vector<cl_uint> id(n);
+  for (size_t i = 0; i < n; ++i) {
+    for (int a = 0; a < 3; ++a)
+      if (!std::isfinite(x[i][a]) || (!v.empty() && !std::isfinite(v[i][a])))
+        fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid particle " + std::to_string(i) + " is not finite");
+    hx[i] = cl_float4{{x[i][0], x[i][1], x[i][2], 0.0f}};
+    hv[i] = v.empty() ? cl_float4{{0, 0, 0, 0}} : cl_float4{{v[i][0], v[i][1], v[i][2], 0.0f}};
+    hm[i] = m.empty() ? m0 : m[i];
+    if (!(hm[i] > 0.0f) || !std::isfinite(hm[i]))
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid particle " + std::to_string(i) + " has a mass that is not > 0");
+    id[i] = cl_uint(i);
+  }
+  n_ = n;
+  auto alloc4 = [&](Buffer<cl_float4>& b, const char* name) { b = Buffer<cl_float4>(ctx_, n, name); };
+  auto alloc1 = [&](Buffer<cl_float>& b, const char* name) { b = Buffer<cl_float>(ctx_, n, name); };
+  alloc4(x_, "dfsph.x");
+  alloc4(v_, "dfsph.v");
+  alloc4(tmp4_, "dfsph.tmp4");
+  alloc1(m_, "dfsph.m");
+  alloc1(rho_, "dfsph.rho");
+  alloc1(alpha_, "dfsph.alpha");
+  alloc1(kappa_, "dfsph.kappa");
+  alloc1(kappa_sum_div_, "dfsph.kappa_sum_div");
+  alloc1(kappa_sum_den_, "dfsph.kappa_sum_den");
+  alloc1(err_, "dfsph.err");
+  alloc1(tmp1_, "dfsph.tmp1");
+  id_ = Buffer<cl_uint>(ctx_, n, "dfsph.id");
+  tmpu_ = Buffer<cl_uint>(ctx_, n, "dfsph.tmpu");
+  no_boundary_off_ = Buffer<cl_uint>(ctx_, n + 1, "dfsph.no_boundary_off");
+  no_boundary_off_.fill(0u, n + 1);
+  x_.write(hx.data(), n);
+  v_.write(hv.data(), n);
+  m_.write(hm.data(), n);
+  id_.write(id.data(), n);
+  kappa_sum_div_.fill(0.0f, n);
+  kappa_sum_den_.fill(0.0f, n);
+}
+
+void Dfsph::sort_and_list() {
+  // The current order is the last step's sorted order; perm maps new -> old.
+  ns_.update(set_, x_, n_);
+  x_.copy_from(ns_.set(set_).sorted_pos, n_);
+  auto regather4 = [&](Buffer<cl_float4>& b) {
+    ns_.to_sorted(set_, b, tmp4_);
+    b.swap(tmp4_);
+  };
+  auto regather1 = [&](Buffer<cl_float>& b) {
+    ns_.to_sorted(set_, b, tmp1_);
+    b.swap(tmp1_);
+  };
+  regather4(v_);
+  regather1(m_);
+  regather1(kappa_sum_div_);
+  regather1(kappa_sum_den_);
+  ns_.to_sorted(set_, id_, tmpu_);
+  id_.swap(tmpu_);
+  ns_.build_lists(set_, set_);
+  if (boundary_) ns_.build_lists(set_, boundary_->set());
+}
+
+Dfsph::Neighbours Dfsph::neighbours() const {
+  Neighbours nb{&ns_.lists(set_, set_), &no_boundary_x_, &no_boundary_psi_, &no_boundary_off_, &no_boundary_off_};
+  if (boundary_) {
+    const NeighborLists& fb = ns_.lists(set_, boundary_->set());
+    nb.xb = &ns_.set(boundary_->set()).sorted_pos;
+    nb.psi = &boundary_->psi();
+    nb.fb_off = &fb.offsets;
+    nb.fb_idx = &fb.indices;
+  }
+  return nb;
+}
+
+void Dfsph::correct(const Neighbours& nb, Buffer<cl_float>& kappa_sum) {
+  correct_
+      .args(x_, v_, m_, rho_, kappa_, kappa_sum, cl_uint(n_), nb.ff->offsets, nb.ff->indices, *nb.xb, *nb.psi,
+            *nb.fb_off, *nb.fb_idx, ns_.grid().cell, p_.dt)
+      .run(n_);
+}
+
+void Dfsph::density_alpha() {
+  const Neighbours nb = neighbours();
+  density_alpha_
+      .args(x_, m_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, *nb.xb, *nb.psi, *nb.fb_off, *nb.fb_idx,
+            ns_.grid().cell, rho_, alpha_)
+      .run(n_);
+}
+
+DfsphStepStats Dfsph::solve(uint32_t mode) {
+  const Neighbours nb = neighbours();
+  Buffer<cl_float>& ksum = mode == 0 ? kappa_sum_div_ : kappa_sum_den_;
+  const float h = ns_.grid().cell, dt = p_.dt;
+  const float tol = mode == 0 ? p_.divergence_tolerance : p_.density_tolerance;
+  DfsphStepStats st;
+  uint32_t& iters = mode == 0 ? st.divergence_iterations : st.density_iterations;
+  double& error = mode == 0 ? st.divergence_error : st.density_error;
+  bool& converged = mode == 0 ? st.divergence_converged : st.density_converged;
+  converged = false;
+  const cl_uint min_neighbours = mode == 0 ? p_.divergence_min_neighbours : 0u;
+  auto residual = [&] {
+    residual_
+        .args(x_, v_, m_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, *nb.xb, *nb.psi, *nb.fb_off,
+              *nb.fb_idx, h, dt, p_.rest_density, mode, min_neighbours, kappa_, err_)
+        .run(n_);
+  };
+  if (p_.warm_start) {
+    residual();
+    warm_.args(ksum, err_, cl_uint(n_), p_.warm_start_scale, kappa_).run(n_);
+    correct(nb, ksum);
+  } else {
+    ksum.fill(0.0f, n_);
+  }
+  for (uint32_t it = 0;; ++it) {
+    residual();
+    // the one readback of an iteration: the average error
+    error = n_ ? scan_.sum(err_, n_) / double(n_) / p_.rest_density : 0.0;
+    if (!std::isfinite(error)) fail(SOAK_ERROR_NUMERICAL, "fluid: the pressure solve produced a non-finite error");
+    if (error <= tol && it >= p_.min_iterations) {
+      converged = true;
+      break;
+    }
+    if (it == p_.max_iterations) break;
+    correct(nb, ksum);
+    iters = it + 1;
+  }
+  return st;
+}
+
+DfsphStepStats Dfsph::step() {
+  if (n_ == 0) return {};
+  sort_and_list();
+  density_alpha();
+  const float dt = p_.dt;
+  DfsphStepStats st;
+  if (p_.divergence_solve) {
+    DfsphStepStats d = solve(0);
+    st.divergence_iterations = d.divergence_iterations;
+    st.divergence_error = d.divergence_error;
+    st.divergence_converged = d.divergence_converged;
+  }
+  if (p_.xsph > 0.0f) {
+    const NeighborLists& ff = ns_.lists(set_, set_);
+    xsph_.args(x_, v_, m_, rho_, cl_uint(n_), ff.offsets, ff.indices, ns_.grid().cell, p_.xsph, tmp4_).run(n_);
+    v_.swap(tmp4_);
+  }
+  const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
+  accelerate_.args(v_, cl_uint(n_), g, dt).run(n_);
+  DfsphStepStats d = solve(1);
+  st.density_iterations = d.density_iterations;
+  st.density_error = d.density_error;
+  st.density_converged = d.density_converged;
+  advect_.args(x_, v_, cl_uint(n_), dt).run(n_);
+  return st;
+}
+
+template <class T>
+std::vector<T> Dfsph::by_id(const Buffer<T>& b) const {
+  std::vector<T> sorted = b.to_vector(n_);
+  std::vector<cl_uint> id = id_.to_vector(n_);
+  std::vector<T> out(n_);
+  for (size_t i = 0; i < n_; ++i) out[id[i]] = sorted[i];
+  return out;
+}
+
+std::vector<Point> Dfsph::positions() const {
+  std::vector<Point> out;
+  for (const cl_float4& p : by_id(x_)) out.push_back({p.s[0], p.s[1], p.s[2]});
+  return out;
+}
+
+std::vector<Point> Dfsph::velocities() const {
+  std::vector<Point> out;
+  for (const cl_float4& p : by_id(v_)) out.push_back({p.s[0], p.s[1], p.s[2]});
+  return out;
+}
+
+std::vector<float> Dfsph::densities() const { return by_id(rho_); }
+
+std::vector<float> Dfsph::pressures() const {
+  // both solves apply kappa through the same pressure acceleration, so the
+  // pressure that holds the fluid is rho (kappa_density + kappa_divergence)
+  std::vector<float> r = by_id(rho_), k = by_id(kappa_sum_den_), kv = by_id(kappa_sum_div_);
+  for (size_t i = 0; i < n_; ++i) r[i] *= k[i] + kv[i];
+  return r;
+}
+
+double Dfsph::total_mass() const {
+  double s = 0;
+  for (float m : by_id(m_)) s += m;
+  return s;
+}
+
+}  // namespace soak

@@ -1,0 +1,99 @@
+// DFSPH fluid stage (Bender & Koschier 2015, 2017): densities and alpha,
+// divergence-free solve, gravity, constant-density solve, advection, against
+// Akinci 2012 boundary particles.  State lives on the device in the sorted
+// order of the fluid set and is re-sorted (gathered) every step; ids keep the
+// caller's order visible.
+#pragma once
+
+#include "core/scan.hpp"
+#include "stages/boundary.hpp"
+#include "stages/neighbor_search.hpp"
+
+#include <array>
+#include <vector>
+
+namespace soak {
+
+struct DfsphParams {
+  float rest_density = 1000.0f;
+  float gravity[3] = {0.0f, 0.0f, -9.81f};
+  float dt = 1e-3f;
+  float density_tolerance = 1e-4f;     // average density error / rho0 (0.01 %)
+  float divergence_tolerance = 1e-3f;  // average dt Drho/Dt / rho0 (0.1 %)
+  uint32_t min_iterations = 2, max_iterations = 100;
+  bool divergence_solve = true;
+  float xsph = 0.0f;  // XSPH viscosity coefficient c (0: off)
+  // Warm start: each solve begins with last step's kappa sum times the scale,
+  // for particles compressed at the start of the solve only (as SPlisHSPlasH,
+  // whose scale is 0.5).
+  bool warm_start = true;
+  float warm_start_scale = 0.5f;
+  // The divergence solve leaves alone particles with fewer neighbours
+  // (fluid and boundary, i excluded): free-surface particles.
+  uint32_t divergence_min_neighbours = 20;
+};
+
+struct DfsphStepStats {
+  uint32_t density_iterations = 0, divergence_iterations = 0;
+  double density_error = 0, divergence_error = 0;  // average, / rho0, at exit
+  bool density_converged = true, divergence_converged = true;
+};
+
+class Dfsph {
+ public:
+  // `boundary` may be null (no walls).  Its set must belong to `ns`.
+  Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const DfsphParams& params);
+
+  // Caller's order; velocities and masses may be empty (zero / uniform mass).
+  void set_particles(const std::vector<Point>& x, const std::vector<Point>& v, const std::vector<float>& m);
+  DfsphStepStats step();
+
+  size_t count() const { return n_; }
+  size_t set() const { return set_; }
+  // Caller's order (by id).
+  std::vector<Point> positions() const;
+  std::vector<Point> velocities() const;
+  std::vector<float> densities() const;   // as computed at the start of the last step
+  std::vector<float> pressures() const;   // p_i = rho_i (kappa sums of both solves, last step)
+  double total_mass() const;              // in the caller's order, in double
+
+  // Device state, sorted order (for tests).
+  const Buffer<cl_float>& rho() const { return rho_; }
+  const Buffer<cl_float>& alpha() const { return alpha_; }
+
+  // The pieces of step(), exposed so tests can compare each with a reference.
+  void sort_and_list();
+  void density_alpha();
+  DfsphStepStats solve(uint32_t mode);  // 0 divergence, 1 density
+
+ private:
+  template <class T>
+  std::vector<T> by_id(const Buffer<T>& b) const;
+  // The neighbour lists and boundary arguments every kernel takes; without
+  // a boundary, empty lists over one-element dummies.
+  struct Neighbours {
+    const NeighborLists* ff;
+    const Buffer<cl_float4>* xb;
+    const Buffer<cl_float>* psi;
+    const Buffer<cl_uint>* fb_off;
+    const Buffer<cl_uint>* fb_idx;
+  };
+  Neighbours neighbours() const;
+  void correct(const Neighbours& nb, Buffer<cl_float>& kappa_sum);
+
+  Context& ctx_;
+  NeighborSearch& ns_;
+  const Boundary* boundary_;
+  DfsphParams p_;
+  size_t set_, n_ = 0;
+  Kernel density_alpha_, residual_, correct_, accelerate_, advect_, warm_, xsph_;
+  Scan scan_;
+  Buffer<cl_float4> x_, v_, tmp4_;
+  Buffer<cl_float> m_, rho_, alpha_, kappa_, kappa_sum_div_, kappa_sum_den_, err_, tmp1_;
+  Buffer<cl_uint> id_, tmpu_;
+  Buffer<cl_float4> no_boundary_x_;
+  Buffer<cl_float> no_boundary_psi_;
+  Buffer<cl_uint> no_boundary_off_;
+};
+
+}  // namespace soak

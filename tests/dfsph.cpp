@@ -1,0 +1,223 @@
+// DFSPH kernels against a double-precision CPU reference (Eigen) on a small
+// block next to Akinci walls, plus mass, determinism and bad input.
+#include "stages/dfsph.hpp"
+
+#include "core/error.hpp"
+#include "fixture.hpp"
+
+#include <Eigen/Dense>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+
+using namespace soak;
+using Vec = Eigen::Vector3d;
+
+namespace {
+
+class DfsphTest : public soak_test::SoakTest {};
+
+double w(double r, double h) {
+  const double q = r / h, s = 8.0 / (M_PI * h * h * h);
+  return q <= 0.5 ? s * (6 * q * q * (q - 1) + 1) : q < 1 ? 2 * s * std::pow(1 - q, 3) : 0.0;
+}
+Vec grad_w(const Vec& d, double h) {  // d = x_i - x_j
+  const double r = d.norm(), q = r / h, s = 8.0 / (M_PI * h * h * h);
+  if (q >= 1 || r <= 1e-9 * h) return Vec::Zero();
+  const double dwdr = q <= 0.5 ? s * (18 * q * q - 12 * q) / h : -6 * s * (1 - q) * (1 - q) / h;
+  return d * (dwdr / r);
+}
+Vec vec(const Point& p) { return Vec(p[0], p[1], p[2]); }
+
+// A jittered block of fluid with per-particle masses beside a box of walls.
+struct Scene {
+  float r = 0.005f, h = 0.02f;
+  std::vector<Point> x, v, xb;
+  std::vector<float> m;
+  float lo[3] = {0, 0, 0}, hi[3] = {0.12f, 0.12f, 0.2f};
+  float dlo[3] = {-0.03f, -0.03f, -0.03f}, dhi[3] = {0.15f, 0.15f, 0.23f};
+  explicit Scene(int n_side = 10) {
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<float> jit(-0.1f, 0.1f), vel(-0.3f, 0.3f), mass(0.8f, 1.2f);
+    const float dx = 2 * r, gap = 2.2f * r, m0 = 1000.0f * dx * dx * dx;
+    for (int k = 0; k < n_side; ++k)
+      for (int j = 0; j < n_side; ++j)
+        for (int i = 0; i < n_side; ++i) {
+          x.push_back({gap + dx * (i + jit(rng)), gap + dx * (j + jit(rng)), gap + dx * (k + jit(rng))});
+          v.push_back({vel(rng), vel(rng), vel(rng)});
+          m.push_back(m0 * mass(rng));
+        }
+    xb = sample_box(lo, hi, r);
+  }
+};
+
+struct Reference {
+  std::vector<double> rho, alpha, psi;
+};
+
+// rho_i = sum_j m_j W_ij + sum_k psi_k W_ik; alpha_i = rho_i / (|G|^2 + m_i sum_j m_j |gW_ij|^2)
+Reference reference(const Scene& s) {
+  Reference ref;
+  const double h = s.h;
+  for (size_t b = 0; b < s.xb.size(); ++b) {
+    double sum = 0;
+    for (const Point& k : s.xb) sum += w((vec(s.xb[b]) - vec(k)).norm(), h);
+    ref.psi.push_back(1000.0 / sum);
+  }
+  for (size_t i = 0; i < s.x.size(); ++i) {
+    double rho = 0, sq = 0;
+    Vec g = Vec::Zero();
+    for (size_t j = 0; j < s.x.size(); ++j) {
+      Vec d = vec(s.x[i]) - vec(s.x[j]);
+      if (d.norm() >= h) continue;
+      rho += s.m[j] * w(d.norm(), h);
+      Vec gw = s.m[j] * grad_w(d, h);
+      g += gw;
+      sq += s.m[i] / s.m[j] * gw.squaredNorm();
+    }
+    for (size_t k = 0; k < s.xb.size(); ++k) {
+      Vec d = vec(s.x[i]) - vec(s.xb[k]);
+      if (d.norm() >= h) continue;
+      rho += ref.psi[k] * w(d.norm(), h);
+      g += ref.psi[k] * grad_w(d, h);
+    }
+    ref.rho.push_back(rho);
+    ref.alpha.push_back(rho / (g.squaredNorm() + sq));
+  }
+  return ref;
+}
+
+template <class T>
+std::vector<T> user_order(NeighborSearch& ns, size_t set, const Buffer<T>& sorted, size_t n) {
+  // the first sort_and_list() maps sorted -> caller index through perm
+  std::vector<T> s = sorted.to_vector(n);
+  std::vector<cl_uint> perm = ns.set(set).perm.to_vector(n);
+  std::vector<T> out(n);
+  for (size_t i = 0; i < n; ++i) out[perm[i]] = s[i];
+  return out;
+}
+
+}  // namespace
+
+TEST_F(DfsphTest, DensityAndAlphaMatchDoubleReference) {
+  Scene s;
+  NeighborSearch ns(ctx(), make_grid(s.dlo, s.dhi, s.h));
+  Boundary b(ctx(), ns, 1000.0f);
+  b.set_points(s.xb);
+  Dfsph f(ctx(), ns, &b, DfsphParams{});
+  f.set_particles(s.x, s.v, s.m);
+  f.sort_and_list();
+  f.density_alpha();
+  Reference ref = reference(s);
+  std::vector<float> rho = user_order(ns, f.set(), f.rho(), s.x.size());
+  std::vector<float> alpha = user_order(ns, f.set(), f.alpha(), s.x.size());
+  double er = 0, ea = 0;
+  for (size_t i = 0; i < s.x.size(); ++i) {
+    er = std::max(er, std::fabs(rho[i] - ref.rho[i]) / ref.rho[i]);
+    ea = std::max(ea, std::fabs(alpha[i] - ref.alpha[i]) / ref.alpha[i]);
+  }
+  EXPECT_LT(er, 1e-5);
+  EXPECT_LT(ea, 1e-4);  // alpha divides by a sum of squares of gradient sums
+}
+
+TEST_F(DfsphTest, OneDensityIterationMatchesDoubleReference) {
+  Scene s;
+  NeighborSearch ns(ctx(), make_grid(s.dlo, s.dhi, s.h));
+  Boundary b(ctx(), ns, 1000.0f);
+  b.set_points(s.xb);
+  DfsphParams p;
+  p.dt = 1e-3f;
+  p.min_iterations = 1;
+  p.max_iterations = 1;
+  p.warm_start = false;
+  Dfsph f(ctx(), ns, &b, p);
+  f.set_particles(s.x, s.v, s.m);
+  f.sort_and_list();
+  f.density_alpha();
+  DfsphStepStats st = f.solve(1);
+  EXPECT_EQ(st.density_iterations, 1u);
+  EXPECT_FALSE(st.density_converged);  // random velocities compress far beyond 0.01 %
+  // reference: kappa_i = max(rho_i + dt Drho_i/Dt - rho0, 0) alpha_i / dt^2, then
+  // v_i -= dt [sum_j m_j (k_i/rho_i + k_j/rho_j) gW_ij + (k_i/rho_i) sum_k psi_k gW_ik]
+  Reference ref = reference(s);
+  const double dt = p.dt, h = s.h;
+  const size_t n = s.x.size();
+  std::vector<double> kappa(n);
+  for (size_t i = 0; i < n; ++i) {
+    double rate = 0;
+    for (size_t j = 0; j < n; ++j) {
+      Vec d = vec(s.x[i]) - vec(s.x[j]);
+      if (d.norm() < h) rate += s.m[j] * (vec(s.v[i]) - vec(s.v[j])).dot(grad_w(d, h));
+    }
+    for (size_t k = 0; k < s.xb.size(); ++k) {
+      Vec d = vec(s.x[i]) - vec(s.xb[k]);
+      if (d.norm() < h) rate += ref.psi[k] * vec(s.v[i]).dot(grad_w(d, h));
+    }
+    kappa[i] = std::max(ref.rho[i] + dt * rate - 1000.0, 0.0) * ref.alpha[i] / (dt * dt);
+  }
+  std::vector<Point> got = f.velocities();
+  double worst = 0, scale = 0;
+  for (size_t i = 0; i < n; ++i) {
+    Vec a = Vec::Zero(), gb = Vec::Zero();
+    for (size_t j = 0; j < n; ++j) {
+      Vec d = vec(s.x[i]) - vec(s.x[j]);
+      if (d.norm() < h) a += s.m[j] * (kappa[i] / ref.rho[i] + kappa[j] / ref.rho[j]) * grad_w(d, h);
+    }
+    for (size_t k = 0; k < s.xb.size(); ++k) {
+      Vec d = vec(s.x[i]) - vec(s.xb[k]);
+      if (d.norm() < h) gb += ref.psi[k] * grad_w(d, h);
+    }
+    a += kappa[i] / ref.rho[i] * gb;
+    Vec want = vec(s.v[i]) - dt * a;
+    worst = std::max(worst, (vec(got[i]) - want).norm());
+    scale = std::max(scale, (dt * a).norm());
+  }
+  ASSERT_GT(scale, 0.01) << "the iteration changed nothing: not a test";
+  EXPECT_LT(worst, 1e-3 * scale);  // float32 over ~40-term sums of large kappas
+}
+
+TEST_F(DfsphTest, ClosedBoxKeepsMassBitIdenticalAndRunsAreReproducible) {
+  Scene s(8);
+  std::vector<Point> last;
+  for (int rep = 0; rep < 2; ++rep) {
+    NeighborSearch ns(ctx(), make_grid(s.dlo, s.dhi, s.h));
+    Boundary b(ctx(), ns, 1000.0f);
+    b.set_points(s.xb);
+    DfsphParams p;
+    p.dt = 5e-4f;
+    Dfsph f(ctx(), ns, &b, p);
+    f.set_particles(s.x, {}, s.m);
+    const double m0 = f.total_mass();
+    for (int k = 0; k < 20; ++k) f.step();
+    EXPECT_EQ(f.total_mass(), m0);  // bit for bit: masses only move with their particles
+    std::vector<Point> x = f.positions();
+    if (rep == 1) {
+      ASSERT_EQ(x.size(), last.size());
+      EXPECT_EQ(0, std::memcmp(x.data(), last.data(), x.size() * sizeof(Point))) << "two runs differ";
+    }
+    last = x;
+  }
+}
+
+TEST_F(DfsphTest, BadParametersAndParticlesAreRejected) {
+  Scene s(3);
+  NeighborSearch ns(ctx(), make_grid(s.dlo, s.dhi, s.h));
+  for (float dt : {0.0f, -1.0f, std::nanf("")}) {
+    DfsphParams p;
+    p.dt = dt;
+    EXPECT_THROW(Dfsph(ctx(), ns, nullptr, p), Error);
+  }
+  DfsphParams p;
+  p.min_iterations = 5;
+  p.max_iterations = 2;
+  EXPECT_THROW(Dfsph(ctx(), ns, nullptr, p), Error);
+  Dfsph f(ctx(), ns, nullptr, DfsphParams{});
+  std::vector<Point> x = s.x;
+  x[3][1] = std::nanf("");
+  EXPECT_THROW(f.set_particles(x, {}, {}), Error);
+  EXPECT_THROW(f.set_particles(s.x, {Point{0, 0, 0}}, {}), Error);
+  std::vector<float> m(s.x.size(), 1.0f);
+  m[0] = -1.0f;
+  EXPECT_THROW(f.set_particles(s.x, {}, m), Error);
+}
