@@ -221,3 +221,78 @@ TEST_F(DfsphTest, BadParametersAndParticlesAreRejected) {
   m[0] = -1.0f;
   EXPECT_THROW(f.set_particles(s.x, {}, m), Error);
 }
+
+TEST_F(DfsphTest, HydrostaticTankSettlesWithTheHydrostaticPressure) {
+  // A 12 x 12 x 16 column (2,304 particles, r = 5 mm) placed 2.2 r from the
+  // walls of a closed Akinci box, dt = 1 ms, XSPH c = 0.1, 1 s of settling.
+  const float r = 0.005f, h = 4 * r, dx = 2 * r, gap = 2.2f * r;
+  const int nxy = 12, nz = 16;
+  const float L = 2 * gap + (nxy - 1) * dx, top = gap + (nz - 1) * dx, Hc = top + r;
+  float lo[3] = {0, 0, 0}, hi[3] = {L, L, 2 * top}, dlo[3] = {-h, -h, -h}, dhi[3] = {L + h, L + h, 2 * top + h};
+  NeighborSearch ns(ctx(), make_grid(dlo, dhi, h));
+  Boundary b(ctx(), ns, 1000.0f);
+  b.set_points(sample_box(lo, hi, r));
+  DfsphParams p;
+  p.dt = 1e-3f;
+  p.xsph = 0.1f;
+  Dfsph f(ctx(), ns, &b, p);
+  std::vector<Point> x;
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < nxy; ++j)
+      for (int i = 0; i < nxy; ++i) x.push_back({gap + i * dx, gap + j * dx, gap + k * dx});
+  f.set_particles(x, {}, {});
+  const double m0 = f.total_mass(), sqrt_gh = std::sqrt(9.81 * Hc);
+  auto speeds = [&](double& vmax, double& vmean) {
+    vmax = vmean = 0;
+    for (const Point& v : f.velocities()) {
+      double s = vec(v).norm();
+      vmax = std::max(vmax, s);
+      vmean += s;
+    }
+    vmean /= double(x.size());
+  };
+  const int steps = 1000, average_from = 800;
+  std::vector<double> p_avg(x.size(), 0.0);
+  int not_converged = 0;
+  double worst_density_error = 0;
+  for (int s = 1; s <= steps; ++s) {
+    DfsphStepStats st = f.step();
+    not_converged += !st.density_converged;
+    worst_density_error = std::max(worst_density_error, st.density_error);
+    if (s == 1) {
+      double vmax, vmean;
+      speeds(vmax, vmean);
+      EXPECT_LT(vmax, 0.05) << "quiet start: the first step throws particles";
+    }
+    if (s > average_from) {
+      std::vector<float> pr = f.pressures();
+      for (size_t i = 0; i < pr.size(); ++i) p_avg[i] += pr[i] / double(steps - average_from);
+    }
+  }
+  EXPECT_EQ(not_converged, 0);
+  EXPECT_LE(worst_density_error, p.density_tolerance);
+  double vmax, vmean;
+  speeds(vmax, vmean);
+  EXPECT_LT(vmean, 0.01 * sqrt_gh) << "mean speed after 1 s";
+  EXPECT_LT(vmax, 0.05 * sqrt_gh) << "max speed after 1 s";
+  EXPECT_EQ(f.total_mass(), m0);
+  // no particle left the box; pressure slope against depth away from walls and surface
+  double sx = 0, sy = 0, sxx = 0, sxy = 0;
+  int n = 0;
+  std::vector<Point> pos = f.positions();
+  for (size_t i = 0; i < pos.size(); ++i) {
+    for (int a = 0; a < 3; ++a) ASSERT_TRUE(pos[i][a] > lo[a] && pos[i][a] < hi[a]) << "particle " << i << " escaped";
+    const float px = pos[i][0], py = pos[i][1], pz = pos[i][2];
+    if (px < gap + 3 * dx || px > L - gap - 3 * dx || py < gap + 3 * dx || py > L - gap - 3 * dx) continue;
+    if (pz < gap + 3 * dx || pz > top - 3 * dx) continue;
+    const double depth = top - pz;
+    sx += depth;
+    sy += p_avg[i];
+    sxx += depth * depth;
+    sxy += depth * p_avg[i];
+    ++n;
+  }
+  ASSERT_GT(n, 100);
+  const double slope = (n * sxy - sx * sy) / (n * sxx - sx * sx);
+  EXPECT_NEAR(slope / (1000.0 * 9.81), 1.0, 0.02) << "pressure slope " << slope << " Pa/m";
+}
