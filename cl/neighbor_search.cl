@@ -22,23 +22,14 @@ __kernel void ns_keys(__global const float4* pos, uint n, float4 origin, float i
 }
 
 /* perm (sorted -> user), src (user) -> dst (sorted): dst[i] = src[perm[i]]. */
-__kernel void ns_gather_float4(__global const uint* perm, __global const float4* src, uint n,
-                               __global float4* dst) {
-  uint i = get_global_id(0);
-  if (i < n) dst[i] = src[perm[i]];
-}
-
-__kernel void ns_gather_float(__global const uint* perm, __global const float* src, uint n,
-                              __global float* dst) {
-  uint i = get_global_id(0);
-  if (i < n) dst[i] = src[perm[i]];
-}
-
-__kernel void ns_gather_uint(__global const uint* perm, __global const uint* src, uint n,
-                             __global uint* dst) {
-  uint i = get_global_id(0);
-  if (i < n) dst[i] = src[perm[i]];
-}
+#define SOAK_GATHER(name, type)                                                               \
+  __kernel void name(__global const uint* perm, __global const type* src, uint n, __global type* dst) { \
+    uint i = get_global_id(0);                                                                \
+    if (i < n) dst[i] = src[perm[i]];                                                         \
+  }
+SOAK_GATHER(ns_gather_float4, float4)
+SOAK_GATHER(ns_gather_float, float)
+SOAK_GATHER(ns_gather_uint, uint)
 
 /* perm, src (sorted) -> dst (user): dst[perm[i]] = src[i]; perm is a bijection, so no two
  * work-items write one element. */

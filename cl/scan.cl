@@ -3,38 +3,21 @@
  * lib/core/scan.cpp for how W is chosen per device). */
 #include "common.h"
 
-/* in[0..n) user order -> sums[w] = sum of chunk w (w < W). */
-__kernel void scan_chunk_sums(__global const uint* in, uint n, uint chunk, uint W,
-                              __global uint* sums) {
-  uint w = get_global_id(0);
-  if (w >= W) return;
-  uint begin = min(w * chunk, n), end = min(begin + chunk, n);
-  uint s = 0u;
-  for (uint i = begin; i < end; ++i) s += in[i];
-  sums[w] = s;
-}
-
-/* in[0..n) -> wide[w] = sum of chunk w in 64 bits (totals that may pass 2^32). */
-__kernel void scan_chunk_sums_wide(__global const uint* in, uint n, uint chunk, uint W,
-                                   __global ulong* wide) {
-  uint w = get_global_id(0);
-  if (w >= W) return;
-  uint begin = min(w * chunk, n), end = min(begin + chunk, n);
-  ulong s = 0ul;
-  for (uint i = begin; i < end; ++i) s += in[i];
-  wide[w] = s;
-}
-
-/* in[0..n) floats -> fsum[w] = sum of chunk w, in index order (reproducible). */
-__kernel void scan_chunk_sums_float(__global const float* in, uint n, uint chunk, uint W,
-                                    __global float* fsum) {
-  uint w = get_global_id(0);
-  if (w >= W) return;
-  uint begin = min(w * chunk, n), end = min(begin + chunk, n);
-  float s = 0.0f;
-  for (uint i = begin; i < end; ++i) s += in[i];
-  fsum[w] = s;
-}
+/* in[0..n) -> out[w] = sum of chunk w (w < W) in the accumulator type, in index
+ * order (so float sums are reproducible): uint for the scan, ulong for totals
+ * that may pass 2^32, float for convergence values. */
+#define SOAK_CHUNK_SUM(name, in_t, acc_t)                                                  \
+  __kernel void name(__global const in_t* in, uint n, uint chunk, uint W, __global acc_t* out) { \
+    uint w = get_global_id(0);                                                             \
+    if (w >= W) return;                                                                    \
+    uint begin = min(w * chunk, n), end = min(begin + chunk, n);                           \
+    acc_t s = (acc_t)0;                                                                    \
+    for (uint i = begin; i < end; ++i) s += in[i];                                         \
+    out[w] = s;                                                                            \
+  }
+SOAK_CHUNK_SUM(scan_chunk_sums, uint, uint)
+SOAK_CHUNK_SUM(scan_chunk_sums_wide, uint, ulong)
+SOAK_CHUNK_SUM(scan_chunk_sums_float, float, float)
 
 /* sums[0..W) -> exclusive prefix of sums in place, total[0] = sum; one work-group. */
 __kernel void scan_partials(__global uint* sums, uint W, __global uint* total, __local uint* tmp) {

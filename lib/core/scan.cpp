@@ -23,24 +23,23 @@ Scan::Scan(Context& ctx)
   float_partial_ = Buffer<cl_float>(ctx, max_chunks_, "scan.float_partial");
 }
 
-double Scan::sum(const Buffer<cl_float>& in, size_t n) {
-  if (n == 0) return 0.0;
+template <class In, class Acc, class Total>
+Total Scan::chunk_total(Kernel& k, const Buffer<In>& in, size_t n, Buffer<Acc>& partial) {
+  if (n == 0) return Total(0);
   cl_uint W = static_cast<cl_uint>(chunks_for(n));
   cl_uint chunk = static_cast<cl_uint>((n + W - 1) / W);
-  fsums_.args(in, static_cast<cl_uint>(n), chunk, W, float_partial_).run(W);
-  double total = 0.0;
-  for (cl_float v : float_partial_.to_vector(W)) total += v;
+  k.args(in, static_cast<cl_uint>(n), chunk, W, partial).run(W);
+  Total total = 0;
+  for (Acc v : partial.to_vector(W)) total += v;
   return total;
 }
 
+double Scan::sum(const Buffer<cl_float>& in, size_t n) {
+  return chunk_total<cl_float, cl_float, double>(fsums_, in, n, float_partial_);
+}
+
 uint64_t Scan::sum64(const Buffer<cl_uint>& in, size_t n) {
-  if (n == 0) return 0;
-  cl_uint W = static_cast<cl_uint>(chunks_for(n));
-  cl_uint chunk = static_cast<cl_uint>((n + W - 1) / W);
-  wide_.args(in, static_cast<cl_uint>(n), chunk, W, wide_partial_).run(W);
-  uint64_t total = 0;
-  for (cl_ulong v : wide_partial_.to_vector(W)) total += v;
-  return total;
+  return chunk_total<cl_uint, cl_ulong, uint64_t>(wide_, in, n, wide_partial_);
 }
 
 size_t Scan::chunks_for(size_t n) const {

@@ -22,6 +22,10 @@ class Scan {
   size_t chunks_for(size_t n) const;
 
  private:
+  // Per-chunk sums on the device, added on the host in chunk order.
+  template <class In, class Acc, class Total>
+  Total chunk_total(Kernel& k, const Buffer<In>& in, size_t n, Buffer<Acc>& partial);
+
   Context& ctx_;
   Kernel sums_, partials_, apply_, wide_, fsums_;
   Buffer<cl_uint> partial_, total_;

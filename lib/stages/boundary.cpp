@@ -86,7 +86,7 @@ Boundary::Boundary(Context& ctx, NeighborSearch& ns, float rest_density)
 }
 
 void Boundary::set_points(const std::vector<Point>& points) {
-  const Grid& g = ns_.grid();
+  const Grid& g = ns_.grid();  // points must lie in the search domain
   std::vector<cl_float4> host(points.size());
   for (size_t i = 0; i < points.size(); ++i) {
     for (int a = 0; a < 3; ++a)
@@ -101,10 +101,10 @@ void Boundary::set_points(const std::vector<Point>& points) {
   positions_.write(host.data(), count_);
   ns_.update(set_, positions_, count_);
   if (count_ == 0) return;
-  const PointSet& s = ns_.set(set_);
-  psi_kernel_.args(s.sorted_pos, s.particle_cell, static_cast<cl_uint>(count_), ns_.table(set_, set_), g.cell, rho0_,
-                   psi_)
-      .run(count_);
+  Buffer<cl_float> ones(ctx_, count_, "boundary.unit_mass"), sum(ctx_, count_, "boundary.kernel_sum");
+  ones.fill(1.0f, count_);
+  ns_.density(set_, set_, ones, sum);  // sum_k W_bk
+  psi_kernel_.args(sum, static_cast<cl_uint>(count_), rho0_, psi_).run(count_);
 }
 
 }  // namespace soak

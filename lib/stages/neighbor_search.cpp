@@ -294,25 +294,22 @@ void NeighborSearch::density_lists(size_t qi, size_t ti, const Buffer<cl_float>&
       .run(q.count);
 }
 
-void NeighborSearch::to_sorted(size_t si, const Buffer<cl_float>& user, Buffer<cl_float>& sorted) {
+template <class T>
+void NeighborSearch::gather(Kernel& k, size_t si, const Buffer<T>& user, Buffer<T>& sorted) {
   PointSet& s = sets_.at(si);
   check_size(user, s.count, "user-order input");
   check_size(sorted, s.count, "sorted output");
-  gather1_.args(s.perm, user, static_cast<cl_uint>(s.count), sorted).run(s.count);
+  k.args(s.perm, user, static_cast<cl_uint>(s.count), sorted).run(s.count);
 }
 
-void NeighborSearch::to_sorted(size_t si, const Buffer<cl_float4>& user, Buffer<cl_float4>& sorted) {
-  PointSet& s = sets_.at(si);
-  check_size(user, s.count, "user-order input");
-  check_size(sorted, s.count, "sorted output");
-  gather4_.args(s.perm, user, static_cast<cl_uint>(s.count), sorted).run(s.count);
+void NeighborSearch::to_sorted(size_t s, const Buffer<cl_float>& user, Buffer<cl_float>& sorted) {
+  gather(gather1_, s, user, sorted);
 }
-
-void NeighborSearch::to_sorted(size_t si, const Buffer<cl_uint>& user, Buffer<cl_uint>& sorted) {
-  PointSet& s = sets_.at(si);
-  check_size(user, s.count, "user-order input");
-  check_size(sorted, s.count, "sorted output");
-  gatheru_.args(s.perm, user, static_cast<cl_uint>(s.count), sorted).run(s.count);
+void NeighborSearch::to_sorted(size_t s, const Buffer<cl_float4>& user, Buffer<cl_float4>& sorted) {
+  gather(gather4_, s, user, sorted);
+}
+void NeighborSearch::to_sorted(size_t s, const Buffer<cl_uint>& user, Buffer<cl_uint>& sorted) {
+  gather(gatheru_, s, user, sorted);
 }
 
 void NeighborSearch::to_user(size_t si, const Buffer<cl_float>& sorted, Buffer<cl_float>& user) {

@@ -119,6 +119,8 @@ class NeighborSearch {
     std::unique_ptr<NeighborLists> lists;
   };
   void rebuild_table(Link& l);
+  template <class T>
+  void gather(Kernel& k, size_t s, const Buffer<T>& user, Buffer<T>& sorted);
   Link& current(size_t q, size_t t);  // the link, its table rebuilt if stale
   Link& link_of(size_t q, size_t t);
 
