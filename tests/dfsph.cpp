@@ -296,3 +296,84 @@ TEST_F(DfsphTest, HydrostaticTankSettlesWithTheHydrostaticPressure) {
   const double slope = (n * sxy - sx * sy) / (n * sxx - sx * sx);
   EXPECT_NEAR(slope / (1000.0 * 9.81), 1.0, 0.02) << "pressure slope " << slope << " Pa/m";
 }
+
+namespace {
+
+// Dam break of Martin & Moyce (1952), n^2 = 2: a column a = 57.15 mm wide and
+// 2a high in a 40 mm wide slab tank; returns the front Z = x_f / a at T =
+// t sqrt(2g/a), every 10 steps.  The front is the 99.9th percentile of x, so
+// a few splashed particles do not lead it.
+std::vector<std::pair<double, double>> dam_break_front(Context& ctx, float r, float dt) {
+  const float h = 4 * r, dx = 2 * r, gap = 2.2f * r, a = 0.05715f, Hc = 2 * a, W = 0.04f;
+  const int nx = int(std::floor((a - 2 * gap) / dx)) + 1, nz = int(std::floor((Hc - gap) / dx)) + 1,
+            ny = int(std::floor((W - 2 * gap) / dx)) + 1;
+  const float Lt = 8 * a, Ht = 1.5f * Hc;
+  float lo[3] = {0, 0, 0}, hi[3] = {Lt, W, Ht}, dlo[3] = {-h, -h, -h}, dhi[3] = {Lt + h, W + h, Ht + h};
+  NeighborSearch ns(ctx, make_grid(dlo, dhi, h));
+  Boundary b(ctx, ns, 1000.0f);
+  b.set_points(sample_box(lo, hi, r));
+  DfsphParams p;
+  p.dt = dt;
+  p.xsph = 0.1f;  // the hydrostatic tank's setting
+  Dfsph f(ctx, ns, &b, p);
+  std::vector<Point> x;
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i) x.push_back({gap + i * dx, gap + j * dx, gap + k * dx});
+  f.set_particles(x, {}, {});
+  const double Tscale = std::sqrt(2 * 9.81 / a);
+  std::vector<std::pair<double, double>> front;
+  int steps = 0;
+  for (double t = 0; t * Tscale < 3.2; t += dt) {
+    EXPECT_TRUE(f.step().density_converged) << "step " << steps;
+    if (++steps % 10) continue;
+    std::vector<float> xs;
+    for (const Point& q : f.positions()) xs.push_back(q[0]);
+    std::sort(xs.begin(), xs.end());
+    front.push_back({(t + dt) * Tscale, xs[xs.size() - 1 - xs.size() / 1000] / a});
+  }
+  return front;
+}
+
+double z_at(const std::vector<std::pair<double, double>>& f, double T) {
+  for (size_t i = 1; i < f.size(); ++i)
+    if (f[i].first >= T) {
+      double u = (T - f[i - 1].first) / (f[i].first - f[i - 1].first);
+      return f[i - 1].second + u * (f[i].second - f[i - 1].second);
+    }
+  return f.back().second;
+}
+
+}  // namespace
+
+TEST_F(DfsphTest, DamBreakFrontFollowsMartinAndMoyce) {
+  // Martin & Moyce 1952, n^2 = 2, Tables 2 and 6 (method.md section 4).
+  const double mm[][2] = {{0.84, 1.22}, {1.19, 1.44}, {1.43, 1.67}, {1.63, 1.89}, {1.83, 2.11},
+                          {1.98, 2.33}, {2.20, 2.56}, {2.32, 2.78}, {2.51, 3.00}, {2.65, 3.22},
+                          {2.83, 3.44}, {2.98, 3.67}};
+  auto coarse = dam_break_front(ctx(), 0.0025f, 5e-4f);  // 1,320 particles
+  auto fine = dam_break_front(ctx(), 0.0018f, 3.5e-4f);  // 3,906 particles
+  // one start delay dT in [0, 0.5] fitted for the finer run (the experiment's
+  // gate opens over a finite time); report the error without it too
+  double best_dt = 0, best_mean = 1e9, best_max = 0, mean0 = 0, max0 = 0;
+  for (double dT = 0; dT <= 0.5 + 1e-9; dT += 0.01) {
+    double mean = 0, mx = 0;
+    for (const auto& e : mm) {
+      double err = std::fabs(z_at(fine, e[0] - dT) - e[1]) / e[1];
+      mean += err / std::size(mm);
+      mx = std::max(mx, err);
+    }
+    if (dT == 0) mean0 = mean, max0 = mx;
+    if (mean < best_mean) best_dt = dT, best_mean = mean, best_max = mx;
+  }
+  std::printf("dam break: without delay mean %.1f %% max %.1f %%; fitted dT = %.2f: mean %.1f %% max %.1f %%\n",
+              100 * mean0, 100 * max0, best_dt, 100 * best_mean, 100 * best_max);
+  EXPECT_LE(best_mean, 0.05);
+  EXPECT_LE(best_max, 0.10);
+  // convergence: the two resolutions' fronts agree within 3 % over T in [0.5, 3]
+  double worst = 0;
+  for (double T = 0.5; T <= 3.0 + 1e-9; T += 0.05)
+    worst = std::max(worst, std::fabs(z_at(fine, T) - z_at(coarse, T)) / z_at(fine, T));
+  std::printf("dam break: coarse and fine fronts differ by at most %.1f %%\n", 100 * worst);
+  EXPECT_LE(worst, 0.03);
+}
