@@ -135,6 +135,29 @@ __kernel void dfsph_accelerate(__global float4* v, uint n, float4 g, float dt) {
   if (i < n) v[i] += dt * g;
 }
 
+/* x, v (any order) -> partial[w] = (max |v|, non-finite count, count whose next
+ * position x + dt v leaves [lo, hi]) over chunk w. */
+__kernel void dfsph_health(__global const float4* x, __global const float4* v, uint n, uint chunk, uint W,
+                           float dt, float4 lo, float4 hi, __global float4* partial) {
+  uint w = get_global_id(0);
+  if (w >= W) return;
+  uint begin = min(w * chunk, n), end = min(begin + chunk, n);
+  float vmax = 0.0f, bad = 0.0f, out = 0.0f;
+  for (uint i = begin; i < end; ++i) {
+    float4 xi = x[i], vi = v[i];
+    int4 fx = isfinite(xi), fv = isfinite(vi); /* -1 for true */
+    if ((fx.x & fx.y & fx.z & fv.x & fv.y & fv.z) == 0) {
+      bad += 1.0f;
+      continue;
+    }
+    vmax = fmax(vmax, length(vi.xyz));
+    float4 next = xi + dt * vi;
+    int4 below = isless(next, lo), above = isgreater(next, hi);
+    if ((below.x | below.y | below.z | above.x | above.y | above.z) & 1) out += 1.0f;
+  }
+  partial[w] = (float4)(vmax, bad, out, 0.0f);
+}
+
 /* x, v -> x + dt v. */
 __kernel void dfsph_advect(__global float4* x, __global const float4* v, uint n, float dt) {
   uint i = get_global_id(0);

@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <random>
 
 using namespace soak;
@@ -303,24 +304,38 @@ namespace {
 // 2a high in a 40 mm wide slab tank; returns the front Z = x_f / a at T =
 // t sqrt(2g/a), every 10 steps.  The front is the 99.9th percentile of x, so
 // a few splashed particles do not lead it.
+struct DamBreak {
+  static constexpr float a = 0.05715f;
+  float r, box_hi[3];
+  std::unique_ptr<NeighborSearch> ns;
+  std::unique_ptr<Boundary> walls;
+  std::unique_ptr<Dfsph> fluid;
+  DamBreak(Context& ctx, float r_, DfsphParams p) : r(r_) {
+    const float h = 4 * r, dx = 2 * r, gap = 2.2f * r, Hc = 2 * a, W = 0.04f;
+    const int nx = int(std::floor((a - 2 * gap) / dx)) + 1, nz = int(std::floor((Hc - gap) / dx)) + 1,
+              ny = int(std::floor((W - 2 * gap) / dx)) + 1;
+    float lo[3] = {0, 0, 0}, hi[3] = {8 * a, W, 1.5f * Hc}, dlo[3] = {-h, -h, -h},
+          dhi[3] = {hi[0] + h, hi[1] + h, hi[2] + h};
+    std::copy(hi, hi + 3, box_hi);
+    ns = std::make_unique<NeighborSearch>(ctx, make_grid(dlo, dhi, h));
+    walls = std::make_unique<Boundary>(ctx, *ns, 1000.0f);
+    walls->set_points(sample_box(lo, hi, r));
+    p.xsph = 0.1f;  // the hydrostatic tank's setting
+    fluid = std::make_unique<Dfsph>(ctx, *ns, walls.get(), p);
+    std::vector<Point> x;
+    for (int k = 0; k < nz; ++k)
+      for (int j = 0; j < ny; ++j)
+        for (int i = 0; i < nx; ++i) x.push_back({gap + i * dx, gap + j * dx, gap + k * dx});
+    fluid->set_particles(x, {}, {});
+  }
+};
+
 std::vector<std::pair<double, double>> dam_break_front(Context& ctx, float r, float dt) {
-  const float h = 4 * r, dx = 2 * r, gap = 2.2f * r, a = 0.05715f, Hc = 2 * a, W = 0.04f;
-  const int nx = int(std::floor((a - 2 * gap) / dx)) + 1, nz = int(std::floor((Hc - gap) / dx)) + 1,
-            ny = int(std::floor((W - 2 * gap) / dx)) + 1;
-  const float Lt = 8 * a, Ht = 1.5f * Hc;
-  float lo[3] = {0, 0, 0}, hi[3] = {Lt, W, Ht}, dlo[3] = {-h, -h, -h}, dhi[3] = {Lt + h, W + h, Ht + h};
-  NeighborSearch ns(ctx, make_grid(dlo, dhi, h));
-  Boundary b(ctx, ns, 1000.0f);
-  b.set_points(sample_box(lo, hi, r));
   DfsphParams p;
   p.dt = dt;
-  p.xsph = 0.1f;  // the hydrostatic tank's setting
-  Dfsph f(ctx, ns, &b, p);
-  std::vector<Point> x;
-  for (int k = 0; k < nz; ++k)
-    for (int j = 0; j < ny; ++j)
-      for (int i = 0; i < nx; ++i) x.push_back({gap + i * dx, gap + j * dx, gap + k * dx});
-  f.set_particles(x, {}, {});
+  DamBreak db(ctx, r, p);
+  Dfsph& f = *db.fluid;
+  const float a = DamBreak::a;
   const double Tscale = std::sqrt(2 * 9.81 / a);
   std::vector<std::pair<double, double>> front;
   int steps = 0;
@@ -376,4 +391,42 @@ TEST_F(DfsphTest, DamBreakFrontFollowsMartinAndMoyce) {
     worst = std::max(worst, std::fabs(z_at(fine, T) - z_at(coarse, T)) / z_at(fine, T));
   std::printf("dam break: coarse and fine fronts differ by at most %.1f %%\n", 100 * worst);
   EXPECT_LE(worst, 0.03);
+}
+
+TEST_F(DfsphTest, TooLargeStepsAreReportedNeverSilent) {
+  // dt from stable to clearly unstable (CFL numbers up to ~3): every run
+  // either ends with every particle finite and inside the tank, or stops with
+  // SOAK_ERROR_NUMERICAL naming the step and the setting.
+  int failures = 0;
+  for (float dt : {5e-4f, 2e-3f, 8e-3f, 16e-3f}) {
+    DfsphParams p;
+    p.dt = dt;
+    DamBreak db(ctx(), 0.0025f, p);
+    try {
+      for (double t = 0; t < 0.3; t += db.fluid->step().dt) {
+      }
+      for (const Point& q : db.fluid->positions())
+        for (int a = 0; a < 3; ++a) ASSERT_TRUE(q[a] >= 0 && q[a] <= db.box_hi[a]) << "dt " << dt << ": silent escape";
+    } catch (const Error& e) {
+      ++failures;
+      EXPECT_EQ(e.status(), SOAK_ERROR_NUMERICAL);
+      std::string msg = e.what();
+      EXPECT_NE(msg.find("step "), std::string::npos) << msg;
+      EXPECT_NE(msg.find("dt = "), std::string::npos) << msg;
+      EXPECT_GE(dt, 8e-3f) << "a stable step was reported: " << msg;
+    }
+  }
+  EXPECT_EQ(failures, 2) << "16 ms (CFL ~3) and 8 ms (CFL ~2) must be caught";
+  // the same 16 ms cap with the CFL limit runs through
+  DfsphParams p;
+  p.dt = 16e-3f;
+  p.cfl = 0.2f;
+  DamBreak db(ctx(), 0.0025f, p);
+  double t = 0, worst_cfl = 0;
+  while (t < 0.3) {
+    DfsphStepStats st = db.fluid->step();
+    t += st.dt;
+    worst_cfl = std::max(worst_cfl, st.cfl_number);
+  }
+  EXPECT_LT(worst_cfl, 0.5);
 }

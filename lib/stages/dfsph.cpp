@@ -3,7 +3,9 @@
 #include "core/error.hpp"
 #include "core/scan.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 namespace soak {
 
@@ -20,8 +22,19 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
       advect_(ctx, "dfsph", "dfsph_advect"),
       warm_(ctx, "dfsph", "dfsph_warm_start"),
       xsph_(ctx, "dfsph", "dfsph_xsph"),
+      health_(ctx, "dfsph", "dfsph_health"),
       scan_(ctx) {
   if (!(p_.dt > 0.0f) || !std::isfinite(p_.dt)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: dt must be > 0");
+  if (!(p_.cfl >= 0.0f) || !std::isfinite(p_.cfl)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: cfl must be >= 0");
+  if (!(p_.max_speed >= 0.0f)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: max_speed must be >= 0");
+  if (p_.max_speed == 0.0f) {
+    const Grid& g = ns_.grid();
+    double L = 0, gn = std::sqrt(double(p_.gravity[0]) * p_.gravity[0] + double(p_.gravity[1]) * p_.gravity[1] +
+                                 double(p_.gravity[2]) * p_.gravity[2]);
+    for (int a = 0; a < 3; ++a) L = std::max(L, double(g.domain_max[a]) - g.origin[a]);
+    p_.max_speed = float(std::max(1.0, 10.0 * std::sqrt(2.0 * gn * L)));
+  }
+  dt_ = p_.dt;
   if (!(p_.rest_density > 0.0f)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: rest density must be > 0");
   if (p_.max_iterations < 1 || p_.min_iterations > p_.max_iterations)
     fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: need 1 <= max_iterations and min_iterations <= max_iterations");
@@ -114,7 +127,7 @@ Dfsph::Neighbours Dfsph::neighbours() const {
 void Dfsph::correct(const Neighbours& nb, Buffer<cl_float>& kappa_sum) {
   correct_
       .args(x_, v_, m_, rho_, kappa_, kappa_sum, cl_uint(n_), nb.ff->offsets, nb.ff->indices, *nb.xb, *nb.psi,
-            *nb.fb_off, *nb.fb_idx, ns_.grid().cell, p_.dt)
+            *nb.fb_off, *nb.fb_idx, ns_.grid().cell, dt_)
       .run(n_);
 }
 
@@ -129,7 +142,7 @@ void Dfsph::density_alpha() {
 DfsphStepStats Dfsph::solve(uint32_t mode) {
   const Neighbours nb = neighbours();
   Buffer<cl_float>& ksum = mode == 0 ? kappa_sum_div_ : kappa_sum_den_;
-  const float h = ns_.grid().cell, dt = p_.dt;
+  const float h = ns_.grid().cell, dt = dt_;
   const float tol = mode == 0 ? p_.divergence_tolerance : p_.density_tolerance;
   DfsphStepStats st;
   uint32_t& iters = mode == 0 ? st.divergence_iterations : st.density_iterations;
@@ -168,10 +181,24 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
 
 DfsphStepStats Dfsph::step() {
   if (n_ == 0) return {};
+  ++steps_;
+  // CFL: dt (v + |g| dt) <= cfl * 2r (r = h / 4), v the last step's max speed,
+  // so the speed gravity adds within the step counts too (and a fluid at rest
+  // gets a bounded first step): dt = (-v + sqrt(v^2 + 4 |g| cfl 2r)) / (2 |g|).
+  dt_ = p_.dt;
+  const float diameter = ns_.grid().cell / 2.0f;
+  if (p_.cfl > 0.0f) {
+    const double g = std::sqrt(double(p_.gravity[0]) * p_.gravity[0] + double(p_.gravity[1]) * p_.gravity[1] +
+                               double(p_.gravity[2]) * p_.gravity[2]);
+    const double v = last_max_speed_, c = double(p_.cfl) * diameter;
+    double limit = g > 0 ? (-v + std::sqrt(v * v + 4 * g * c)) / (2 * g) : (v > 0 ? c / v : double(p_.dt));
+    dt_ = float(std::min<double>(p_.dt, limit));
+  }
   sort_and_list();
   density_alpha();
-  const float dt = p_.dt;
   DfsphStepStats st;
+  st.step = steps_;
+  st.dt = dt_;
   if (p_.divergence_solve) {
     DfsphStepStats d = solve(0);
     st.divergence_iterations = d.divergence_iterations;
@@ -184,12 +211,56 @@ DfsphStepStats Dfsph::step() {
     v_.swap(tmp4_);
   }
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
-  accelerate_.args(v_, cl_uint(n_), g, dt).run(n_);
+  accelerate_.args(v_, cl_uint(n_), g, dt_).run(n_);
   DfsphStepStats d = solve(1);
   st.density_iterations = d.density_iterations;
   st.density_error = d.density_error;
   st.density_converged = d.density_converged;
-  advect_.args(x_, v_, cl_uint(n_), dt).run(n_);
+  unconverged_streak_ = st.density_converged ? 0 : unconverged_streak_ + 1;
+  st.unconverged_streak = unconverged_streak_;
+  // Health before the positions move: one small readback per step.
+  const cl_uint W = static_cast<cl_uint>(scan_.chunks_for(n_));
+  const cl_uint chunk = static_cast<cl_uint>((n_ + W - 1) / W);
+  if (health_partial_.size() < W) health_partial_ = Buffer<cl_float4>(ctx_, W, "dfsph.health");
+  const Grid& grid = ns_.grid();
+  const cl_float4 lo{{grid.origin[0], grid.origin[1], grid.origin[2], 0.0f}};
+  const cl_float4 hi{{grid.domain_max[0], grid.domain_max[1], grid.domain_max[2], 0.0f}};
+  health_.args(x_, v_, cl_uint(n_), chunk, W, dt_, lo, hi, health_partial_).run(W);
+  double vmax = 0, bad = 0, leaving = 0;
+  for (const cl_float4& h : health_partial_.to_vector(W)) {
+    vmax = std::max<double>(vmax, h.s[0]);
+    bad += h.s[1];
+    leaving += h.s[2];
+  }
+  st.cfl_number = vmax * dt_ / diameter;
+  auto setting = [&] {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "dt = %.3g s%s, %zu particles", double(dt_), p_.cfl > 0 ? " (CFL)" : "", n_);
+    return std::string(buf);
+  };
+  if (bad > 0)
+    fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(bad)) +
+                                   " particles have a non-finite position or velocity (" + setting() +
+                                   "); reduce dt or enable the CFL limit");
+  if (vmax > p_.max_speed)
+    fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": a particle reached " +
+                                   std::to_string(vmax) + " m/s, beyond the limit of " +
+                                   std::to_string(p_.max_speed) + " m/s (" + setting() + "); the solve blew up");
+  if (leaving > 0) {
+    char cfl[64];
+    std::snprintf(cfl, sizeof cfl, "%.2f", st.cfl_number);
+    fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(leaving)) +
+                                   " particles would leave the domain, through a boundary where it is closed (" +
+                                   setting() + ", CFL number " + cfl + "; keep it below ~0.5)");
+  }
+  if (unconverged_streak_ >= p_.max_unconverged_steps)
+    fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": the density solve hit its cap of " +
+                                   std::to_string(p_.max_iterations) + " iterations " +
+                                   std::to_string(unconverged_streak_) + " steps in a row (" + setting() +
+                                   ", error " + std::to_string(st.density_error) + ")");
+  last_max_speed_ = vmax;
+  st.max_speed = vmax;
+  advect_.args(x_, v_, cl_uint(n_), dt_).run(n_);
   return st;
 }
 

@@ -17,7 +17,8 @@ namespace soak {
 struct DfsphParams {
   float rest_density = 1000.0f;
   float gravity[3] = {0.0f, 0.0f, -9.81f};
-  float dt = 1e-3f;
+  float dt = 1e-3f;          // fixed step, or the largest one with a CFL factor
+  float cfl = 0.0f;          // > 0: dt = min(dt, cfl * 2r / max speed) each step (SPlisHSPlasH: 0.4 * 0.5)
   float density_tolerance = 1e-4f;     // average density error / rho0 (0.01 %)
   float divergence_tolerance = 1e-3f;  // average dt Drho/Dt / rho0 (0.1 %)
   uint32_t min_iterations = 2, max_iterations = 100;
@@ -31,9 +32,20 @@ struct DfsphParams {
   // The divergence solve leaves alone particles with fewer neighbours
   // (fluid and boundary, i excluded): free-surface particles.
   uint32_t divergence_min_neighbours = 20;
+  // Failure detection, each SOAK_ERROR_NUMERICAL: a non-finite state; a speed
+  // above max_speed (0: 10 sqrt(2 |g| L), L the largest domain extent); a
+  // particle about to leave the domain (with the domain closed by walls, it
+  // tunnelled through one); this many consecutive density solves at the cap.
+  float max_speed = 0.0f;
+  uint32_t max_unconverged_steps = 10;
 };
 
 struct DfsphStepStats {
+  uint64_t step = 0;       // 1-based index of this step
+  double dt = 0;           // the step size used
+  double max_speed = 0;    // after the step
+  double cfl_number = 0;   // max speed * dt / particle diameter (SPlisHSPlasH keeps it <= 0.2)
+  uint32_t unconverged_streak = 0;  // consecutive steps whose density solve hit the cap
   uint32_t density_iterations = 0, divergence_iterations = 0;
   double density_error = 0, divergence_error = 0;  // average, / rho0, at exit
   bool density_converged = true, divergence_converged = true;
@@ -46,6 +58,10 @@ class Dfsph {
 
   // Caller's order; velocities and masses may be empty (zero / uniform mass).
   void set_particles(const std::vector<Point>& x, const std::vector<Point>& v, const std::vector<float>& m);
+  // Throws SOAK_ERROR_NUMERICAL, naming the step and the setting, when the
+  // step produced a non-finite or runaway state or the density solve kept
+  // failing; positions are then not advanced (the caller's last frame stays
+  // the last good one).
   DfsphStepStats step();
 
   size_t count() const { return n_; }
@@ -86,7 +102,12 @@ class Dfsph {
   const Boundary* boundary_;
   DfsphParams p_;
   size_t set_, n_ = 0;
-  Kernel density_alpha_, residual_, correct_, accelerate_, advect_, warm_, xsph_;
+  Kernel density_alpha_, residual_, correct_, accelerate_, advect_, warm_, xsph_, health_;
+  Buffer<cl_float4> health_partial_;
+  uint64_t steps_ = 0;
+  uint32_t unconverged_streak_ = 0;
+  double last_max_speed_ = 0;
+  float dt_ = 0;  // the current step
   Scan scan_;
   Buffer<cl_float4> x_, v_, tmp4_;
   Buffer<cl_float> m_, rho_, alpha_, kappa_, kappa_sum_div_, kappa_sum_den_, err_, tmp1_;
