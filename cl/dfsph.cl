@@ -74,7 +74,9 @@ __kernel void dfsph_residual(__global const float4* x, __global const float4* v,
     float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
     rate += psi[k] * dot(vi, soak_cubic_grad(d, r, h));
   }
-  float e = mode == 0u ? fmax(rate, 0.0f) * dt : fmax(rho[i] + dt * rate - rho0, 0.0f);
+  /* fmax(NaN, 0) would be 0: keep a NaN so the average error exposes it */
+  float raw = mode == 0u ? rate * dt : rho[i] + dt * rate - rho0;
+  float e = isnan(raw) ? raw : fmax(raw, 0.0f);
   if (neighbours < min_neighbours) e = 0.0f;
   float k = e * alpha[i] / (dt * dt);
   kappa[i] = k;
@@ -136,7 +138,7 @@ __kernel void dfsph_accelerate(__global float4* v, uint n, float4 g, float dt) {
 }
 
 /* x, v (any order) -> partial[w] = (max |v|, non-finite count, count whose next
- * position x + dt v leaves [lo, hi]) over chunk w. */
+ * position x + dt v leaves [lo, hi], the container or the domain) over chunk w. */
 __kernel void dfsph_health(__global const float4* x, __global const float4* v, uint n, uint chunk, uint W,
                            float dt, float4 lo, float4 hi, __global float4* partial) {
   uint w = get_global_id(0);

@@ -122,24 +122,28 @@ TEST_F(DfsphTest, DensityAndAlphaMatchDoubleReference) {
   EXPECT_LT(ea, 1e-4);  // alpha divides by a sum of squares of gradient sums
 }
 
-TEST_F(DfsphTest, OneDensityIterationMatchesDoubleReference) {
+namespace {
+
+// One iteration of solve(mode) from random velocities against the reference.
+void check_one_iteration(Context& ctx, uint32_t mode) {
   Scene s;
-  NeighborSearch ns(ctx(), make_grid(s.dlo, s.dhi, s.h));
-  Boundary b(ctx(), ns, 1000.0f);
+  NeighborSearch ns(ctx, make_grid(s.dlo, s.dhi, s.h));
+  Boundary b(ctx, ns, 1000.0f);
   b.set_points(s.xb);
   DfsphParams p;
   p.dt = 1e-3f;
   p.min_iterations = 1;
   p.max_iterations = 1;
   p.warm_start = false;
-  Dfsph f(ctx(), ns, &b, p);
+  Dfsph f(ctx, ns, &b, p);
   f.set_particles(s.x, s.v, s.m);
   f.sort_and_list();
   f.density_alpha();
-  DfsphStepStats st = f.solve(1);
-  EXPECT_EQ(st.density_iterations, 1u);
-  EXPECT_FALSE(st.density_converged);  // random velocities compress far beyond 0.01 %
-  // reference: kappa_i = max(rho_i + dt Drho_i/Dt - rho0, 0) alpha_i / dt^2, then
+  DfsphStepStats st = f.solve(mode);
+  EXPECT_EQ(mode ? st.density_iterations : st.divergence_iterations, 1u);
+  EXPECT_FALSE(mode ? st.density_converged : st.divergence_converged);  // random velocities: far beyond tolerance
+  // reference: kappa_i = e_i alpha_i / dt^2 with e_i = max(rho_i + dt Drho_i/Dt - rho0, 0)
+  // (density) or max(Drho_i/Dt, 0) dt for particles with >= 20 neighbours (divergence), then
   // v_i -= dt [sum_j m_j (k_i/rho_i + k_j/rho_j) gW_ij + (k_i/rho_i) sum_k psi_k gW_ik]
   Reference ref = reference(s);
   const double dt = p.dt, h = s.h;
@@ -147,15 +151,17 @@ TEST_F(DfsphTest, OneDensityIterationMatchesDoubleReference) {
   std::vector<double> kappa(n);
   for (size_t i = 0; i < n; ++i) {
     double rate = 0;
+    int neighbours = -1;  // i itself is not counted
     for (size_t j = 0; j < n; ++j) {
       Vec d = vec(s.x[i]) - vec(s.x[j]);
-      if (d.norm() < h) rate += s.m[j] * (vec(s.v[i]) - vec(s.v[j])).dot(grad_w(d, h));
+      if (d.norm() < h) rate += s.m[j] * (vec(s.v[i]) - vec(s.v[j])).dot(grad_w(d, h)), ++neighbours;
     }
     for (size_t k = 0; k < s.xb.size(); ++k) {
       Vec d = vec(s.x[i]) - vec(s.xb[k]);
-      if (d.norm() < h) rate += ref.psi[k] * vec(s.v[i]).dot(grad_w(d, h));
+      if (d.norm() < h) rate += ref.psi[k] * vec(s.v[i]).dot(grad_w(d, h)), ++neighbours;
     }
-    kappa[i] = std::max(ref.rho[i] + dt * rate - 1000.0, 0.0) * ref.alpha[i] / (dt * dt);
+    double e = mode ? std::max(ref.rho[i] + dt * rate - 1000.0, 0.0) : (neighbours >= 20 ? std::max(rate, 0.0) * dt : 0);
+    kappa[i] = e * ref.alpha[i] / (dt * dt);
   }
   std::vector<Point> got = f.velocities();
   double worst = 0, scale = 0;
@@ -175,8 +181,13 @@ TEST_F(DfsphTest, OneDensityIterationMatchesDoubleReference) {
     scale = std::max(scale, (dt * a).norm());
   }
   ASSERT_GT(scale, 0.01) << "the iteration changed nothing: not a test";
-  EXPECT_LT(worst, 1e-3 * scale);  // float32 over ~40-term sums of large kappas
+  EXPECT_LT(worst, 1e-3 * scale) << "mode " << mode;  // float32 over ~40-term sums of large kappas
 }
+
+}  // namespace
+
+TEST_F(DfsphTest, OneDensityIterationMatchesDoubleReference) { check_one_iteration(ctx(), 1); }
+TEST_F(DfsphTest, OneDivergenceIterationMatchesDoubleReference) { check_one_iteration(ctx(), 0); }
 
 TEST_F(DfsphTest, ClosedBoxKeepsMassBitIdenticalAndRunsAreReproducible) {
   Scene s(8);
@@ -221,6 +232,22 @@ TEST_F(DfsphTest, BadParametersAndParticlesAreRejected) {
   std::vector<float> m(s.x.size(), 1.0f);
   m[0] = -1.0f;
   EXPECT_THROW(f.set_particles(s.x, {}, m), Error);
+  x = s.x;
+  x[0][2] = 5.0f;  // outside the domain
+  EXPECT_THROW(f.set_particles(x, {}, {}), Error);
+  DfsphParams q;
+  q.max_unconverged_steps = 0;
+  EXPECT_THROW(Dfsph(ctx(), ns, nullptr, q), Error);
+  // a boundary that was never given points
+  Boundary empty(ctx(), ns, 1000.0f);
+  Dfsph g(ctx(), ns, &empty, DfsphParams{});
+  g.set_particles(s.x, {}, {});
+  try {
+    g.step();
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_INVALID_ARGUMENT) << e.what();
+  }
 }
 
 TEST_F(DfsphTest, HydrostaticTankSettlesWithTheHydrostaticPressure) {
@@ -236,6 +263,9 @@ TEST_F(DfsphTest, HydrostaticTankSettlesWithTheHydrostaticPressure) {
   DfsphParams p;
   p.dt = 1e-3f;
   p.xsph = 0.1f;
+  p.has_container = true;
+  std::copy(lo, lo + 3, p.container_min);
+  std::copy(hi, hi + 3, p.container_max);
   Dfsph f(ctx(), ns, &b, p);
   std::vector<Point> x;
   for (int k = 0; k < nz; ++k)
@@ -321,6 +351,9 @@ struct DamBreak {
     walls = std::make_unique<Boundary>(ctx, *ns, 1000.0f);
     walls->set_points(sample_box(lo, hi, r));
     p.xsph = 0.1f;  // the hydrostatic tank's setting
+    p.has_container = true;  // leaving the tank is tunnelling through its walls
+    std::copy(lo, lo + 3, p.container_min);
+    std::copy(hi, hi + 3, p.container_max);
     fluid = std::make_unique<Dfsph>(ctx, *ns, walls.get(), p);
     std::vector<Point> x;
     for (int k = 0; k < nz; ++k)

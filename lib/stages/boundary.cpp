@@ -16,7 +16,9 @@ void check_spacing(float spacing, const char* what) {
 // Fewest intervals no longer than `spacing`; the relative slack keeps float
 // inputs such as 0.1f / 0.01f (10.0000003 in double) at 10.
 int intervals(double length, double spacing) {
-  return std::max(1, int(std::ceil(length / spacing * (1.0 - 1e-6))));
+  double n = std::ceil(length / spacing * (1.0 - 1e-6));
+  if (n > 1e6) fail(SOAK_ERROR_INVALID_ARGUMENT, "shape sampling: more than 1e6 samples along one edge");
+  return std::max(1, int(n));
 }
 
 }  // namespace
@@ -43,18 +45,24 @@ std::vector<Point> sample_box(const float lo[3], const float hi[3], float spacin
     if (!(lo[a] < hi[a])) fail(SOAK_ERROR_INVALID_ARGUMENT, "box: min must be below max on every axis");
   int n[3];
   for (int a = 0; a < 3; ++a) n[a] = intervals(double(hi[a]) - lo[a], spacing);
-  // lattice points (i, j, k) with at least one index on its extreme: each once
+  // lattice points (i, j, k) with at least one index on its extreme, each
+  // once; for inner (i, j) only k = 0 and k = n[2], so the work is O(surface)
   std::vector<Point> out;
+  auto emit = [&](int i, int j, int k) {
+    int idx[3] = {i, j, k};
+    Point p;
+    for (int a = 0; a < 3; ++a) p[a] = float(lo[a] + (double(hi[a]) - lo[a]) * idx[a] / n[a]);
+    out.push_back(p);
+  };
   for (int i = 0; i <= n[0]; ++i)
-    for (int j = 0; j <= n[1]; ++j)
-      for (int k = 0; k <= n[2]; ++k) {
-        bool face = i == 0 || i == n[0] || j == 0 || j == n[1] || k == 0 || k == n[2];
-        if (!face) continue;
-        int idx[3] = {i, j, k};
-        Point p;
-        for (int a = 0; a < 3; ++a) p[a] = float(lo[a] + (double(hi[a]) - lo[a]) * idx[a] / n[a]);
-        out.push_back(p);
+    for (int j = 0; j <= n[1]; ++j) {
+      if (i == 0 || i == n[0] || j == 0 || j == n[1]) {
+        for (int k = 0; k <= n[2]; ++k) emit(i, j, k);
+      } else {
+        emit(i, j, 0);
+        emit(i, j, n[2]);
       }
+    }
   return out;
 }
 

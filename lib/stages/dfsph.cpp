@@ -27,6 +27,11 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
   if (!(p_.dt > 0.0f) || !std::isfinite(p_.dt)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: dt must be > 0");
   if (!(p_.cfl >= 0.0f) || !std::isfinite(p_.cfl)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: cfl must be >= 0");
   if (!(p_.max_speed >= 0.0f)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: max_speed must be >= 0");
+  if (p_.max_unconverged_steps < 1) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: max_unconverged_steps must be >= 1");
+  if (p_.has_container)
+    for (int a = 0; a < 3; ++a)
+      if (!(p_.container_min[a] < p_.container_max[a]))
+        fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: container min must be below max on every axis");
   if (p_.max_speed == 0.0f) {
     const Grid& g = ns_.grid();
     double L = 0, gn = std::sqrt(double(p_.gravity[0]) * p_.gravity[0] + double(p_.gravity[1]) * p_.gravity[1] +
@@ -34,6 +39,7 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
     for (int a = 0; a < 3; ++a) L = std::max(L, double(g.domain_max[a]) - g.origin[a]);
     p_.max_speed = float(std::max(1.0, 10.0 * std::sqrt(2.0 * gn * L)));
   }
+  speed_limit_ = p_.max_speed;
   dt_ = p_.dt;
   if (!(p_.rest_density > 0.0f)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: rest density must be > 0");
   if (p_.max_iterations < 1 || p_.min_iterations > p_.max_iterations)
@@ -53,10 +59,17 @@ void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>&
   std::vector<cl_float4> hx(n), hv(n);
   std::vector<cl_float> hm(n);
   std::vector<cl_uint> id(n);
+  const Grid& grid = ns_.grid();
+  double vmax0 = 0;
   for (size_t i = 0; i < n; ++i) {
-    for (int a = 0; a < 3; ++a)
+    for (int a = 0; a < 3; ++a) {
       if (!std::isfinite(x[i][a]) || (!v.empty() && !std::isfinite(v[i][a])))
         fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid particle " + std::to_string(i) + " is not finite");
+      if (x[i][a] < grid.origin[a] || x[i][a] > grid.domain_max[a])
+        fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid particle " + std::to_string(i) + " lies outside the domain");
+    }
+    if (!v.empty()) vmax0 = std::max(vmax0, std::sqrt(double(v[i][0]) * v[i][0] + double(v[i][1]) * v[i][1] +
+                                                      double(v[i][2]) * v[i][2]));
     hx[i] = cl_float4{{x[i][0], x[i][1], x[i][2], 0.0f}};
     hv[i] = v.empty() ? cl_float4{{0, 0, 0, 0}} : cl_float4{{v[i][0], v[i][1], v[i][2], 0.0f}};
     hm[i] = m.empty() ? m0 : m[i];
@@ -88,6 +101,14 @@ void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>&
   id_.write(id.data(), n);
   kappa_sum_div_.fill(0.0f, n);
   kappa_sum_den_.fill(0.0f, n);
+  rho_.fill(0.0f, n);
+  alpha_.fill(0.0f, n);
+  // a new run: counters restart, the first CFL step sees the initial speeds,
+  // and the speed limit leaves room for them (a jet at rest density, say)
+  steps_ = 0;
+  unconverged_streak_ = 0;
+  last_max_speed_ = vmax0;
+  speed_limit_ = std::max<double>(p_.max_speed, 10.0 * vmax0);
 }
 
 void Dfsph::sort_and_list() {
@@ -167,7 +188,10 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
     residual();
     // the one readback of an iteration: the average error
     error = n_ ? scan_.sum(err_, n_) / double(n_) / p_.rest_density : 0.0;
-    if (!std::isfinite(error)) fail(SOAK_ERROR_NUMERICAL, "fluid: the pressure solve produced a non-finite error");
+    if (!std::isfinite(error))
+      fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": the " +
+                                     (mode == 0 ? "divergence" : "density") + " solve met a non-finite state (" +
+                                     setting() + "); reduce dt or enable the CFL limit");
     if (error <= tol && it >= p_.min_iterations) {
       converged = true;
       break;
@@ -179,8 +203,16 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
   return st;
 }
 
+std::string Dfsph::setting() const {
+  char buf[160];
+  std::snprintf(buf, sizeof buf, "dt = %.3g s%s, %zu particles", double(dt_), p_.cfl > 0 ? " (CFL)" : "", n_);
+  return buf;
+}
+
 DfsphStepStats Dfsph::step() {
   if (n_ == 0) return {};
+  if (boundary_ && ns_.set(boundary_->set()).generation == 0)
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: the boundary has no points yet (Boundary::set_points)");
   ++steps_;
   // CFL: dt (v + |g| dt) <= cfl * 2r (r = h / 4), v the last step's max speed,
   // so the speed gravity adds within the step counts too (and a fluid at rest
@@ -223,8 +255,9 @@ DfsphStepStats Dfsph::step() {
   const cl_uint chunk = static_cast<cl_uint>((n_ + W - 1) / W);
   if (health_partial_.size() < W) health_partial_ = Buffer<cl_float4>(ctx_, W, "dfsph.health");
   const Grid& grid = ns_.grid();
-  const cl_float4 lo{{grid.origin[0], grid.origin[1], grid.origin[2], 0.0f}};
-  const cl_float4 hi{{grid.domain_max[0], grid.domain_max[1], grid.domain_max[2], 0.0f}};
+  const float* blo = p_.has_container ? p_.container_min : grid.origin;
+  const float* bhi = p_.has_container ? p_.container_max : grid.domain_max;
+  const cl_float4 lo{{blo[0], blo[1], blo[2], 0.0f}}, hi{{bhi[0], bhi[1], bhi[2], 0.0f}};
   health_.args(x_, v_, cl_uint(n_), chunk, W, dt_, lo, hi, health_partial_).run(W);
   double vmax = 0, bad = 0, leaving = 0;
   for (const cl_float4& h : health_partial_.to_vector(W)) {
@@ -233,24 +266,20 @@ DfsphStepStats Dfsph::step() {
     leaving += h.s[2];
   }
   st.cfl_number = vmax * dt_ / diameter;
-  auto setting = [&] {
-    char buf[160];
-    std::snprintf(buf, sizeof buf, "dt = %.3g s%s, %zu particles", double(dt_), p_.cfl > 0 ? " (CFL)" : "", n_);
-    return std::string(buf);
-  };
   if (bad > 0)
     fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(bad)) +
                                    " particles have a non-finite position or velocity (" + setting() +
                                    "); reduce dt or enable the CFL limit");
-  if (vmax > p_.max_speed)
+  if (vmax > speed_limit_)
     fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": a particle reached " +
                                    std::to_string(vmax) + " m/s, beyond the limit of " +
-                                   std::to_string(p_.max_speed) + " m/s (" + setting() + "); the solve blew up");
+                                   std::to_string(speed_limit_) + " m/s (" + setting() + "); the solve blew up");
   if (leaving > 0) {
     char cfl[64];
     std::snprintf(cfl, sizeof cfl, "%.2f", st.cfl_number);
     fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(leaving)) +
-                                   " particles would leave the domain, through a boundary where it is closed (" +
+                                   (p_.has_container ? " particles would leave the container: they tunnel through its walls ("
+                                                      : " particles would leave the domain, through a boundary where it is closed (") +
                                    setting() + ", CFL number " + cfl + "; keep it below ~0.5)");
   }
   if (unconverged_streak_ >= p_.max_unconverged_steps)

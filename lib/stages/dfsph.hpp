@@ -10,6 +10,7 @@
 #include "stages/neighbor_search.hpp"
 
 #include <array>
+#include <string>
 #include <vector>
 
 namespace soak {
@@ -38,6 +39,10 @@ struct DfsphParams {
   // tunnelled through one); this many consecutive density solves at the cap.
   float max_speed = 0.0f;
   uint32_t max_unconverged_steps = 10;
+  // The box the walls close, if any: leaving it is tunnelling through a wall
+  // (without it, only leaving the search domain is caught).
+  bool has_container = false;
+  float container_min[3] = {0, 0, 0}, container_max[3] = {0, 0, 0};
 };
 
 struct DfsphStepStats {
@@ -61,7 +66,7 @@ class Dfsph {
   // Throws SOAK_ERROR_NUMERICAL, naming the step and the setting, when the
   // step produced a non-finite or runaway state or the density solve kept
   // failing; positions are then not advanced (the caller's last frame stays
-  // the last good one).
+  // the last good one), but velocities hold the failed step: the run is over.
   DfsphStepStats step();
 
   size_t count() const { return n_; }
@@ -81,6 +86,7 @@ class Dfsph {
   void sort_and_list();
   void density_alpha();
   DfsphStepStats solve(uint32_t mode);  // 0 divergence, 1 density
+  std::string setting() const;           // "dt = ..., N particles" for messages
 
  private:
   template <class T>
@@ -107,6 +113,7 @@ class Dfsph {
   uint64_t steps_ = 0;
   uint32_t unconverged_streak_ = 0;
   double last_max_speed_ = 0;
+  double speed_limit_ = 0;  // max_speed, raised to 10x the initial speeds
   float dt_ = 0;  // the current step
   Scan scan_;
   Buffer<cl_float4> x_, v_, tmp4_;
