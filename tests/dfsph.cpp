@@ -463,3 +463,26 @@ TEST_F(DfsphTest, TooLargeStepsAreReportedNeverSilent) {
   }
   EXPECT_LT(worst_cfl, 0.5);
 }
+
+TEST_F(DfsphTest, StateStaysConsistentThroughReSorts) {
+  // After steps that re-sort the fluid, densities from the device (by id)
+  // equal a reference built from the positions and masses it reports.
+  Scene s;
+  NeighborSearch ns(ctx(), make_grid(s.dlo, s.dhi, s.h));
+  Boundary b(ctx(), ns, 1000.0f);
+  b.set_points(s.xb);
+  DfsphParams p;
+  p.dt = 5e-4f;
+  Dfsph f(ctx(), ns, &b, p);
+  f.set_particles(s.x, s.v, s.m);
+  for (int k = 0; k < 3; ++k) f.step();
+  Scene moved = s;
+  moved.x = f.positions();
+  f.sort_and_list();
+  f.density_alpha();
+  std::vector<float> rho = f.densities();
+  Reference ref = reference(moved);  // masses in the caller's order, as given
+  double worst = 0;
+  for (size_t i = 0; i < rho.size(); ++i) worst = std::max(worst, std::fabs(rho[i] - ref.rho[i]) / ref.rho[i]);
+  EXPECT_LT(worst, 1e-5) << "positions, masses or ids lost their pairing in a re-sort";
+}
