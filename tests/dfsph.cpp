@@ -53,6 +53,18 @@ struct Scene {
   }
 };
 
+// A Scene on the device: search, walls and solver.
+struct Solver {
+  NeighborSearch ns;
+  Boundary walls;
+  Dfsph fluid;
+  Solver(Context& ctx, const Scene& s, const DfsphParams& p, bool with_velocities)
+      : ns(ctx, make_grid(s.dlo, s.dhi, s.h)), walls(ctx, ns, 1000.0f), fluid(ctx, ns, &walls, p) {
+    walls.set_points(s.xb);
+    fluid.set_particles(s.x, with_velocities ? s.v : std::vector<Point>{}, s.m);
+  }
+};
+
 struct Reference {
   std::vector<double> rho, alpha, psi;
 };
@@ -193,13 +205,10 @@ TEST_F(DfsphTest, ClosedBoxKeepsMassBitIdenticalAndRunsAreReproducible) {
   Scene s(8);
   std::vector<Point> last;
   for (int rep = 0; rep < 2; ++rep) {
-    NeighborSearch ns(ctx(), make_grid(s.dlo, s.dhi, s.h));
-    Boundary b(ctx(), ns, 1000.0f);
-    b.set_points(s.xb);
     DfsphParams p;
     p.dt = 5e-4f;
-    Dfsph f(ctx(), ns, &b, p);
-    f.set_particles(s.x, {}, s.m);
+    Solver sv(ctx(), s, p, false);
+    Dfsph& f = sv.fluid;
     const double m0 = f.total_mass();
     for (int k = 0; k < 20; ++k) f.step();
     EXPECT_EQ(f.total_mass(), m0);  // bit for bit: masses only move with their particles
@@ -468,13 +477,10 @@ TEST_F(DfsphTest, StateStaysConsistentThroughReSorts) {
   // After steps that re-sort the fluid, densities from the device (by id)
   // equal a reference built from the positions and masses it reports.
   Scene s;
-  NeighborSearch ns(ctx(), make_grid(s.dlo, s.dhi, s.h));
-  Boundary b(ctx(), ns, 1000.0f);
-  b.set_points(s.xb);
   DfsphParams p;
   p.dt = 5e-4f;
-  Dfsph f(ctx(), ns, &b, p);
-  f.set_particles(s.x, s.v, s.m);
+  Solver sv(ctx(), s, p, true);
+  Dfsph& f = sv.fluid;
   for (int k = 0; k < 3; ++k) f.step();
   Scene moved = s;
   moved.x = f.positions();
