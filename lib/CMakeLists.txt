@@ -38,3 +38,11 @@ set_target_properties(soak PROPERTIES CXX_VISIBILITY_PRESET hidden VISIBILITY_IN
 add_library(soak_api_static STATIC ${SOAK_API_SOURCES})
 target_link_libraries(soak_api_static PUBLIC soak_internal)
 target_compile_options(soak_api_static PRIVATE ${SOAK_WARNINGS})
+
+# The second library: output (and, next, scene files). The CLI links it; the
+# core library and an engine that embeds it do not.
+find_package(HDF5 REQUIRED COMPONENTS C)
+add_library(soak_io STATIC io/xdmf_writer.cpp)
+target_include_directories(soak_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/include)
+target_link_libraries(soak_io PUBLIC hdf5::hdf5)
+target_compile_options(soak_io PRIVATE ${SOAK_WARNINGS})

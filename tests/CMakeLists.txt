@@ -67,3 +67,7 @@ target_link_libraries(test_dfsph PRIVATE soak_internal Eigen3::Eigen)
 if(OCLGRIND)
   soak_oclgrind(dfsph test_dfsph "*DoubleReference*")
 endif()
+
+# Output library (no OpenCL).
+soak_gtest(test_io_xdmf io_xdmf.cpp)
+target_link_libraries(test_io_xdmf PRIVATE soak_io)

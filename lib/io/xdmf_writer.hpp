@@ -1,0 +1,55 @@
+// Output of particle time series as HDF5 + XDMF that ParaView opens directly
+// (the second library, soak_io: the CLI links it, an embedding engine need not).
+//
+// One HDF5 file per frame, closed before the XDMF index is rewritten (to a
+// temporary file, then renamed), so an interrupted run still opens and holds
+// every finished frame.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace soak::io {
+
+using Vec3 = std::array<float, 3>;
+
+struct ParticleFrame {
+  double time = 0;
+  const std::vector<Vec3>* position = nullptr;  // required
+  const std::vector<Vec3>* velocity = nullptr;  // optional fields: same length
+  const std::vector<float>* density = nullptr;
+  const std::vector<float>* mass = nullptr;
+  const std::vector<uint32_t>* id = nullptr;
+  std::vector<std::pair<std::string, double>> attributes;  // e.g. mass budget, stored on the frame
+};
+
+class XdmfWriter {
+ public:
+  // Creates `dir` (and `dir/frames`); SOAK_ERROR_IO with the path if it cannot.
+  explicit XdmfWriter(const std::string& dir, const std::string& name = "fluid");
+  // A point set written once (boundary particles), shown in every frame.
+  void write_static(const std::string& name, const std::vector<Vec3>& position);
+  // Appends a frame and rewrites the index; returns the frame's file.
+  std::string write_frame(const ParticleFrame& frame);
+
+  const std::string& index_path() const { return index_; }
+  size_t frames() const { return frames_.size(); }
+
+ private:
+  struct FrameEntry {
+    double time;
+    std::string file;
+    size_t count;
+    bool velocity, density, mass, id;
+  };
+  void write_index() const;
+
+  std::string dir_, name_, index_;
+  std::vector<FrameEntry> frames_;
+  std::vector<std::pair<std::string, size_t>> statics_;  // name, count (file = <name>.h5)
+};
+
+}  // namespace soak::io

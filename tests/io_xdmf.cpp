@@ -1,0 +1,156 @@
+// HDF5 + XDMF output: values read back exactly, the index names every
+// finished frame, an interrupted writer (killed mid-run) leaves a readable
+// series, and bad output directories are clear errors.
+#include "io/xdmf_writer.hpp"
+
+#include "core/error.hpp"
+
+#include <gtest/gtest.h>
+#include <hdf5.h>
+
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <sys/wait.h>
+#include <unistd.h>
+
+using namespace soak;
+using namespace soak::io;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path fresh(const std::string& name) {
+  fs::path p = fs::temp_directory_path() / ("soak-io-" + name + "-" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  return p;
+}
+
+template <class T>
+std::vector<T> read(const fs::path& file, const char* set, hid_t type, size_t count) {
+  std::vector<T> out(count);
+  hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  EXPECT_GE(f, 0) << file;
+  hid_t d = H5Dopen2(f, set, H5P_DEFAULT);
+  EXPECT_GE(d, 0) << set;
+  EXPECT_GE(H5Dread(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()), 0);
+  H5Dclose(d);
+  H5Fclose(f);
+  return out;
+}
+
+double attribute(const fs::path& file, const char* name) {
+  double v = -1;
+  hid_t f = H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  hid_t a = H5Aopen(f, name, H5P_DEFAULT);
+  H5Aread(a, H5T_NATIVE_DOUBLE, &v);
+  H5Aclose(a);
+  H5Fclose(f);
+  return v;
+}
+
+std::string text(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+size_t count(const std::string& s, const std::string& what) {
+  size_t n = 0;
+  for (size_t at = s.find(what); at != std::string::npos; at = s.find(what, at + 1)) ++n;
+  return n;
+}
+
+}  // namespace
+
+TEST(IoXdmf, FramesReadBackExactlyAndTheIndexNamesThem) {
+  fs::path dir = fresh("frames");
+  XdmfWriter w(dir.string());
+  std::vector<Vec3> boundary = {{0, 0, 0}, {1, 0, 0}};
+  w.write_static("boundary", boundary);
+  std::vector<Vec3> x = {{0.1f, 0.2f, 0.3f}, {0.4f, 0.5f, 0.6f}, {0.7f, 0.8f, 0.9f}}, v = x;
+  std::vector<float> rho = {1000.f, 1001.f, 999.5f}, m = {0.001f, 0.002f, 0.003f};
+  std::vector<uint32_t> id = {2, 0, 1};
+  for (int k = 0; k < 3; ++k) {
+    x[0][0] = 0.1f * float(k);
+    ParticleFrame f;
+    f.time = 0.01 * (k + 1);
+    f.position = &x;
+    f.velocity = &v;
+    f.density = &rho;
+    f.mass = &m;
+    f.id = &id;
+    f.attributes = {{"mass_total", 0.006}, {"mass_left_domain", 0.0}};
+    fs::path file = w.write_frame(f);
+    EXPECT_EQ(read<float>(file, "position", H5T_NATIVE_FLOAT, 9)[0], 0.1f * float(k));
+    EXPECT_EQ(read<uint32_t>(file, "id", H5T_NATIVE_UINT32, 3), id);
+    EXPECT_EQ(read<float>(file, "density", H5T_NATIVE_FLOAT, 3), rho);
+    EXPECT_DOUBLE_EQ(attribute(file, "time"), 0.01 * (k + 1));
+    EXPECT_DOUBLE_EQ(attribute(file, "mass_total"), 0.006);
+  }
+  std::string xdmf = text(w.index_path());
+  EXPECT_EQ(count(xdmf, "<Time Value="), 3u);
+  EXPECT_EQ(count(xdmf, "TopologyType=\"Polyvertex\""), 4u);  // 3 frames + the boundary
+  EXPECT_NE(xdmf.find("frames/frame_000003.h5:/velocity"), std::string::npos);
+  EXPECT_NE(xdmf.find("boundary.h5:/position"), std::string::npos);
+  EXPECT_NE(xdmf.find("CollectionType=\"Temporal\""), std::string::npos);
+  fs::remove_all(dir);
+}
+
+TEST(IoXdmf, AKilledRunKeepsEveryFinishedFrame) {
+  fs::path dir = fresh("killed");
+  pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {  // writes frames until it is killed
+    XdmfWriter w(dir.string());
+    std::vector<Vec3> x(20000, Vec3{0.5f, 0.5f, 0.5f});
+    for (int k = 0;; ++k) {
+      ParticleFrame f;
+      f.time = k;
+      f.position = &x;
+      w.write_frame(f);
+    }
+  }
+  // wait until a few frames are on disk, then kill it mid-write
+  for (int i = 0; i < 500 && !fs::exists(dir / "frames" / "frame_000004.h5"); ++i) usleep(10000);
+  kill(child, SIGKILL);
+  int status = 0;
+  waitpid(child, &status, 0);
+  ASSERT_TRUE(fs::exists(dir / "fluid.xdmf")) << "no index after the kill";
+  std::string xdmf = text(dir / "fluid.xdmf");
+  size_t frames = count(xdmf, "<Time Value=");
+  EXPECT_GE(frames, 3u);
+  EXPECT_NE(xdmf.find("</Xdmf>"), std::string::npos) << "the index is cut short";
+  for (size_t k = 1; k <= frames; ++k) {  // every frame the index names opens and is whole
+    char name[64];
+    std::snprintf(name, sizeof name, "frame_%06zu.h5", k);
+    EXPECT_EQ(read<float>(dir / "frames" / name, "position", H5T_NATIVE_FLOAT, 60000)[59999], 0.5f) << name;
+  }
+  fs::remove_all(dir);
+}
+
+TEST(IoXdmf, BadOutputIsAClearError) {
+  fs::path file = fresh("file");
+  std::ofstream(file) << "x";
+  try {
+    XdmfWriter w((file / "sub").string());
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_IO);
+    EXPECT_NE(std::string(e.what()).find(file.string()), std::string::npos) << e.what();
+  }
+  fs::remove(file);
+  fs::path dir = fresh("mismatch");
+  XdmfWriter w(dir.string());
+  std::vector<Vec3> x(3);
+  std::vector<float> rho(2);
+  ParticleFrame f;
+  f.position = &x;
+  f.density = &rho;
+  EXPECT_THROW(w.write_frame(f), Error);
+  ParticleFrame none;
+  EXPECT_THROW(w.write_frame(none), Error);
+  fs::remove_all(dir);
+}
