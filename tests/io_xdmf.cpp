@@ -150,6 +150,7 @@ TEST(IoXdmf, BadOutputIsAClearError) {
   f.position = &x;
   f.density = &rho;
   EXPECT_THROW(w.write_frame(f), Error);
+  EXPECT_FALSE(fs::exists(dir / "frames" / "frame_000001.h5")) << "a rejected frame left a file";
   ParticleFrame none;
   EXPECT_THROW(w.write_frame(none), Error);
   fs::remove_all(dir);

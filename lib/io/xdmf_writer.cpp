@@ -79,29 +79,26 @@ void XdmfWriter::write_static(const std::string& name, const std::vector<Vec3>& 
 std::string XdmfWriter::write_frame(const ParticleFrame& fr) {
   if (!fr.position) fail(SOAK_ERROR_INVALID_ARGUMENT, "output frame without positions");
   const size_t n = fr.position->size();
-  auto same = [&](size_t m, const char* what) {
-    if (m != n) fail(SOAK_ERROR_INVALID_ARGUMENT, std::string("output frame: ") + what + " has a different length");
+  // every length checked before a file exists, so a bad frame leaves nothing behind
+  auto check = [&](const auto* v, const char* what) {
+    if (v && v->size() != n)
+      fail(SOAK_ERROR_INVALID_ARGUMENT, std::string("output frame: ") + what + " has a different length");
   };
+  check(fr.velocity, "velocity");
+  check(fr.density, "density");
+  check(fr.mass, "mass");
+  check(fr.id, "id");
   char rel[64];
   std::snprintf(rel, sizeof rel, "frames/frame_%06zu.h5", frames_.size() + 1);
   H5File f((fs::path(dir_) / rel).string());
+  auto optional = [&](const auto* v, const char* name, hid_t type, hsize_t cols) {
+    if (v) f.dataset(name, type, v->data(), n, cols);
+  };
   f.dataset("position", H5T_NATIVE_FLOAT, fr.position->data(), n, 3);
-  if (fr.velocity) {
-    same(fr.velocity->size(), "velocity");
-    f.dataset("velocity", H5T_NATIVE_FLOAT, fr.velocity->data(), n, 3);
-  }
-  if (fr.density) {
-    same(fr.density->size(), "density");
-    f.dataset("density", H5T_NATIVE_FLOAT, fr.density->data(), n, 1);
-  }
-  if (fr.mass) {
-    same(fr.mass->size(), "mass");
-    f.dataset("mass", H5T_NATIVE_FLOAT, fr.mass->data(), n, 1);
-  }
-  if (fr.id) {
-    same(fr.id->size(), "id");
-    f.dataset("id", H5T_NATIVE_UINT32, fr.id->data(), n, 1);
-  }
+  optional(fr.velocity, "velocity", H5T_NATIVE_FLOAT, 3);
+  optional(fr.density, "density", H5T_NATIVE_FLOAT, 1);
+  optional(fr.mass, "mass", H5T_NATIVE_FLOAT, 1);
+  optional(fr.id, "id", H5T_NATIVE_UINT32, 1);
   f.attribute("time", fr.time);
   for (const auto& [k, v] : fr.attributes) f.attribute(k, v);
   f.close();  // the frame is complete on disk before the index names it
