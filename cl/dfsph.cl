@@ -131,20 +131,23 @@ __kernel void dfsph_xsph(__global const float4* x, __global const float4* v, __g
   v_out[i] = vi + c * dv;
 }
 
-/* v -> v + dt g (the non-pressure accelerations of this milestone: gravity). */
+/* v -> v + dt g (gravity; the other non-pressure forces are stages/akinci_forces). */
 __kernel void dfsph_accelerate(__global float4* v, uint n, float4 g, float dt) {
   uint i = get_global_id(0);
   if (i < n) v[i] += dt * g;
 }
 
-/* x, v (any order) -> partial[w] = (max |v|, non-finite count, count whose next
- * position x + dt v leaves [lo, hi], the container or the domain) over chunk w. */
+/* x, v (any order), obstacles -> partial[2w], partial[2w+1] over chunk w:
+ * (max |v|, non-finite count, count whose next position x + dt v leaves
+ * [lo, hi] (the container, or the domain when it is closed), count entering an
+ * obstacle), (count whose next position leaves the domain [dlo, dhi], 0, 0, 0). */
 __kernel void dfsph_health(__global const float4* x, __global const float4* v, uint n, uint chunk, uint W,
-                           float dt, float4 lo, float4 hi, __global float4* partial) {
+                           float dt, float4 lo, float4 hi, float4 dlo, float4 dhi,
+                           __global const float4* obstacles, uint n_obstacles, __global float4* partial) {
   uint w = get_global_id(0);
   if (w >= W) return;
   uint begin = min(w * chunk, n), end = min(begin + chunk, n);
-  float vmax = 0.0f, bad = 0.0f, out = 0.0f;
+  float vmax = 0.0f, bad = 0.0f, out = 0.0f, inside = 0.0f, gone = 0.0f;
   for (uint i = begin; i < end; ++i) {
     float4 xi = x[i], vi = v[i];
     int4 fx = isfinite(xi), fv = isfinite(vi); /* -1 for true */
@@ -156,8 +159,24 @@ __kernel void dfsph_health(__global const float4* x, __global const float4* v, u
     float4 next = xi + dt * vi;
     int4 below = isless(next, lo), above = isgreater(next, hi);
     if ((below.x | below.y | below.z | above.x | above.y | above.z) & 1) out += 1.0f;
+    below = isless(next, dlo);
+    above = isgreater(next, dhi);
+    if ((below.x | below.y | below.z | above.x | above.y | above.z) & 1) gone += 1.0f;
+    for (uint o = 0u; o < n_obstacles; ++o) {
+      float4 a = obstacles[2u * o], b = obstacles[2u * o + 1u];
+      int in;
+      if (a.w == 1.0f) {
+        int4 ge = isgreater(next, a), le = isless(next, b);
+        in = (ge.x & ge.y & ge.z & le.x & le.y & le.z) & 1;
+      } else {
+        float4 d = next - a;
+        in = d.x * d.x + d.y * d.y + d.z * d.z < b.x * b.x;
+      }
+      if (in) inside += 1.0f;
+    }
   }
-  partial[w] = (float4)(vmax, bad, out, 0.0f);
+  partial[2u * w] = (float4)(vmax, bad, out, inside);
+  partial[2u * w + 1u] = (float4)(gone, 0.0f, 0.0f, 0.0f);
 }
 
 /* x, v -> x + dt v. */

@@ -1,5 +1,6 @@
 // soak command-line tool, written against the public C API only.
 #include "cpu_neighbors.hpp"
+#include "run.hpp"
 
 #include <soak/soak.h>
 
@@ -224,8 +225,26 @@ int main(int argc, char** argv) {
   neighbors->add_option("--reps", reps, "Timed repetitions (median)")->check(CLI::Range(1u, 1000u));
   neighbors->add_flag("--json", json, "Print one JSON object");
 
+  soak_cli::RunOptions ro;
+  auto* run = app.add_subcommand("run", "Run a scene file, writing HDF5 + XDMF (open the .xdmf in ParaView)");
+  run->add_option("scene", ro.scene, "Scene file (JSON, docs/scene-format.md)")->required();
+  run->add_option("--out", ro.out, "Output directory (default: out/<scene name>)");
+  run->add_option("--device", ro.device, "Device: index, gpu, cpu or a name substring (default: SOAK_DEVICE)");
+  run->add_option("--set", ro.sets, "Override a scene value: key.path=value (repeatable)");
+  auto* end_opt = run->add_option("--end", ro.end, "Simulated end time, s (default: the scene's run.end)")
+                      ->check(CLI::NonNegativeNumber);
+  run->add_option("--frames", ro.frames, "Output frames to simulate (end = frames / fps)")
+      ->check(CLI::NonNegativeNumber)
+      ->excludes(end_opt);
+  run->add_option("--checkpoint-every", ro.checkpoint_every, "Write a checkpoint every K frames (0: none)")
+      ->check(CLI::NonNegativeNumber);
+  run->add_option("--resume", ro.resume, "Continue the run whose output (and checkpoint) is in this directory");
+  run->add_flag("--json", ro.json, "Print one JSON object with the run's numbers at the end");
+  run->add_flag("--quiet", ro.quiet, "No progress output");
+
   CLI11_PARSE(app, argc, argv);
   try {
+    if (run->parsed()) return soak_cli::run_scene(ro);
     if (devices->parsed()) return cmd_devices(json);
     if (neighbors->parsed()) return cmd_bench_neighbors(n, device, reps, json);
   } catch (const std::exception& e) {

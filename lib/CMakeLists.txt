@@ -13,7 +13,8 @@ add_custom_command(
 # Internal library: everything but the C entry points; tests link it directly.
 add_library(soak_internal STATIC
   core/error.cpp core/device.cpp core/context.cpp core/kernel.cpp core/scan.cpp core/sort.cpp
-  stages/neighbor_search.cpp stages/boundary.cpp stages/dfsph.cpp
+  stages/neighbor_search.cpp stages/boundary.cpp stages/dfsph.cpp stages/akinci_forces.cpp
+  stages/lifecycle.cpp pipeline/pipeline.cpp
   ${SOAK_EMBEDDED})
 target_include_directories(soak_internal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/include)
 target_link_libraries(soak_internal PUBLIC OpenCL::OpenCL)
@@ -24,7 +25,7 @@ if(SOAK_KERNELS_FROM_DISK)
   target_compile_definitions(soak_internal PRIVATE SOAK_KERNEL_DIR="${PROJECT_SOURCE_DIR}/cl")
 endif()
 
-set(SOAK_API_SOURCES api/api.cpp api/bench.cpp)
+set(SOAK_API_SOURCES api/api.cpp api/bench.cpp api/scene.cpp api/solver.cpp)
 
 # The public library: the C ABI, nothing else exported.
 add_library(soak SHARED ${SOAK_API_SOURCES})
@@ -39,10 +40,13 @@ add_library(soak_api_static STATIC ${SOAK_API_SOURCES})
 target_link_libraries(soak_api_static PUBLIC soak_internal)
 target_compile_options(soak_api_static PRIVATE ${SOAK_WARNINGS})
 
-# The second library: output (and, next, scene files). The CLI links it; the
-# core library and an engine that embeds it do not.
+# The second library: output and scene files (JSON, meshes through assimp).
+# The CLI links it; the core library and an engine that embeds it do not.  The
+# scene parser reaches the library through the public C API only (soak).
 find_package(HDF5 REQUIRED COMPONENTS C)
-add_library(soak_io STATIC io/xdmf_writer.cpp)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(assimp REQUIRED)
+add_library(soak_io STATIC io/xdmf_writer.cpp io/scene_file.cpp io/mesh.cpp)
 target_include_directories(soak_io PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/include)
-target_link_libraries(soak_io PUBLIC hdf5::hdf5)
+target_link_libraries(soak_io PUBLIC soak hdf5::hdf5 PRIVATE nlohmann_json::nlohmann_json assimp::assimp)
 target_compile_options(soak_io PRIVATE ${SOAK_WARNINGS})

@@ -71,3 +71,13 @@ endif()
 # Output library (no OpenCL).
 soak_gtest(test_io_xdmf io_xdmf.cpp)
 target_link_libraries(test_io_xdmf PRIVATE soak_io)
+soak_gtest(test_akinci_forces akinci_forces.cpp fixture.cpp)
+target_link_libraries(test_akinci_forces PRIVATE soak_internal Eigen3::Eigen)
+
+# Scene files: JSON and meshes through the C API of the shared library (soak_io
+# links soak); the test reads the built scene's SceneSpec through
+# api/handles.hpp (layout only, no internal symbols).
+soak_gtest(test_io_scene io_scene.cpp)
+target_link_libraries(test_io_scene PRIVATE soak_io)
+target_compile_definitions(test_io_scene PRIVATE SOAK_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
+                                                 SOAK_SCENES="${PROJECT_SOURCE_DIR}/bench/scenes")

@@ -232,6 +232,265 @@ static inline void soak_neighbor_bench_result_init(soak_neighbor_bench_result* r
 SOAK_API soak_status soak_bench_neighbors(soak_context* ctx, const soak_neighbor_bench_desc* desc,
                                           soak_neighbor_bench_result* result);
 
+/* ---- scenes ------------------------------------------------------------ */
+
+/* A scene is a description: it holds copies of what was added and owns no
+ * device memory.  A solver is built from it.  Units are SI throughout. */
+typedef struct soak_scene soak_scene;
+
+typedef struct soak_scene_desc {
+  uint32_t struct_size;
+  float gravity[3];      /* m/s^2; _init(): (0, 0, -9.81) */
+  /* Search domain.  A fluid particle whose position leaves it is removed and
+   * its mass booked as "left the domain" (outflow).  min == max on every axis
+   * (the _init() default): the bounding box of the scene's fluid, boundaries
+   * and emitter paths, grown by 4 support radii. */
+  float domain_min[3];
+  float domain_max[3];
+  float time_step;       /* s: the fixed step, or with cfl > 0 the largest one; _init(): 1e-3 */
+  float cfl;             /* > 0: dt (v_max + |g| dt) <= cfl * 2r each step; 0: fixed step */
+} soak_scene_desc;
+
+static inline void soak_scene_desc_init(soak_scene_desc* d) {
+  memset(d, 0, sizeof(*d));
+  d->struct_size = (uint32_t)sizeof(*d);
+  d->gravity[2] = -9.81f;
+  d->time_step = 1e-3f;
+}
+
+typedef uint32_t soak_fluid_flags;
+enum {
+  SOAK_FLUID_NO_DIVERGENCE_SOLVE = 1u << 0, /* skip the divergence-free solve (plain constant-density SPH) */
+  SOAK_FLUID_NO_WARM_START = 1u << 1        /* start both solves from zero pressure */
+};
+
+/* The DFSPH fluid (Bender & Koschier 2017) with Akinci 2012 boundaries. */
+typedef struct soak_fluid_desc {
+  uint32_t struct_size;
+  soak_fluid_flags flags;
+  float particle_radius;       /* r, m: lattice spacing 2r, support radius h = 4r; _init(): 0.005 */
+  float rest_density;          /* kg/m^3; _init(): 1000 */
+  float density_tolerance;     /* average density error / rho0; _init(): 1e-4 (0.01 %) */
+  float divergence_tolerance;  /* average dt Drho/Dt / rho0; _init(): 1e-3 (0.1 %) */
+  uint32_t min_iterations;     /* _init(): 2 */
+  uint32_t max_iterations;     /* _init(): 100 */
+  float xsph;                  /* XSPH viscosity coefficient (Schechter & Bridson 2012); _init(): 0.1 */
+  float surface_tension;       /* Akinci 2013 cohesion gamma; 0: off */
+  float adhesion;              /* Akinci 2013 fluid-boundary adhesion beta; 0: off */
+  float boundary_viscosity;    /* Akinci 2012 boundary friction nu (m^2/s); 0: free slip */
+  float boundary_spacing;      /* boundary sample spacing, m; 0: r */
+  uint32_t capacity;           /* particles the device holds at most; 0: initial + all emitters can add */
+  float max_speed;             /* m/s; a faster particle is a numerical failure; 0: 10 sqrt(2 |g| L) */
+  uint32_t max_unconverged_steps; /* consecutive capped density solves that fail the run; _init(): 10 */
+} soak_fluid_desc;
+
+static inline void soak_fluid_desc_init(soak_fluid_desc* d) {
+  memset(d, 0, sizeof(*d));
+  d->struct_size = (uint32_t)sizeof(*d);
+  d->particle_radius = 0.005f;
+  d->rest_density = 1000.0f;
+  d->density_tolerance = 1e-4f;
+  d->divergence_tolerance = 1e-3f;
+  d->min_iterations = 2;
+  d->max_iterations = 100;
+  d->xsph = 0.1f;
+  d->max_unconverged_steps = 10;
+}
+
+/* A box of fluid, sampled on a lattice of spacing 2r (mass rho0 (2r)^3 each);
+ * particles closer than 2.2r to a boundary sample or inside an obstacle are
+ * left out, so the fluid starts at rest density (the quiet start). */
+typedef struct soak_fluid_block_desc {
+  uint32_t struct_size;
+  uint32_t reserved0;
+  float min[3];
+  float max[3];
+  float velocity[3];     /* initial velocity, m/s */
+  const char* label;     /* optional, copied: names the block in messages ("fluid.blocks[0]") */
+} soak_fluid_block_desc;
+
+static inline void soak_fluid_block_desc_init(soak_fluid_block_desc* d) {
+  memset(d, 0, sizeof(*d));
+  d->struct_size = (uint32_t)sizeof(*d);
+}
+
+typedef uint32_t soak_shape;
+enum {
+  SOAK_SHAPE_BOX = 1,
+  SOAK_SHAPE_SPHERE = 2,
+  SOAK_SHAPE_PLANE = 3, /* the parallelogram origin + a u + b v, a, b in [0, 1] */
+  SOAK_SHAPE_MESH = 4   /* triangles; vertices and indices are copied */
+};
+
+typedef uint32_t soak_boundary_flags;
+enum {
+  /* Box only: the fluid lives inside (a container).  Its walls are sampled
+   * 1.2r outside [min, max], so the fluid fills exactly the box's volume, and
+   * a particle that leaves the box has tunnelled through a wall (an error). */
+  SOAK_BOUNDARY_CONTAINER = 1u << 0
+};
+
+/* A static boundary, sampled into Akinci boundary particles on its surface.
+ * Box, sphere and closed meshes are solid obstacles otherwise: a fluid
+ * particle found inside a box or sphere has tunnelled (an error). */
+typedef struct soak_boundary_desc {
+  uint32_t struct_size;
+  soak_shape shape;
+  soak_boundary_flags flags;
+  uint32_t reserved0;
+  float min[3], max[3];          /* box */
+  float center[3];               /* sphere */
+  float radius;                  /* sphere */
+  float origin[3], u[3], v[3];   /* plane */
+  uint32_t vertex_count;         /* mesh: vertex_count * 3 floats */
+  uint32_t triangle_count;       /* mesh: triangle_count * 3 indices */
+  const float* vertices;
+  const uint32_t* indices;
+  const char* label;             /* optional, copied */
+} soak_boundary_desc;
+
+static inline void soak_boundary_desc_init(soak_boundary_desc* d) {
+  memset(d, 0, sizeof(*d));
+  d->struct_size = (uint32_t)sizeof(*d);
+}
+
+/* A round nozzle: from start_time to end_time it emits, every time the jet
+ * has advanced 2r, a disc of particles (lattice spacing 2r, radius `radius`)
+ * at `position`, moving at `speed` along `direction`. */
+typedef struct soak_emitter_desc {
+  uint32_t struct_size;
+  uint32_t reserved0;
+  float position[3];
+  float direction[3];   /* normalised by the library */
+  float radius;         /* m, at least r */
+  float speed;          /* m/s, > 0 */
+  float start_time;     /* s */
+  float end_time;       /* s, > start_time */
+  const char* label;    /* optional, copied */
+} soak_emitter_desc;
+
+static inline void soak_emitter_desc_init(soak_emitter_desc* d) {
+  memset(d, 0, sizeof(*d));
+  d->struct_size = (uint32_t)sizeof(*d);
+}
+
+/* Each call checks its input and copies it; SOAK_ERROR_INVALID_ARGUMENT names
+ * the field (and the label).  Blocks and emitters need the fluid set first. */
+SOAK_API soak_status soak_scene_create(soak_context* ctx, const soak_scene_desc* desc, soak_scene** out);
+SOAK_API void soak_scene_destroy(soak_scene* scene); /* NULL is a no-op */
+SOAK_API soak_status soak_scene_set_fluid(soak_scene* scene, const soak_fluid_desc* desc);
+SOAK_API soak_status soak_scene_add_fluid_block(soak_scene* scene, const soak_fluid_block_desc* desc);
+SOAK_API soak_status soak_scene_add_boundary(soak_scene* scene, const soak_boundary_desc* desc);
+SOAK_API soak_status soak_scene_add_emitter(soak_scene* scene, const soak_emitter_desc* desc);
+
+/* ---- solver ------------------------------------------------------------ */
+
+typedef struct soak_solver soak_solver;
+
+/* Stages, for per-stage timings (soak_stage_name gives stable names). */
+typedef uint32_t soak_stage;
+enum {
+  SOAK_STAGE_NEIGHBORS = 0,   /* sort, cell tables, neighbour lists */
+  SOAK_STAGE_DENSITY = 1,     /* density and alpha */
+  SOAK_STAGE_DIVERGENCE = 2,  /* divergence-free solve */
+  SOAK_STAGE_FORCES = 3,      /* non-pressure forces: viscosity, surface tension, adhesion, gravity */
+  SOAK_STAGE_PRESSURE = 4,    /* constant-density solve */
+  SOAK_STAGE_INTEGRATE = 5,   /* health checks, advection */
+  SOAK_STAGE_LIFECYCLE = 6,   /* emission and removal */
+  SOAK_STAGE_COUNT = 7
+};
+SOAK_API const char* soak_stage_name(soak_stage stage); /* "neighbors", ...; NULL if unknown */
+
+/* Builds the stages the scene needs (a fluid-only scene builds no cloth or
+ * porous programs), samples boundaries and fluid, and uploads them. */
+SOAK_API soak_status soak_solver_create(soak_context* ctx, const soak_scene* scene, soak_solver** out);
+SOAK_API void soak_solver_destroy(soak_solver* solver); /* NULL is a no-op */
+
+typedef struct soak_step_info {
+  uint32_t struct_size;
+  uint32_t density_iterations;
+  uint32_t divergence_iterations;
+  uint32_t particles;          /* active after the step */
+  uint64_t step;               /* 1-based */
+  double time;                 /* simulated time after the step, s */
+  double dt;
+  double density_error;        /* average, / rho0, at the solve's exit */
+  double divergence_error;
+  double max_speed;            /* m/s */
+  double cfl_number;           /* max speed * dt / 2r */
+} soak_step_info;
+
+static inline void soak_step_info_init(soak_step_info* s) {
+  memset(s, 0, sizeof(*s));
+  s->struct_size = (uint32_t)sizeof(*s);
+}
+
+/* One time step.  SOAK_NOT_CONVERGED (a warning) when a solve hit its
+ * iteration cap; SOAK_ERROR_NUMERICAL, naming the step and the setting, when
+ * the step failed (non-finite or runaway state, particles tunnelling through
+ * a boundary, the density solve capped max_unconverged_steps times in a row):
+ * the state then keeps the last good positions and the solver refuses to step
+ * again.  `info` may be NULL. */
+SOAK_API soak_status soak_solver_step(soak_solver* solver, soak_step_info* info);
+
+typedef struct soak_solver_stats {
+  uint32_t struct_size;
+  uint32_t reserved0;
+  uint64_t steps;
+  double time;                      /* simulated, s */
+  uint64_t particles_initial, particles_active, particles_emitted, particles_removed;
+  uint64_t capacity;
+  uint64_t boundary_particles;
+  double mass_initial, mass_active, mass_emitted, mass_left_domain; /* kg, summed in double */
+  double density_error_avg, density_error_max;  /* over the run's steps, at each solve's exit */
+  double density_iterations_avg, divergence_iterations_avg;
+  uint32_t density_iterations_max, divergence_iterations_max;
+  uint64_t unconverged_steps;       /* steps whose density solve hit its cap */
+  double max_speed;                 /* over the run */
+  double stage_seconds[SOAK_STAGE_COUNT];
+  uint64_t device_bytes;
+} soak_solver_stats;
+
+static inline void soak_solver_stats_init(soak_solver_stats* s) {
+  memset(s, 0, sizeof(*s));
+  s->struct_size = (uint32_t)sizeof(*s);
+}
+
+SOAK_API soak_status soak_solver_get_stats(soak_solver* solver, soak_solver_stats* stats);
+
+/* Fluid particles in ascending id order (ids are stable: initial particles
+ * 0..n-1 in the order they were sampled, emitted ones after).  Any pointer may
+ * be NULL; non-NULL ones hold `capacity` entries (x3 for vectors).
+ * SOAK_TRUNCATED when capacity < *count. */
+typedef struct soak_particles {
+  uint32_t struct_size;
+  uint32_t capacity;
+  uint32_t count;        /* out */
+  uint32_t reserved0;
+  float* positions;
+  float* velocities;
+  float* densities;
+  float* masses;
+  uint32_t* ids;
+} soak_particles;
+
+static inline void soak_particles_init(soak_particles* p) {
+  memset(p, 0, sizeof(*p));
+  p->struct_size = (uint32_t)sizeof(*p);
+}
+
+SOAK_API soak_status soak_solver_get_particles(soak_solver* solver, soak_particles* particles);
+/* Boundary particles (static), positions only, in sampling order. */
+SOAK_API soak_status soak_solver_get_boundary(soak_solver* solver, float* positions, uint32_t capacity,
+                                              uint32_t* count);
+
+/* Checkpoints: an opaque blob of the whole solver state (internal order kept,
+ * so a restored solver continues bitwise as the uninterrupted one on the same
+ * device).  Loading checks the scene and library version it was made with. */
+SOAK_API soak_status soak_solver_checkpoint_size(soak_solver* solver, size_t* size);
+SOAK_API soak_status soak_solver_save_checkpoint(soak_solver* solver, void* data, size_t size);
+SOAK_API soak_status soak_solver_load_checkpoint(soak_solver* solver, const void* data, size_t size);
+
 #ifdef __cplusplus
 }
 #endif

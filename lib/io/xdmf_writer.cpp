@@ -19,7 +19,11 @@ struct H5File {
   hid_t id;
   std::string path;
   explicit H5File(const std::string& p) : path(p) {
-    id = H5Fcreate(p.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
+    // no object timestamps: the same run writes byte-identical files
+    hid_t fcpl = H5Pcreate(H5P_FILE_CREATE);
+    H5Pset_obj_track_times(fcpl, 0);
+    id = H5Fcreate(p.c_str(), H5F_ACC_TRUNC, fcpl, H5P_DEFAULT);
+    H5Pclose(fcpl);
     if (id < 0) fail(SOAK_ERROR_IO, "cannot create HDF5 file " + p);
   }
   ~H5File() {
@@ -33,7 +37,10 @@ struct H5File {
   void dataset(const char* name, hid_t type, const void* data, hsize_t rows, hsize_t cols) {
     hsize_t dims[2] = {rows, cols};
     hid_t space = H5Screate_simple(cols > 1 ? 2 : 1, dims, nullptr);
-    hid_t set = H5Dcreate2(id, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+    H5Pset_obj_track_times(dcpl, 0);
+    hid_t set = H5Dcreate2(id, name, type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+    H5Pclose(dcpl);
     herr_t e = set < 0 ? -1 : (rows ? H5Dwrite(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) : 0);
     if (set >= 0) H5Dclose(set);
     H5Sclose(space);
@@ -106,6 +113,17 @@ std::string XdmfWriter::write_frame(const ParticleFrame& fr) {
                      fr.id != nullptr});
   write_index();
   return (fs::path(dir_) / rel).string();
+}
+
+void XdmfWriter::resume(const std::vector<std::pair<double, size_t>>& frames) {
+  frames_.clear();
+  for (const auto& [t, n] : frames) {
+    char rel[64];
+    std::snprintf(rel, sizeof rel, "frames/frame_%06zu.h5", frames_.size() + 1);
+    if (!fs::exists(fs::path(dir_) / rel)) fail(SOAK_ERROR_IO, "resume: frame file " + (fs::path(dir_) / rel).string() + " is missing");
+    frames_.push_back({t, rel, n, true, true, true, true});
+  }
+  write_index();
 }
 
 void XdmfWriter::write_index() const {

@@ -35,6 +35,10 @@ class XdmfWriter {
   // Appends a frame and rewrites the index; returns the frame's file.
   std::string write_frame(const ParticleFrame& frame);
 
+  // Continues a run: the index names these earlier frames (time, particle
+  // count; written with every field) and the next frame follows them.
+  void resume(const std::vector<std::pair<double, size_t>>& frames);
+
   const std::string& index_path() const { return index_; }
   size_t frames() const { return frames_.size(); }
 

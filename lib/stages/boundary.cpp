@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
+#include <unordered_set>
 
 namespace soak {
 namespace {
@@ -36,6 +38,42 @@ std::vector<Point> sample_plane(const float o[3], const float u[3], const float 
       out.push_back({float(o[0] + a * u[0] + b * v[0]), float(o[1] + a * u[1] + b * v[1]),
                      float(o[2] + a * u[2] + b * v[2])});
     }
+  return out;
+}
+
+std::vector<Point> sample_triangles(const std::vector<Point>& vertices,
+                                    const std::vector<std::array<uint32_t, 3>>& triangles, float spacing) {
+  check_spacing(spacing, "mesh");
+  std::vector<Point> out;
+  std::unordered_set<std::string> seen;  // exact coordinates already emitted
+  auto add = [&](const Point& p) {
+    std::string key(reinterpret_cast<const char*>(p.data()), sizeof(Point));
+    if (seen.insert(key).second) out.push_back(p);
+  };
+  for (const auto& t : triangles) {
+    const Point &a = vertices.at(t[0]), &b = vertices.at(t[1]), &c = vertices.at(t[2]);
+    auto len = [](const Point& p, const Point& q) {
+      return std::sqrt(double(p[0] - q[0]) * (p[0] - q[0]) + double(p[1] - q[1]) * (p[1] - q[1]) +
+                       double(p[2] - q[2]) * (p[2] - q[2]));
+    };
+    const int n = intervals(std::max({len(a, b), len(b, c), len(c, a)}), spacing);
+    for (int i = 0; i <= n; ++i)
+      for (int j = 0; i + j <= n; ++j) {
+        // vertices and edge points come from the endpoints alone (in a fixed
+        // order), so neighbours with the same n produce identical floats
+        const int k = n - i - j;
+        const Point* P[3] = {&a, &b, &c};
+        int w[3] = {i, j, k};
+        // order the corners canonically so a shared edge is sampled alike
+        int o[3] = {0, 1, 2};
+        std::sort(o, o + 3, [&](int x, int y) { return std::lexicographical_compare(P[x]->begin(), P[x]->end(), P[y]->begin(), P[y]->end()); });
+        Point p;
+        for (int d = 0; d < 3; ++d)
+          p[d] = float((double((*P[o[0]])[d]) * w[o[0]] + double((*P[o[1]])[d]) * w[o[1]] +
+                        double((*P[o[2]])[d]) * w[o[2]]) / n);
+        add(p);
+      }
+  }
   return out;
 }
 

@@ -20,6 +20,13 @@ std::vector<Point> sample_sphere(const float center[3], float radius, float spac
 // The parallelogram origin + a u + b v, a, b in [0, 1], at most `spacing` apart.
 std::vector<Point> sample_plane(const float origin[3], const float u[3], const float v[3], float spacing);
 
+// Triangle surfaces: each triangle a barycentric lattice with edges at most
+// `spacing` long; points shared by neighbouring triangles (welded vertices,
+// common edges sampled alike) are kept once.  Duplicates that remain only
+// raise the local sample density, which psi compensates (Akinci 2012).
+std::vector<Point> sample_triangles(const std::vector<Point>& vertices,
+                                    const std::vector<std::array<uint32_t, 3>>& triangles, float spacing);
+
 class Boundary {
  public:
   // Adds a point set named "boundary" to `ns` and links it to itself.

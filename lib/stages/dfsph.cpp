@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
+#include <limits>
 
 namespace soak {
 
@@ -23,6 +25,7 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
       warm_(ctx, "dfsph", "dfsph_warm_start"),
       xsph_(ctx, "dfsph", "dfsph_xsph"),
       health_(ctx, "dfsph", "dfsph_health"),
+      forces_(ctx, params.forces),
       scan_(ctx) {
   if (!(p_.dt > 0.0f) || !std::isfinite(p_.dt)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: dt must be > 0");
   if (!(p_.cfl >= 0.0f) || !std::isfinite(p_.cfl)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: cfl must be >= 0");
@@ -46,12 +49,16 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
     fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: need 1 <= max_iterations and min_iterations <= max_iterations");
   ns_.link(set_, set_);
   if (boundary_) ns_.link(set_, boundary_->set());
+  if (p_.obstacles.size() % 2) fail(SOAK_ERROR_INTERNAL, "fluid: obstacles come in pairs of float4");
+  obstacles_ = Buffer<cl_float4>(ctx, std::max<size_t>(p_.obstacles.size(), 1), "dfsph.obstacles");
+  obstacles_.write(p_.obstacles.data(), p_.obstacles.size());
   no_boundary_x_ = Buffer<cl_float4>(ctx, 1, "dfsph.no_boundary_x");
   no_boundary_psi_ = Buffer<cl_float>(ctx, 1, "dfsph.no_boundary_psi");
 }
 
-void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>& v, const std::vector<float>& m) {
-  const size_t n = x.size();
+void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>& v, const std::vector<float>& m,
+                          size_t capacity) {
+  const size_t n = x.size(), cap = std::max(n, capacity);
   if (!v.empty() && v.size() != n) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: velocities and positions differ in count");
   if (!m.empty() && m.size() != n) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: masses and positions differ in count");
   const float dx = 2.0f * ns_.grid().cell / 4.0f;  // h = 4r, spacing 2r
@@ -78,8 +85,9 @@ void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>&
     id[i] = cl_uint(i);
   }
   n_ = n;
-  auto alloc4 = [&](Buffer<cl_float4>& b, const char* name) { b = Buffer<cl_float4>(ctx_, n, name); };
-  auto alloc1 = [&](Buffer<cl_float>& b, const char* name) { b = Buffer<cl_float>(ctx_, n, name); };
+  next_id_ = cl_uint(n);
+  auto alloc4 = [&](Buffer<cl_float4>& b, const char* name) { b = Buffer<cl_float4>(ctx_, cap, name); };
+  auto alloc1 = [&](Buffer<cl_float>& b, const char* name) { b = Buffer<cl_float>(ctx_, cap, name); };
   alloc4(x_, "dfsph.x");
   alloc4(v_, "dfsph.v");
   alloc4(tmp4_, "dfsph.tmp4");
@@ -91,10 +99,10 @@ void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>&
   alloc1(kappa_sum_den_, "dfsph.kappa_sum_den");
   alloc1(err_, "dfsph.err");
   alloc1(tmp1_, "dfsph.tmp1");
-  id_ = Buffer<cl_uint>(ctx_, n, "dfsph.id");
-  tmpu_ = Buffer<cl_uint>(ctx_, n, "dfsph.tmpu");
-  no_boundary_off_ = Buffer<cl_uint>(ctx_, n + 1, "dfsph.no_boundary_off");
-  no_boundary_off_.fill(0u, n + 1);
+  id_ = Buffer<cl_uint>(ctx_, cap, "dfsph.id");
+  tmpu_ = Buffer<cl_uint>(ctx_, cap, "dfsph.tmpu");
+  no_boundary_off_ = Buffer<cl_uint>(ctx_, cap + 1, "dfsph.no_boundary_off");
+  no_boundary_off_.fill(0u, cap + 1);
   x_.write(hx.data(), n);
   v_.write(hv.data(), n);
   m_.write(hm.data(), n);
@@ -109,6 +117,11 @@ void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>&
   unconverged_streak_ = 0;
   last_max_speed_ = vmax0;
   speed_limit_ = std::max<double>(p_.max_speed, 10.0 * vmax0);
+}
+
+void Dfsph::set_count(size_t n) {
+  if (n > capacity()) fail(SOAK_ERROR_INTERNAL, "fluid: count beyond capacity");
+  n_ = n;
 }
 
 void Dfsph::sort_and_list() {
@@ -209,25 +222,30 @@ std::string Dfsph::setting() const {
   return buf;
 }
 
+float Dfsph::step_size() const {
+  // CFL: dt (v + |g| dt) <= cfl * 2r (r = h / 4), v the last step's max speed,
+  // so the speed gravity adds within the step counts too (and a fluid at rest
+  // gets a bounded first step): dt = (-v + sqrt(v^2 + 4 |g| cfl 2r)) / (2 |g|).
+  if (!(p_.cfl > 0.0f)) return p_.dt;
+  const float diameter = ns_.grid().cell / 2.0f;
+  const double g = std::sqrt(double(p_.gravity[0]) * p_.gravity[0] + double(p_.gravity[1]) * p_.gravity[1] +
+                             double(p_.gravity[2]) * p_.gravity[2]);
+  const double v = last_max_speed_, c = double(p_.cfl) * diameter;
+  double limit = g > 0 ? (-v + std::sqrt(v * v + 4 * g * c)) / (2 * g) : (v > 0 ? c / v : double(p_.dt));
+  return float(std::min<double>(p_.dt, limit));
+}
+
 DfsphStepStats Dfsph::step() {
   if (n_ == 0) return {};
   if (boundary_ && ns_.set(boundary_->set()).generation == 0)
     fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: the boundary has no points yet (Boundary::set_points)");
   ++steps_;
-  // CFL: dt (v + |g| dt) <= cfl * 2r (r = h / 4), v the last step's max speed,
-  // so the speed gravity adds within the step counts too (and a fluid at rest
-  // gets a bounded first step): dt = (-v + sqrt(v^2 + 4 |g| cfl 2r)) / (2 |g|).
-  dt_ = p_.dt;
+  dt_ = step_size();
   const float diameter = ns_.grid().cell / 2.0f;
-  if (p_.cfl > 0.0f) {
-    const double g = std::sqrt(double(p_.gravity[0]) * p_.gravity[0] + double(p_.gravity[1]) * p_.gravity[1] +
-                               double(p_.gravity[2]) * p_.gravity[2]);
-    const double v = last_max_speed_, c = double(p_.cfl) * diameter;
-    double limit = g > 0 ? (-v + std::sqrt(v * v + 4 * g * c)) / (2 * g) : (v > 0 ? c / v : double(p_.dt));
-    dt_ = float(std::min<double>(p_.dt, limit));
-  }
   sort_and_list();
+  lap(kNeighbors);
   density_alpha();
+  lap(kDensity);
   DfsphStepStats st;
   st.step = steps_;
   st.dt = dt_;
@@ -237,6 +255,12 @@ DfsphStepStats Dfsph::step() {
     st.divergence_error = d.divergence_error;
     st.divergence_converged = d.divergence_converged;
   }
+  lap(kDivergence);
+  if (forces_.active()) {
+    const Neighbours nb = neighbours();
+    forces_.apply({&x_, &v_, &m_, &rho_, n_, nb.ff, nb.xb, nb.psi, nb.fb_off, nb.fb_idx, ns_.grid().cell}, dt_, tmp4_);
+    v_.swap(tmp4_);
+  }
   if (p_.xsph > 0.0f) {
     const NeighborLists& ff = ns_.lists(set_, set_);
     xsph_.args(x_, v_, m_, rho_, cl_uint(n_), ff.offsets, ff.indices, ns_.grid().cell, p_.xsph, tmp4_).run(n_);
@@ -244,7 +268,9 @@ DfsphStepStats Dfsph::step() {
   }
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
   accelerate_.args(v_, cl_uint(n_), g, dt_).run(n_);
+  lap(kForces);
   DfsphStepStats d = solve(1);
+  lap(kPressure);
   st.density_iterations = d.density_iterations;
   st.density_error = d.density_error;
   st.density_converged = d.density_converged;
@@ -253,18 +279,34 @@ DfsphStepStats Dfsph::step() {
   // Health before the positions move: one small readback per step.
   const cl_uint W = static_cast<cl_uint>(scan_.chunks_for(n_));
   const cl_uint chunk = static_cast<cl_uint>((n_ + W - 1) / W);
-  if (health_partial_.size() < W) health_partial_ = Buffer<cl_float4>(ctx_, W, "dfsph.health");
+  if (health_partial_.size() < 2 * W) health_partial_ = Buffer<cl_float4>(ctx_, 2 * W, "dfsph.health");
   const Grid& grid = ns_.grid();
-  const float* blo = p_.has_container ? p_.container_min : grid.origin;
-  const float* bhi = p_.has_container ? p_.container_max : grid.domain_max;
-  const cl_float4 lo{{blo[0], blo[1], blo[2], 0.0f}}, hi{{bhi[0], bhi[1], bhi[2], 0.0f}};
-  health_.args(x_, v_, cl_uint(n_), chunk, W, dt_, lo, hi, health_partial_).run(W);
-  double vmax = 0, bad = 0, leaving = 0;
-  for (const cl_float4& h : health_partial_.to_vector(W)) {
+  // the box whose crossing is a failure: the container, or a closed domain
+  // (an open domain without a container has none: an infinite box)
+  const float inf = std::numeric_limits<float>::infinity();
+  cl_float4 lo{{-inf, -inf, -inf, 0.0f}}, hi{{inf, inf, inf, 0.0f}};
+  if (p_.has_container || !p_.outflow) {
+    const float* blo = p_.has_container ? p_.container_min : grid.origin;
+    const float* bhi = p_.has_container ? p_.container_max : grid.domain_max;
+    lo = cl_float4{{blo[0], blo[1], blo[2], 0.0f}};
+    hi = cl_float4{{bhi[0], bhi[1], bhi[2], 0.0f}};
+  }
+  const cl_float4 dlo{{grid.origin[0], grid.origin[1], grid.origin[2], 0.0f}},
+      dhi{{grid.domain_max[0], grid.domain_max[1], grid.domain_max[2], 0.0f}};
+  health_.args(x_, v_, cl_uint(n_), chunk, W, dt_, lo, hi, dlo, dhi, obstacles_, cl_uint(p_.obstacles.size() / 2),
+               health_partial_)
+      .run(W);
+  double vmax = 0, bad = 0, leaving = 0, inside = 0, gone = 0;
+  std::vector<cl_float4> partial = health_partial_.to_vector(2 * W);
+  for (cl_uint w = 0; w < W; ++w) {
+    const cl_float4& h = partial[2 * w];
     vmax = std::max<double>(vmax, h.s[0]);
     bad += h.s[1];
     leaving += h.s[2];
+    inside += h.s[3];
+    gone += partial[2 * w + 1].s[0];
   }
+  st.leaving_domain = uint32_t(gone);
   st.cfl_number = vmax * dt_ / diameter;
   if (bad > 0)
     fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(bad)) +
@@ -282,6 +324,13 @@ DfsphStepStats Dfsph::step() {
                                                       : " particles would leave the domain, through a boundary where it is closed (") +
                                    setting() + ", CFL number " + cfl + "; keep it below ~0.5)");
   }
+  if (inside > 0) {
+    char cfl[64];
+    std::snprintf(cfl, sizeof cfl, "%.2f", st.cfl_number);
+    fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(inside)) +
+                                   " particles would enter an obstacle: they tunnel through its boundary (" +
+                                   setting() + ", CFL number " + cfl + "; keep it below ~0.5)");
+  }
   if (unconverged_streak_ >= p_.max_unconverged_steps)
     fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": the density solve hit its cap of " +
                                    std::to_string(p_.max_iterations) + " iterations " +
@@ -290,16 +339,94 @@ DfsphStepStats Dfsph::step() {
   last_max_speed_ = vmax;
   st.max_speed = vmax;
   advect_.args(x_, v_, cl_uint(n_), dt_).run(n_);
+  lap(kIntegrate);
   return st;
 }
 
 template <class T>
 std::vector<T> Dfsph::by_id(const Buffer<T>& b) const {
+  // ids are unique and below next_id_: place by id, then drop the gaps
+  // (removed particles), which keeps ascending id order
   std::vector<T> sorted = b.to_vector(n_);
   std::vector<cl_uint> id = id_.to_vector(n_);
-  std::vector<T> out(n_);
-  for (size_t i = 0; i < n_; ++i) out[id[i]] = sorted[i];
+  std::vector<int64_t> slot(next_id_, -1);
+  for (size_t i = 0; i < n_; ++i) slot.at(id[i]) = int64_t(i);
+  std::vector<T> out;
+  out.reserve(n_);
+  for (int64_t s : slot)
+    if (s >= 0) out.push_back(sorted[size_t(s)]);
   return out;
+}
+
+std::vector<uint32_t> Dfsph::ids() const {
+  std::vector<uint32_t> out = id_.to_vector(n_);
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+std::vector<float> Dfsph::masses() const { return by_id(m_); }
+
+namespace {
+template <class T>
+void put(std::vector<uint8_t>& out, const T& v) {
+  const uint8_t* p = reinterpret_cast<const uint8_t*>(&v);
+  out.insert(out.end(), p, p + sizeof(T));
+}
+template <class T>
+void take(const uint8_t*& p, const uint8_t* end, T& v) {
+  if (size_t(end - p) < sizeof(T)) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: truncated");
+  std::memcpy(&v, p, sizeof(T));
+  p += sizeof(T);
+}
+template <class T>
+void put_buffer(std::vector<uint8_t>& out, const Buffer<T>& b, size_t n) {
+  std::vector<T> h = b.to_vector(n);
+  const uint8_t* p = reinterpret_cast<const uint8_t*>(h.data());
+  out.insert(out.end(), p, p + n * sizeof(T));
+}
+template <class T>
+void take_buffer(const uint8_t*& p, const uint8_t* end, Buffer<T>& b, size_t n) {
+  if (size_t(end - p) < n * sizeof(T)) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: truncated");
+  std::vector<T> h(n);
+  std::memcpy(h.data(), p, n * sizeof(T));
+  b.write(h.data(), n);
+  p += n * sizeof(T);
+}
+}  // namespace
+
+void Dfsph::save(std::vector<uint8_t>& out) const {
+  put(out, uint64_t(n_));
+  put(out, steps_);
+  put(out, unconverged_streak_);
+  put(out, last_max_speed_);
+  put(out, speed_limit_);
+  put(out, dt_);
+  put(out, next_id_);
+  put_buffer(out, x_, n_);
+  put_buffer(out, v_, n_);
+  put_buffer(out, m_, n_);
+  put_buffer(out, kappa_sum_div_, n_);
+  put_buffer(out, kappa_sum_den_, n_);
+  put_buffer(out, id_, n_);
+}
+
+void Dfsph::load(const uint8_t*& p, const uint8_t* end) {
+  uint64_t n = 0;
+  take(p, end, n);
+  if (n > capacity()) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: more particles than the solver holds");
+  take(p, end, steps_);
+  take(p, end, unconverged_streak_);
+  take(p, end, last_max_speed_);
+  take(p, end, speed_limit_);
+  take(p, end, dt_);
+  take(p, end, next_id_);
+  n_ = size_t(n);
+  take_buffer(p, end, x_, n_);
+  take_buffer(p, end, v_, n_);
+  take_buffer(p, end, m_, n_);
+  take_buffer(p, end, kappa_sum_div_, n_);
+  take_buffer(p, end, kappa_sum_den_, n_);
+  take_buffer(p, end, id_, n_);
 }
 
 std::vector<Point> Dfsph::positions() const {

@@ -6,9 +6,12 @@
 #pragma once
 
 #include "core/scan.hpp"
+#include "core/stage_clock.hpp"
+#include "stages/akinci_forces.hpp"
 #include "stages/boundary.hpp"
 #include "stages/neighbor_search.hpp"
 
+#include <algorithm>
 #include <array>
 #include <string>
 #include <vector>
@@ -43,6 +46,15 @@ struct DfsphParams {
   // (without it, only leaving the search domain is caught).
   bool has_container = false;
   float container_min[3] = {0, 0, 0}, container_max[3] = {0, 0, 0};
+  // Solid obstacles: a particle about to enter one tunnelled through its
+  // boundary particles.  Two float4 each: (a.xyz, kind), (b.xyz, 0) with
+  // kind 1 a box [a, b], kind 2 a sphere of centre a and radius b.x.
+  std::vector<cl_float4> obstacles;
+  // Open domain: a particle whose position leaves the search domain is
+  // removed by the caller (outflow, see Lifecycle) instead of failing.
+  bool outflow = false;
+  // Surface tension, adhesion and boundary friction (stages/akinci_forces).
+  AkinciForceParams forces;
 };
 
 struct DfsphStepStats {
@@ -52,6 +64,7 @@ struct DfsphStepStats {
   double cfl_number = 0;   // max speed * dt / particle diameter (SPlisHSPlasH keeps it <= 0.2)
   uint32_t unconverged_streak = 0;  // consecutive steps whose density solve hit the cap
   uint32_t density_iterations = 0, divergence_iterations = 0;
+  uint32_t leaving_domain = 0;  // particles whose position left the domain this step (outflow)
   double density_error = 0, divergence_error = 0;  // average, / rho0, at exit
   bool density_converged = true, divergence_converged = true;
 };
@@ -62,7 +75,9 @@ class Dfsph {
   Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const DfsphParams& params);
 
   // Caller's order; velocities and masses may be empty (zero / uniform mass).
-  void set_particles(const std::vector<Point>& x, const std::vector<Point>& v, const std::vector<float>& m);
+  // Buffers hold max(capacity, count) particles; ids are 0..count-1.
+  void set_particles(const std::vector<Point>& x, const std::vector<Point>& v, const std::vector<float>& m,
+                     size_t capacity = 0);
   // Throws SOAK_ERROR_NUMERICAL, naming the step and the setting, when the
   // step produced a non-finite or runaway state or the density solve kept
   // failing; positions are then not advanced (the caller's last frame stays
@@ -70,12 +85,39 @@ class Dfsph {
   DfsphStepStats step();
 
   size_t count() const { return n_; }
+  size_t capacity() const { return x_.size(); }
+  // Per-particle state for the lifecycle stage (emission, removal), in the
+  // current internal order, capacity-sized; set_count() after changing it.
+  struct State {
+    Buffer<cl_float4>&x, &v;
+    Buffer<cl_float>&m, &kappa_sum_div, &kappa_sum_den;
+    Buffer<cl_uint>& id;
+  };
+  State state() { return {x_, v_, m_, kappa_sum_div_, kappa_sum_den_, id_}; }
+  void set_count(size_t n);
+  uint32_t next_id() const { return next_id_; }
+  void set_next_id(uint32_t id) { next_id_ = id; }
+  void set_clock(StageClock<kStageCount>* clock) { clock_ = clock; }
+  // The next step's size: dt, or with a CFL factor the CFL-limited one.
+  float step_size() const;
+  // Particles about to enter (a jet) count in the next CFL step and the
+  // runaway-speed limit.
+  void raise_speed(double v) {
+    last_max_speed_ = std::max(last_max_speed_, v);
+    speed_limit_ = std::max(speed_limit_, 10.0 * v);
+  }
+  // Host scalars and device state [0, count) in internal order, for
+  // checkpoints: a loaded solver continues bitwise as the saved one.
+  void save(std::vector<uint8_t>& out) const;
+  void load(const uint8_t*& p, const uint8_t* end);
   size_t set() const { return set_; }
-  // Caller's order (by id).
+  // Ascending id (the caller's order while nothing was emitted or removed).
+  std::vector<uint32_t> ids() const;
   std::vector<Point> positions() const;
   std::vector<Point> velocities() const;
   std::vector<float> densities() const;   // as computed at the start of the last step
   std::vector<float> pressures() const;   // p_i = rho_i (kappa sums of both solves, last step)
+  std::vector<float> masses() const;
   double total_mass() const;              // in the caller's order, in double
 
   // Device state, sorted order (for tests).
@@ -109,6 +151,13 @@ class Dfsph {
   DfsphParams p_;
   size_t set_, n_ = 0;
   Kernel density_alpha_, residual_, correct_, accelerate_, advect_, warm_, xsph_, health_;
+  AkinciForces forces_;
+  StageClock<kStageCount>* clock_ = nullptr;
+  void lap(Stage s) {
+    if (clock_) clock_->lap(s);
+  }
+  uint32_t next_id_ = 0;
+  Buffer<cl_float4> obstacles_;
   Buffer<cl_float4> health_partial_;
   uint64_t steps_ = 0;
   uint32_t unconverged_streak_ = 0;

@@ -1,0 +1,303 @@
+#include "run.hpp"
+
+#include "io/scene_file.hpp"
+#include "io/xdmf_writer.hpp"
+
+#include <soak/soak.h>
+
+#include <nlohmann/json.hpp>
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+
+namespace soak_cli {
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+// Exit codes: 0 ok, 1 bad input (scene, options, I/O), 2 the run failed (numerical).
+constexpr int kExitInput = 1, kExitFailed = 2;
+
+struct Ctx {
+  soak_context* ctx = nullptr;
+  ~Ctx() { soak_context_destroy(ctx); }
+};
+struct Solver {
+  soak_solver* s = nullptr;
+  ~Solver() { soak_solver_destroy(s); }
+};
+
+struct Frame {
+  double time;
+  size_t count;
+};
+
+// Checkpoint file: "SOAKRUN1", u64 metadata length, metadata JSON, solver blob;
+// written to a temporary file and renamed, so it is always whole.
+void write_checkpoint(const std::string& dir, const json& meta, const std::vector<uint8_t>& blob) {
+  const std::string path = (fs::path(dir) / "checkpoint.bin").string(), tmp = path + ".tmp";
+  const std::string m = meta.dump();
+  const uint64_t len = m.size();
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    f.write("SOAKRUN1", 8);
+    f.write(reinterpret_cast<const char*>(&len), sizeof len);
+    f.write(m.data(), std::streamsize(m.size()));
+    f.write(reinterpret_cast<const char*>(blob.data()), std::streamsize(blob.size()));
+    f.close();
+    if (!f) throw std::runtime_error("cannot write " + tmp);
+  }
+  fs::rename(tmp, path);
+}
+
+bool read_checkpoint(const std::string& dir, json& meta, std::vector<uint8_t>& blob, std::string& err) {
+  const std::string path = (fs::path(dir) / "checkpoint.bin").string();
+  std::ifstream f(path, std::ios::binary);
+  if (!f) return err = "cannot open " + path, false;
+  std::vector<char> all((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  uint64_t len = 0;
+  if (all.size() < 16 || std::memcmp(all.data(), "SOAKRUN1", 8) != 0) return err = path + " is not a soak checkpoint", false;
+  std::memcpy(&len, all.data() + 8, 8);
+  if (len > all.size() - 16) return err = path + " is truncated", false;
+  try {
+    meta = json::parse(all.begin() + 16, all.begin() + 16 + std::ptrdiff_t(len));
+  } catch (const std::exception& e) {
+    return err = path + ": bad metadata: " + e.what(), false;
+  }
+  blob.assign(all.begin() + 16 + std::ptrdiff_t(len), all.end());
+  return true;
+}
+
+std::string fmt_time(double s) {
+  char b[32];
+  if (s < 100) std::snprintf(b, sizeof b, "%.0f s", s);
+  else if (s < 6000) std::snprintf(b, sizeof b, "%.0f min", s / 60);
+  else std::snprintf(b, sizeof b, "%.1f h", s / 3600);
+  return b;
+}
+
+}  // namespace
+
+int run_scene(const RunOptions& o) {
+  const auto wall0 = std::chrono::steady_clock::now();
+  auto wall = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count(); };
+  auto error_out = [&](int code, soak_status s, const std::string& msg) {
+    std::fprintf(stderr, "soak run: %s: %s\n", soak_status_name(s), msg.c_str());
+    if (o.json) std::printf("%s\n", json{{"scene", o.scene}, {"status", soak_status_name(s)}, {"error", msg},
+                                         {"stable", false}}.dump(2).c_str());
+    return code;
+  };
+
+  Ctx c;
+  soak_context_desc cd;
+  soak_context_desc_init(&cd);
+  cd.device = o.device.empty() ? nullptr : o.device.c_str();
+  cd.log_level = SOAK_LOG_ERROR;
+  soak_status s = soak_context_create(&cd, &c.ctx);
+  if (s < 0) return error_out(kExitInput, s, c.ctx ? soak_context_last_error(c.ctx) : "out of host memory");
+  soak_device_info dev;
+  soak_device_info_init(&dev);
+  soak_context_device(c.ctx, &dev);
+
+  soak::io::LoadedScene scene;
+  try {
+    scene = soak::io::load_scene(c.ctx, o.scene, o.sets);
+  } catch (const soak::io::SceneError& e) {
+    return error_out(kExitInput, e.status, e.what());
+  }
+  double frame_dt = scene.run.frame_interval, end = scene.run.end_time;
+  if (o.end >= 0) end = o.end;
+  if (o.frames >= 0) end = o.frames * frame_dt;
+  const int ckpt_every = o.checkpoint_every >= 0 ? o.checkpoint_every : int(scene.run.checkpoint_every);
+  const int total_frames = int(std::llround(end / frame_dt));
+  const std::string out = !o.resume.empty() ? o.resume : !o.out.empty() ? o.out : ("out/" + scene.name);
+
+  Solver sv;
+  s = soak_solver_create(c.ctx, scene.scene, &sv.s);
+  if (s < 0) return error_out(kExitInput, s, soak_context_last_error(c.ctx));
+
+  std::unique_ptr<soak::io::XdmfWriter> writer;
+  std::vector<Frame> frames;
+  soak_particles pd;
+  soak_particles_init(&pd);
+  std::vector<soak::io::Vec3> x, v;
+  std::vector<float> rho, m;
+  std::vector<uint32_t> id;
+  uint64_t not_converged = 0;
+  std::string status_name = "SOAK_OK", error_msg;
+  int code = 0;
+
+  auto stats = [&] {
+    soak_solver_stats st;
+    soak_solver_stats_init(&st);
+    soak_solver_get_stats(sv.s, &st);
+    return st;
+  };
+  auto write_frame = [&]() {
+    soak_solver_stats st = stats();
+    const size_t n = st.particles_active;
+    x.resize(n), v.resize(n), rho.resize(n), m.resize(n), id.resize(n);
+    pd.capacity = uint32_t(n);
+    pd.positions = x.empty() ? nullptr : x[0].data();
+    pd.velocities = v.empty() ? nullptr : v[0].data();
+    pd.densities = rho.data();
+    pd.masses = m.data();
+    pd.ids = id.data();
+    soak_status r = soak_solver_get_particles(sv.s, &pd);
+    if (r < 0) throw std::runtime_error(soak_context_last_error(c.ctx));
+    soak::io::ParticleFrame f;
+    f.time = st.time;
+    f.position = &x, f.velocity = &v, f.density = &rho, f.mass = &m, f.id = &id;
+    f.attributes = {{"step", double(st.steps)},
+                    {"mass_initial", st.mass_initial},
+                    {"mass_active", st.mass_active},
+                    {"mass_emitted", st.mass_emitted},
+                    {"mass_left_domain", st.mass_left_domain}};
+    writer->write_frame(f);
+    frames.push_back({st.time, n});
+  };
+
+  try {
+    writer = std::make_unique<soak::io::XdmfWriter>(out, "fluid");
+    uint32_t nb = 0;
+    soak_solver_get_boundary(sv.s, nullptr, 0, &nb);
+    std::vector<soak::io::Vec3> b(nb);
+    soak_solver_get_boundary(sv.s, nb ? b[0].data() : nullptr, nb, &nb);
+    if (nb) writer->write_static("boundary", b);
+    if (!o.resume.empty()) {
+      json meta;
+      std::vector<uint8_t> blob;
+      std::string err;
+      if (!read_checkpoint(o.resume, meta, blob, err)) return error_out(kExitInput, SOAK_ERROR_IO, err);
+      s = soak_solver_load_checkpoint(sv.s, blob.data(), blob.size());
+      if (s < 0) return error_out(kExitInput, s, soak_context_last_error(c.ctx));
+      std::vector<std::pair<double, size_t>> kept;
+      for (const json& f : meta.at("frames")) {
+        frames.push_back({f.at(0).get<double>(), f.at(1).get<size_t>()});
+        kept.emplace_back(frames.back().time, frames.back().count);
+      }
+      not_converged = meta.value("not_converged", uint64_t(0));
+      writer->resume(kept);
+    } else {
+      write_frame();  // frame 0: the initial state
+    }
+  } catch (const std::exception& e) {
+    return error_out(kExitInput, SOAK_ERROR_IO, e.what());
+  }
+
+  const bool tty = isatty(fileno(stderr)) && !o.quiet;
+  double last_report = -1;
+  size_t last_frame_printed = frames.size() - 1;
+  uint64_t steps_at_start = stats().steps;
+  double t = stats().time;
+  const double eps = 1e-9 * std::max(1.0, end);
+  while (t < end - eps) {
+    soak_step_info info;
+    soak_step_info_init(&info);
+    s = soak_solver_step(sv.s, &info);
+    if (s < 0) {
+      status_name = soak_status_name(s);
+      error_msg = soak_context_last_error(c.ctx);
+      std::fprintf(stderr, "%ssoak run: %s: %s\n", tty ? "\n" : "", status_name.c_str(), error_msg.c_str());
+      std::fprintf(stderr, "soak run: the last good frame is frame %zu at t = %.4f s in %s\n", frames.size() - 1,
+                   frames.back().time, writer->index_path().c_str());
+      code = s == SOAK_ERROR_NUMERICAL ? kExitFailed : kExitInput;
+      break;
+    }
+    if (s == SOAK_NOT_CONVERGED) ++not_converged;
+    t = info.time;
+    const double next_frame = double(frames.size()) * frame_dt;
+    if (t >= next_frame - eps || t >= end - eps) {
+      try {
+        write_frame();
+        const int fi = int(frames.size()) - 1;
+        if (ckpt_every > 0 && fi % ckpt_every == 0) {
+          size_t size = 0;
+          soak_solver_checkpoint_size(sv.s, &size);
+          std::vector<uint8_t> blob(size);
+          soak_solver_save_checkpoint(sv.s, blob.data(), blob.size());
+          json fl = json::array();
+          for (const Frame& f : frames) fl.push_back({f.time, f.count});
+          write_checkpoint(out, {{"frame", fi}, {"time", t}, {"frames", fl}, {"not_converged", not_converged},
+                                 {"scene", scene.path}}, blob);
+        }
+      } catch (const std::exception& e) {
+        return error_out(kExitInput, SOAK_ERROR_IO, e.what());
+      }
+    }
+    // progress: a bar on a terminal (4 updates a second), a line per frame otherwise
+    const double w = wall();
+    const bool due = tty ? w - last_report > 0.25 : frames.size() - 1 > last_frame_printed;
+    if (!o.quiet && due) {
+      const double done = std::min(1.0, t / end);
+      const double sps = double(info.step - steps_at_start) / std::max(w, 1e-9);
+      const double eta = done > 0 ? w * (1 - done) / done : 0;
+      if (tty) {
+        char bar[31];
+        int k = int(done * 30);
+        for (int i = 0; i < 30; ++i) bar[i] = i < k ? '#' : '.';
+        bar[30] = 0;
+        std::fprintf(stderr, "\r[%s] frame %zu/%d  t = %.3f s  %.1f steps/s  ETA %s   ", bar, frames.size() - 1,
+                     total_frames, t, sps, fmt_time(eta).c_str());
+        last_report = w;
+      } else {
+        std::fprintf(stderr, "frame %zu/%d t = %.4f s, step %llu, %.1f steps/s, ETA %s\n", frames.size() - 1,
+                     total_frames, t, (unsigned long long)info.step, sps, fmt_time(eta).c_str());
+        last_frame_printed = frames.size() - 1;
+      }
+    }
+  }
+  if (tty) std::fprintf(stderr, "\n");
+
+  soak_solver_stats st = stats();
+  const double expected = st.mass_initial + st.mass_emitted - st.mass_left_domain;
+  const double drift = expected > 0 ? (st.mass_active - expected) / expected : 0.0;
+  const bool stable = code == 0;
+  json stage = json::object();
+  for (uint32_t i = 0; i < SOAK_STAGE_COUNT; ++i) stage[soak_stage_name(i)] = st.stage_seconds[i];
+  json r = {
+      {"scene", scene.name},
+      {"scene_file", scene.path},
+      {"device", dev.name},
+      {"output", writer->index_path()},
+      {"steps", st.steps},
+      {"frames", frames.size()},
+      {"sim_time", st.time},
+      {"wall_s", wall()},
+      {"stage_s", stage},
+      {"particles", {{"initial", st.particles_initial}, {"final", st.particles_active}, {"emitted", st.particles_emitted},
+                     {"removed", st.particles_removed}, {"boundary", st.boundary_particles}}},
+      {"mass", {{"initial", st.mass_initial}, {"final", st.mass_active}, {"emitted", st.mass_emitted},
+                {"left_domain", st.mass_left_domain}, {"relative_drift", drift}}},
+      {"density_error", {{"avg", st.density_error_avg}, {"max", st.density_error_max}}},
+      {"iterations", {{"density_avg", st.density_iterations_avg}, {"density_max", st.density_iterations_max},
+                      {"divergence_avg", st.divergence_iterations_avg},
+                      {"divergence_max", st.divergence_iterations_max}}},
+      {"not_converged_steps", not_converged},
+      {"max_speed", st.max_speed},
+      {"device_bytes", st.device_bytes},
+      {"stable", stable},
+      {"status", status_name}};
+  if (!error_msg.empty()) r["error"] = error_msg;
+  if (o.json) {
+    std::printf("%s\n", r.dump(2).c_str());
+  } else if (!o.quiet) {
+    std::printf("%s: %llu steps, %zu frames, %.3f s simulated in %.1f s on %s -> %s\n", scene.name.c_str(),
+                (unsigned long long)st.steps, frames.size(), st.time, wall(), dev.name, writer->index_path().c_str());
+    std::printf("  particles %llu -> %llu (emitted %llu, removed %llu); mass drift %.2e; density error avg %.3g%%, max %.3g%%\n",
+                (unsigned long long)st.particles_initial, (unsigned long long)st.particles_active,
+                (unsigned long long)st.particles_emitted, (unsigned long long)st.particles_removed, drift,
+                100 * st.density_error_avg, 100 * st.density_error_max);
+  }
+  return code;
+}
+
+}  // namespace soak_cli

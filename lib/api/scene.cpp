@@ -1,0 +1,232 @@
+// C entry points of scenes: every ABI struct is checked field by field and
+// copied into the pipeline's SceneSpec (lib/pipeline/scene.hpp).
+#include "api/guard.hpp"
+#include "api/handles.hpp"
+
+#include <cmath>
+
+using namespace soak;
+using namespace soak::api;
+
+namespace {
+
+[[noreturn]] void bad(const std::string& where, const std::string& what) {
+  fail(SOAK_ERROR_INVALID_ARGUMENT, where + ": " + what);
+}
+bool finite3(const float* v) { return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]); }
+Vec3f vec(const float* v) { return {v[0], v[1], v[2]}; }
+double norm(const float* v) { return std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]); }
+void need_finite3(const std::string& where, const char* field, const float* v) {
+  if (!finite3(v)) bad(where, std::string(field) + " must be finite");
+}
+void need_positive(const std::string& where, const char* field, float x) {
+  if (!(x > 0.0f) || !std::isfinite(x)) bad(where, std::string(field) + " must be > 0 (got " + std::to_string(x) + ")");
+}
+void need_nonnegative(const std::string& where, const char* field, float x) {
+  if (!(x >= 0.0f) || !std::isfinite(x)) bad(where, std::string(field) + " must be >= 0 (got " + std::to_string(x) + ")");
+}
+void need_box(const std::string& where, const float* lo, const float* hi) {
+  need_finite3(where, "min", lo);
+  need_finite3(where, "max", hi);
+  for (int a = 0; a < 3; ++a)
+    if (!(lo[a] < hi[a])) bad(where, "min must be below max on every axis (axis " + std::to_string(a) + ")");
+}
+std::string label_or(const char* label, const std::string& fallback) {
+  return label && *label ? std::string(label) : fallback;
+}
+void need_fluid(soak_scene* s, const std::string& where) {
+  if (!s->spec.has_fluid) fail(SOAK_ERROR_INVALID_ARGUMENT, where + ": the scene has no fluid yet (soak_scene_set_fluid)");
+}
+
+}  // namespace
+
+extern "C" {
+
+soak_status soak_scene_create(soak_context* ctx, const soak_scene_desc* desc, soak_scene** out) {
+  return guard(ctx, "soak_scene_create", [&] {
+    if (!out) fail(SOAK_ERROR_INVALID_ARGUMENT, "out is NULL");
+    *out = nullptr;
+    soak_scene_desc d = copy_in(desc, sizeof(soak_scene_desc), "desc");
+    const std::string w = "scene";
+    need_finite3(w, "gravity", d.gravity);
+    need_finite3(w, "domain_min", d.domain_min);
+    need_finite3(w, "domain_max", d.domain_max);
+    bool fitted = true;
+    for (int a = 0; a < 3; ++a) fitted = fitted && d.domain_min[a] == d.domain_max[a];
+    if (!fitted) need_box("scene domain", d.domain_min, d.domain_max);
+    need_positive(w, "time_step", d.time_step);
+    need_nonnegative(w, "cfl", d.cfl);
+    if (d.cfl > 1.0f) bad(w, "cfl must be at most 1 (DFSPH needs a step that moves a particle less than its diameter)");
+    auto s = std::make_unique<soak_scene>();
+    s->ctx = ctx;
+    s->spec.gravity = vec(d.gravity);
+    s->spec.domain_min = vec(d.domain_min);
+    s->spec.domain_max = vec(d.domain_max);
+    s->spec.dt = d.time_step;
+    s->spec.cfl = d.cfl;
+    *out = s.release();
+    return soak_status(SOAK_OK);
+  });
+}
+
+void soak_scene_destroy(soak_scene* scene) { delete scene; }
+
+soak_status soak_scene_set_fluid(soak_scene* scene, const soak_fluid_desc* desc) {
+  return guard(scene ? scene->ctx : nullptr, "soak_scene_set_fluid", [&] {
+    soak_fluid_desc d = copy_in(desc, sizeof(soak_fluid_desc), "desc");
+    const std::string w = "fluid";
+    if (scene->spec.has_fluid) bad(w, "the scene has a fluid already");
+    if (d.flags & ~uint32_t(SOAK_FLUID_NO_DIVERGENCE_SOLVE | SOAK_FLUID_NO_WARM_START))
+      bad(w, "unknown flags " + std::to_string(d.flags));
+    need_positive(w, "particle_radius", d.particle_radius);
+    need_positive(w, "rest_density", d.rest_density);
+    need_positive(w, "density_tolerance", d.density_tolerance);
+    need_positive(w, "divergence_tolerance", d.divergence_tolerance);
+    if (d.max_iterations < 1 || d.min_iterations > d.max_iterations)
+      bad(w, "need 1 <= max_iterations and min_iterations <= max_iterations");
+    need_nonnegative(w, "xsph", d.xsph);
+    if (d.xsph > 1.0f) bad(w, "xsph must be at most 1 (it blends a particle's velocity with its neighbours')");
+    need_nonnegative(w, "surface_tension", d.surface_tension);
+    need_nonnegative(w, "adhesion", d.adhesion);
+    need_nonnegative(w, "boundary_viscosity", d.boundary_viscosity);
+    need_nonnegative(w, "boundary_spacing", d.boundary_spacing);
+    if (d.boundary_spacing > 2.0f * d.particle_radius)
+      bad(w, "boundary_spacing must be at most 2 particle radii, or fluid leaks between the samples");
+    need_nonnegative(w, "max_speed", d.max_speed);
+    if (d.max_unconverged_steps < 1) bad(w, "max_unconverged_steps must be >= 1");
+    FluidSpec& f = scene->spec.fluid;
+    f.divergence_solve = !(d.flags & SOAK_FLUID_NO_DIVERGENCE_SOLVE);
+    f.warm_start = !(d.flags & SOAK_FLUID_NO_WARM_START);
+    f.radius = d.particle_radius;
+    f.rest_density = d.rest_density;
+    f.density_tolerance = d.density_tolerance;
+    f.divergence_tolerance = d.divergence_tolerance;
+    f.min_iterations = d.min_iterations;
+    f.max_iterations = d.max_iterations;
+    f.xsph = d.xsph;
+    f.surface_tension = d.surface_tension;
+    f.adhesion = d.adhesion;
+    f.boundary_viscosity = d.boundary_viscosity;
+    f.boundary_spacing = d.boundary_spacing;
+    f.capacity = d.capacity;
+    f.max_speed = d.max_speed;
+    f.max_unconverged_steps = d.max_unconverged_steps;
+    scene->spec.has_fluid = true;
+    return soak_status(SOAK_OK);
+  });
+}
+
+soak_status soak_scene_add_fluid_block(soak_scene* scene, const soak_fluid_block_desc* desc) {
+  return guard(scene ? scene->ctx : nullptr, "soak_scene_add_fluid_block", [&] {
+    soak_fluid_block_desc d = copy_in(desc, sizeof(soak_fluid_block_desc), "desc");
+    const std::string w = label_or(d.label, "fluid block " + std::to_string(scene->spec.blocks.size()));
+    need_fluid(scene, w);
+    need_box(w, d.min, d.max);
+    need_finite3(w, "velocity", d.velocity);
+    const float dx = 2.0f * scene->spec.fluid.radius;
+    for (int a = 0; a < 3; ++a)
+      if (d.max[a] - d.min[a] < dx)
+        bad(w, "thinner than one particle (2r = " + std::to_string(dx) + " m) on axis " + std::to_string(a));
+    scene->spec.blocks.push_back({vec(d.min), vec(d.max), vec(d.velocity), w});
+    return soak_status(SOAK_OK);
+  });
+}
+
+soak_status soak_scene_add_boundary(soak_scene* scene, const soak_boundary_desc* desc) {
+  return guard(scene ? scene->ctx : nullptr, "soak_scene_add_boundary", [&] {
+    soak_boundary_desc d = copy_in(desc, sizeof(soak_boundary_desc), "desc");
+    const std::string w = label_or(d.label, "boundary " + std::to_string(scene->spec.boundaries.size()));
+    BoundarySpec b;
+    b.label = w;
+    if (d.flags & ~uint32_t(SOAK_BOUNDARY_CONTAINER)) bad(w, "unknown flags " + std::to_string(d.flags));
+    b.container = (d.flags & SOAK_BOUNDARY_CONTAINER) != 0;
+    if (b.container && d.shape != SOAK_SHAPE_BOX) bad(w, "only a box can be a container");
+    switch (d.shape) {
+      case SOAK_SHAPE_BOX:
+        need_box(w, d.min, d.max);
+        b.shape = Shape::Box;
+        b.min = vec(d.min);
+        b.max = vec(d.max);
+        break;
+      case SOAK_SHAPE_SPHERE:
+        need_finite3(w, "center", d.center);
+        need_positive(w, "radius", d.radius);
+        b.shape = Shape::Sphere;
+        b.center = vec(d.center);
+        b.radius = d.radius;
+        break;
+      case SOAK_SHAPE_PLANE: {
+        need_finite3(w, "origin", d.origin);
+        need_finite3(w, "u", d.u);
+        need_finite3(w, "v", d.v);
+        const float c[3] = {d.u[1] * d.v[2] - d.u[2] * d.v[1], d.u[2] * d.v[0] - d.u[0] * d.v[2],
+                            d.u[0] * d.v[1] - d.u[1] * d.v[0]};
+        if (!(norm(c) > 1e-6 * norm(d.u) * norm(d.v)) || norm(d.u) == 0)
+          bad(w, "u and v must be non-zero and not parallel");
+        b.shape = Shape::Plane;
+        b.origin = vec(d.origin);
+        b.u = vec(d.u);
+        b.v = vec(d.v);
+        break;
+      }
+      case SOAK_SHAPE_MESH: {
+        if (d.vertex_count < 3 || d.triangle_count < 1) bad(w, "a mesh needs at least 3 vertices and 1 triangle");
+        if (!d.vertices || !d.indices) bad(w, "vertices or indices is NULL");
+        b.shape = Shape::Mesh;
+        b.vertices.resize(d.vertex_count);
+        for (uint32_t i = 0; i < d.vertex_count; ++i) {
+          if (!finite3(d.vertices + 3 * size_t(i))) bad(w, "vertex " + std::to_string(i) + " is not finite");
+          b.vertices[i] = vec(d.vertices + 3 * size_t(i));
+        }
+        b.triangles.resize(d.triangle_count);
+        for (uint32_t t = 0; t < d.triangle_count; ++t) {
+          const uint32_t* ix = d.indices + 3 * size_t(t);
+          for (int k = 0; k < 3; ++k)
+            if (ix[k] >= d.vertex_count)
+              bad(w, "triangle " + std::to_string(t) + " names vertex " + std::to_string(ix[k]) + " of " +
+                         std::to_string(d.vertex_count));
+          const Vec3f &p = b.vertices[ix[0]], &q = b.vertices[ix[1]], &r = b.vertices[ix[2]];
+          const float e1[3] = {q[0] - p[0], q[1] - p[1], q[2] - p[2]}, e2[3] = {r[0] - p[0], r[1] - p[1], r[2] - p[2]};
+          const float c[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
+          if (!(norm(c) > 1e-12 * (norm(e1) * norm(e1) + norm(e2) * norm(e2))))
+            bad(w, "triangle " + std::to_string(t) + " is degenerate (zero area)");
+          b.triangles[t] = {ix[0], ix[1], ix[2]};
+        }
+        break;
+      }
+      default: bad(w, "unknown shape " + std::to_string(d.shape));
+    }
+    scene->spec.boundaries.push_back(std::move(b));
+    return soak_status(SOAK_OK);
+  });
+}
+
+soak_status soak_scene_add_emitter(soak_scene* scene, const soak_emitter_desc* desc) {
+  return guard(scene ? scene->ctx : nullptr, "soak_scene_add_emitter", [&] {
+    soak_emitter_desc d = copy_in(desc, sizeof(soak_emitter_desc), "desc");
+    const std::string w = label_or(d.label, "emitter " + std::to_string(scene->spec.emitters.size()));
+    need_fluid(scene, w);
+    need_finite3(w, "position", d.position);
+    need_finite3(w, "direction", d.direction);
+    if (!(norm(d.direction) > 0)) bad(w, "direction must be non-zero");
+    need_positive(w, "radius", d.radius);
+    if (d.radius < scene->spec.fluid.radius)
+      bad(w, "radius must be at least the particle radius (" + std::to_string(scene->spec.fluid.radius) + " m)");
+    need_positive(w, "speed", d.speed);
+    need_nonnegative(w, "start_time", d.start_time);
+    if (!(d.end_time > d.start_time) || !std::isfinite(d.end_time)) bad(w, "end_time must be finite and after start_time");
+    EmitterSpec e;
+    const double n = norm(d.direction);
+    e.position = vec(d.position);
+    e.direction = {float(d.direction[0] / n), float(d.direction[1] / n), float(d.direction[2] / n)};
+    e.radius = d.radius;
+    e.speed = d.speed;
+    e.start = d.start_time;
+    e.end = d.end_time;
+    e.label = w;
+    scene->spec.emitters.push_back(e);
+    return soak_status(SOAK_OK);
+  });
+}
+
+}  // extern "C"

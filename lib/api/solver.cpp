@@ -1,0 +1,190 @@
+// C entry points of solvers: build the pipeline from a scene, step it, read
+// its state in the caller's (id) order, checkpoints.
+#include "api/guard.hpp"
+#include "api/handles.hpp"
+#include "pipeline/pipeline.hpp"
+
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
+
+using namespace soak;
+using namespace soak::api;
+
+static_assert(size_t(SOAK_STAGE_NEIGHBORS) == size_t(kNeighbors) && size_t(SOAK_STAGE_DENSITY) == size_t(kDensity) &&
+                  size_t(SOAK_STAGE_DIVERGENCE) == size_t(kDivergence) && size_t(SOAK_STAGE_FORCES) == size_t(kForces) &&
+                  size_t(SOAK_STAGE_PRESSURE) == size_t(kPressure) && size_t(SOAK_STAGE_INTEGRATE) == size_t(kIntegrate) &&
+                  size_t(SOAK_STAGE_LIFECYCLE) == size_t(kLifecycle) && size_t(SOAK_STAGE_COUNT) == size_t(kStageCount),
+              "soak_stage and soak::Stage must agree");
+
+soak_solver::~soak_solver() = default;
+
+namespace {
+soak_context* ctx_of(soak_solver* s) { return s ? s->ctx : nullptr; }
+}  // namespace
+
+extern "C" {
+
+const char* soak_stage_name(soak_stage stage) {
+  switch (stage) {
+    case SOAK_STAGE_NEIGHBORS: return "neighbors";
+    case SOAK_STAGE_DENSITY: return "density";
+    case SOAK_STAGE_DIVERGENCE: return "divergence";
+    case SOAK_STAGE_FORCES: return "forces";
+    case SOAK_STAGE_PRESSURE: return "pressure";
+    case SOAK_STAGE_INTEGRATE: return "integrate";
+    case SOAK_STAGE_LIFECYCLE: return "lifecycle";
+    default: return nullptr;
+  }
+}
+
+soak_status soak_solver_create(soak_context* ctx, const soak_scene* scene, soak_solver** out) {
+  return guard(ctx, "soak_solver_create", [&] {
+    if (!out) fail(SOAK_ERROR_INVALID_ARGUMENT, "out is NULL");
+    *out = nullptr;
+    if (!scene) fail(SOAK_ERROR_INVALID_ARGUMENT, "scene is NULL");
+    if (scene->ctx != ctx) fail(SOAK_ERROR_INVALID_ARGUMENT, "the scene belongs to another context");
+    auto s = std::make_unique<soak_solver>();
+    s->ctx = ctx;
+    s->impl = std::make_unique<Pipeline>(*ctx->impl, scene->spec);
+    s->impl->clock().enable(true);
+    *out = s.release();
+    return soak_status(SOAK_OK);
+  });
+}
+
+void soak_solver_destroy(soak_solver* solver) { delete solver; }
+
+soak_status soak_solver_step(soak_solver* solver, soak_step_info* info) {
+  return guard(ctx_of(solver), "soak_solver_step", [&] {
+    if (info && info->struct_size < sizeof(uint32_t) * 4)
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "info->struct_size is too small (use soak_step_info_init)");
+    StepReport r = solver->impl->step();
+    const DfsphStepStats& f = r.fluid;
+    if (info) {
+      soak_step_info o;
+      soak_step_info_init(&o);
+      o.density_iterations = f.density_iterations;
+      o.divergence_iterations = f.divergence_iterations;
+      o.particles = uint32_t(solver->impl->fluid()->count());
+      o.step = solver->impl->totals().steps;
+      o.time = r.time;
+      o.dt = f.dt;
+      o.density_error = f.density_error;
+      o.divergence_error = f.divergence_error;
+      o.max_speed = f.max_speed;
+      o.cfl_number = f.cfl_number;
+      copy_out(info, o, sizeof(uint32_t) * 4, "info");
+    }
+    if (!f.density_converged || !f.divergence_converged) {
+      char msg[256];
+      std::snprintf(msg, sizeof msg, "step %llu: the %s solve stopped at its cap of iterations (error %.3g)",
+                    (unsigned long long)solver->impl->totals().steps,
+                    !f.density_converged ? "density" : "divergence",
+                    !f.density_converged ? f.density_error : f.divergence_error);
+      return solver->ctx->record("soak_solver_step", SOAK_NOT_CONVERGED, msg);
+    }
+    return soak_status(SOAK_OK);
+  });
+}
+
+soak_status soak_solver_get_stats(soak_solver* solver, soak_solver_stats* stats) {
+  return guard(ctx_of(solver), "soak_solver_get_stats", [&] {
+    const Pipeline& p = *solver->impl;
+    const RunTotals& t = p.totals();
+    soak_solver_stats o;
+    soak_solver_stats_init(&o);
+    o.steps = t.steps;
+    o.time = p.time();
+    o.particles_initial = t.particles_initial;
+    o.particles_active = p.fluid()->count();
+    o.particles_emitted = t.emitted;
+    o.particles_removed = t.removed;
+    o.capacity = p.capacity();
+    o.boundary_particles = p.boundary_points().size();
+    o.mass_initial = t.mass_initial;
+    o.mass_active = p.fluid()->total_mass();
+    o.mass_emitted = t.mass_emitted;
+    o.mass_left_domain = t.mass_left_domain;
+    const double n = t.steps ? double(t.steps) : 1.0;
+    o.density_error_avg = t.density_error_sum / n;
+    o.density_error_max = t.density_error_max;
+    o.density_iterations_avg = double(t.density_iterations_sum) / n;
+    o.divergence_iterations_avg = double(t.divergence_iterations_sum) / n;
+    o.density_iterations_max = t.density_iterations_max;
+    o.divergence_iterations_max = t.divergence_iterations_max;
+    o.unconverged_steps = t.unconverged_steps;
+    o.max_speed = t.max_speed;
+    for (size_t i = 0; i < kStageCount; ++i) o.stage_seconds[i] = solver->impl->clock().seconds()[i];
+    o.device_bytes = p.device_bytes();
+    copy_out(stats, o, sizeof(uint32_t) * 2, "stats");
+    return soak_status(SOAK_OK);
+  });
+}
+
+soak_status soak_solver_get_particles(soak_solver* solver, soak_particles* out) {
+  return guard(ctx_of(solver), "soak_solver_get_particles", [&] {
+    soak_particles d = copy_in(out, sizeof(soak_particles), "particles");
+    const Dfsph& f = *solver->impl->fluid();
+    const size_t n = f.count();
+    out->count = uint32_t(n);
+    const size_t k = std::min<size_t>(n, d.capacity);
+    auto vec3 = [&](float* dst, const std::vector<Point>& src) {
+      for (size_t i = 0; i < k; ++i) std::memcpy(dst + 3 * i, src[i].data(), 3 * sizeof(float));
+    };
+    if (d.positions) vec3(d.positions, f.positions());
+    if (d.velocities) vec3(d.velocities, f.velocities());
+    if (d.densities) std::copy_n(f.densities().begin(), k, d.densities);
+    if (d.masses) std::copy_n(f.masses().begin(), k, d.masses);
+    if (d.ids) std::copy_n(f.ids().begin(), k, d.ids);
+    if (d.capacity < n)
+      return solver->ctx->record("soak_solver_get_particles", SOAK_TRUNCATED,
+                                 "capacity " + std::to_string(d.capacity) + " < " + std::to_string(n) + " particles");
+    return soak_status(SOAK_OK);
+  });
+}
+
+soak_status soak_solver_get_boundary(soak_solver* solver, float* positions, uint32_t capacity, uint32_t* count) {
+  return guard(ctx_of(solver), "soak_solver_get_boundary", [&] {
+    if (!count) fail(SOAK_ERROR_INVALID_ARGUMENT, "count is NULL");
+    if (capacity > 0 && !positions) fail(SOAK_ERROR_INVALID_ARGUMENT, "positions is NULL with capacity > 0");
+    const std::vector<Point>& b = solver->impl->boundary_points();
+    *count = uint32_t(b.size());
+    for (size_t i = 0; i < std::min<size_t>(capacity, b.size()); ++i)
+      std::memcpy(positions + 3 * i, b[i].data(), 3 * sizeof(float));
+    if (capacity < b.size())
+      return solver->ctx->record("soak_solver_get_boundary", SOAK_TRUNCATED,
+                                 "capacity " + std::to_string(capacity) + " < " + std::to_string(b.size()));
+    return soak_status(SOAK_OK);
+  });
+}
+
+soak_status soak_solver_checkpoint_size(soak_solver* solver, size_t* size) {
+  return guard(ctx_of(solver), "soak_solver_checkpoint_size", [&] {
+    if (!size) fail(SOAK_ERROR_INVALID_ARGUMENT, "size is NULL");
+    *size = solver->impl->save().size();
+    return soak_status(SOAK_OK);
+  });
+}
+
+soak_status soak_solver_save_checkpoint(soak_solver* solver, void* data, size_t size) {
+  return guard(ctx_of(solver), "soak_solver_save_checkpoint", [&] {
+    if (!data) fail(SOAK_ERROR_INVALID_ARGUMENT, "data is NULL");
+    std::vector<uint8_t> blob = solver->impl->save();
+    if (size < blob.size())
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "size " + std::to_string(size) + " < the checkpoint's " +
+                                            std::to_string(blob.size()) + " bytes (soak_solver_checkpoint_size)");
+    std::memcpy(data, blob.data(), blob.size());
+    return soak_status(SOAK_OK);
+  });
+}
+
+soak_status soak_solver_load_checkpoint(soak_solver* solver, const void* data, size_t size) {
+  return guard(ctx_of(solver), "soak_solver_load_checkpoint", [&] {
+    if (!data) fail(SOAK_ERROR_INVALID_ARGUMENT, "data is NULL");
+    solver->impl->load(static_cast<const uint8_t*>(data), size);
+    return soak_status(SOAK_OK);
+  });
+}
+
+}  // extern "C"

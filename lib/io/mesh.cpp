@@ -1,0 +1,75 @@
+#include "io/mesh.hpp"
+
+#include <assimp/Importer.hpp>
+#include <assimp/config.h>
+#include <assimp/postprocess.h>
+#include <assimp/scene.h>
+
+#include <filesystem>
+#include <limits>
+#include <system_error>
+
+namespace soak::io {
+
+namespace {
+
+void append_node(const aiScene& scene, const aiNode& node, const aiMatrix4x4& parent, Mesh& out) {
+  const aiMatrix4x4 m = parent * node.mTransformation;
+  for (unsigned k = 0; k < node.mNumMeshes; ++k) {
+    const aiMesh& mesh = *scene.mMeshes[node.mMeshes[k]];
+    const size_t base = out.vertex_count();
+    for (unsigned i = 0; i < mesh.mNumVertices; ++i) {
+      const aiVector3D p = m * mesh.mVertices[i];
+      out.vertices.insert(out.vertices.end(), {p.x, p.y, p.z});
+    }
+    for (unsigned f = 0; f < mesh.mNumFaces; ++f) {
+      const aiFace& face = mesh.mFaces[f];
+      if (face.mNumIndices != 3) continue;  // points and lines: no surface
+      for (int c = 0; c < 3; ++c) out.indices.push_back(uint32_t(base + face.mIndices[c]));
+    }
+  }
+  for (unsigned c = 0; c < node.mNumChildren; ++c) append_node(scene, *node.mChildren[c], m, out);
+}
+
+}  // namespace
+
+Mesh load_mesh(const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) throw MeshError("mesh file " + path + " not found", true);
+  if (!std::filesystem::is_regular_file(path, ec)) throw MeshError("mesh file " + path + " is not a regular file", true);
+
+  Assimp::Importer importer;
+  // Only positions matter: dropping the other vertex components first lets
+  // JoinIdenticalVertices weld every corner that shares a position.
+  importer.SetPropertyInteger(AI_CONFIG_PP_RVC_FLAGS, aiComponent_NORMALS | aiComponent_TANGENTS_AND_BITANGENTS |
+                                                          aiComponent_COLORS | aiComponent_TEXCOORDS |
+                                                          aiComponent_BONEWEIGHTS | aiComponent_ANIMATIONS |
+                                                          aiComponent_TEXTURES | aiComponent_LIGHTS |
+                                                          aiComponent_CAMERAS | aiComponent_MATERIALS);
+  const unsigned flags = aiProcess_RemoveComponent | aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
+                         aiProcess_ValidateDataStructure;
+  const aiScene* scene = nullptr;
+  try {
+    scene = importer.ReadFile(path, flags);
+  } catch (const std::exception& e) {  // assimp catches its own, but a reader may still throw
+    throw MeshError("cannot read mesh file " + path + ": " + e.what(), false);
+  }
+  if (!scene) {
+    std::string why = importer.GetErrorString();
+    throw MeshError("cannot read mesh file " + path + ": " + (why.empty() ? "unknown assimp error" : why), false);
+  }
+  if ((scene->mFlags & AI_SCENE_FLAGS_INCOMPLETE) || !scene->mRootNode)
+    throw MeshError("cannot read mesh file " + path + ": assimp found no complete scene in it", false);
+
+  Mesh out;
+  append_node(*scene, *scene->mRootNode, aiMatrix4x4(), out);
+  if (out.triangle_count() == 0)
+    throw MeshError("mesh file " + path + " has no triangles (" + std::to_string(scene->mNumMeshes) + " meshes)",
+                    false);
+  if (out.vertex_count() > std::numeric_limits<uint32_t>::max() ||
+      out.triangle_count() > std::numeric_limits<uint32_t>::max())
+    throw MeshError("mesh file " + path + " has more than 2^32 vertices or triangles", false);
+  return out;
+}
+
+}  // namespace soak::io

@@ -1,0 +1,504 @@
+#include "io/scene_file.hpp"
+
+#include "io/mesh.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <cctype>
+#include <cfloat>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <initializer_list>
+#include <sstream>
+#include <utility>
+
+namespace soak::io {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+LoadedScene::LoadedScene(LoadedScene&& o) noexcept
+    : scene(std::exchange(o.scene, nullptr)), name(std::move(o.name)), path(std::move(o.path)), run(o.run),
+      text(std::move(o.text)) {}
+
+LoadedScene& LoadedScene::operator=(LoadedScene&& o) noexcept {
+  if (this != &o) {
+    soak_scene_destroy(scene);
+    scene = std::exchange(o.scene, nullptr);
+    name = std::move(o.name);
+    path = std::move(o.path);
+    run = o.run;
+    text = std::move(o.text);
+  }
+  return *this;
+}
+
+LoadedScene::~LoadedScene() { soak_scene_destroy(scene); }
+
+namespace {
+
+std::string sub(const std::string& path, const std::string& key) { return path.empty() ? key : path + "." + key; }
+std::string item(const std::string& path, size_t i) { return path + "[" + std::to_string(i) + "]"; }
+
+std::string num_text(double x) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%g", x);
+  return b;
+}
+std::string vec_text(const float* v) {
+  return "[" + num_text(v[0]) + ", " + num_text(v[1]) + ", " + num_text(v[2]) + "]";
+}
+
+// What a JSON value is, for "expected X, found Y".
+std::string found(const json& j) {
+  switch (j.type()) {
+    case json::value_t::null: return "null";
+    case json::value_t::boolean: return j.get<bool>() ? "true" : "false";
+    case json::value_t::string: return "the string \"" + j.get<std::string>() + "\"";
+    case json::value_t::array: return "an array of " + std::to_string(j.size());
+    case json::value_t::object: return "an object";
+    default: return j.is_number() ? "the number " + j.dump() : "a " + std::string(j.type_name());
+  }
+}
+
+// One "key.path=value" command-line override.
+struct Override {
+  std::string text, path;
+};
+
+class Parser {
+ public:
+  Parser(std::string file, soak_context* ctx) : file_(std::move(file)), ctx_(ctx) {}
+
+  [[noreturn]] void fail(const std::string& key, const std::string& what, soak_status status = SOAK_ERROR_SCENE) const {
+    std::string msg = file_ + ": " + (key.empty() ? "" : key + ": ") + what;
+    for (const Override& o : overrides_)
+      if (key == o.path || key.rfind(o.path + ".", 0) == 0 || key.rfind(o.path + "[", 0) == 0) {
+        msg += " (set by the override '" + o.text + "')";
+        break;
+      }
+    throw SceneError(status, file_, key, msg);
+  }
+
+  void apply_override(json& root, const std::string& text);
+  LoadedScene build(const json& root, const std::string& path);
+
+ private:
+  // ---- typed access; `path` is the key path of `j` ----
+  void object(const json& j, const std::string& path, std::initializer_list<const char*> keys) const {
+    if (!j.is_object()) fail(path, "expected an object, found " + found(j));
+    for (auto it = j.begin(); it != j.end(); ++it) {
+      bool known = false;
+      std::string list;
+      for (const char* k : keys) {
+        known = known || it.key() == k;
+        list += (list.empty() ? "" : ", ") + std::string(k);
+      }
+      if (!known) fail(sub(path, it.key()), "unknown key (" + (path.empty() ? "the scene" : path) + " takes " + list + ")");
+    }
+  }
+  static const json* opt(const json& obj, const char* key) {
+    auto it = obj.find(key);
+    return it == obj.end() ? nullptr : &*it;
+  }
+  const json& req(const json& obj, const std::string& path, const char* key, const char* what) const {
+    const json* j = opt(obj, key);
+    if (!j) fail(sub(path, key), std::string("required key missing (") + what + ")");
+    return *j;
+  }
+  double number(const json& j, const std::string& path) const {
+    if (!j.is_number()) fail(path, "expected a number, found " + found(j));
+    return j.get<double>();
+  }
+  float real(const json& j, const std::string& path) const {
+    const double x = number(j, path);
+    if (!(std::fabs(x) <= FLT_MAX)) fail(path, "the number " + j.dump() + " is out of the range of a float");
+    return float(x);
+  }
+  float positive(const json& j, const std::string& path) const {
+    const float x = real(j, path);
+    if (!(x > 0)) fail(path, "must be > 0, found " + j.dump());
+    return x;
+  }
+  uint32_t count(const json& j, const std::string& path) const {
+    const double x = number(j, path);
+    if (!(x >= 0 && x <= 4294967295.0 && std::floor(x) == x))
+      fail(path, "expected a whole number >= 0, found " + j.dump());
+    return uint32_t(x);
+  }
+  bool boolean(const json& j, const std::string& path) const {
+    if (!j.is_boolean()) fail(path, "expected true or false, found " + found(j));
+    return j.get<bool>();
+  }
+  std::string string(const json& j, const std::string& path) const {
+    if (!j.is_string()) fail(path, "expected a string, found " + found(j));
+    return j.get<std::string>();
+  }
+  void vec3(const json& j, const std::string& path, float* out) const {
+    if (!j.is_array() || j.size() != 3) fail(path, "expected an array of 3 numbers, found " + found(j));
+    for (size_t a = 0; a < 3; ++a) out[a] = real(j[a], item(path, a));
+  }
+  const json& array(const json& j, const std::string& path) const {
+    if (!j.is_array()) fail(path, "expected an array, found " + found(j));
+    return j;
+  }
+  // Optional members: untouched when absent.
+  template <class F>
+  void get(const json& obj, const std::string& path, const char* key, F&& f) const {
+    if (const json* j = opt(obj, key)) f(*j, sub(path, key));
+  }
+  void get_real(const json& obj, const std::string& path, const char* key, float& out) const {
+    get(obj, path, key, [&](const json& j, const std::string& p) { out = real(j, p); });
+  }
+  void get_count(const json& obj, const std::string& path, const char* key, uint32_t& out) const {
+    get(obj, path, key, [&](const json& j, const std::string& p) { out = count(j, p); });
+  }
+  void get_vec3(const json& obj, const std::string& path, const char* key, float* out) const {
+    get(obj, path, key, [&](const json& j, const std::string& p) { vec3(j, p, out); });
+  }
+
+  void parse_fluid(const json& f, double end_time);
+  void parse_boundary(const json& b, const std::string& path);
+  void check(soak_status s, const std::string& key) const {
+    if (s < 0) fail(key, soak_context_last_error(ctx_), s);
+  }
+
+  std::string file_;
+  soak_context* ctx_;
+  std::vector<Override> overrides_;
+  fs::path dir_;  // the scene file's folder: mesh files are relative to it
+
+  struct Boundary {
+    std::string label;
+    soak_boundary_desc desc;
+    Mesh mesh;
+  };
+  template <class D>
+  struct Labeled {
+    std::string label;
+    D desc;
+  };
+  soak_scene_desc scene_{};
+  soak_fluid_desc fluid_{};
+  bool has_domain_ = false;
+  std::vector<Labeled<soak_fluid_block_desc>> blocks_;
+  std::vector<Labeled<soak_emitter_desc>> emitters_;
+  std::vector<Boundary> boundaries_;
+};
+
+// ---- overrides --------------------------------------------------------------
+
+void Parser::apply_override(json& root, const std::string& text) {
+  const size_t eq = text.find('=');
+  const std::string path = text.substr(0, eq == std::string::npos ? 0 : eq);
+  auto bad = [&](const std::string& why) {
+    throw SceneError(SOAK_ERROR_INVALID_ARGUMENT, file_, path,
+                     file_ + ": override '" + text + "': " + why + " (expected key.path=value, e.g. fluid.blocks[0].max=[1,1,1])");
+  };
+  if (eq == std::string::npos) bad("no '='");
+  if (path.empty()) bad("no key path before '='");
+
+  // key.path[index]... -> segments
+  struct Seg {
+    std::string key;
+    bool index;
+    size_t i;
+  };
+  std::vector<Seg> segs;
+  size_t p = 0;
+  auto name_char = [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-'; };
+  while (p < path.size()) {
+    if (path[p] == '[') {
+      const size_t close = path.find(']', p);
+      const std::string digits = path.substr(p + 1, close == std::string::npos ? 0 : close - p - 1);
+      if (segs.empty() || close == std::string::npos || digits.empty() ||
+          digits.find_first_not_of("0123456789") != std::string::npos || digits.size() > 9)
+        bad("bad index at character " + std::to_string(p + 1) + " of the key path");
+      segs.push_back({"", true, size_t(std::stoul(digits))});
+      p = close + 1;
+    } else {
+      if (!segs.empty()) {
+        if (path[p] != '.') bad("expected '.' or '[' at character " + std::to_string(p + 1) + " of the key path");
+        ++p;
+      }
+      const size_t start = p;
+      while (p < path.size() && name_char(path[p])) ++p;
+      if (p == start) bad("empty or bad key at character " + std::to_string(p + 1) + " of the key path");
+      segs.push_back({path.substr(start, p - start), false, 0});
+    }
+  }
+
+  const std::string raw = text.substr(eq + 1);
+  json value;
+  try {
+    value = json::parse(raw);
+  } catch (const json::parse_error&) {
+    value = raw;  // not JSON: a string
+  }
+
+  overrides_.push_back({text, path});
+  json* node = &root;
+  std::string at;
+  for (size_t s = 0; s < segs.size(); ++s) {
+    const bool last = s + 1 == segs.size();
+    const Seg& g = segs[s];
+    if (g.index) {
+      if (!node->is_array()) fail(at, "the override indexes " + found(*node) + ", not an array");
+      at = item(at, g.i);
+      if (g.i >= node->size())
+        fail(at, "the override indexes a missing array element (the array has " + std::to_string(node->size()) + ")");
+      node = &(*node)[g.i];
+    } else {
+      if (!node->is_object()) fail(at, "the override goes into " + found(*node) + ", not an object");
+      at = sub(at, g.key);
+      if (!node->contains(g.key)) (*node)[g.key] = json::object();  // a new key: checked like any other
+      node = &(*node)[g.key];
+    }
+    if (last) *node = value;
+  }
+}
+
+// ---- the scene --------------------------------------------------------------
+
+void Parser::parse_fluid(const json& f, double end_time) {
+  const std::string P = "fluid";
+  object(f, P, {"particle_radius", "rest_density", "solver", "viscosity", "surface_tension", "adhesion",
+                "boundary_spacing", "capacity", "blocks", "emitters"});
+  soak_fluid_desc& d = fluid_;
+  soak_fluid_desc_init(&d);
+  get(f, P, "particle_radius", [&](const json& j, const std::string& p) { d.particle_radius = positive(j, p); });
+  get(f, P, "rest_density", [&](const json& j, const std::string& p) { d.rest_density = positive(j, p); });
+  get_real(f, P, "surface_tension", d.surface_tension);
+  get_real(f, P, "adhesion", d.adhesion);
+  get_real(f, P, "boundary_spacing", d.boundary_spacing);
+  get_count(f, P, "capacity", d.capacity);
+  get(f, P, "solver", [&](const json& s, const std::string& sp) {
+    object(s, sp, {"density_tolerance", "divergence_tolerance", "min_iterations", "max_iterations",
+                   "divergence_solve", "warm_start", "max_unconverged_steps", "max_speed"});
+    get_real(s, sp, "density_tolerance", d.density_tolerance);
+    get_real(s, sp, "divergence_tolerance", d.divergence_tolerance);
+    get_count(s, sp, "min_iterations", d.min_iterations);
+    get_count(s, sp, "max_iterations", d.max_iterations);
+    get_count(s, sp, "max_unconverged_steps", d.max_unconverged_steps);
+    get_real(s, sp, "max_speed", d.max_speed);
+    get(s, sp, "divergence_solve", [&](const json& j, const std::string& p) {
+      if (!boolean(j, p)) d.flags |= SOAK_FLUID_NO_DIVERGENCE_SOLVE;
+    });
+    get(s, sp, "warm_start", [&](const json& j, const std::string& p) {
+      if (!boolean(j, p)) d.flags |= SOAK_FLUID_NO_WARM_START;
+    });
+  });
+  get(f, P, "viscosity", [&](const json& v, const std::string& vp) {
+    object(v, vp, {"xsph", "boundary"});
+    get_real(v, vp, "xsph", d.xsph);
+    get_real(v, vp, "boundary", d.boundary_viscosity);
+  });
+
+  get(f, P, "blocks", [&](const json& arr, const std::string& ap) {
+    for (size_t i = 0; i < array(arr, ap).size(); ++i) {
+      const json& b = arr[i];
+      const std::string bp = item(ap, i);
+      object(b, bp, {"min", "max", "velocity"});
+      Labeled<soak_fluid_block_desc> x{bp, {}};
+      soak_fluid_block_desc_init(&x.desc);
+      vec3(req(b, bp, "min", "an array of 3 numbers, m"), sub(bp, "min"), x.desc.min);
+      vec3(req(b, bp, "max", "an array of 3 numbers, m"), sub(bp, "max"), x.desc.max);
+      get_vec3(b, bp, "velocity", x.desc.velocity);
+      blocks_.push_back(std::move(x));
+    }
+  });
+  get(f, P, "emitters", [&](const json& arr, const std::string& ap) {
+    for (size_t i = 0; i < array(arr, ap).size(); ++i) {
+      const json& e = arr[i];
+      const std::string ep = item(ap, i);
+      object(e, ep, {"position", "direction", "radius", "speed", "start", "end"});
+      Labeled<soak_emitter_desc> x{ep, {}};
+      soak_emitter_desc& d = x.desc;
+      soak_emitter_desc_init(&d);
+      vec3(req(e, ep, "position", "an array of 3 numbers, m"), sub(ep, "position"), d.position);
+      vec3(req(e, ep, "direction", "an array of 3 numbers"), sub(ep, "direction"), d.direction);
+      d.radius = positive(req(e, ep, "radius", "a number > 0, m"), sub(ep, "radius"));
+      d.speed = positive(req(e, ep, "speed", "a number > 0, m/s"), sub(ep, "speed"));
+      d.end_time = float(end_time);
+      get_real(e, ep, "start", d.start_time);
+      get_real(e, ep, "end", d.end_time);
+      emitters_.push_back(std::move(x));
+    }
+  });
+  if (blocks_.empty() && emitters_.empty())
+    fail(P, "empty fluid: no blocks and no emitters (give fluid.blocks or fluid.emitters at least one element)");
+}
+
+void Parser::parse_boundary(const json& b, const std::string& bp) {
+  if (!b.is_object()) fail(bp, "expected an object, found " + found(b));
+  const std::string type = string(req(b, bp, "type", "\"box\", \"sphere\", \"plane\" or \"mesh\""), sub(bp, "type"));
+  Boundary x{bp, {}, {}};
+  soak_boundary_desc& d = x.desc;
+  soak_boundary_desc_init(&d);
+  const char* v3 = "an array of 3 numbers, m";
+  if (type == "box") {
+    object(b, bp, {"type", "min", "max", "container"});
+    d.shape = SOAK_SHAPE_BOX;
+    vec3(req(b, bp, "min", v3), sub(bp, "min"), d.min);
+    vec3(req(b, bp, "max", v3), sub(bp, "max"), d.max);
+    get(b, bp, "container", [&](const json& j, const std::string& p) {
+      if (boolean(j, p)) d.flags |= SOAK_BOUNDARY_CONTAINER;
+    });
+  } else if (type == "sphere") {
+    object(b, bp, {"type", "center", "radius"});
+    d.shape = SOAK_SHAPE_SPHERE;
+    vec3(req(b, bp, "center", v3), sub(bp, "center"), d.center);
+    d.radius = positive(req(b, bp, "radius", "a number > 0, m"), sub(bp, "radius"));
+  } else if (type == "plane") {
+    object(b, bp, {"type", "origin", "u", "v"});
+    d.shape = SOAK_SHAPE_PLANE;
+    vec3(req(b, bp, "origin", v3), sub(bp, "origin"), d.origin);
+    vec3(req(b, bp, "u", v3), sub(bp, "u"), d.u);
+    vec3(req(b, bp, "v", v3), sub(bp, "v"), d.v);
+  } else if (type == "mesh") {
+    object(b, bp, {"type", "file", "scale", "translate"});
+    d.shape = SOAK_SHAPE_MESH;
+    const std::string fp = sub(bp, "file");
+    const std::string name = string(req(b, bp, "file", "a path relative to the scene file's folder"), fp);
+    if (name.empty()) fail(fp, "expected a mesh file name, found an empty string");
+    float scale[3] = {1, 1, 1}, shift[3] = {0, 0, 0};
+    get(b, bp, "scale", [&](const json& j, const std::string& p) {
+      if (j.is_number()) {
+        scale[0] = scale[1] = scale[2] = positive(j, p);
+      } else {
+        vec3(j, p, scale);
+        for (size_t a = 0; a < 3; ++a)
+          if (!(scale[a] > 0)) fail(item(p, a), "must be > 0, found " + j[a].dump());
+      }
+    });
+    get_vec3(b, bp, "translate", shift);
+    const fs::path file = fs::path(name).is_absolute() ? fs::path(name) : dir_ / name;
+    try {
+      x.mesh = load_mesh(file.lexically_normal().string());
+    } catch (const MeshError& e) {
+      fail(fp, e.what(), e.missing ? SOAK_ERROR_IO : SOAK_ERROR_SCENE);
+    }
+    for (size_t i = 0; i < x.mesh.vertices.size(); ++i)
+      x.mesh.vertices[i] = x.mesh.vertices[i] * scale[i % 3] + shift[i % 3];
+  } else {
+    fail(sub(bp, "type"), "expected \"box\", \"sphere\", \"plane\" or \"mesh\", found " + found(b["type"]));
+  }
+  boundaries_.push_back(std::move(x));
+}
+
+LoadedScene Parser::build(const json& root, const std::string& path) {
+  dir_ = fs::path(path).parent_path();
+  object(root, "", {"name", "description", "gravity", "domain", "time", "run", "fluid", "boundaries"});
+  LoadedScene out;
+  out.path = path;
+  out.name = fs::path(path).stem().string();
+  get(root, "", "name", [&](const json& j, const std::string& p) { out.name = string(j, p); });
+  get(root, "", "description", [&](const json& j, const std::string& p) { string(j, p); });
+
+  soak_scene_desc_init(&scene_);
+  get_vec3(root, "", "gravity", scene_.gravity);
+  get(root, "", "domain", [&](const json& j, const std::string& p) {
+    object(j, p, {"min", "max"});
+    vec3(req(j, p, "min", "an array of 3 numbers, m"), sub(p, "min"), scene_.domain_min);
+    vec3(req(j, p, "max", "an array of 3 numbers, m"), sub(p, "max"), scene_.domain_max);
+    for (int a = 0; a < 3; ++a)
+      if (!(scene_.domain_min[a] < scene_.domain_max[a]))
+        fail(p, "min must be below max on every axis (axis " + std::to_string(a) + ": " +
+                    num_text(scene_.domain_min[a]) + " >= " + num_text(scene_.domain_max[a]) + ")");
+    has_domain_ = true;
+  });
+  get(root, "", "time", [&](const json& j, const std::string& p) {
+    object(j, p, {"dt", "cfl"});
+    get(j, p, "dt", [&](const json& v, const std::string& vp) { scene_.time_step = positive(v, vp); });
+    get_real(j, p, "cfl", scene_.cfl);
+  });
+  get(root, "", "run", [&](const json& j, const std::string& p) {
+    object(j, p, {"end", "fps", "checkpoint_every"});
+    get(j, p, "end", [&](const json& v, const std::string& vp) { out.run.end_time = positive(v, vp); });
+    get(j, p, "fps", [&](const json& v, const std::string& vp) { out.run.frame_interval = 1.0 / positive(v, vp); });
+    get_count(j, p, "checkpoint_every", out.run.checkpoint_every);
+  });
+  parse_fluid(req(root, "", "fluid", "an object with the fluid's particle_radius and blocks or emitters"),
+              out.run.end_time);
+  get(root, "", "boundaries", [&](const json& arr, const std::string& ap) {
+    for (size_t i = 0; i < array(arr, ap).size(); ++i) parse_boundary(arr[i], item(ap, i));
+  });
+
+  if (has_domain_) {
+    const float *lo = scene_.domain_min, *hi = scene_.domain_max;
+    const std::string dom = "domain " + vec_text(lo) + " to " + vec_text(hi);
+    for (const auto& b : blocks_) {
+      bool meets = true;
+      for (int a = 0; a < 3; ++a) meets = meets && b.desc.min[a] < hi[a] && b.desc.max[a] > lo[a];
+      if (!meets)
+        fail(b.label, "domain excludes all fluid of this block: " + vec_text(b.desc.min) + " to " +
+                          vec_text(b.desc.max) + " lies outside the " + dom);
+    }
+    for (const auto& e : emitters_) {
+      bool inside = true;
+      for (int a = 0; a < 3; ++a) inside = inside && e.desc.position[a] > lo[a] && e.desc.position[a] < hi[a];
+      if (!inside)
+        fail(sub(e.label, "position"), "domain excludes all fluid of this emitter: " + vec_text(e.desc.position) +
+                                           " lies outside the " + dom);
+    }
+  }
+
+  // Everything parsed: build it through the C API.
+  check(soak_scene_create(ctx_, &scene_, &out.scene), "");
+  check(soak_scene_set_fluid(out.scene, &fluid_), "fluid");
+  for (auto& b : boundaries_) {
+    b.desc.label = b.label.c_str();
+    if (b.desc.shape == SOAK_SHAPE_MESH) {
+      b.desc.vertex_count = uint32_t(b.mesh.vertex_count());
+      b.desc.triangle_count = uint32_t(b.mesh.triangle_count());
+      b.desc.vertices = b.mesh.vertices.data();
+      b.desc.indices = b.mesh.indices.data();
+    }
+    check(soak_scene_add_boundary(out.scene, &b.desc), b.label);
+  }
+  for (auto& b : blocks_) {
+    b.desc.label = b.label.c_str();
+    check(soak_scene_add_fluid_block(out.scene, &b.desc), b.label);
+  }
+  for (auto& e : emitters_) {
+    e.desc.label = e.label.c_str();
+    check(soak_scene_add_emitter(out.scene, &e.desc), e.label);
+  }
+  out.text = root.dump(2);
+  return out;
+}
+
+}  // namespace
+
+LoadedScene load_scene(soak_context* ctx, const std::string& path, const std::vector<std::string>& overrides) {
+  std::ifstream in(path, std::ios::binary);
+  std::error_code ec;
+  if (!in || fs::is_directory(path, ec))
+    throw SceneError(SOAK_ERROR_IO, path, "", path + ": cannot read the scene file (missing or not a regular file)");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  json root;
+  try {
+    root = json::parse(ss.str(), nullptr, true, /*ignore_comments=*/true);
+  } catch (const json::parse_error& e) {
+    // "[json.exception.parse_error.101] parse error at line 2, column 5: syntax error ..."
+    std::string what = e.what();
+    const std::string at = "parse error at ";
+    const size_t p = what.find(at);
+    if (p != std::string::npos) what = what.substr(p + at.size());
+    const size_t colon = what.find(": ");
+    if (what.rfind("line ", 0) == 0 && colon != std::string::npos)
+      what = what.substr(0, colon) + ": not valid JSON: " + what.substr(colon + 2);
+    else
+      what = "not valid JSON: " + what;
+    throw SceneError(SOAK_ERROR_SCENE, path, "", path + ": " + what);
+  }
+  Parser parser(path, ctx);
+  if (!root.is_object()) parser.fail("", "expected a JSON object at the top level, found " + found(root));
+  for (const std::string& o : overrides) parser.apply_override(root, o);
+  return parser.build(root, path);
+}
+
+}  // namespace soak::io

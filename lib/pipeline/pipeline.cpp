@@ -1,0 +1,359 @@
+#include "pipeline/pipeline.hpp"
+
+#include "core/error.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <unordered_map>
+
+namespace soak {
+namespace {
+
+constexpr float kQuietGap = 2.2f;   // fluid-to-boundary-sample distance that starts at rho0 (tests/boundary.cpp)
+constexpr float kWallOffset = 1.2f; // container walls sit this many r outside their box: gap 2.2r from the first layer
+
+struct Fnv {
+  uint64_t h = 1469598103934665603ull;
+  void bytes(const void* p, size_t n) {
+    const uint8_t* b = static_cast<const uint8_t*>(p);
+    for (size_t i = 0; i < n; ++i) h = (h ^ b[i]) * 1099511628211ull;
+  }
+  template <class T>
+  void pod(const T& v) {
+    bytes(&v, sizeof(T));
+  }
+  void str(const std::string& s) {
+    pod(s.size());
+    bytes(s.data(), s.size());
+  }
+};
+
+// Host hash of boundary samples, to keep fluid sites 2.2r away from them.
+class PointHash {
+ public:
+  PointHash(const std::vector<Point>& pts, float cell) : pts_(pts), cell_(cell) {
+    for (size_t i = 0; i < pts.size(); ++i) cells_[key(cell_of(pts[i]))].push_back(uint32_t(i));
+  }
+  bool any_within(const Point& p, float d) const {
+    auto c = cell_of(p);
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          auto it = cells_.find(key({c[0] + dx, c[1] + dy, c[2] + dz}));
+          if (it == cells_.end()) continue;
+          for (uint32_t i : it->second) {
+            const Point& q = pts_[i];
+            double s = 0;
+            for (int a = 0; a < 3; ++a) s += double(p[a] - q[a]) * (p[a] - q[a]);
+            if (s < double(d) * d) return true;
+          }
+        }
+    return false;
+  }
+
+ private:
+  std::array<int64_t, 3> cell_of(const Point& p) const {
+    return {int64_t(std::floor(p[0] / cell_)), int64_t(std::floor(p[1] / cell_)), int64_t(std::floor(p[2] / cell_))};
+  }
+  static uint64_t key(const std::array<int64_t, 3>& c) {
+    return uint64_t(c[0] & 0x1FFFFF) | uint64_t(c[1] & 0x1FFFFF) << 21 | uint64_t(c[2] & 0x1FFFFF) << 42;
+  }
+  const std::vector<Point>& pts_;
+  float cell_;
+  std::unordered_map<uint64_t, std::vector<uint32_t>> cells_;
+};
+
+bool inside_obstacle(const BoundarySpec& b, const Point& p) {
+  if (b.shape == Shape::Box && !b.container) {
+    for (int a = 0; a < 3; ++a)
+      if (p[a] < b.min[a] || p[a] > b.max[a]) return false;
+    return true;
+  }
+  if (b.shape == Shape::Sphere) {
+    double s = 0;
+    for (int a = 0; a < 3; ++a) s += double(p[a] - b.center[a]) * (p[a] - b.center[a]);
+    return s < double(b.radius) * b.radius;
+  }
+  return false;
+}
+
+std::vector<Point> sample(const BoundarySpec& b, float r, float spacing) {
+  switch (b.shape) {
+    case Shape::Box: {
+      if (!b.container) return sample_box(b.min.data(), b.max.data(), spacing);
+      float lo[3], hi[3];
+      for (int a = 0; a < 3; ++a) lo[a] = b.min[a] - kWallOffset * r, hi[a] = b.max[a] + kWallOffset * r;
+      return sample_box(lo, hi, spacing);
+    }
+    case Shape::Sphere: return sample_sphere(b.center.data(), b.radius, spacing);
+    case Shape::Plane: return sample_plane(b.origin.data(), b.u.data(), b.v.data(), spacing);
+    case Shape::Mesh: return sample_triangles(b.vertices, b.triangles, spacing);
+  }
+  return {};
+}
+
+template <class T>
+void put(std::vector<uint8_t>& out, const T& v) {
+  const uint8_t* p = reinterpret_cast<const uint8_t*>(&v);
+  out.insert(out.end(), p, p + sizeof(T));
+}
+template <class T>
+void take(const uint8_t*& p, const uint8_t* end, T& v) {
+  if (size_t(end - p) < sizeof(T)) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: truncated");
+  std::memcpy(&v, p, sizeof(T));
+  p += sizeof(T);
+}
+
+constexpr char kMagic[8] = {'S', 'O', 'A', 'K', 'C', 'K', 'P', 'T'};
+constexpr uint32_t kCheckpointVersion = 1;
+
+}  // namespace
+
+uint64_t fingerprint(const SceneSpec& s) {
+  Fnv f;
+  f.pod(s.gravity);
+  f.pod(s.domain_min);
+  f.pod(s.domain_max);
+  f.pod(s.dt);
+  f.pod(s.cfl);
+  f.pod(s.has_fluid);
+  const FluidSpec& x = s.fluid;
+  f.pod(x.divergence_solve);
+  f.pod(x.warm_start);
+  for (float v : {x.radius, x.rest_density, x.density_tolerance, x.divergence_tolerance, x.xsph, x.surface_tension,
+                  x.adhesion, x.boundary_viscosity, x.boundary_spacing, x.max_speed})
+    f.pod(v);
+  for (uint32_t v : {x.min_iterations, x.max_iterations, x.capacity, x.max_unconverged_steps}) f.pod(v);
+  for (const BlockSpec& b : s.blocks) f.pod(b.min), f.pod(b.max), f.pod(b.velocity);
+  for (const BoundarySpec& b : s.boundaries) {
+    f.pod(b.shape), f.pod(b.container), f.pod(b.min), f.pod(b.max), f.pod(b.center), f.pod(b.radius);
+    f.pod(b.origin), f.pod(b.u), f.pod(b.v);
+    f.bytes(b.vertices.data(), b.vertices.size() * sizeof(Vec3f));
+    f.bytes(b.triangles.data(), b.triangles.size() * sizeof(b.triangles[0]));
+  }
+  for (const EmitterSpec& e : s.emitters)
+    f.pod(e.position), f.pod(e.direction), f.pod(e.radius), f.pod(e.speed), f.pod(e.start), f.pod(e.end);
+  return f.h;
+}
+
+std::vector<Point> sample_block(const BlockSpec& b, float r) {
+  const double dx = 2.0 * r;
+  int n[3];
+  for (int a = 0; a < 3; ++a) {
+    double c = std::floor((double(b.max[a]) - b.min[a]) / dx * (1 + 1e-6));
+    if (c > 1e5) fail(SOAK_ERROR_INVALID_ARGUMENT, b.label + ": more than 1e5 particles along one axis");
+    n[a] = std::max(1, int(c));
+  }
+  if (double(n[0]) * n[1] * n[2] > 1e8) fail(SOAK_ERROR_INVALID_ARGUMENT, b.label + ": more than 1e8 particles");
+  std::vector<Point> out;
+  out.reserve(size_t(n[0]) * n[1] * n[2]);
+  for (int k = 0; k < n[2]; ++k)
+    for (int j = 0; j < n[1]; ++j)
+      for (int i = 0; i < n[0]; ++i)
+        out.push_back({float(b.min[0] + r + dx * i), float(b.min[1] + r + dx * j), float(b.min[2] + r + dx * k)});
+  return out;
+}
+
+Pipeline::Pipeline(Context& ctx, const SceneSpec& scene)
+    : ctx_(ctx), scene_(scene), fingerprint_(fingerprint(scene)), clock_(ctx) {
+  if (!scene.has_fluid) fail(SOAK_ERROR_SCENE, "the scene has no fluid: nothing to simulate");
+  const FluidSpec& fs = scene.fluid;
+  const float r = fs.radius, h = 4.0f * r;
+  const float spacing = fs.boundary_spacing > 0 ? fs.boundary_spacing : r;
+
+  // boundaries, sampled on the host once
+  const BoundarySpec* container = nullptr;
+  std::vector<cl_float4> obstacles;
+  for (const BoundarySpec& b : scene.boundaries) {
+    if (b.container) {
+      if (container) fail(SOAK_ERROR_SCENE, b.label + ": a scene has at most one container (" + container->label + ")");
+      container = &b;
+    }
+    std::vector<Point> pts = sample(b, r, spacing);
+    boundary_points_.insert(boundary_points_.end(), pts.begin(), pts.end());
+    if (b.shape == Shape::Box && !b.container) {
+      obstacles.push_back(cl_float4{{b.min[0], b.min[1], b.min[2], 1.0f}});
+      obstacles.push_back(cl_float4{{b.max[0], b.max[1], b.max[2], 0.0f}});
+    } else if (b.shape == Shape::Sphere) {
+      obstacles.push_back(cl_float4{{b.center[0], b.center[1], b.center[2], 2.0f}});
+      obstacles.push_back(cl_float4{{b.radius, 0.0f, 0.0f, 0.0f}});
+    }
+  }
+
+  // fluid: block lattices, less the sites too close to a boundary (quiet start)
+  std::vector<Point> x, v;
+  PointHash near(boundary_points_, kQuietGap * r);
+  const float keep_gap = kQuietGap * r * 0.98f;  // the first layer of a container sits at 2.2r exactly
+  for (const BlockSpec& b : scene.blocks) {
+    size_t before = x.size();
+    for (const Point& p : sample_block(b, r)) {
+      bool drop = near.any_within(p, keep_gap);
+      for (const BoundarySpec& o : scene.boundaries) drop = drop || inside_obstacle(o, p);
+      if (drop) continue;
+      x.push_back(p);
+      v.push_back(b.velocity);
+    }
+    if (x.size() == before)
+      fail(SOAK_ERROR_SCENE, b.label + ": no particle is left once sites within 2.2r of a boundary or inside an obstacle are removed");
+  }
+  if (x.empty() && scene.emitters.empty())
+    fail(SOAK_ERROR_SCENE, "the fluid has no particles: give it a block or an emitter");
+
+  // the domain: given, or fitted around everything with a margin of 4h
+  float lo[3], hi[3];
+  bool fitted = scene.domain_min == scene.domain_max;
+  if (fitted) {
+    for (int a = 0; a < 3; ++a) lo[a] = INFINITY, hi[a] = -INFINITY;
+    auto grow = [&](const Point& p) {
+      for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], p[a]), hi[a] = std::max(hi[a], p[a]);
+    };
+    for (const Point& p : x) grow(p);
+    for (const Point& p : boundary_points_) grow(p);
+    for (const EmitterSpec& e : scene.emitters) grow(e.position);
+    for (int a = 0; a < 3; ++a) lo[a] -= 4 * h, hi[a] += 4 * h;
+  } else {
+    for (int a = 0; a < 3; ++a) lo[a] = scene.domain_min[a], hi[a] = scene.domain_max[a];
+    auto outside = [&](const Point& p) {
+      for (int a = 0; a < 3; ++a)
+        if (p[a] < lo[a] || p[a] > hi[a]) return true;
+      return false;
+    };
+    for (const BlockSpec& b : scene.blocks)
+      for (const Point& p : sample_block(b, r))
+        if (outside(p)) fail(SOAK_ERROR_SCENE, b.label + ": the block reaches outside the domain");
+    for (const Point& p : boundary_points_)
+      if (outside(p)) fail(SOAK_ERROR_SCENE, "a boundary reaches outside the domain (a container's walls sit 1.2r outside its box)");
+    for (const EmitterSpec& e : scene.emitters)
+      if (outside(e.position)) fail(SOAK_ERROR_SCENE, e.label + ": the nozzle lies outside the domain");
+  }
+  ns_ = std::make_unique<NeighborSearch>(ctx, make_grid(lo, hi, h));
+  if (!boundary_points_.empty()) boundary_ = std::make_unique<Boundary>(ctx, *ns_, fs.rest_density);
+
+  DfsphParams p;
+  p.rest_density = fs.rest_density;
+  for (int a = 0; a < 3; ++a) p.gravity[a] = scene.gravity[a];
+  p.dt = scene.dt;
+  p.cfl = scene.cfl;
+  p.density_tolerance = fs.density_tolerance;
+  p.divergence_tolerance = fs.divergence_tolerance;
+  p.min_iterations = fs.min_iterations;
+  p.max_iterations = fs.max_iterations;
+  p.divergence_solve = fs.divergence_solve;
+  p.warm_start = fs.warm_start;
+  p.xsph = fs.xsph;
+  p.max_speed = fs.max_speed;
+  p.max_unconverged_steps = fs.max_unconverged_steps;
+  if (container) {
+    p.has_container = true;
+    for (int a = 0; a < 3; ++a)
+      p.container_min[a] = container->min[a] - kWallOffset * r, p.container_max[a] = container->max[a] + kWallOffset * r;
+  }
+  p.obstacles = obstacles;
+  const bool open = !container || !scene.emitters.empty();
+  p.outflow = open;
+  p.forces.rest_density = fs.rest_density;
+  p.forces.surface_tension = fs.surface_tension;
+  p.forces.adhesion = fs.adhesion;
+  p.forces.boundary_viscosity = fs.boundary_viscosity;
+  fluid_ = std::make_unique<Dfsph>(ctx, *ns_, boundary_.get(), p);
+  if (boundary_) boundary_->set_points(boundary_points_);
+
+  const uint64_t emitted_max = Lifecycle::max_emitted(scene.emitters, r);
+  uint64_t cap = fs.capacity ? fs.capacity : x.size() + emitted_max;
+  if (cap < x.size())
+    fail(SOAK_ERROR_SCENE, "fluid.capacity (" + std::to_string(cap) + ") is below the " + std::to_string(x.size()) +
+                               " particles the blocks hold");
+  if (cap > 0xFFFFFFF0ull) fail(SOAK_ERROR_SCENE, "more than 2^32 fluid particles");
+  const float m0 = fs.rest_density * 8.0f * r * r * r;
+  fluid_->set_particles(x, v, std::vector<float>(x.size(), m0), size_t(cap));
+  fluid_->set_clock(&clock_);
+  if (open) lifecycle_ = std::make_unique<Lifecycle>(ctx, *fluid_, scene.emitters, r, m0, lo, hi);
+  totals_.particles_initial = x.size();
+  totals_.mass_initial = double(m0) * double(x.size());
+}
+
+uint64_t Pipeline::device_bytes() const { return ctx_.device_bytes(); }
+
+StepReport Pipeline::step() {
+  if (failed_) fail(SOAK_ERROR_NUMERICAL, "the run failed at an earlier step; create a new solver");
+  try {
+    StepReport rep;
+    clock_.start();
+    if (lifecycle_) fluid_->raise_speed(lifecycle_->speed_at(time_));
+    double dt;
+    if (fluid_->count() > 0) {
+      rep.fluid = fluid_->step();
+      dt = rep.fluid.dt;
+    } else {
+      dt = fluid_->step_size();
+      rep.fluid.dt = dt;
+    }
+    if (lifecycle_) {
+      if (rep.fluid.leaving_domain > 0) rep.removed = lifecycle_->remove_outside(totals_.mass_left_domain);
+      rep.emitted = lifecycle_->emit(time_, dt);
+      clock_.lap(kLifecycle);
+    }
+    time_ += dt;
+    rep.time = time_;
+    RunTotals& t = totals_;
+    ++t.steps;
+    t.emitted += rep.emitted;
+    t.removed += rep.removed;
+    if (lifecycle_) t.mass_emitted += double(lifecycle_->mass_per_particle()) * rep.emitted;
+    const DfsphStepStats& f = rep.fluid;
+    if (!f.density_converged) ++t.unconverged_steps;
+    t.density_error_sum += f.density_error;
+    t.density_error_max = std::max(t.density_error_max, f.density_error);
+    t.density_iterations_sum += f.density_iterations;
+    t.divergence_iterations_sum += f.divergence_iterations;
+    t.density_iterations_max = std::max(t.density_iterations_max, f.density_iterations);
+    t.divergence_iterations_max = std::max(t.divergence_iterations_max, f.divergence_iterations);
+    t.max_speed = std::max(t.max_speed, f.max_speed);
+    return rep;
+  } catch (...) {
+    failed_ = true;
+    throw;
+  }
+}
+
+std::vector<uint8_t> Pipeline::save() const {
+  std::vector<uint8_t> out(kMagic, kMagic + 8);
+  put(out, kCheckpointVersion);
+  put(out, fingerprint_);
+  put(out, time_);
+  put(out, totals_);
+  put(out, clock_.seconds());
+  fluid_->save(out);
+  if (lifecycle_) lifecycle_->save(out);
+  return out;
+}
+
+void Pipeline::load(const uint8_t* data, size_t size) {
+  const uint8_t *p = data, *end = data + size;
+  if (size < 8 || std::memcmp(p, kMagic, 8) != 0) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: not a soak checkpoint");
+  p += 8;
+  uint32_t version = 0;
+  uint64_t fp = 0;
+  take(p, end, version);
+  if (version != kCheckpointVersion)
+    fail(SOAK_ERROR_VERSION_MISMATCH, "checkpoint: format " + std::to_string(version) + ", this library reads " +
+                                          std::to_string(kCheckpointVersion));
+  take(p, end, fp);
+  if (fp != fingerprint_) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: made from a different scene");
+  double t = 0;
+  RunTotals tot;
+  std::array<double, kStageCount> secs{};
+  take(p, end, t);
+  take(p, end, tot);
+  take(p, end, secs);
+  fluid_->load(p, end);
+  if (lifecycle_) lifecycle_->load(p, end);
+  if (p != end) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: trailing bytes");
+  time_ = t;
+  totals_ = tot;
+  clock_.set(secs);
+  failed_ = false;
+}
+
+}  // namespace soak

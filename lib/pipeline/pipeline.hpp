@@ -1,0 +1,74 @@
+// Orders the stages of a scene's step and owns them: neighbour search ->
+// boundary (static, once) -> DFSPH fluid (density, divergence, forces,
+// pressure, integration) -> lifecycle (emission, outflow).  Only the stages a
+// scene needs are built: no emitter, no emission buffers; no fluid, no solver.
+#pragma once
+
+#include "core/stage_clock.hpp"
+#include "pipeline/scene.hpp"
+#include "stages/boundary.hpp"
+#include "stages/dfsph.hpp"
+#include "stages/lifecycle.hpp"
+#include "stages/neighbor_search.hpp"
+
+#include <memory>
+#include <vector>
+
+namespace soak {
+
+struct StepReport {
+  DfsphStepStats fluid;
+  double time = 0;  // after the step
+  uint32_t emitted = 0, removed = 0;
+};
+
+// Totals of a run, as soak_solver_stats reports them.
+struct RunTotals {
+  uint64_t steps = 0, particles_initial = 0, emitted = 0, removed = 0, unconverged_steps = 0;
+  double mass_initial = 0, mass_emitted = 0, mass_left_domain = 0;
+  double density_error_sum = 0, density_error_max = 0;
+  uint64_t density_iterations_sum = 0, divergence_iterations_sum = 0;
+  uint32_t density_iterations_max = 0, divergence_iterations_max = 0;
+  double max_speed = 0;
+};
+
+// Fluid lattice of one block: spacing 2r from min + r, inside [min, max].
+std::vector<Point> sample_block(const BlockSpec& b, float r);
+
+class Pipeline {
+ public:
+  Pipeline(Context& ctx, const SceneSpec& scene);
+
+  // One step; throws soak::Error (SOAK_ERROR_NUMERICAL ...) when it fails,
+  // after which the pipeline refuses to step again.
+  StepReport step();
+
+  double time() const { return time_; }
+  const RunTotals& totals() const { return totals_; }
+  const Grid& grid() const { return ns_->grid(); }
+  size_t capacity() const { return fluid_ ? fluid_->capacity() : 0; }
+  const Dfsph* fluid() const { return fluid_.get(); }
+  const std::vector<Point>& boundary_points() const { return boundary_points_; }
+  StageClock<kStageCount>& clock() { return clock_; }
+  uint64_t device_bytes() const;
+
+  // Checkpoint: the scene's fingerprint, time, totals, fluid and emitters.
+  std::vector<uint8_t> save() const;
+  void load(const uint8_t* data, size_t size);
+
+ private:
+  Context& ctx_;
+  SceneSpec scene_;
+  uint64_t fingerprint_;
+  std::unique_ptr<NeighborSearch> ns_;
+  std::unique_ptr<Boundary> boundary_;
+  std::unique_ptr<Dfsph> fluid_;
+  std::unique_ptr<Lifecycle> lifecycle_;
+  std::vector<Point> boundary_points_;
+  StageClock<kStageCount> clock_;
+  double time_ = 0;
+  RunTotals totals_;
+  bool failed_ = false;
+};
+
+}  // namespace soak

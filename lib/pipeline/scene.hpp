@@ -1,0 +1,65 @@
+// The scene as the pipeline sees it: plain C++ copies of what the C API
+// received (lib/api converts and validates the ABI structs; nothing here
+// knows them).  Units SI.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace soak {
+
+using Vec3f = std::array<float, 3>;
+
+struct FluidSpec {
+  bool divergence_solve = true, warm_start = true;
+  float radius = 0.005f, rest_density = 1000.0f;
+  float density_tolerance = 1e-4f, divergence_tolerance = 1e-3f;
+  uint32_t min_iterations = 2, max_iterations = 100;
+  float xsph = 0.1f, surface_tension = 0, adhesion = 0, boundary_viscosity = 0;
+  float boundary_spacing = 0;  // 0: r
+  uint32_t capacity = 0;       // 0: initial + emitters
+  float max_speed = 0;
+  uint32_t max_unconverged_steps = 10;
+};
+
+struct BlockSpec {
+  Vec3f min{}, max{}, velocity{};
+  std::string label;
+};
+
+enum class Shape { Box = 1, Sphere = 2, Plane = 3, Mesh = 4 };
+
+struct BoundarySpec {
+  Shape shape = Shape::Box;
+  bool container = false;
+  Vec3f min{}, max{}, center{}, origin{}, u{}, v{};
+  float radius = 0;
+  std::vector<Vec3f> vertices;
+  std::vector<std::array<uint32_t, 3>> triangles;
+  std::string label;
+};
+
+struct EmitterSpec {
+  Vec3f position{}, direction{0, 0, 1};
+  float radius = 0, speed = 0, start = 0, end = 0;
+  std::string label;
+};
+
+struct SceneSpec {
+  Vec3f gravity{0, 0, -9.81f};
+  Vec3f domain_min{}, domain_max{};  // equal: fitted
+  float dt = 1e-3f, cfl = 0;
+  bool has_fluid = false;
+  FluidSpec fluid;
+  std::vector<BlockSpec> blocks;
+  std::vector<BoundarySpec> boundaries;
+  std::vector<EmitterSpec> emitters;
+};
+
+// A 64-bit FNV-1a fingerprint of everything that shapes the state, so a
+// checkpoint is only loaded into the scene it was made from.
+uint64_t fingerprint(const SceneSpec& s);
+
+}  // namespace soak

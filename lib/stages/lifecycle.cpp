@@ -1,0 +1,156 @@
+#include "stages/lifecycle.hpp"
+
+#include "core/error.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+namespace soak {
+
+Lifecycle::Lifecycle(Context& ctx, Dfsph& fluid, const std::vector<EmitterSpec>& emitters, float r, float m0,
+                     const float lo[3], const float hi[3])
+    : ctx_(ctx),
+      fluid_(fluid),
+      r_(r),
+      m0_(m0),
+      lo_{{lo[0], lo[1], lo[2], 0.0f}},
+      hi_{{hi[0], hi[1], hi[2], 0.0f}},
+      emit_(ctx, "lifecycle", "lifecycle_emit"),
+      flag_(ctx, "lifecycle", "lifecycle_flag"),
+      compact_(ctx, "lifecycle", "lifecycle_compact"),
+      scan_(ctx) {
+  for (const EmitterSpec& e : emitters) {
+    Nozzle z;
+    z.spec = e;
+    std::vector<Point> d = disc(e, r);
+    std::vector<cl_float4> h;
+    for (const Point& p : d) h.push_back(cl_float4{{p[0], p[1], p[2], 0.0f}});
+    z.count = uint32_t(h.size());
+    z.disc = Buffer<cl_float4>(ctx, h.size(), "lifecycle.disc");
+    z.disc.write(h);
+    z.travelled = 2.0 * r;  // the first disc leaves at once
+    nozzles_.push_back(std::move(z));
+  }
+}
+
+std::vector<Point> Lifecycle::disc(const EmitterSpec& e, float r) {
+  // an orthonormal basis (a, b) of the nozzle's plane
+  const double d[3] = {e.direction[0], e.direction[1], e.direction[2]};
+  double t[3] = {1, 0, 0};
+  if (std::fabs(d[0]) > 0.9) t[0] = 0, t[1] = 1;
+  double a[3] = {d[1] * t[2] - d[2] * t[1], d[2] * t[0] - d[0] * t[2], d[0] * t[1] - d[1] * t[0]};
+  const double na = std::sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+  for (double& c : a) c /= na;
+  const double b[3] = {d[1] * a[2] - d[2] * a[1], d[2] * a[0] - d[0] * a[2], d[0] * a[1] - d[1] * a[0]};
+  // lattice sites of spacing 2r whose particle lies within the nozzle
+  const double dx = 2.0 * r, reach = std::max(0.0, double(e.radius) - r);
+  const int k = int(std::floor(reach / dx)) + 1;
+  std::vector<Point> out;
+  for (int j = -k; j <= k; ++j)
+    for (int i = -k; i <= k; ++i) {
+      const double u = i * dx, v = j * dx;
+      if (u * u + v * v > reach * reach * (1 + 1e-9) && (i || j)) continue;
+      out.push_back({float(u * a[0] + v * b[0]), float(u * a[1] + v * b[1]), float(u * a[2] + v * b[2])});
+    }
+  return out;
+}
+
+uint64_t Lifecycle::max_emitted(const std::vector<EmitterSpec>& emitters, float r) {
+  uint64_t total = 0;
+  for (const EmitterSpec& e : emitters) {
+    const double discs = std::floor(double(e.end - e.start) * e.speed / (2.0 * r)) + 2;
+    total += uint64_t(discs) * disc(e, r).size();
+  }
+  return total;
+}
+
+double Lifecycle::speed_at(double t) const {
+  double v = 0;
+  for (const Nozzle& z : nozzles_)
+    if (t >= z.spec.start && t < z.spec.end) v = std::max<double>(v, z.spec.speed);
+  return v;
+}
+
+uint32_t Lifecycle::emit(double t, double dt) {
+  uint32_t added = 0;
+  for (Nozzle& z : nozzles_) {
+    const EmitterSpec& e = z.spec;
+    if (!(t + dt > e.start && t < e.end)) continue;
+    if (z.started) z.travelled += double(e.speed) * dt;
+    z.started = true;
+    const double dx = 2.0 * r_;
+    while (z.travelled >= dx * (1 - 1e-9)) {
+      const size_t n = fluid_.count();
+      if (n + z.count > fluid_.capacity())
+        fail(SOAK_ERROR_INVALID_ARGUMENT, e.label + ": the fluid's capacity of " + std::to_string(fluid_.capacity()) +
+                                              " particles is full; raise fluid.capacity");
+      const double ahead = z.travelled - dx;  // how far the disc has moved since it left
+      const cl_float4 origin{{float(e.position[0] + ahead * e.direction[0]),
+                              float(e.position[1] + ahead * e.direction[1]),
+                              float(e.position[2] + ahead * e.direction[2]), 0.0f}};
+      const cl_float4 vel{{e.speed * e.direction[0], e.speed * e.direction[1], e.speed * e.direction[2], 0.0f}};
+      Dfsph::State s = fluid_.state();
+      emit_.args(s.x, s.v, s.m, s.kappa_sum_div, s.kappa_sum_den, s.id, cl_uint(n), z.disc, cl_uint(z.count), origin,
+                 vel, m0_, cl_uint(fluid_.next_id()))
+          .run(z.count);
+      fluid_.set_next_id(fluid_.next_id() + z.count);
+      fluid_.set_count(n + z.count);
+      added += z.count;
+      z.travelled -= dx;
+    }
+  }
+  return added;
+}
+
+uint32_t Lifecycle::remove_outside(double& mass_removed) {
+  const size_t n = fluid_.count(), cap = fluid_.capacity();
+  if (n == 0) return 0;
+  if (keep_.size() < cap) {
+    keep_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.keep");
+    dst_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.dst");
+    gone_mass_ = Buffer<cl_float>(ctx_, cap, "lifecycle.gone_mass");
+    x2_ = Buffer<cl_float4>(ctx_, cap, "lifecycle.x");
+    v2_ = Buffer<cl_float4>(ctx_, cap, "lifecycle.v");
+    m2_ = Buffer<cl_float>(ctx_, cap, "lifecycle.m");
+    kd2_ = Buffer<cl_float>(ctx_, cap, "lifecycle.kappa_sum_div");
+    kn2_ = Buffer<cl_float>(ctx_, cap, "lifecycle.kappa_sum_den");
+    id2_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.id");
+  }
+  Dfsph::State s = fluid_.state();
+  flag_.args(s.x, s.m, cl_uint(n), lo_, hi_, keep_, gone_mass_).run(n);
+  const uint64_t kept = scan_.sum64(keep_, n);
+  if (kept == n) return 0;
+  mass_removed += scan_.sum(gone_mass_, n);
+  scan_.exclusive(keep_, dst_, n);
+  compact_.args(keep_, dst_, cl_uint(n), s.x, s.v, s.m, s.kappa_sum_div, s.kappa_sum_den, s.id, x2_, v2_, m2_, kd2_,
+                kn2_, id2_)
+      .run(n);
+  s.x.swap(x2_);
+  s.v.swap(v2_);
+  s.m.swap(m2_);
+  s.kappa_sum_div.swap(kd2_);
+  s.kappa_sum_den.swap(kn2_);
+  s.id.swap(id2_);
+  fluid_.set_count(size_t(kept));
+  return uint32_t(n - kept);
+}
+
+void Lifecycle::save(std::vector<uint8_t>& out) const {
+  for (const Nozzle& z : nozzles_) {
+    const uint8_t* p = reinterpret_cast<const uint8_t*>(&z.travelled);
+    out.insert(out.end(), p, p + sizeof(double));
+    out.push_back(z.started ? 1 : 0);
+  }
+}
+
+void Lifecycle::load(const uint8_t*& p, const uint8_t* end) {
+  for (Nozzle& z : nozzles_) {
+    if (size_t(end - p) < sizeof(double) + 1) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: truncated");
+    std::memcpy(&z.travelled, p, sizeof(double));
+    z.started = p[sizeof(double)] != 0;
+    p += sizeof(double) + 1;
+  }
+}
+
+}  // namespace soak

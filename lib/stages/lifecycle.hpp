@@ -1,0 +1,62 @@
+// Particle lifecycle on the device: nozzles that emit discs of particles,
+// and outflow that removes particles leaving the search domain, booking
+// their mass.  Both work on the fluid's state in place (stream compaction
+// keeps the order; appended particles get the next ids), with no host round
+// trip per particle.
+#pragma once
+
+#include "core/scan.hpp"
+#include "pipeline/scene.hpp"
+#include "stages/dfsph.hpp"
+
+#include <vector>
+
+namespace soak {
+
+class Lifecycle {
+ public:
+  // r: particle radius; m0: mass of an emitted particle; [lo, hi]: the domain.
+  Lifecycle(Context& ctx, Dfsph& fluid, const std::vector<EmitterSpec>& emitters, float r, float m0,
+            const float lo[3], const float hi[3]);
+
+  // Disc of one nozzle: offsets from its centre, square lattice 2r, within radius.
+  static std::vector<Point> disc(const EmitterSpec& e, float r);
+  // Particles the emitters add over their lifetime (an upper bound: capacity).
+  static uint64_t max_emitted(const std::vector<EmitterSpec>& emitters, float r);
+  // The highest emitter speed active at time t (0 if none).
+  double speed_at(double t) const;
+
+  // After a step from t to t + dt: each active nozzle emits a disc whenever
+  // its jet has advanced 2r.  Returns the particles added.
+  uint32_t emit(double t, double dt);
+  // Removes particles outside the domain; returns how many, and adds their
+  // mass (summed in a fixed order) to mass_removed.
+  uint32_t remove_outside(double& mass_removed);
+
+  double mass_per_particle() const { return m0_; }
+  void save(std::vector<uint8_t>& out) const;
+  void load(const uint8_t*& p, const uint8_t* end);
+
+ private:
+  struct Nozzle {
+    EmitterSpec spec;
+    Buffer<cl_float4> disc;
+    uint32_t count = 0;
+    double travelled = 0;  // jet length since the last disc
+    bool started = false;
+  };
+  Context& ctx_;
+  Dfsph& fluid_;
+  float r_, m0_;
+  cl_float4 lo_, hi_;
+  std::vector<Nozzle> nozzles_;
+  Kernel emit_, flag_, compact_;
+  Scan scan_;
+  Buffer<cl_uint> keep_, dst_;
+  Buffer<cl_float> gone_mass_;
+  Buffer<cl_float4> x2_, v2_;
+  Buffer<cl_float> m2_, kd2_, kn2_;
+  Buffer<cl_uint> id2_;
+};
+
+}  // namespace soak
