@@ -20,28 +20,34 @@ __kernel void lifecycle_emit(__global float4* x, __global float4* v, __global fl
   id[o] = first_id + i;
 }
 
-/* x, m -> keep_i = 1 where x_i lies in [lo, hi], else 0; gone_mass_i = m_i where removed, else 0. */
-__kernel void lifecycle_flag(__global const float4* x, __global const float* m, uint n, float4 lo, float4 hi,
-                             __global uint* keep, __global float* gone_mass) {
+/* x -> keep_i = 1 where x_i lies in [lo, hi], else 0; gone_i = 1 - keep_i. */
+__kernel void lifecycle_flag(__global const float4* x, uint n, float4 lo, float4 hi, __global uint* keep,
+                             __global uint* gone) {
   uint i = get_global_id(0);
   if (i >= n) return;
   float4 p = x[i];
   int4 below = isless(p, lo), above = isgreater(p, hi);
   uint out = (uint)((below.x | below.y | below.z | above.x | above.y | above.z) & 1);
   keep[i] = 1u - out;
-  gone_mass[i] = out ? m[i] : 0.0f;
+  gone[i] = out;
 }
 
-/* keep, dst (exclusive scan of keep), state -> state' with the kept particles at dst_i
- * (each kept i writes one distinct slot: order kept, deterministic). */
-__kernel void lifecycle_compact(__global const uint* keep, __global const uint* dst, uint n,
+/* keep, dst (exclusive scan of keep), gdst (of 1 - keep), state -> state' with the kept
+ * particles at dst_i, and gone_mass[gdst_i] = m_i for the removed ones (each i writes
+ * one distinct slot: order kept, deterministic). */
+__kernel void lifecycle_compact(__global const uint* keep, __global const uint* dst,
+                                __global const uint* gdst, uint n,
                                 __global const float4* x, __global const float4* v, __global const float* m,
                                 __global const float* ksum_div, __global const float* ksum_den,
                                 __global const uint* id, __global float4* x2, __global float4* v2,
                                 __global float* m2, __global float* ksum_div2, __global float* ksum_den2,
-                                __global uint* id2) {
+                                __global uint* id2, __global float* gone_mass) {
   uint i = get_global_id(0);
-  if (i >= n || keep[i] == 0u) return;
+  if (i >= n) return;
+  if (keep[i] == 0u) {
+    gone_mass[gdst[i]] = m[i];
+    return;
+  }
   uint o = dst[i];
   x2[o] = x[i];
   v2[o] = v[i];

@@ -17,7 +17,7 @@ soak_gtest(test_neighbor_search neighbor_search.cpp fixture.cpp)
 target_link_libraries(test_neighbor_search PRIVATE soak_internal)
 
 # The C ABI through the shared library only.
-soak_gtest(test_api api.cpp)
+soak_gtest(test_api api.cpp api_solver.cpp)
 target_link_libraries(test_api PRIVATE soak)
 
 # The header as C99 with every warning an error.
@@ -81,3 +81,6 @@ soak_gtest(test_io_scene io_scene.cpp)
 target_link_libraries(test_io_scene PRIVATE soak_io)
 target_compile_definitions(test_io_scene PRIVATE SOAK_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
                                                  SOAK_SCENES="${PROJECT_SOURCE_DIR}/bench/scenes")
+
+soak_gtest(test_lifecycle lifecycle.cpp fixture.cpp)
+target_link_libraries(test_lifecycle PRIVATE soak_internal)

@@ -64,8 +64,7 @@ Mesh load_mesh(const std::string& path) {
   Mesh out;
   append_node(*scene, *scene->mRootNode, aiMatrix4x4(), out);
   if (out.triangle_count() == 0)
-    throw MeshError("mesh file " + path + " has no triangles (" + std::to_string(scene->mNumMeshes) + " meshes)",
-                    false);
+    throw MeshError("mesh file " + path + " has no triangles (only points or lines, or nothing)", false);
   if (out.vertex_count() > std::numeric_limits<uint32_t>::max() ||
       out.triangle_count() > std::numeric_limits<uint32_t>::max())
     throw MeshError("mesh file " + path + " has more than 2^32 vertices or triangles", false);

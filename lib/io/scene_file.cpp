@@ -75,7 +75,8 @@ class Parser {
   [[noreturn]] void fail(const std::string& key, const std::string& what, soak_status status = SOAK_ERROR_SCENE) const {
     std::string msg = file_ + ": " + (key.empty() ? "" : key + ": ") + what;
     for (const Override& o : overrides_)
-      if (key == o.path || key.rfind(o.path + ".", 0) == 0 || key.rfind(o.path + "[", 0) == 0) {
+      if (what.find("'" + o.text + "'") == std::string::npos &&
+          (key == o.path || key.rfind(o.path + ".", 0) == 0 || key.rfind(o.path + "[", 0) == 0)) {
         msg += " (set by the override '" + o.text + "')";
         break;
       }
@@ -161,8 +162,20 @@ class Parser {
 
   void parse_fluid(const json& f, double end_time);
   void parse_boundary(const json& b, const std::string& path);
-  void check(soak_status s, const std::string& key) const {
-    if (s < 0) fail(key, soak_context_last_error(ctx_), s);
+  // A C API error: the element's key path (or, for the fluid and the scene's
+  // own settings, the key of the field the core's message starts with) and
+  // the core's message.
+  using Fields = std::initializer_list<std::pair<const char*, const char*>>;
+  void check(soak_status s, const std::string& key, Fields fields = {}) const {
+    if (s >= 0) return;
+    const std::string msg = soak_context_last_error(ctx_);
+    std::string at = key;
+    for (const auto& f : fields)
+      if (msg.find(": " + std::string(f.first) + " ") != std::string::npos) {
+        at = f.second;
+        break;
+      }
+    fail(at, msg, s);
   }
 
   std::string file_;
@@ -244,16 +257,20 @@ void Parser::apply_override(json& root, const std::string& text) {
   for (size_t s = 0; s < segs.size(); ++s) {
     const bool last = s + 1 == segs.size();
     const Seg& g = segs[s];
+    const std::string ov = "the override '" + text + "' ";
     if (g.index) {
-      if (!node->is_array()) fail(at, "the override indexes " + found(*node) + ", not an array");
+      if (!node->is_array()) fail(at, ov + "indexes " + found(*node) + ", not an array");
       at = item(at, g.i);
       if (g.i >= node->size())
-        fail(at, "the override indexes a missing array element (the array has " + std::to_string(node->size()) + ")");
+        fail(at, ov + "indexes a missing array element (the array has " + std::to_string(node->size()) + ")");
       node = &(*node)[g.i];
     } else {
-      if (!node->is_object()) fail(at, "the override goes into " + found(*node) + ", not an object");
+      if (!node->is_object()) fail(at, ov + "goes into " + found(*node) + ", not an object");
       at = sub(at, g.key);
-      if (!node->contains(g.key)) (*node)[g.key] = json::object();  // a new key: checked like any other
+      if (!node->contains(g.key)) {
+        if (!last && segs[s + 1].index) fail(at, ov + "indexes a missing array (the scene has no " + at + ")");
+        (*node)[g.key] = json::object();  // a new key: checked like any other
+      }
       node = &(*node)[g.key];
     }
     if (last) *node = value;
@@ -446,8 +463,20 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
   }
 
   // Everything parsed: build it through the C API.
-  check(soak_scene_create(ctx_, &scene_, &out.scene), "");
-  check(soak_scene_set_fluid(out.scene, &fluid_), "fluid");
+  check(soak_scene_create(ctx_, &scene_, &out.scene), "",
+        {{"gravity", "gravity"}, {"time_step", "time.dt"}, {"cfl", "time.cfl"}});
+  check(soak_scene_set_fluid(out.scene, &fluid_), "fluid",
+        {{"particle_radius", "fluid.particle_radius"},
+         {"rest_density", "fluid.rest_density"},
+         {"density_tolerance", "fluid.solver.density_tolerance"},
+         {"divergence_tolerance", "fluid.solver.divergence_tolerance"},
+         {"max_speed", "fluid.solver.max_speed"},
+         {"max_unconverged_steps", "fluid.solver.max_unconverged_steps"},
+         {"xsph", "fluid.viscosity.xsph"},
+         {"boundary_viscosity", "fluid.viscosity.boundary"},
+         {"surface_tension", "fluid.surface_tension"},
+         {"adhesion", "fluid.adhesion"},
+         {"boundary_spacing", "fluid.boundary_spacing"}});
   for (auto& b : boundaries_) {
     b.desc.label = b.label.c_str();
     if (b.desc.shape == SOAK_SHAPE_MESH) {

@@ -109,6 +109,8 @@ uint32_t Lifecycle::remove_outside(double& mass_removed) {
   if (keep_.size() < cap) {
     keep_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.keep");
     dst_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.dst");
+    gone_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.gone");
+    gdst_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.gone_dst");
     gone_mass_ = Buffer<cl_float>(ctx_, cap, "lifecycle.gone_mass");
     x2_ = Buffer<cl_float4>(ctx_, cap, "lifecycle.x");
     v2_ = Buffer<cl_float4>(ctx_, cap, "lifecycle.v");
@@ -118,14 +120,17 @@ uint32_t Lifecycle::remove_outside(double& mass_removed) {
     id2_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.id");
   }
   Dfsph::State s = fluid_.state();
-  flag_.args(s.x, s.m, cl_uint(n), lo_, hi_, keep_, gone_mass_).run(n);
+  flag_.args(s.x, cl_uint(n), lo_, hi_, keep_, gone_).run(n);
   const uint64_t kept = scan_.sum64(keep_, n);
   if (kept == n) return 0;
-  mass_removed += scan_.sum(gone_mass_, n);
   scan_.exclusive(keep_, dst_, n);
-  compact_.args(keep_, dst_, cl_uint(n), s.x, s.v, s.m, s.kappa_sum_div, s.kappa_sum_den, s.id, x2_, v2_, m2_, kd2_,
-                kn2_, id2_)
+  scan_.exclusive(gone_, gdst_, n);
+  compact_.args(keep_, dst_, gdst_, cl_uint(n), s.x, s.v, s.m, s.kappa_sum_div, s.kappa_sum_den, s.id, x2_, v2_, m2_,
+                kd2_, kn2_, id2_, gone_mass_)
       .run(n);
+  // the removed masses, compacted (few), summed in double in a fixed order:
+  // the budget closes to double round-off
+  for (float gm : gone_mass_.to_vector(n - kept)) mass_removed += gm;
   s.x.swap(x2_);
   s.v.swap(v2_);
   s.m.swap(m2_);

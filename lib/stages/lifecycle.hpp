@@ -30,7 +30,8 @@ class Lifecycle {
   // its jet has advanced 2r.  Returns the particles added.
   uint32_t emit(double t, double dt);
   // Removes particles outside the domain; returns how many, and adds their
-  // mass (summed in a fixed order) to mass_removed.
+  // masses (read back compacted, summed in double in a fixed order) to
+  // mass_removed.
   uint32_t remove_outside(double& mass_removed);
 
   double mass_per_particle() const { return m0_; }
@@ -52,7 +53,7 @@ class Lifecycle {
   std::vector<Nozzle> nozzles_;
   Kernel emit_, flag_, compact_;
   Scan scan_;
-  Buffer<cl_uint> keep_, dst_;
+  Buffer<cl_uint> keep_, dst_, gone_, gdst_;
   Buffer<cl_float> gone_mass_;
   Buffer<cl_float4> x2_, v2_;
   Buffer<cl_float> m2_, kd2_, kn2_;

@@ -1,0 +1,352 @@
+// Scenes and solvers through the public C API only: input checks, the
+// pipeline's sampling (quiet start), stepping and its statuses, particles in
+// id order, the mass budget, determinism and checkpoints.
+#include <soak/soak.h>
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <string>
+#include <vector>
+
+namespace {
+
+struct Log {
+  std::vector<std::string> errors, warnings;
+  int expected = 0;
+};
+
+void on_log(void* user, soak_log_level level, const char* msg) {
+  Log* log = static_cast<Log*>(user);
+  if (level == SOAK_LOG_ERROR) log->errors.push_back(msg);
+  if (level == SOAK_LOG_WARNING) log->warnings.push_back(msg);
+}
+
+bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+
+// One context for the suite; every test fails on a logged error or warning
+// unless it opened an Expect scope.
+class SolverTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    soak_context_desc d;
+    soak_context_desc_init(&d);
+    d.log_callback = on_log;
+    d.log_user = &log_;
+    d.log_level = SOAK_LOG_DEBUG;
+    ASSERT_EQ(soak_context_create(&d, &ctx_), SOAK_OK) << soak_context_last_error(ctx_);
+  }
+  static void TearDownTestSuite() {
+    soak_context_destroy(ctx_);
+    ctx_ = nullptr;
+  }
+  void SetUp() override { log_ = Log{}; }
+  void TearDown() override {
+    for (soak_scene* s : scenes_) soak_scene_destroy(s);
+    for (soak_solver* s : solvers_) soak_solver_destroy(s);
+    for (const auto& e : log_.errors) ADD_FAILURE() << "the library logged an error: " << e;
+    for (const auto& w : log_.warnings) ADD_FAILURE() << "the library logged a warning: " << w;
+  }
+  struct Expect {  // errors and warnings inside are the test's subject
+    ~Expect() { log_ = Log{}; }
+  };
+  const char* err() const { return soak_context_last_error(ctx_); }
+
+  soak_scene* scene(float dt = 1e-3f, float cfl = 0.4f) {
+    soak_scene_desc d;
+    soak_scene_desc_init(&d);
+    d.time_step = dt;
+    d.cfl = cfl;
+    soak_scene* s = nullptr;
+    EXPECT_EQ(soak_scene_create(ctx_, &d, &s), SOAK_OK) << err();
+    scenes_.push_back(s);
+    return s;
+  }
+  soak_fluid_desc fluid(float r = 0.005f) {
+    soak_fluid_desc f;
+    soak_fluid_desc_init(&f);
+    f.particle_radius = r;
+    return f;
+  }
+  void box(soak_scene* s, const float lo[3], const float hi[3], bool container) {
+    soak_boundary_desc b;
+    soak_boundary_desc_init(&b);
+    b.shape = SOAK_SHAPE_BOX;
+    b.flags = container ? SOAK_BOUNDARY_CONTAINER : 0;
+    std::memcpy(b.min, lo, sizeof b.min);
+    std::memcpy(b.max, hi, sizeof b.max);
+    ASSERT_EQ(soak_scene_add_boundary(s, &b), SOAK_OK) << err();
+  }
+  void block(soak_scene* s, const float lo[3], const float hi[3]) {
+    soak_fluid_block_desc b;
+    soak_fluid_block_desc_init(&b);
+    std::memcpy(b.min, lo, sizeof b.min);
+    std::memcpy(b.max, hi, sizeof b.max);
+    ASSERT_EQ(soak_scene_add_fluid_block(s, &b), SOAK_OK) << err();
+  }
+  // A tank 0.1 x 0.04 x 0.15 m filled to 0.08 m (r = 5 mm: 400 particles).
+  soak_scene* tank(float dt = 1e-3f, float cfl = 0.4f) {
+    soak_scene* s = scene(dt, cfl);
+    soak_fluid_desc f = fluid();
+    EXPECT_EQ(soak_scene_set_fluid(s, &f), SOAK_OK) << err();
+    const float lo[3] = {0, 0, 0}, hi[3] = {0.1f, 0.04f, 0.15f}, top[3] = {0.1f, 0.04f, 0.08f};
+    box(s, lo, hi, true);
+    block(s, lo, top);
+    return s;
+  }
+  soak_solver* solver(soak_scene* s) {
+    soak_solver* v = nullptr;
+    EXPECT_EQ(soak_solver_create(ctx_, s, &v), SOAK_OK) << err();
+    solvers_.push_back(v);
+    return v;
+  }
+  struct State {
+    std::vector<float> x, v, m;
+    std::vector<uint32_t> id;
+  };
+  State state(soak_solver* v) {
+    soak_solver_stats st;
+    soak_solver_stats_init(&st);
+    EXPECT_EQ(soak_solver_get_stats(v, &st), SOAK_OK) << err();
+    State s;
+    const size_t n = st.particles_active;
+    s.x.resize(3 * n), s.v.resize(3 * n), s.m.resize(n), s.id.resize(n);
+    soak_particles p;
+    soak_particles_init(&p);
+    p.capacity = uint32_t(n);
+    p.positions = s.x.data(), p.velocities = s.v.data(), p.masses = s.m.data(), p.ids = s.id.data();
+    EXPECT_EQ(soak_solver_get_particles(v, &p), SOAK_OK) << err();
+    EXPECT_EQ(p.count, n);
+    return s;
+  }
+  soak_solver_stats stats(soak_solver* v) {
+    soak_solver_stats st;
+    soak_solver_stats_init(&st);
+    EXPECT_EQ(soak_solver_get_stats(v, &st), SOAK_OK) << err();
+    return st;
+  }
+
+  static soak_context* ctx_;
+  static Log log_;
+  std::vector<soak_scene*> scenes_;
+  std::vector<soak_solver*> solvers_;
+};
+soak_context* SolverTest::ctx_ = nullptr;
+Log SolverTest::log_;
+
+}  // namespace
+
+TEST_F(SolverTest, SceneInputIsCheckedFieldByField) {
+  Expect e;
+  soak_scene_desc sd;
+  soak_scene_desc_init(&sd);
+  sd.time_step = -1;
+  soak_scene* bad = nullptr;
+  EXPECT_EQ(soak_scene_create(ctx_, &sd, &bad), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "time_step")) << err();
+  EXPECT_EQ(bad, nullptr);
+
+  soak_scene* s = scene();
+  soak_fluid_block_desc b;
+  soak_fluid_block_desc_init(&b);
+  b.max[0] = b.max[1] = b.max[2] = 0.1f;
+  EXPECT_EQ(soak_scene_add_fluid_block(s, &b), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "no fluid yet")) << err();
+
+  soak_fluid_desc f = fluid(-0.01f);
+  EXPECT_EQ(soak_scene_set_fluid(s, &f), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "particle_radius")) << err();
+  f = fluid();
+  ASSERT_EQ(soak_scene_set_fluid(s, &f), SOAK_OK) << err();
+
+  b.label = "fluid.blocks[3]";
+  b.max[2] = 0.005f;  // thinner than 2r
+  EXPECT_EQ(soak_scene_add_fluid_block(s, &b), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "fluid.blocks[3]") && contains(err(), "thinner")) << err();
+
+  soak_boundary_desc sphere;
+  soak_boundary_desc_init(&sphere);
+  sphere.shape = SOAK_SHAPE_SPHERE;
+  sphere.flags = SOAK_BOUNDARY_CONTAINER;
+  sphere.radius = 0.1f;
+  EXPECT_EQ(soak_scene_add_boundary(s, &sphere), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "only a box")) << err();
+
+  const float v[] = {0, 0, 0, 1, 0, 0, 2, 0, 0, 0, 1, 0};  // triangle 1 is a line
+  const uint32_t t[] = {0, 1, 3, 0, 1, 2};
+  soak_boundary_desc mesh;
+  soak_boundary_desc_init(&mesh);
+  mesh.shape = SOAK_SHAPE_MESH;
+  mesh.vertex_count = 4, mesh.triangle_count = 2, mesh.vertices = v, mesh.indices = t;
+  mesh.label = "boundaries[1]";
+  EXPECT_EQ(soak_scene_add_boundary(s, &mesh), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "boundaries[1]") && contains(err(), "triangle 1 is degenerate")) << err();
+  const uint32_t t2[] = {0, 1, 7};
+  mesh.triangle_count = 1, mesh.indices = t2;
+  EXPECT_EQ(soak_scene_add_boundary(s, &mesh), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "names vertex 7")) << err();
+
+  soak_emitter_desc em;
+  soak_emitter_desc_init(&em);
+  em.direction[0] = 1, em.radius = 0.001f, em.speed = 1, em.end_time = 1;
+  EXPECT_EQ(soak_scene_add_emitter(s, &em), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "at least the particle radius")) << err();
+
+  // a scene whose one block lies inside an obstacle has no fluid: the solver says so
+  const float lo[3] = {0, 0, 0}, hi[3] = {0.1f, 0.1f, 0.1f};
+  box(s, lo, hi, false);
+  block(s, lo, hi);
+  soak_solver* none = nullptr;
+  EXPECT_EQ(soak_solver_create(ctx_, s, &none), SOAK_ERROR_SCENE);
+  EXPECT_TRUE(contains(err(), "no particle is left")) << err();
+  EXPECT_EQ(none, nullptr);
+}
+
+TEST_F(SolverTest, TankStartsQuietAndKeepsMassBitIdentical) {
+  soak_solver* v = solver(tank());
+  const soak_solver_stats st0 = stats(v);
+  EXPECT_EQ(st0.particles_initial, 10u * 4u * 8u);  // the lattice fills the block's volume exactly
+  EXPECT_GT(st0.boundary_particles, 0u);
+  soak_step_info info;
+  soak_step_info_init(&info);
+  ASSERT_EQ(soak_solver_step(v, &info), SOAK_OK) << err();
+  // the quiet start: 2.2r from the walls the fluid begins at rest density
+  EXPECT_LT(info.max_speed, 0.05) << "first step";
+  for (int i = 0; i < 50; ++i) ASSERT_EQ(soak_solver_step(v, &info), SOAK_OK) << err();
+  const soak_solver_stats st = stats(v);
+  EXPECT_EQ(st.mass_active, st.mass_initial);
+  EXPECT_EQ(st.particles_active, st.particles_initial);
+  EXPECT_EQ(st.steps, 51u);
+  EXPECT_NEAR(st.time, info.time, 1e-12);
+  EXPECT_LE(st.density_error_avg, 1e-4);
+  EXPECT_GT(st.stage_seconds[SOAK_STAGE_NEIGHBORS], 0);
+  EXPECT_GT(st.stage_seconds[SOAK_STAGE_PRESSURE], 0);
+  EXPECT_EQ(st.stage_seconds[SOAK_STAGE_LIFECYCLE], 0);  // a closed tank builds no lifecycle stage
+}
+
+TEST_F(SolverTest, ParticlesComeInIdOrderAndTruncationIsAWarning) {
+  soak_solver* v = solver(tank());
+  for (int i = 0; i < 5; ++i) ASSERT_EQ(soak_solver_step(v, nullptr), SOAK_OK) << err();
+  State s = state(v);
+  for (size_t i = 0; i < s.id.size(); ++i) ASSERT_EQ(s.id[i], i);
+  // the initial lattice is x fastest: particle 1 is beside particle 0 in x
+  EXPECT_NEAR(s.x[3] - s.x[0], 0.01f, 0.002f);
+  Expect e;
+  std::vector<uint32_t> few(3);
+  soak_particles p;
+  soak_particles_init(&p);
+  p.capacity = 3, p.ids = few.data();
+  EXPECT_EQ(soak_solver_get_particles(v, &p), SOAK_TRUNCATED);
+  EXPECT_EQ(p.count, s.id.size());
+  EXPECT_EQ(few[2], 2u);
+}
+
+TEST_F(SolverTest, SameSceneTwiceIsBitwiseIdentical) {
+  soak_solver* a = solver(tank());
+  soak_solver* b = solver(tank());
+  for (int i = 0; i < 20; ++i) {
+    ASSERT_EQ(soak_solver_step(a, nullptr), SOAK_OK) << err();
+    ASSERT_EQ(soak_solver_step(b, nullptr), SOAK_OK) << err();
+  }
+  State sa = state(a), sb = state(b);
+  ASSERT_EQ(sa.x.size(), sb.x.size());
+  EXPECT_EQ(std::memcmp(sa.x.data(), sb.x.data(), sa.x.size() * sizeof(float)), 0);
+  EXPECT_EQ(std::memcmp(sa.v.data(), sb.v.data(), sa.v.size() * sizeof(float)), 0);
+}
+
+TEST_F(SolverTest, CheckpointContinuesBitwise) {
+  soak_scene* s = tank();
+  soak_solver* a = solver(s);
+  for (int i = 0; i < 10; ++i) ASSERT_EQ(soak_solver_step(a, nullptr), SOAK_OK) << err();
+  size_t size = 0;
+  ASSERT_EQ(soak_solver_checkpoint_size(a, &size), SOAK_OK) << err();
+  std::vector<uint8_t> blob(size);
+  ASSERT_EQ(soak_solver_save_checkpoint(a, blob.data(), size), SOAK_OK) << err();
+  for (int i = 0; i < 15; ++i) ASSERT_EQ(soak_solver_step(a, nullptr), SOAK_OK) << err();
+
+  soak_solver* b = solver(s);
+  ASSERT_EQ(soak_solver_load_checkpoint(b, blob.data(), size), SOAK_OK) << err();
+  EXPECT_EQ(stats(b).steps, 10u);
+  for (int i = 0; i < 15; ++i) ASSERT_EQ(soak_solver_step(b, nullptr), SOAK_OK) << err();
+  State sa = state(a), sb = state(b);
+  EXPECT_EQ(std::memcmp(sa.x.data(), sb.x.data(), sa.x.size() * sizeof(float)), 0);
+  EXPECT_EQ(std::memcmp(sa.v.data(), sb.v.data(), sa.v.size() * sizeof(float)), 0);
+  EXPECT_EQ(stats(a).time, stats(b).time);
+
+  Expect e;
+  EXPECT_EQ(soak_solver_load_checkpoint(b, blob.data(), size / 2), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "truncated")) << err();
+  soak_solver* other = solver(tank(2e-3f));
+  EXPECT_EQ(soak_solver_load_checkpoint(other, blob.data(), size), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "different scene")) << err();
+  std::vector<uint8_t> junk(64, 7);
+  EXPECT_EQ(soak_solver_load_checkpoint(other, junk.data(), junk.size()), SOAK_ERROR_INVALID_ARGUMENT);
+}
+
+TEST_F(SolverTest, CappedSolvesWarnThenFailNamingTheSetting) {
+  soak_scene* s = scene(2e-3f, 0.0f);
+  soak_fluid_desc f = fluid();
+  f.max_iterations = 1;
+  f.min_iterations = 1;
+  f.density_tolerance = 1e-9f;  // unreachable in one iteration
+  f.max_unconverged_steps = 3;
+  ASSERT_EQ(soak_scene_set_fluid(s, &f), SOAK_OK) << err();
+  const float lo[3] = {0, 0, 0}, hi[3] = {0.1f, 0.04f, 0.15f}, top[3] = {0.1f, 0.04f, 0.08f};
+  box(s, lo, hi, true);
+  block(s, lo, top);
+  soak_solver* v = solver(s);
+  Expect e;
+  EXPECT_EQ(soak_solver_step(v, nullptr), SOAK_NOT_CONVERGED);
+  EXPECT_TRUE(contains(err(), "cap")) << err();
+  EXPECT_EQ(soak_solver_step(v, nullptr), SOAK_NOT_CONVERGED);
+  EXPECT_EQ(soak_solver_step(v, nullptr), SOAK_ERROR_NUMERICAL);
+  EXPECT_TRUE(contains(err(), "3 steps in a row") && contains(err(), "dt = ")) << err();
+  EXPECT_EQ(stats(v).unconverged_steps, 2u);  // the failed step is not counted: it did not complete
+  EXPECT_EQ(soak_solver_step(v, nullptr), SOAK_ERROR_NUMERICAL);
+  EXPECT_TRUE(contains(err(), "earlier step")) << err();
+}
+
+TEST_F(SolverTest, JetOutflowBudgetClosesAndTunnellingIsCaught) {
+  auto jet = [&](float dt, float cfl, float speed) {
+    soak_scene_desc d;
+    soak_scene_desc_init(&d);
+    d.time_step = dt, d.cfl = cfl;
+    const float dlo[3] = {-0.05f, -0.06f, -0.02f}, dhi[3] = {0.2f, 0.06f, 0.2f};
+    std::memcpy(d.domain_min, dlo, sizeof dlo);
+    std::memcpy(d.domain_max, dhi, sizeof dhi);
+    soak_scene* s = nullptr;
+    EXPECT_EQ(soak_scene_create(ctx_, &d, &s), SOAK_OK) << err();
+    scenes_.push_back(s);
+    soak_fluid_desc f = fluid(0.003f);
+    EXPECT_EQ(soak_scene_set_fluid(s, &f), SOAK_OK) << err();
+    soak_emitter_desc em;
+    soak_emitter_desc_init(&em);
+    em.position[2] = 0.1f, em.direction[0] = 1, em.radius = 0.01f, em.speed = speed, em.end_time = 0.15f;
+    EXPECT_EQ(soak_scene_add_emitter(s, &em), SOAK_OK) << err();
+    const float lo[3] = {0.08f, -0.04f, 0.0f}, hi[3] = {0.11f, 0.04f, 0.16f};
+    box(s, lo, hi, false);
+    return s;
+  };
+  soak_solver* v = solver(jet(2e-3f, 0.4f, 1.5f));
+  soak_step_info info;
+  soak_step_info_init(&info);
+  while (info.time < 0.25) ASSERT_EQ(soak_solver_step(v, &info), SOAK_OK) << err();
+  soak_solver_stats st = stats(v);
+  EXPECT_GT(st.particles_emitted, 100u);
+  EXPECT_GT(st.particles_removed, 10u);  // the splash leaves the open domain
+  EXPECT_EQ(st.particles_active, st.particles_emitted - st.particles_removed);
+  // equal masses summed in double: the budget closes exactly
+  EXPECT_EQ(st.mass_active + st.mass_left_domain, st.mass_initial + st.mass_emitted);
+  State s = state(v);
+  for (size_t i = 1; i < s.id.size(); ++i) ASSERT_LT(s.id[i - 1], s.id[i]);
+
+  // the same jet at 6 m/s with a fixed 4 ms step jumps into the obstacle
+  soak_solver* fast = solver(jet(4e-3f, 0.0f, 6.0f));
+  Expect e;
+  soak_status r = SOAK_OK;
+  for (int i = 0; i < 50 && r >= 0; ++i) r = soak_solver_step(fast, nullptr);
+  EXPECT_EQ(r, SOAK_ERROR_NUMERICAL);
+  EXPECT_TRUE(contains(err(), "enter an obstacle") && contains(err(), "CFL number")) << err();
+}
