@@ -84,3 +84,11 @@ target_compile_definitions(test_io_scene PRIVATE SOAK_TEST_DATA="${CMAKE_CURRENT
 
 soak_gtest(test_lifecycle lifecycle.cpp fixture.cpp)
 target_link_libraries(test_lifecycle PRIVATE soak_internal)
+
+# `soak run` end to end: JSON keys, exit codes, reruns, resume, a killed run.
+find_package(nlohmann_json 3 REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C)
+soak_gtest(test_cli_run cli_run.cpp)
+target_link_libraries(test_cli_run PRIVATE nlohmann_json::nlohmann_json hdf5::hdf5)
+target_compile_definitions(test_cli_run PRIVATE SOAK_CLI="$<TARGET_FILE:soak_cli>" SOAK_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
+add_dependencies(test_cli_run soak_cli)

@@ -316,20 +316,52 @@ DfsphStepStats Dfsph::step() {
     fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": a particle reached " +
                                    std::to_string(vmax) + " m/s, beyond the limit of " +
                                    std::to_string(speed_limit_) + " m/s (" + setting() + "); the solve blew up");
+  // names one offending particle (a rare path: reads the state back)
+  auto culprit = [&](bool obstacle) {
+    std::vector<cl_float4> hx = x_.to_vector(n_), hv = v_.to_vector(n_);
+    std::vector<cl_uint> hid = id_.to_vector(n_);
+    for (size_t i = 0; i < n_; ++i) {
+      float nx[3];
+      bool hit = false;
+      for (int a = 0; a < 3; ++a) nx[a] = hx[i].s[a] + dt_ * hv[i].s[a];
+      if (!obstacle) {
+        for (int a = 0; a < 3; ++a) hit = hit || nx[a] < lo.s[a] || nx[a] > hi.s[a];
+      } else {
+        for (size_t o = 0; o + 1 < p_.obstacles.size(); o += 2) {
+          const cl_float4 &A = p_.obstacles[o], &B = p_.obstacles[o + 1];
+          bool in = true;
+          if (A.s[3] == 1.0f) {
+            for (int a = 0; a < 3; ++a) in = in && nx[a] > A.s[a] && nx[a] < B.s[a];
+          } else {
+            double d2 = 0;
+            for (int a = 0; a < 3; ++a) d2 += double(nx[a] - A.s[a]) * (nx[a] - A.s[a]);
+            in = d2 < double(B.s[0]) * B.s[0];
+          }
+          hit = hit || in;
+        }
+      }
+      if (!hit) continue;
+      char b[200];
+      std::snprintf(b, sizeof b, "; e.g. particle id %u at (%.4g, %.4g, %.4g) m moving at (%.3g, %.3g, %.3g) m/s",
+                    hid[i], hx[i].s[0], hx[i].s[1], hx[i].s[2], hv[i].s[0], hv[i].s[1], hv[i].s[2]);
+      return std::string(b);
+    }
+    return std::string();
+  };
   if (leaving > 0) {
     char cfl[64];
     std::snprintf(cfl, sizeof cfl, "%.2f", st.cfl_number);
     fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(leaving)) +
                                    (p_.has_container ? " particles would leave the container: they tunnel through its walls ("
                                                       : " particles would leave the domain, through a boundary where it is closed (") +
-                                   setting() + ", CFL number " + cfl + "; keep it below ~0.5)");
+                                   setting() + ", CFL number " + cfl + "; keep it below ~0.5" + culprit(false) + ")");
   }
   if (inside > 0) {
     char cfl[64];
     std::snprintf(cfl, sizeof cfl, "%.2f", st.cfl_number);
     fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(inside)) +
                                    " particles would enter an obstacle: they tunnel through its boundary (" +
-                                   setting() + ", CFL number " + cfl + "; keep it below ~0.5)");
+                                   setting() + ", CFL number " + cfl + "; keep it below ~0.5" + culprit(true) + ")");
   }
   if (unconverged_streak_ >= p_.max_unconverged_steps)
     fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": the density solve hit its cap of " +

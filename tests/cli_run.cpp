@@ -1,0 +1,178 @@
+// `soak run` as a user runs it: the JSON summary and its stable keys, exit
+// codes, frames on disk, bitwise-identical reruns, resume from a checkpoint,
+// and a run killed mid-way that still leaves every finished frame readable.
+#include <hdf5.h>
+#include <nlohmann/json.hpp>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include <array>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+#include <string>
+#include <thread>
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+struct Result {
+  int code;
+  std::string out;
+};
+
+// Runs the CLI with `args`, stdout captured, stderr to a file next to it.
+Result soak(const std::string& args) {
+  const std::string cmd = std::string(SOAK_CLI) + " " + args + " 2>" + (fs::temp_directory_path() / "soak_cli_err.txt").string();
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  int status = pclose(p);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+std::string stderr_text() {
+  std::ifstream f(fs::temp_directory_path() / "soak_cli_err.txt");
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+fs::path fresh(const std::string& name) {
+  fs::path d = fs::temp_directory_path() / ("soak_cli_run_" + name + "_" + std::to_string(getpid()));
+  fs::remove_all(d);
+  return d;
+}
+std::string bytes(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  std::stringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+const std::string kTank = std::string(SOAK_TEST_DATA) + "/run_tank.json";
+
+// Every frame the index names opens and holds `position` with the count the index says.
+size_t check_index(const fs::path& dir) {
+  std::string x = bytes(dir / "fluid.xdmf");
+  std::regex grid("NumberOfElements=\"(\\d+)\"/>\\n<Geometry GeometryType=\"XYZ\"><DataItem[^>]*>(frames/[^:]+):/position");
+  size_t frames = 0;
+  for (auto it = std::sregex_iterator(x.begin(), x.end(), grid); it != std::sregex_iterator(); ++it) {
+    const fs::path f = dir / (*it)[2].str();
+    hid_t file = H5Fopen(f.string().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+    EXPECT_GE(file, 0) << f;
+    if (file < 0) continue;
+    hid_t set = H5Dopen2(file, "position", H5P_DEFAULT);
+    hid_t space = H5Dget_space(set);
+    hsize_t dims[2] = {0, 0};
+    H5Sget_simple_extent_dims(space, dims, nullptr);
+    EXPECT_EQ(dims[0], std::stoull((*it)[1].str())) << f;
+    H5Sclose(space);
+    H5Dclose(set);
+    H5Fclose(file);
+    ++frames;
+  }
+  return frames;
+}
+
+}  // namespace
+
+TEST(CliRun, JsonSummaryHasTheStableKeys) {
+  const fs::path out = fresh("json");
+  Result r = soak("run " + kTank + " --out " + out.string() + " --frames 3 --json");
+  ASSERT_EQ(r.code, 0) << stderr_text();
+  json j = json::parse(r.out);
+  for (const char* k : {"scene", "device", "steps", "frames", "sim_time", "wall_s", "stage_s", "particles", "mass",
+                        "density_error", "iterations", "max_speed", "stable", "status"})
+    EXPECT_TRUE(j.contains(k)) << k;
+  for (const char* k : {"initial", "final", "emitted", "removed"}) EXPECT_TRUE(j["particles"].contains(k)) << k;
+  for (const char* k : {"initial", "final", "left_domain", "relative_drift"}) EXPECT_TRUE(j["mass"].contains(k)) << k;
+  for (const char* k : {"density_avg", "density_max", "divergence_avg", "divergence_max"})
+    EXPECT_TRUE(j["iterations"].contains(k)) << k;
+  for (const char* k : {"neighbors", "density", "divergence", "forces", "pressure", "integrate", "lifecycle"})
+    EXPECT_TRUE(j["stage_s"].contains(k)) << k;
+  EXPECT_EQ(j["scene"], "run_tank");
+  EXPECT_EQ(j["status"], "SOAK_OK");
+  EXPECT_TRUE(j["stable"].get<bool>());
+  EXPECT_EQ(j["frames"], 4);  // the initial state and 3 more
+  EXPECT_NEAR(j["sim_time"].get<double>(), 0.06, 0.002);
+  EXPECT_EQ(j["particles"]["initial"], 4 * 4 * 10);
+  EXPECT_EQ(j["mass"]["relative_drift"].get<double>(), 0.0);
+  EXPECT_LE(j["density_error"]["avg"].get<double>(), 1e-4);
+  EXPECT_EQ(check_index(out), 4u);
+  EXPECT_TRUE(fs::exists(out / "boundary.h5"));
+}
+
+TEST(CliRun, BadScenesExitWithOneAndNameTheKey) {
+  Result r = soak("run " + std::string(SOAK_TEST_DATA) + "/bad_unknown_key.json --out " + fresh("bad").string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(stderr_text().find("bad_unknown_key.json"), std::string::npos) << stderr_text();
+  r = soak("run " + kTank + " --set fluid.particle_radius=-1 --out " + fresh("bad2").string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(stderr_text().find("fluid.particle_radius"), std::string::npos) << stderr_text();
+  r = soak("run /nonexistent/scene.json");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(stderr_text().find("/nonexistent/scene.json"), std::string::npos) << stderr_text();
+}
+
+TEST(CliRun, AFailingRunExitsWithTwoAndKeepsItsGoodFrames) {
+  const fs::path out = fresh("fail");
+  // a 40 ms fixed step drops the column through the floor within a few steps
+  Result r = soak("run " + kTank + " --out " + out.string() + " --set time.cfl=0 --set time.dt=0.04 --set run.fps=50 --json");
+  EXPECT_EQ(r.code, 2) << r.out;
+  json j = json::parse(r.out);
+  EXPECT_FALSE(j["stable"].get<bool>());
+  EXPECT_EQ(j["status"], "SOAK_ERROR_NUMERICAL");
+  EXPECT_NE(j["error"].get<std::string>().find("dt = 0.04"), std::string::npos) << j["error"];
+  EXPECT_NE(stderr_text().find("last good frame"), std::string::npos) << stderr_text();
+  EXPECT_EQ(check_index(out), j["frames"].get<size_t>());
+}
+
+TEST(CliRun, RerunsAreBitwiseIdenticalAndResumeContinuesBitwise) {
+  const fs::path a = fresh("a"), b = fresh("b"), c = fresh("c");
+  ASSERT_EQ(soak("run " + kTank + " --quiet --frames 5 --out " + a.string()).code, 0) << stderr_text();
+  ASSERT_EQ(soak("run " + kTank + " --quiet --frames 5 --out " + b.string()).code, 0) << stderr_text();
+  // stopped after frame 3 (checkpoint at frame 2), then resumed to frame 5
+  ASSERT_EQ(soak("run " + kTank + " --quiet --frames 3 --out " + c.string()).code, 0) << stderr_text();
+  ASSERT_TRUE(fs::exists(c / "checkpoint.bin"));
+  ASSERT_EQ(soak("run " + kTank + " --quiet --frames 5 --resume " + c.string()).code, 0) << stderr_text();
+  for (int f = 1; f <= 6; ++f) {
+    char name[32];
+    std::snprintf(name, sizeof name, "frames/frame_%06d.h5", f);
+    const std::string fa = bytes(a / name);
+    ASSERT_FALSE(fa.empty()) << name;
+    EXPECT_EQ(fa, bytes(b / name)) << name << ": two runs differ";
+    EXPECT_EQ(fa, bytes(c / name)) << name << ": the resumed run differs";
+  }
+  EXPECT_EQ(check_index(c), 6u);
+  // a checkpoint of another scene is refused
+  Result r = soak("run " + kTank + " --set fluid.particle_radius=0.004 --quiet --resume " + c.string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(stderr_text().find("different scene"), std::string::npos) << stderr_text();
+}
+
+TEST(CliRun, AKilledRunLeavesEveryFinishedFrameReadable) {
+  const fs::path out = fresh("killed");
+  pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    const std::string o = out.string();
+    execl(SOAK_CLI, SOAK_CLI, "run", kTank.c_str(), "--quiet", "--end", "100", "--out", o.c_str(), (char*)nullptr);
+    _exit(127);
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  while (!fs::exists(out / "frames" / "frame_000004.h5") && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(120))
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  kill(child, SIGKILL);
+  int status = 0;
+  waitpid(child, &status, 0);
+  ASSERT_TRUE(WIFSIGNALED(status)) << "the run ended before it was killed";
+  EXPECT_GE(check_index(out), 3u);
+}
