@@ -350,3 +350,49 @@ TEST_F(SolverTest, JetOutflowBudgetClosesAndTunnellingIsCaught) {
   EXPECT_EQ(r, SOAK_ERROR_NUMERICAL);
   EXPECT_TRUE(contains(err(), "enter an obstacle") && contains(err(), "CFL number")) << err();
 }
+
+TEST_F(SolverTest, ASceneBuildsOnlyTheProgramsItNeeds) {
+  // a fresh context counts every program it builds or loads
+  soak_context_desc d;
+  soak_context_desc_init(&d);
+  d.log_callback = on_log;
+  d.log_user = &log_;
+  soak_context* mine = nullptr;
+  ASSERT_EQ(soak_context_create(&d, &mine), SOAK_OK);
+  std::swap(mine, ctx_);  // the helpers build on ctx_
+  auto programs = [&] {
+    soak_context_stats st;
+    soak_context_stats_init(&st);
+    EXPECT_EQ(soak_context_get_stats(ctx_, &st), SOAK_OK);
+    return st.programs_built + st.programs_from_cache;
+  };
+  soak_solver* closed = solver(tank());
+  const uint32_t fluid_only = programs();
+  ASSERT_EQ(soak_solver_step(closed, nullptr), SOAK_OK) << err();
+  EXPECT_EQ(programs(), fluid_only);  // nothing built later either
+  // scan, sort, neighbour search, boundary, dfsph: no lifecycle, no Akinci 2013 forces
+  EXPECT_EQ(fluid_only, 5u);
+
+  soak_scene* s = scene();
+  soak_fluid_desc f = fluid();
+  f.surface_tension = 0.5f;
+  ASSERT_EQ(soak_scene_set_fluid(s, &f), SOAK_OK) << err();
+  const float lo[3] = {0, 0, 0}, hi[3] = {0.1f, 0.04f, 0.15f}, top[3] = {0.1f, 0.04f, 0.08f};
+  box(s, lo, hi, true);
+  block(s, lo, top);
+  soak_solver* wet = solver(s);
+  ASSERT_EQ(soak_solver_step(wet, nullptr), SOAK_OK) << err();
+  EXPECT_EQ(programs(), fluid_only + 1);  // + akinci_forces
+
+  soak_scene* open = scene();
+  f.surface_tension = 0;
+  ASSERT_EQ(soak_scene_set_fluid(open, &f), SOAK_OK) << err();
+  block(open, lo, top);  // no container: the domain is open, outflow needs the lifecycle stage
+  solver(open);
+  EXPECT_EQ(programs(), fluid_only + 2);
+  for (soak_solver* v : solvers_) soak_solver_destroy(v);
+  for (soak_scene* x : scenes_) soak_scene_destroy(x);
+  solvers_.clear(), scenes_.clear();
+  std::swap(mine, ctx_);
+  soak_context_destroy(mine);
+}

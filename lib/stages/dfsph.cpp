@@ -25,7 +25,6 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
       warm_(ctx, "dfsph", "dfsph_warm_start"),
       xsph_(ctx, "dfsph", "dfsph_xsph"),
       health_(ctx, "dfsph", "dfsph_health"),
-      forces_(ctx, params.forces),
       scan_(ctx) {
   if (!(p_.dt > 0.0f) || !std::isfinite(p_.dt)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: dt must be > 0");
   if (!(p_.cfl >= 0.0f) || !std::isfinite(p_.cfl)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: cfl must be >= 0");
@@ -49,6 +48,9 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
     fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: need 1 <= max_iterations and min_iterations <= max_iterations");
   ns_.link(set_, set_);
   if (boundary_) ns_.link(set_, boundary_->set());
+  const AkinciForceParams& f = p_.forces;
+  if (f.surface_tension != 0.0f || f.adhesion != 0.0f || f.boundary_viscosity != 0.0f)
+    forces_ = std::make_unique<AkinciForces>(ctx, f);
   if (p_.obstacles.size() % 2) fail(SOAK_ERROR_INTERNAL, "fluid: obstacles come in pairs of float4");
   obstacles_ = Buffer<cl_float4>(ctx, std::max<size_t>(p_.obstacles.size(), 1), "dfsph.obstacles");
   obstacles_.write(p_.obstacles.data(), p_.obstacles.size());
@@ -256,9 +258,9 @@ DfsphStepStats Dfsph::step() {
     st.divergence_converged = d.divergence_converged;
   }
   lap(kDivergence);
-  if (forces_.active()) {
+  if (forces_ && forces_->active()) {
     const Neighbours nb = neighbours();
-    forces_.apply({&x_, &v_, &m_, &rho_, n_, nb.ff, nb.xb, nb.psi, nb.fb_off, nb.fb_idx, ns_.grid().cell}, dt_, tmp4_);
+    forces_->apply({&x_, &v_, &m_, &rho_, n_, nb.ff, nb.xb, nb.psi, nb.fb_off, nb.fb_idx, ns_.grid().cell}, dt_, tmp4_);
     v_.swap(tmp4_);
   }
   if (p_.xsph > 0.0f) {

@@ -13,6 +13,7 @@
 
 #include <algorithm>
 #include <array>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -151,7 +152,7 @@ class Dfsph {
   DfsphParams p_;
   size_t set_, n_ = 0;
   Kernel density_alpha_, residual_, correct_, accelerate_, advect_, warm_, xsph_, health_;
-  AkinciForces forces_;
+  std::unique_ptr<AkinciForces> forces_;  // built only when a coefficient is set
   StageClock<kStageCount>* clock_ = nullptr;
   void lap(Stage s) {
     if (clock_) clock_->lap(s);
