@@ -140,16 +140,18 @@ __kernel void dfsph_accelerate(__global float4* v, uint n, float4 g, float dt) {
 /* x, v (any order), obstacles -> partial[2w], partial[2w+1] over chunk w:
  * (max |v|, non-finite count, count whose next position x + dt v leaves
  * [lo, hi] (the container, or the domain when it is closed), count entering an
- * obstacle), (count whose next position leaves the domain [dlo, dhi], 0, 0, 0). */
-__kernel void dfsph_health(__global const float4* x, __global const float4* v, uint n, uint chunk, uint W,
+ * obstacle), (count whose next position leaves the domain [dlo, dhi], max rho, 0, 0). */
+__kernel void dfsph_health(__global const float4* x, __global const float4* v, __global const float* rho,
+                           uint n, uint chunk, uint W,
                            float dt, float4 lo, float4 hi, float4 dlo, float4 dhi,
                            __global const float4* obstacles, uint n_obstacles, __global float4* partial) {
   uint w = get_global_id(0);
   if (w >= W) return;
   uint begin = min(w * chunk, n), end = min(begin + chunk, n);
-  float vmax = 0.0f, bad = 0.0f, out = 0.0f, inside = 0.0f, gone = 0.0f;
+  float vmax = 0.0f, bad = 0.0f, out = 0.0f, inside = 0.0f, gone = 0.0f, rmax = 0.0f;
   for (uint i = begin; i < end; ++i) {
     float4 xi = x[i], vi = v[i];
+    rmax = fmax(rmax, rho[i]);
     int4 fx = isfinite(xi), fv = isfinite(vi); /* -1 for true */
     if ((fx.x & fx.y & fx.z & fv.x & fv.y & fv.z) == 0) {
       bad += 1.0f;
@@ -176,7 +178,7 @@ __kernel void dfsph_health(__global const float4* x, __global const float4* v, u
     }
   }
   partial[2u * w] = (float4)(vmax, bad, out, inside);
-  partial[2u * w + 1u] = (float4)(gone, 0.0f, 0.0f, 0.0f);
+  partial[2u * w + 1u] = (float4)(gone, rmax, 0.0f, 0.0f);
 }
 
 /* x, v -> x + dt v. */

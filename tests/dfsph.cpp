@@ -492,3 +492,21 @@ TEST_F(DfsphTest, StateStaysConsistentThroughReSorts) {
   for (size_t i = 0; i < rho.size(); ++i) worst = std::max(worst, std::fabs(rho[i] - ref.rho[i]) / ref.rho[i]);
   EXPECT_LT(worst, 1e-5) << "positions, masses or ids lost their pairing in a re-sort";
 }
+
+TEST_F(DfsphTest, DensityFarBeyondRestIsAFailure) {
+  // a block squeezed to 0.85 of its spacing starts at ~1.6 rho0: a failure
+  // against a limit of 1.5, never a silent state
+  Scene s;
+  for (Point& p : s.x)
+    for (int a = 0; a < 3; ++a) p[a] = 0.06f + 0.85f * (p[a] - 0.06f);
+  DfsphParams p;
+  p.max_density_ratio = 1.5f;
+  Solver sv(ctx(), s, p, false);
+  try {
+    sv.fluid.step();
+    FAIL() << "no failure";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_NUMERICAL);
+    EXPECT_NE(std::string(e.what()).find("x rest density, beyond the limit of 1.5"), std::string::npos) << e.what();
+  }
+}

@@ -295,10 +295,10 @@ DfsphStepStats Dfsph::step() {
   }
   const cl_float4 dlo{{grid.origin[0], grid.origin[1], grid.origin[2], 0.0f}},
       dhi{{grid.domain_max[0], grid.domain_max[1], grid.domain_max[2], 0.0f}};
-  health_.args(x_, v_, cl_uint(n_), chunk, W, dt_, lo, hi, dlo, dhi, obstacles_, cl_uint(p_.obstacles.size() / 2),
+  health_.args(x_, v_, rho_, cl_uint(n_), chunk, W, dt_, lo, hi, dlo, dhi, obstacles_, cl_uint(p_.obstacles.size() / 2),
                health_partial_)
       .run(W);
-  double vmax = 0, bad = 0, leaving = 0, inside = 0, gone = 0;
+  double vmax = 0, bad = 0, leaving = 0, inside = 0, gone = 0, rho_max = 0;
   std::vector<cl_float4> partial = health_partial_.to_vector(2 * W);
   for (cl_uint w = 0; w < W; ++w) {
     const cl_float4& h = partial[2 * w];
@@ -307,6 +307,7 @@ DfsphStepStats Dfsph::step() {
     leaving += h.s[2];
     inside += h.s[3];
     gone += partial[2 * w + 1].s[0];
+    rho_max = std::max<double>(rho_max, partial[2 * w + 1].s[1]);
   }
   st.leaving_domain = uint32_t(gone);
   st.cfl_number = vmax * dt_ / diameter;
@@ -318,6 +319,12 @@ DfsphStepStats Dfsph::step() {
     fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": a particle reached " +
                                    std::to_string(vmax) + " m/s, beyond the limit of " +
                                    std::to_string(speed_limit_) + " m/s (" + setting() + "); the solve blew up");
+  st.max_density_ratio = rho_max / p_.rest_density;
+  if (st.max_density_ratio > p_.max_density_ratio)
+    fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": a particle's density reached " +
+                                   std::to_string(st.max_density_ratio) + " x rest density, beyond the limit of " +
+                                   std::to_string(p_.max_density_ratio) + " (" + setting() +
+                                   "); particles were compressed far past incompressibility: reduce dt");
   // names one offending particle (a rare path: reads the state back)
   auto culprit = [&](bool obstacle) {
     std::vector<cl_float4> hx = x_.to_vector(n_), hv = v_.to_vector(n_);

@@ -43,6 +43,9 @@ struct DfsphParams {
   // tunnelled through one); this many consecutive density solves at the cap.
   float max_speed = 0.0f;
   uint32_t max_unconverged_steps = 10;
+  // A density beyond this multiple of rho0 (at the start of a step) is a
+  // failure: no incompressible flow gets there.
+  float max_density_ratio = 2.0f;
   // The box the walls close, if any: leaving it is tunnelling through a wall
   // (without it, only leaving the search domain is caught).
   bool has_container = false;
@@ -62,7 +65,8 @@ struct DfsphStepStats {
   uint64_t step = 0;       // 1-based index of this step
   double dt = 0;           // the step size used
   double max_speed = 0;    // after the step
-  double cfl_number = 0;   // max speed * dt / particle diameter (SPlisHSPlasH keeps it <= 0.2)
+  double cfl_number = 0;
+  double max_density_ratio = 0;  // max rho / rho0 at the start of the step   // max speed * dt / particle diameter (SPlisHSPlasH keeps it <= 0.2)
   uint32_t unconverged_streak = 0;  // consecutive steps whose density solve hit the cap
   uint32_t density_iterations = 0, divergence_iterations = 0;
   uint32_t leaving_domain = 0;  // particles whose position left the domain this step (outflow)
