@@ -165,3 +165,38 @@ TEST_F(BoundaryTest, FluidPlaced2_2rFromAkinciWallsStartsAtRestDensity) {
   // corners, ~6 % along the faces: the reason for 2.2 r.
   EXPECT_GT(max_density_deviation(ctx(), 2.0f * r, r), 0.10);
 }
+
+TEST_F(BoundaryTest, TriangleSamplingIsEvenOnSliversAndCoversTheSurface) {
+  // a 0.1 x 0.004 quad split along its diagonal: two slivers
+  const float sp = 0.005f;
+  std::vector<Point> v = {{0, 0, 0}, {0.004f, 0, 0}, {0.004f, 0, 0.1f}, {0, 0, 0.1f}};
+  std::vector<std::array<uint32_t, 3>> t = {{0, 1, 2}, {0, 2, 3}};
+  std::vector<Point> s = sample_triangles(v, t, sp);
+  double nearest_min = 1e9;
+  for (size_t i = 0; i < s.size(); ++i) {
+    double best = 1e9;
+    for (size_t j = 0; j < s.size(); ++j) {
+      if (i == j) continue;
+      double d = 0;
+      for (int a = 0; a < 3; ++a) d += double(s[i][a] - s[j][a]) * (s[i][a] - s[j][a]);
+      best = std::min(best, std::sqrt(d));
+    }
+    nearest_min = std::min(nearest_min, best);
+  }
+  // rows along the long edges: no crowding (a barycentric lattice puts 231
+  // points on each sliver, 0.2 mm apart sideways)
+  EXPECT_GT(nearest_min, 0.00025);
+  EXPECT_LE(s.size(), 70u);
+  // coverage: every point of the quad has a sample within the spacing
+  for (int i = 0; i <= 8; ++i)
+    for (int k = 0; k <= 200; ++k) {
+      const double x = 0.004 * i / 8, z = 0.1 * k / 200;
+      double best = 1e9;
+      for (const Point& p : s) best = std::min(best, std::hypot(p[0] - x, p[2] - z));
+      ASSERT_LE(best, sp) << x << " " << z;
+    }
+  // the shared diagonal is sampled once
+  size_t on_diagonal = 0;
+  for (const Point& p : s) on_diagonal += std::fabs(p[2] - 25.0f * p[0]) < 1e-6f;
+  EXPECT_EQ(on_diagonal, 22u);  // 0.10008 m at most 5 mm apart: 21 intervals
+}

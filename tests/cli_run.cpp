@@ -29,9 +29,12 @@ struct Result {
   std::string out;
 };
 
-// Runs the CLI with `args`, stdout captured, stderr to a file next to it.
+// stderr of the last run, one file per test process (ctest runs them in parallel)
+fs::path stderr_path() { return fs::temp_directory_path() / ("soak_cli_err_" + std::to_string(getpid()) + ".txt"); }
+
+// Runs the CLI with `args`, stdout captured, stderr to stderr_path().
 Result soak(const std::string& args) {
-  const std::string cmd = std::string(SOAK_CLI) + " " + args + " 2>" + (fs::temp_directory_path() / "soak_cli_err.txt").string();
+  const std::string cmd = std::string(SOAK_CLI) + " " + args + " 2>" + stderr_path().string();
   FILE* p = popen(cmd.c_str(), "r");
   std::string out;
   std::array<char, 4096> buf;
@@ -41,7 +44,7 @@ Result soak(const std::string& args) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
 }
 std::string stderr_text() {
-  std::ifstream f(fs::temp_directory_path() / "soak_cli_err.txt");
+  std::ifstream f(stderr_path());
   std::stringstream s;
   s << f.rdbuf();
   return s.str();

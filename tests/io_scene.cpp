@@ -154,6 +154,28 @@ TEST_F(SceneFileTest, EveryShippedSceneBuildsAtAFewThousandParticles) {
   }
 }
 
+TEST_F(SceneFileTest, EveryShippedSceneMakesASolverThatSteps) {
+  // what only the solver checks: a domain that holds every block, boundary and
+  // nozzle; particles left once the quiet-start gap is cut out
+  for (const auto& f : json_files(kScenes)) {
+    SCOPED_TRACE(f);
+    LoadedScene s = load(f);
+    soak_solver* solver = nullptr;
+    ASSERT_EQ(soak_solver_create(ctx_, s.scene, &solver), SOAK_OK) << soak_context_last_error(ctx_);
+    soak_step_info info;
+    soak_step_info_init(&info);
+    EXPECT_EQ(soak_solver_step(solver, &info), SOAK_OK) << soak_context_last_error(ctx_);
+    soak_solver_stats stats;
+    soak_solver_stats_init(&stats);
+    EXPECT_EQ(soak_solver_get_stats(solver, &stats), SOAK_OK);
+    EXPECT_GT(stats.boundary_particles, 0u);
+    if (!spec(s).blocks.empty()) {
+      EXPECT_GT(stats.particles_initial, 1000u);
+    }
+    soak_solver_destroy(solver);
+  }
+}
+
 TEST_F(SceneFileTest, EveryGoodTestSceneBuilds) {
   int good = 0;
   for (const auto& f : json_files(kData)) {
@@ -206,9 +228,9 @@ TEST_F(SceneFileTest, DamBreakScenesHaveTheExperimentsGeometry) {
     EXPECT_EQ(m.triangles.size(), 96u);
     EXPECT_EQ(m.vertices.size(), 50u);
     soak::Vec3f lo, hi;
-    bounds(m, lo, hi);  // cylinder r = 0.03, h = 0.1, translated to (0.25, 0.1, 0)
-    EXPECT_NEAR(lo[0], 0.22f, 1e-6);
-    EXPECT_NEAR(hi[0], 0.28f, 1e-6);
+    bounds(m, lo, hi);  // cylinder r = 0.03, h = 0.1, translated to (0.3, 0.1, 0)
+    EXPECT_NEAR(lo[0], 0.27f, 1e-6);
+    EXPECT_NEAR(hi[0], 0.33f, 1e-6);
     EXPECT_NEAR(lo[2], 0.0f, 1e-6);
     EXPECT_NEAR(hi[2], 0.1f, 1e-6);
   }
@@ -429,6 +451,18 @@ TEST_F(SceneFileTest, AnOverrideWithATypoIsAnUnknownKey) {
   const SceneError t = error_of(kData + "/minimal.json", {"fluid.particle_radius=abc"});
   EXPECT_EQ(t.key, "fluid.particle_radius");
   EXPECT_TRUE(contains(t.what(), "expected a number, found the string \"abc\"")) << t.what();
+  const SceneError n = error_of(kData + "/minimal.json", {"name="});
+  EXPECT_EQ(n.key, "name") << "an empty value is the empty string: no name";
+  EXPECT_TRUE(contains(n.what(), "expected a name, found an empty string")) << n.what();
+}
+
+TEST_F(SceneFileTest, NumbersBeyondAFloatAreRefused) {
+  const SceneError e = error_of(kData + "/minimal.json", {"fluid.particle_radius=1e39"});
+  EXPECT_EQ(e.key, "fluid.particle_radius");
+  EXPECT_TRUE(contains(e.what(), "out of the range of a float")) << e.what();
+  const SceneError j = error_of(kData + "/minimal.json", {"fluid.blocks[0].max=[1, 1, 1e400]"});
+  EXPECT_EQ(j.key, "fluid.blocks[0].max") << "1e400 is no JSON number: the value is a string";
+  EXPECT_TRUE(contains(j.what(), "expected an array of 3 numbers, found the string")) << j.what();
 }
 
 TEST_F(SceneFileTest, BadOverridesAreRefused) {
@@ -521,6 +555,31 @@ TEST_F(SceneFileTest, EveryBadSceneNamesTheFileAndTheKeyPath) {
     if (!is_bad(f)) continue;
     EXPECT_TRUE(covered.count(fs::path(f).filename().string())) << f << " is not checked";
   }
+}
+
+TEST_F(SceneFileTest, CoreRejectionsOfTheFluidAndTimeNameTheirKey) {
+  struct Case {
+    const char* set;
+    const char* key;
+    const char* says;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"fluid.viscosity.xsph=2", "fluid.viscosity.xsph", "xsph must be at most 1"},
+           {"fluid.boundary_spacing=0.5", "fluid.boundary_spacing", "boundary_spacing must be at most 2 particle radii"},
+           {"fluid.solver.max_unconverged_steps=0", "fluid.solver.max_unconverged_steps", "must be >= 1"},
+           {"time.cfl=2", "time.cfl", "cfl must be at most 1"},
+       }) {
+    SCOPED_TRACE(c.set);
+    const size_t logged = log_.errors.size();
+    const SceneError e = error_of(kData + "/minimal.json", {c.set});
+    EXPECT_EQ(e.key, c.key);
+    EXPECT_EQ(e.status, SOAK_ERROR_INVALID_ARGUMENT);
+    EXPECT_TRUE(contains(e.what(), std::string("minimal.json: ") + c.key + ": ")) << e.what();
+    EXPECT_TRUE(contains(e.what(), c.says)) << e.what();
+    EXPECT_TRUE(contains(e.what(), std::string("(set by the override '") + c.set + "')")) << e.what();
+    EXPECT_EQ(log_.errors.size() - logged, 1u) << "the core logged its rejection";
+  }
+  expected_errors_ = log_.errors.size();
 }
 
 TEST_F(SceneFileTest, GarbageMeshCarriesAssimpsMessage) {

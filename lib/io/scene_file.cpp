@@ -247,8 +247,8 @@ void Parser::apply_override(json& root, const std::string& text) {
   json value;
   try {
     value = json::parse(raw);
-  } catch (const json::parse_error&) {
-    value = raw;  // not JSON: a string
+  } catch (const json::exception&) {  // parse_error, or out_of_range for 1e400
+    value = raw;                        // not JSON: a string
   }
 
   overrides_.push_back({text, path});
@@ -411,7 +411,10 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
   LoadedScene out;
   out.path = path;
   out.name = fs::path(path).stem().string();
-  get(root, "", "name", [&](const json& j, const std::string& p) { out.name = string(j, p); });
+  get(root, "", "name", [&](const json& j, const std::string& p) {
+    out.name = string(j, p);
+    if (out.name.empty()) fail(p, "expected a name, found an empty string");
+  });
   get(root, "", "description", [&](const json& j, const std::string& p) { string(j, p); });
 
   soak_scene_desc_init(&scene_);
@@ -523,6 +526,8 @@ LoadedScene load_scene(soak_context* ctx, const std::string& path, const std::ve
     else
       what = "not valid JSON: " + what;
     throw SceneError(SOAK_ERROR_SCENE, path, "", path + ": " + what);
+  } catch (const json::exception& e) {  // a number out of range ("1e400")
+    throw SceneError(SOAK_ERROR_SCENE, path, "", path + ": not valid JSON: " + e.what());
   }
   Parser parser(path, ctx);
   if (!root.is_object()) parser.fail("", "expected a JSON object at the top level, found " + found(root));

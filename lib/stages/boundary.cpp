@@ -50,29 +50,54 @@ std::vector<Point> sample_triangles(const std::vector<Point>& vertices,
     std::string key(reinterpret_cast<const char*>(p.data()), sizeof(Point));
     if (seen.insert(key).second) out.push_back(p);
   };
+  using D3 = std::array<double, 3>;
+  auto d3 = [](const Point& p) { return D3{p[0], p[1], p[2]}; };
+  auto len = [](const D3& p, const D3& q) {
+    return std::sqrt((p[0] - q[0]) * (p[0] - q[0]) + (p[1] - q[1]) * (p[1] - q[1]) + (p[2] - q[2]) * (p[2] - q[2]));
+  };
+  auto lerp = [](const D3& p, const D3& q, double t) {
+    return D3{p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1]), p[2] + t * (q[2] - p[2])};
+  };
+  // points along p -> q at most `spacing` apart; an edge is walked from its
+  // lexicographically smaller end, so triangles that share it emit the same floats
+  auto segment = [&](D3 p, D3 q, bool canonical) {
+    if (canonical && q < p) std::swap(p, q);
+    const int n = intervals(len(p, q), spacing);
+    for (int i = 0; i <= n; ++i) {
+      const D3 x = lerp(p, q, double(i) / n);
+      add({float(x[0]), float(x[1]), float(x[2])});
+    }
+  };
   for (const auto& t : triangles) {
-    const Point &a = vertices.at(t[0]), &b = vertices.at(t[1]), &c = vertices.at(t[2]);
-    auto len = [](const Point& p, const Point& q) {
-      return std::sqrt(double(p[0] - q[0]) * (p[0] - q[0]) + double(p[1] - q[1]) * (p[1] - q[1]) +
-                       double(p[2] - q[2]) * (p[2] - q[2]));
-    };
-    const int n = intervals(std::max({len(a, b), len(b, c), len(c, a)}), spacing);
-    for (int i = 0; i <= n; ++i)
-      for (int j = 0; i + j <= n; ++j) {
-        // vertices and edge points come from the endpoints alone (in a fixed
-        // order), so neighbours with the same n produce identical floats
-        const int k = n - i - j;
-        const Point* P[3] = {&a, &b, &c};
-        int w[3] = {i, j, k};
-        // order the corners canonically so a shared edge is sampled alike
-        int o[3] = {0, 1, 2};
-        std::sort(o, o + 3, [&](int x, int y) { return std::lexicographical_compare(P[x]->begin(), P[x]->end(), P[y]->begin(), P[y]->end()); });
-        Point p;
-        for (int d = 0; d < 3; ++d)
-          p[d] = float((double((*P[o[0]])[d]) * w[o[0]] + double((*P[o[1]])[d]) * w[o[1]] +
-                        double((*P[o[2]])[d]) * w[o[2]]) / n);
-        add(p);
+    D3 v[3] = {d3(vertices.at(t[0])), d3(vertices.at(t[1])), d3(vertices.at(t[2]))};
+    // rows parallel to the longest edge (a, b), `spacing` apart towards the
+    // apex c, each row sampled at `spacing`: isotropic however thin the
+    // triangle (a barycentric lattice crowds a sliver's short side)
+    int k = 0;
+    double best = -1;
+    for (int e = 0; e < 3; ++e) {
+      const double l = len(v[e], v[(e + 1) % 3]);
+      if (l > best) best = l, k = e;
+    }
+    const D3 a = v[k], b = v[(k + 1) % 3], c = v[(k + 2) % 3];
+    segment(a, b, true);
+    segment(b, c, true);
+    segment(c, a, true);
+    const double ab = len(a, b);
+    const D3 u{(b[0] - a[0]) / ab, (b[1] - a[1]) / ab, (b[2] - a[2]) / ab};
+    const D3 ac{c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+    const double along = ac[0] * u[0] + ac[1] * u[1] + ac[2] * u[2];
+    const double height = len(c, D3{a[0] + along * u[0], a[1] + along * u[1], a[2] + along * u[2]});
+    const int rows = intervals(height, spacing);
+    for (int r = 1; r < rows; ++r) {  // interior rows; the edges are done
+      const double f = double(r) / rows;
+      const D3 p = lerp(a, c, f), q = lerp(b, c, f);
+      const int n = intervals(len(p, q), spacing);
+      for (int i = 1; i < n; ++i) {
+        const D3 x = lerp(p, q, double(i) / n);
+        add({float(x[0]), float(x[1]), float(x[2])});
       }
+    }
   }
   return out;
 }
