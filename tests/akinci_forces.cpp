@@ -7,6 +7,7 @@
 
 #include "core/error.hpp"
 #include "fixture.hpp"
+#include "sph_reference.hpp"
 #include "stages/boundary.hpp"
 #include "stages/dfsph.hpp"
 
@@ -20,24 +21,14 @@
 
 using namespace soak;
 using Vec = Eigen::Vector3d;
+using soak_test::grad_w;
+using soak_test::vec;
+using soak_test::w;
 
 namespace {
 
 class AkinciForcesTest : public soak_test::SoakTest {};
 
-double grad_dwdr(double r, double h) {
-  const double q = r / h, s = 8.0 / (M_PI * h * h * h);
-  return q <= 0.5 ? s * (18 * q * q - 12 * q) / h : -6 * s * (1 - q) * (1 - q) / h;
-}
-double w(double r, double h) {
-  const double q = r / h, s = 8.0 / (M_PI * h * h * h);
-  return q <= 0.5 ? s * (6 * q * q * (q - 1) + 1) : q < 1 ? 2 * s * std::pow(1 - q, 3) : 0.0;
-}
-Vec grad_w(const Vec& d, double h) {  // d = x_i - x_j
-  const double r = d.norm();
-  if (r >= h || r <= 1e-9 * h) return Vec::Zero();
-  return d * (grad_dwdr(r, h) / r);
-}
 // Akinci et al. 2013, in the paper's own form (h^9, h^3.25).
 double cohesion_c(double r, double h) {
   const double k = 32.0 / (M_PI * std::pow(h, 9)), s = std::pow(h - r, 3) * std::pow(r, 3);
@@ -48,7 +39,6 @@ double adhesion_a(double r, double h) {
   if (2 * r <= h || r > h) return 0.0;
   return 0.007 / std::pow(h, 3.25) * std::pow(std::max(0.0, -4 * r * r / h + 6 * r - 2 * h), 0.25);
 }
-Vec vec(const Point& p) { return Vec(p[0], p[1], p[2]); }
 
 struct Scene {
   float h = 0.02f;

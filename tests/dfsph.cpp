@@ -4,6 +4,7 @@
 
 #include "core/error.hpp"
 #include "fixture.hpp"
+#include "sph_reference.hpp"
 
 #include <Eigen/Dense>
 
@@ -14,22 +15,14 @@
 
 using namespace soak;
 using Vec = Eigen::Vector3d;
+using soak_test::grad_w;
+using soak_test::vec;
+using soak_test::w;
 
 namespace {
 
 class DfsphTest : public soak_test::SoakTest {};
 
-double w(double r, double h) {
-  const double q = r / h, s = 8.0 / (M_PI * h * h * h);
-  return q <= 0.5 ? s * (6 * q * q * (q - 1) + 1) : q < 1 ? 2 * s * std::pow(1 - q, 3) : 0.0;
-}
-Vec grad_w(const Vec& d, double h) {  // d = x_i - x_j
-  const double r = d.norm(), q = r / h, s = 8.0 / (M_PI * h * h * h);
-  if (q >= 1 || r <= 1e-9 * h) return Vec::Zero();
-  const double dwdr = q <= 0.5 ? s * (18 * q * q - 12 * q) / h : -6 * s * (1 - q) * (1 - q) / h;
-  return d * (dwdr / r);
-}
-Vec vec(const Point& p) { return Vec(p[0], p[1], p[2]); }
 
 // A jittered block of fluid with per-particle masses beside a box of walls.
 struct Scene {

@@ -1,5 +1,6 @@
 #include "pipeline/pipeline.hpp"
 
+#include "core/bytes.hpp"
 #include "core/error.hpp"
 
 #include <algorithm>
@@ -8,6 +9,7 @@
 #include <unordered_map>
 
 namespace soak {
+using namespace bytes;
 namespace {
 
 constexpr float kQuietGap = 2.2f;   // fluid-to-boundary-sample distance that starts at rho0 (tests/boundary.cpp)
@@ -91,18 +93,6 @@ std::vector<Point> sample(const BoundarySpec& b, float r, float spacing) {
     case Shape::Mesh: return sample_triangles(b.vertices, b.triangles, spacing);
   }
   return {};
-}
-
-template <class T>
-void put(std::vector<uint8_t>& out, const T& v) {
-  const uint8_t* p = reinterpret_cast<const uint8_t*>(&v);
-  out.insert(out.end(), p, p + sizeof(T));
-}
-template <class T>
-void take(const uint8_t*& p, const uint8_t* end, T& v) {
-  if (size_t(end - p) < sizeof(T)) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: truncated");
-  std::memcpy(&v, p, sizeof(T));
-  p += sizeof(T);
 }
 
 constexpr char kMagic[8] = {'S', 'O', 'A', 'K', 'C', 'K', 'P', 'T'};

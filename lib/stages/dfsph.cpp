@@ -1,6 +1,7 @@
 #include "stages/dfsph.hpp"
 
 #include "core/error.hpp"
+#include "core/bytes.hpp"
 #include "core/scan.hpp"
 
 #include <algorithm>
@@ -407,33 +408,7 @@ std::vector<uint32_t> Dfsph::ids() const {
 
 std::vector<float> Dfsph::masses() const { return by_id(m_); }
 
-namespace {
-template <class T>
-void put(std::vector<uint8_t>& out, const T& v) {
-  const uint8_t* p = reinterpret_cast<const uint8_t*>(&v);
-  out.insert(out.end(), p, p + sizeof(T));
-}
-template <class T>
-void take(const uint8_t*& p, const uint8_t* end, T& v) {
-  if (size_t(end - p) < sizeof(T)) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: truncated");
-  std::memcpy(&v, p, sizeof(T));
-  p += sizeof(T);
-}
-template <class T>
-void put_buffer(std::vector<uint8_t>& out, const Buffer<T>& b, size_t n) {
-  std::vector<T> h = b.to_vector(n);
-  const uint8_t* p = reinterpret_cast<const uint8_t*>(h.data());
-  out.insert(out.end(), p, p + n * sizeof(T));
-}
-template <class T>
-void take_buffer(const uint8_t*& p, const uint8_t* end, Buffer<T>& b, size_t n) {
-  if (size_t(end - p) < n * sizeof(T)) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: truncated");
-  std::vector<T> h(n);
-  std::memcpy(h.data(), p, n * sizeof(T));
-  b.write(h.data(), n);
-  p += n * sizeof(T);
-}
-}  // namespace
+using namespace bytes;
 
 void Dfsph::save(std::vector<uint8_t>& out) const {
   put(out, uint64_t(n_));

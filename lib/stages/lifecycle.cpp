@@ -1,5 +1,6 @@
 #include "stages/lifecycle.hpp"
 
+#include "core/bytes.hpp"
 #include "core/error.hpp"
 
 #include <algorithm>
@@ -143,18 +144,17 @@ uint32_t Lifecycle::remove_outside(double& mass_removed) {
 
 void Lifecycle::save(std::vector<uint8_t>& out) const {
   for (const Nozzle& z : nozzles_) {
-    const uint8_t* p = reinterpret_cast<const uint8_t*>(&z.travelled);
-    out.insert(out.end(), p, p + sizeof(double));
-    out.push_back(z.started ? 1 : 0);
+    bytes::put(out, z.travelled);
+    bytes::put(out, uint8_t(z.started));
   }
 }
 
 void Lifecycle::load(const uint8_t*& p, const uint8_t* end) {
   for (Nozzle& z : nozzles_) {
-    if (size_t(end - p) < sizeof(double) + 1) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: truncated");
-    std::memcpy(&z.travelled, p, sizeof(double));
-    z.started = p[sizeof(double)] != 0;
-    p += sizeof(double) + 1;
+    uint8_t started = 0;
+    bytes::take(p, end, z.travelled);
+    bytes::take(p, end, started);
+    z.started = started != 0;
   }
 }
 
