@@ -11,12 +11,14 @@
  * (the 2017 paper's alpha, whose m_j^2 becomes m_i m_j for unequal masses). */
 #include "common.h"
 
-/* x, m, lists -> rho_i = sum_j m_j W_ij + sum_k psi_k W_ik, alpha_i (0 without neighbours). */
+/* x, m, lists -> rho_i = sum_j m_j W_ij + sum_k psi_k W_ik, alpha_i (0 without neighbours),
+ * gb_i = sum_k psi_k gradW_ik (static boundary: fixed for the step, so the solver
+ * iterations use it instead of looping over the boundary again). */
 __kernel void dfsph_density_alpha(__global const float4* x, __global const float* m, uint n,
                                   __global const uint* ff_off, __global const uint* ff_idx,
                                   __global const float4* xb, __global const float* psi,
                                   __global const uint* fb_off, __global const uint* fb_idx, float h,
-                                  __global float* rho, __global float* alpha) {
+                                  __global float* rho, __global float* alpha, __global float4* gb) {
   uint i = get_global_id(0);
   if (i >= n) return;
   float4 xi = x[i];
@@ -31,14 +33,17 @@ __kernel void dfsph_density_alpha(__global const float4* x, __global const float
     g += gw;
     sq += dot(gw, gw) / m[j] * m[i];  /* m_i m_j |gW|^2 */
   }
+  float4 gbi = (float4)(0.0f);
   for (uint o = fb_off[i]; o < fb_off[i + 1u]; ++o) {
     uint k = fb_idx[o];
     float4 d = xi - xb[k];
     float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
     rho_i += psi[k] * soak_cubic_w(r, h);
-    g += psi[k] * soak_cubic_grad(d, r, h);
+    gbi += psi[k] * soak_cubic_grad(d, r, h);
   }
+  g += gbi;
   float denom = dot(g, g) + sq;
+  gb[i] = gbi;
   rho[i] = rho_i;
   alpha[i] = denom > 0.0f ? rho_i / denom : 0.0f;
 }
@@ -46,13 +51,12 @@ __kernel void dfsph_density_alpha(__global const float4* x, __global const float
 /* x, v, m, rho, alpha, lists -> the solver residual of i and its kappa.
  * mode 0 (divergence): e_i = max(Drho_i/Dt, 0) * dt, kappa_i = e_i alpha_i / dt^2;
  * mode 1 (density):    e_i = max(rho_i + dt Drho_i/Dt - rho0, 0), kappa_i = e_i alpha_i / dt^2;
- * Drho_i/Dt = sum_j m_j (v_i - v_j) . gW_ij + sum_k psi_k v_i . gW_ik (static boundary).
+ * Drho_i/Dt = sum_j m_j (v_i - v_j) . gW_ij + v_i . gb_i (static boundary: gb_i = sum_k psi_k gW_ik).
  * Only compression is corrected (a free surface may expand). */
 __kernel void dfsph_residual(__global const float4* x, __global const float4* v, __global const float* m,
                              __global const float* rho, __global const float* alpha, uint n,
                              __global const uint* ff_off, __global const uint* ff_idx,
-                             __global const float4* xb, __global const float* psi,
-                             __global const uint* fb_off, __global const uint* fb_idx, float h, float dt,
+                             __global const float4* gb, __global const uint* fb_off, float h, float dt,
                              float rho0, uint mode, uint min_neighbours, __global float* kappa,
                              __global float* err) {
   uint i = get_global_id(0);
@@ -68,12 +72,7 @@ __kernel void dfsph_residual(__global const float4* x, __global const float4* v,
     float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
     rate += m[j] * dot(vi - v[j], soak_cubic_grad(d, r, h));
   }
-  for (uint o = fb_off[i]; o < fb_off[i + 1u]; ++o) {
-    uint k = fb_idx[o];
-    float4 d = xi - xb[k];
-    float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
-    rate += psi[k] * dot(vi, soak_cubic_grad(d, r, h));
-  }
+  rate += dot(vi, gb[i]);
   /* fmax(NaN, 0) would be 0: keep a NaN so the average error exposes it */
   float raw = mode == 0u ? rate * dt : rho[i] + dt * rate - rho0;
   float e = isnan(raw) ? raw : fmax(raw, 0.0f);
@@ -83,14 +82,13 @@ __kernel void dfsph_residual(__global const float4* x, __global const float4* v,
   err[i] = e;
 }
 
-/* x, m, rho, kappa, lists -> v_i -= dt a_i^pressure, kappa_sum_i += kappa_i (only i's
+/* x, m, rho, kappa, lists, gb -> v_i -= dt a_i^pressure, kappa_sum_i += kappa_i (only i's
  * own entries are written, so in place). */
 __kernel void dfsph_correct(__global const float4* x, __global float4* v, __global const float* m,
                             __global const float* rho, __global const float* kappa,
                             __global float* kappa_sum, uint n,
                             __global const uint* ff_off, __global const uint* ff_idx,
-                            __global const float4* xb, __global const float* psi,
-                            __global const uint* fb_off, __global const uint* fb_idx, float h, float dt) {
+                            __global const float4* gb, float h, float dt) {
   uint i = get_global_id(0);
   if (i >= n) return;
   float4 xi = x[i];
@@ -102,14 +100,7 @@ __kernel void dfsph_correct(__global const float4* x, __global float4* v, __glob
     float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
     a += m[j] * (ki + kappa[j] / rho[j]) * soak_cubic_grad(d, r, h);
   }
-  float4 gb = (float4)(0.0f);
-  for (uint o = fb_off[i]; o < fb_off[i + 1u]; ++o) {
-    uint k = fb_idx[o];
-    float4 d = xi - xb[k];
-    float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
-    gb += psi[k] * soak_cubic_grad(d, r, h);
-  }
-  a += ki * gb;
+  a += ki * gb[i];
   v[i] -= dt * a;
   kappa_sum[i] += kappa[i];
 }

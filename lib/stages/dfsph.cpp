@@ -94,6 +94,7 @@ void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>&
   alloc4(x_, "dfsph.x");
   alloc4(v_, "dfsph.v");
   alloc4(tmp4_, "dfsph.tmp4");
+  alloc4(gb_, "dfsph.boundary_gradient");
   alloc1(m_, "dfsph.m");
   alloc1(rho_, "dfsph.rho");
   alloc1(alpha_, "dfsph.alpha");
@@ -163,8 +164,8 @@ Dfsph::Neighbours Dfsph::neighbours() const {
 
 void Dfsph::correct(const Neighbours& nb, Buffer<cl_float>& kappa_sum) {
   correct_
-      .args(x_, v_, m_, rho_, kappa_, kappa_sum, cl_uint(n_), nb.ff->offsets, nb.ff->indices, *nb.xb, *nb.psi,
-            *nb.fb_off, *nb.fb_idx, ns_.grid().cell, dt_)
+      .args(x_, v_, m_, rho_, kappa_, kappa_sum, cl_uint(n_), nb.ff->offsets, nb.ff->indices, gb_, ns_.grid().cell,
+            dt_)
       .run(n_);
 }
 
@@ -172,7 +173,7 @@ void Dfsph::density_alpha() {
   const Neighbours nb = neighbours();
   density_alpha_
       .args(x_, m_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, *nb.xb, *nb.psi, *nb.fb_off, *nb.fb_idx,
-            ns_.grid().cell, rho_, alpha_)
+            ns_.grid().cell, rho_, alpha_, gb_)
       .run(n_);
 }
 
@@ -189,8 +190,8 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
   const cl_uint min_neighbours = mode == 0 ? p_.divergence_min_neighbours : 0u;
   auto residual = [&] {
     residual_
-        .args(x_, v_, m_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, *nb.xb, *nb.psi, *nb.fb_off,
-              *nb.fb_idx, h, dt, p_.rest_density, mode, min_neighbours, kappa_, err_)
+        .args(x_, v_, m_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, gb_, *nb.fb_off, h, dt,
+              p_.rest_density, mode, min_neighbours, kappa_, err_)
         .run(n_);
   };
   if (p_.warm_start) {

@@ -170,7 +170,7 @@ class Dfsph {
   double speed_limit_ = 0;  // max_speed, raised to 10x the initial speeds
   float dt_ = 0;  // the current step
   Scan scan_;
-  Buffer<cl_float4> x_, v_, tmp4_;
+  Buffer<cl_float4> x_, v_, tmp4_, gb_;  // gb: sum_k psi_k gradW_ik, fixed within a step
   Buffer<cl_float> m_, rho_, alpha_, kappa_, kappa_sum_div_, kappa_sum_den_, err_, tmp1_;
   Buffer<cl_uint> id_, tmpu_;
   Buffer<cl_float4> no_boundary_x_;
