@@ -192,6 +192,38 @@ void check_one_iteration(Context& ctx, uint32_t mode) {
 }  // namespace
 
 TEST_F(DfsphTest, OneDensityIterationMatchesDoubleReference) { check_one_iteration(ctx(), 1); }
+
+TEST_F(DfsphTest, XsphAndGravityMatchDoubleReference) {
+  // v_i' = v_i + c sum_j (m_j / rho_j) W_ij (v_j - v_i) + dt g (XSPH over the
+  // fluid only: walls add no velocity to blend with)
+  Scene s;
+  NeighborSearch ns(ctx(), make_grid(s.dlo, s.dhi, s.h));
+  Boundary b(ctx(), ns, 1000.0f);
+  b.set_points(s.xb);
+  DfsphParams p;
+  p.dt = 1e-3f;
+  p.xsph = 0.1f;
+  Dfsph f(ctx(), ns, &b, p);
+  f.set_particles(s.x, s.v, s.m);
+  f.sort_and_list();
+  f.density_alpha();
+  f.nonpressure();
+  Reference ref = reference(s);
+  std::vector<Point> got = f.velocities();
+  double worst = 0, scale = 0;
+  for (size_t i = 0; i < s.x.size(); ++i) {
+    Vec dv = Vec::Zero();
+    for (size_t j = 0; j < s.x.size(); ++j) {
+      double r = (vec(s.x[i]) - vec(s.x[j])).norm();
+      if (r < s.h) dv += s.m[j] / ref.rho[j] * w(r, s.h) * (vec(s.v[j]) - vec(s.v[i]));
+    }
+    Vec want = vec(s.v[i]) + 0.1 * dv + 1e-3 * Vec(0, 0, -9.81);
+    worst = std::max(worst, (vec(got[i]) - want).norm());
+    scale = std::max(scale, (want - vec(s.v[i])).norm());
+  }
+  ASSERT_GT(scale, 0.01) << "nothing changed: not a test";
+  EXPECT_LT(worst, 1e-4 * scale);
+}
 TEST_F(DfsphTest, OneDivergenceIterationMatchesDoubleReference) { check_one_iteration(ctx(), 0); }
 
 TEST_F(DfsphTest, ClosedBoxKeepsMassBitIdenticalAndRunsAreReproducible) {

@@ -226,6 +226,21 @@ std::string Dfsph::setting() const {
   return buf;
 }
 
+void Dfsph::nonpressure() {
+  if (forces_ && forces_->active()) {
+    const Neighbours nb = neighbours();
+    forces_->apply({&x_, &v_, &m_, &rho_, n_, nb.ff, nb.xb, nb.psi, nb.fb_off, nb.fb_idx, ns_.grid().cell}, dt_, tmp4_);
+    v_.swap(tmp4_);
+  }
+  if (p_.xsph > 0.0f) {
+    const NeighborLists& ff = ns_.lists(set_, set_);
+    xsph_.args(x_, v_, m_, rho_, cl_uint(n_), ff.offsets, ff.indices, ns_.grid().cell, p_.xsph, tmp4_).run(n_);
+    v_.swap(tmp4_);
+  }
+  const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
+  accelerate_.args(v_, cl_uint(n_), g, dt_).run(n_);
+}
+
 float Dfsph::step_size() const {
   // CFL: dt (v + |g| dt) <= cfl * 2r (r = h / 4), v the last step's max speed,
   // so the speed gravity adds within the step counts too (and a fluid at rest
@@ -260,18 +275,7 @@ DfsphStepStats Dfsph::step() {
     st.divergence_converged = d.divergence_converged;
   }
   lap(kDivergence);
-  if (forces_ && forces_->active()) {
-    const Neighbours nb = neighbours();
-    forces_->apply({&x_, &v_, &m_, &rho_, n_, nb.ff, nb.xb, nb.psi, nb.fb_off, nb.fb_idx, ns_.grid().cell}, dt_, tmp4_);
-    v_.swap(tmp4_);
-  }
-  if (p_.xsph > 0.0f) {
-    const NeighborLists& ff = ns_.lists(set_, set_);
-    xsph_.args(x_, v_, m_, rho_, cl_uint(n_), ff.offsets, ff.indices, ns_.grid().cell, p_.xsph, tmp4_).run(n_);
-    v_.swap(tmp4_);
-  }
-  const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
-  accelerate_.args(v_, cl_uint(n_), g, dt_).run(n_);
+  nonpressure();
   lap(kForces);
   DfsphStepStats d = solve(1);
   lap(kPressure);

@@ -133,6 +133,7 @@ class Dfsph {
   void sort_and_list();
   void density_alpha();
   DfsphStepStats solve(uint32_t mode);  // 0 divergence, 1 density
+  void nonpressure();                    // Akinci 2013 forces, XSPH, gravity: v += dt a
   std::string setting() const;           // "dt = ..., N particles" for messages
 
  private:
