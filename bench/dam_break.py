@@ -1,5 +1,6 @@
 #!/usr/bin/python3
-"""Dam-break benchmarks for soak (Martin & Moyce 1952, n^2 = 2, bench/scenes/dam_break_mm.json).
+"""Dam-break benchmarks for soak (Martin & Moyce 1952, n^2 = 2, bench/scenes/dam_break_mm.json;
+--experiment ko: Koshizuka & Oka 1996, bench/scenes/dam_break_ko.json).
 
   bench/dam_break.py sizes  [--sizes 20000,75000,150000] [--end 0.1]
       wall time per step and per simulated second, by stage, with solver
@@ -24,13 +25,20 @@ import h5py
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-SCENE = os.path.join(HERE, "scenes", "dam_break_mm.json")
-A = 0.05715  # column width (m)
 G = 9.81
-# Martin & Moyce 1952, n^2 = 2, Tables 2 and 6 (method.md section 4.6): (T, Z)
-MM = [(0.41, 1.11), (0.84, 1.22), (1.19, 1.44), (1.43, 1.67), (1.63, 1.89), (1.83, 2.11), (1.98, 2.33),
-      (2.20, 2.56), (2.32, 2.78), (2.51, 3.00), (2.65, 3.22), (2.83, 3.44), (2.98, 3.67), (3.11, 3.89),
-      (3.33, 4.11)]
+# The experiments (method.md section 4.6): scene, column width a (m), depth (m), (T, Z) with T = t sqrt(2g/a), Z = x/a
+EXPERIMENTS = {
+    # Martin & Moyce 1952, n^2 = 2, Tables 2 and 6
+    "mm": ("dam_break_mm.json", 0.05715, 0.04,
+           [(0.41, 1.11), (0.84, 1.22), (1.19, 1.44), (1.43, 1.67), (1.63, 1.89), (1.83, 2.11), (1.98, 2.33),
+            (2.20, 2.56), (2.32, 2.78), (2.51, 3.00), (2.65, 3.22), (2.83, 3.44), (2.98, 3.67), (3.11, 3.89),
+            (3.33, 4.11)]),
+    # Koshizuka & Oka 1996 (L = 0.146 m, H = 2L)
+    "ko": ("dam_break_ko.json", 0.146, 0.04,
+           [(0.0, 1.000), (0.381, 1.111), (0.769, 1.252), (1.153, 1.505), (1.537, 1.892), (1.935, 2.241),
+            (2.323, 2.615), (2.719, 3.003), (3.096, 3.624)]),
+}
+SCENE, A, DEPTH, MM = None, None, None, None
 STAGES = ["neighbors", "density", "divergence", "forces", "pressure", "integrate", "lifecycle"]
 
 
@@ -78,8 +86,8 @@ def fitted(T, Z):
 
 
 def radius_for(n):
-    # the column a x 0.04 x 2a on a 2r lattice holds about (a/2r)(0.04/2r)(2a/2r) particles
-    return (A * 0.04 * 2 * A / n) ** (1 / 3) / 2
+    # the column a x depth x 2a on a 2r lattice holds about (a/2r)(depth/2r)(2a/2r) particles
+    return (A * DEPTH * 2 * A / n) ** (1 / 3) / 2
 
 
 def cmd_sizes(args):
@@ -155,13 +163,13 @@ def chart(rows, path):
                            fontsize=7)
     ax[0].set_xscale("log")
     ax[0].set_xlabel("average density error (%)")
-    ax[1].set_xlabel("front error vs Martin & Moyce, mean over T in [0.5, 3] (%)")
+    ax[1].set_xlabel("front error vs the experiment, mean over T in [0.5, 3] (%)")
     for a in ax:
         a.set_ylabel("wall time per simulated second (s)")
         a.set_yscale("log")
         a.grid(True, which="both", alpha=0.3)
     ax[0].legend(fontsize=8)
-    fig.suptitle("soak dam break (Martin & Moyce n\u00b2 = 2): speed against accuracy")
+    fig.suptitle(f"soak dam break ({os.path.basename(SCENE)}): speed against accuracy")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     print("wrote", path)
@@ -179,7 +187,12 @@ def main():
     p.add_argument("--end", type=float, default=0.1, help="simulated seconds per size run")
     p.add_argument("--tolerances", default="1e-2,1e-3,1e-4")
     p.add_argument("--radii", default="0.0025,0.0018,0.00125")
+    p.add_argument("--experiment", choices=sorted(EXPERIMENTS), default="mm",
+                   help="mm: Martin & Moyce 1952 (default); ko: Koshizuka & Oka 1996")
     args = p.parse_args()
+    global SCENE, A, DEPTH, MM
+    scene, A, DEPTH, MM = EXPERIMENTS[args.experiment]
+    SCENE = os.path.join(HERE, "scenes", scene)
     cmd_sizes(args) if args.mode == "sizes" else cmd_sweep(args)
 
 
