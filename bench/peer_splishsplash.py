@@ -54,12 +54,15 @@ What is matched (soak key  <->  SPlisHSPlasH key)
   same; if a version differs the script sets soak's mass with setMass).
 * fluid.particle_radius <-> particleRadius; support h = 4r in both.
 * kernel: cubic spline <-> kernel = gradKernel = 0 "Cubic spline" (set through
-  the API: DFSPH forces the tabulated "Precomputed cubic spline", which
-  --kernel precomputed keeps: the same function, faster).
+  the API: SPlisHSPlasH's DFSPH switches to its tabulated "Precomputed cubic
+  spline", which --kernel precomputed keeps: the same function, and here
+  the same iteration counts and density error; its speed effect was not
+  consistent on the busy machine (20k: 142 vs 257 ms/step, 75k: 562 vs 500).
+  It is SPlisHSPlasH's own default for DFSPH.
 * DFSPH: fluid.solver.density_tolerance 1e-4 <-> maxError 0.01 (%);
   divergence_tolerance 1e-3 <-> maxErrorV 0.1 (%); min_iterations 2 <->
   minIterations 2; max_iterations 100 <-> maxIterations = maxIterationsV = 100;
-  divergence solve on; warm start on in both (SPlisHSPlasH always).
+  divergence solve on.
 * time.cfl 0.4 <-> cflMethod 1, cflFactor = cfl / 0.4 (SPlisHSPlasH:
   dt = cflFactor 0.4 2r / max|v + a dt|; soak: dt (v_max + |g| dt) = cfl 2r);
   time.dt <-> timeStepSize = cflMaxTimeStepSize; cflMinTimeStepSize 1e-7.
@@ -76,11 +79,24 @@ What is matched (soak key  <->  SPlisHSPlasH key)
 Known differences that remain
 -----------------------------
 * Device: soak runs OpenCL kernels on pocl (CPU, all cores); SPlisHSPlasH is
-  OpenMP C++ (all cores; --threads sets OMP_NUM_THREADS).  Both float32.
-* Neighbour search: soak rebuilds a counting-sort grid and lists each step;
-  SPlisHSPlasH uses CompactNSearch with z-sort.
+  OpenMP C++ (all cores; --threads sets OMP_NUM_THREADS).  Both single
+  precision (SPlisHSPlasH's position buffer reads back as float32).  Both
+  slow down when another process takes a core (one SPlisHSPlasH run during a
+  compile took 15x longer per step than the same run later), so on a busy
+  machine compare runs with a similar "load" column.
+* Neighbour search: soak radix-sorts the particles into a cell grid and
+  builds compact neighbour lists each step; SPlisHSPlasH uses CompactNSearch
+  with z-sort (and, if built with them, AVX kernels and precomputed
+  V_j grad W_ij).
 * The divergence solve: soak does at least min_iterations (2) there too,
   SPlisHSPlasH at least 1.
+* Solver start: soak warm-starts both solves from the last step's
+  pressures; SPlisHSPlasH's density solve warm-starts only if it was built
+  with USE_WARMSTART (else it starts from p = alpha max(rho_adv - rho0, 0)),
+  which Python does not show.  This is the likely reason for the different
+  iteration counts at about equal measured density error (density
+  iterations per step, soak vs SPlisHSPlasH: 20k 10.9 vs 32.0, 75k over
+  0.1 s 23.8 vs 75.9), while an iteration costs SPlisHSPlasH less.
 * CFL: soak bounds dt by last step's max speed + |g| dt, SPlisHSPlasH by
   the current max |v + a dt| (a: gravity and XSPH), so their steps differ a
   little; the table's dt avg shows by how much.
