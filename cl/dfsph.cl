@@ -13,12 +13,15 @@
 
 /* x, m, lists -> rho_i = sum_j m_j W_ij + sum_k psi_k W_ik, alpha_i (0 without neighbours),
  * gb_i = sum_k psi_k gradW_ik (static boundary: fixed for the step, so the solver
- * iterations use it instead of looping over the boundary again). */
+ * iterations use it instead of looping over the boundary again), and with cache != 0
+ * G[o] = m_j gradW_ij for every list entry o = (i, j) (positions are fixed during the
+ * solves, so the iterations read G instead of evaluating the kernel again). */
 __kernel void dfsph_density_alpha(__global const float4* x, __global const float* m, uint n,
                                   __global const uint* ff_off, __global const uint* ff_idx,
                                   __global const float4* xb, __global const float* psi,
                                   __global const uint* fb_off, __global const uint* fb_idx, float h,
-                                  __global float* rho, __global float* alpha, __global float4* gb) {
+                                  __global float* rho, __global float* alpha, __global float4* gb, uint cache,
+                                  __global float4* G) {
   uint i = get_global_id(0);
   if (i >= n) return;
   float4 xi = x[i];
@@ -30,6 +33,7 @@ __kernel void dfsph_density_alpha(__global const float4* x, __global const float
     float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
     rho_i += m[j] * soak_cubic_w(r, h);
     float4 gw = m[j] * soak_cubic_grad(d, r, h);
+    if (cache) G[o] = gw;
     g += gw;
     sq += dot(gw, gw) / m[j] * m[i];  /* m_i m_j |gW|^2 */
   }
@@ -188,4 +192,42 @@ __kernel void dfsph_warm_start(__global float* kappa_sum, __global const float* 
   if (i >= n) return;
   kappa[i] = err[i] > 0.0f ? kappa_sum[i] * scale : 0.0f;
   kappa_sum[i] = 0.0f;
+}
+
+/* As dfsph_residual, with the pair terms m_j gradW_ij read from G (dfsph_density_alpha). */
+__kernel void dfsph_residual_cached(__global const float4* v, __global const float* rho,
+                                    __global const float* alpha, uint n, __global const uint* ff_off,
+                                    __global const uint* ff_idx, __global const float4* G,
+                                    __global const float4* gb, __global const uint* fb_off, float dt, float rho0,
+                                    uint mode, uint min_neighbours, __global float* kappa, __global float* err) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  uint neighbours = ff_off[i + 1u] - ff_off[i] - 1u + fb_off[i + 1u] - fb_off[i];
+  float4 vi = v[i];
+  float rate = 0.0f;
+  for (uint o = ff_off[i]; o < ff_off[i + 1u]; ++o) rate += dot(vi - v[ff_idx[o]], G[o]);
+  rate += dot(vi, gb[i]);
+  float raw = mode == 0u ? rate * dt : rho[i] + dt * rate - rho0;
+  float e = isnan(raw) ? raw : fmax(raw, 0.0f);
+  if (neighbours < min_neighbours) e = 0.0f;
+  kappa[i] = e * alpha[i] / (dt * dt);
+  err[i] = e;
+}
+
+/* As dfsph_correct, with the pair terms m_j gradW_ij read from G. */
+__kernel void dfsph_correct_cached(__global float4* v, __global const float* rho, __global const float* kappa,
+                                   __global float* kappa_sum, uint n, __global const uint* ff_off,
+                                   __global const uint* ff_idx, __global const float4* G,
+                                   __global const float4* gb, float dt) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float ki = kappa[i] / rho[i];
+  float4 a = (float4)(0.0f);
+  for (uint o = ff_off[i]; o < ff_off[i + 1u]; ++o) {
+    uint j = ff_idx[o];
+    a += (ki + kappa[j] / rho[j]) * G[o];
+  }
+  a += ki * gb[i];
+  v[i] -= dt * a;
+  kappa_sum[i] += kappa[i];
 }

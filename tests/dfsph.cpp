@@ -130,7 +130,7 @@ TEST_F(DfsphTest, DensityAndAlphaMatchDoubleReference) {
 namespace {
 
 // One iteration of solve(mode) from random velocities against the reference.
-void check_one_iteration(Context& ctx, uint32_t mode) {
+void check_one_iteration(Context& ctx, uint32_t mode, bool cache_gradients = true) {
   Scene s;
   NeighborSearch ns(ctx, make_grid(s.dlo, s.dhi, s.h));
   Boundary b(ctx, ns, 1000.0f);
@@ -140,6 +140,7 @@ void check_one_iteration(Context& ctx, uint32_t mode) {
   p.min_iterations = 1;
   p.max_iterations = 1;
   p.warm_start = false;
+  p.cache_gradients = cache_gradients;
   Dfsph f(ctx, ns, &b, p);
   f.set_particles(s.x, s.v, s.m);
   f.sort_and_list();
@@ -225,6 +226,11 @@ TEST_F(DfsphTest, XsphAndGravityMatchDoubleReference) {
   EXPECT_LT(worst, 1e-4 * scale);
 }
 TEST_F(DfsphTest, OneDivergenceIterationMatchesDoubleReference) { check_one_iteration(ctx(), 0); }
+// the same iterations evaluating the kernel gradient in every pass (no per-pair cache)
+TEST_F(DfsphTest, UncachedIterationsMatchDoubleReference) {
+  check_one_iteration(ctx(), 0, false);
+  check_one_iteration(ctx(), 1, false);
+}
 
 TEST_F(DfsphTest, ClosedBoxKeepsMassBitIdenticalAndRunsAreReproducible) {
   Scene s(8);

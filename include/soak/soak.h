@@ -272,7 +272,7 @@ typedef struct soak_fluid_desc {
   float rest_density;          /* kg/m^3; _init(): 1000 */
   float density_tolerance;     /* average density error / rho0; _init(): 1e-4 (0.01 %) */
   float divergence_tolerance;  /* average dt Drho/Dt / rho0; _init(): 1e-3 (0.1 %) */
-  uint32_t min_iterations;     /* _init(): 2 */
+  uint32_t min_iterations;     /* of the density solve (the divergence solve needs 1); _init(): 2 */
   uint32_t max_iterations;     /* _init(): 100 */
   float xsph;                  /* XSPH viscosity coefficient (Schechter & Bridson 2012); _init(): 0.1 */
   float surface_tension;       /* Akinci 2013 cohesion gamma; 0: off */

@@ -19,8 +19,8 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
       p_(params),
       set_(ns.add_set("fluid")),
       density_alpha_(ctx, "dfsph", "dfsph_density_alpha"),
-      residual_(ctx, "dfsph", "dfsph_residual"),
-      correct_(ctx, "dfsph", "dfsph_correct"),
+      residual_(ctx, "dfsph", params.cache_gradients ? "dfsph_residual_cached" : "dfsph_residual"),
+      correct_(ctx, "dfsph", params.cache_gradients ? "dfsph_correct_cached" : "dfsph_correct"),
       accelerate_(ctx, "dfsph", "dfsph_accelerate"),
       advect_(ctx, "dfsph", "dfsph_advect"),
       warm_(ctx, "dfsph", "dfsph_warm_start"),
@@ -56,6 +56,7 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
   obstacles_ = Buffer<cl_float4>(ctx, std::max<size_t>(p_.obstacles.size(), 1), "dfsph.obstacles");
   obstacles_.write(p_.obstacles.data(), p_.obstacles.size());
   no_boundary_x_ = Buffer<cl_float4>(ctx, 1, "dfsph.no_boundary_x");
+  pair_grad_ = Buffer<cl_float4>(ctx, 1, "dfsph.pair_gradients");
   no_boundary_psi_ = Buffer<cl_float>(ctx, 1, "dfsph.no_boundary_psi");
 }
 
@@ -163,17 +164,22 @@ Dfsph::Neighbours Dfsph::neighbours() const {
 }
 
 void Dfsph::correct(const Neighbours& nb, Buffer<cl_float>& kappa_sum) {
-  correct_
-      .args(x_, v_, m_, rho_, kappa_, kappa_sum, cl_uint(n_), nb.ff->offsets, nb.ff->indices, gb_, ns_.grid().cell,
-            dt_)
-      .run(n_);
+  if (p_.cache_gradients)
+    correct_.args(v_, rho_, kappa_, kappa_sum, cl_uint(n_), nb.ff->offsets, nb.ff->indices, pair_grad_, gb_, dt_)
+        .run(n_);
+  else
+    correct_
+        .args(x_, v_, m_, rho_, kappa_, kappa_sum, cl_uint(n_), nb.ff->offsets, nb.ff->indices, gb_, ns_.grid().cell,
+              dt_)
+        .run(n_);
 }
 
 void Dfsph::density_alpha() {
   const Neighbours nb = neighbours();
+  if (p_.cache_gradients) pair_grad_.ensure(std::max<size_t>(nb.ff->total, 1));
   density_alpha_
       .args(x_, m_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, *nb.xb, *nb.psi, *nb.fb_off, *nb.fb_idx,
-            ns_.grid().cell, rho_, alpha_, gb_)
+            ns_.grid().cell, rho_, alpha_, gb_, cl_uint(p_.cache_gradients ? 1 : 0), pair_grad_)
       .run(n_);
 }
 
@@ -189,10 +195,16 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
   converged = false;
   const cl_uint min_neighbours = mode == 0 ? p_.divergence_min_neighbours : 0u;
   auto residual = [&] {
-    residual_
-        .args(x_, v_, m_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, gb_, *nb.fb_off, h, dt,
-              p_.rest_density, mode, min_neighbours, kappa_, err_)
-        .run(n_);
+    if (p_.cache_gradients)
+      residual_
+          .args(v_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, pair_grad_, gb_, *nb.fb_off, dt,
+                p_.rest_density, mode, min_neighbours, kappa_, err_)
+          .run(n_);
+    else
+      residual_
+          .args(x_, v_, m_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, gb_, *nb.fb_off, h, dt,
+                p_.rest_density, mode, min_neighbours, kappa_, err_)
+          .run(n_);
   };
   if (p_.warm_start) {
     residual();
@@ -209,7 +221,9 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
       fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": the " +
                                      (mode == 0 ? "divergence" : "density") + " solve met a non-finite state (" +
                                      setting() + "); reduce dt or enable the CFL limit");
-    if (error <= tol && it >= p_.min_iterations) {
+    // the divergence solve needs one iteration, the density solve min_iterations
+    // (as SPlisHSPlasH's TimeStepDFSPH)
+    if (error <= tol && it >= (mode == 0 ? std::min<uint32_t>(1, p_.min_iterations) : p_.min_iterations)) {
       converged = true;
       break;
     }

@@ -26,7 +26,7 @@ struct DfsphParams {
   float cfl = 0.0f;          // > 0: dt = min(dt, cfl * 2r / max speed) each step (SPlisHSPlasH: 0.4 * 0.5)
   float density_tolerance = 1e-4f;     // average density error / rho0 (0.01 %)
   float divergence_tolerance = 1e-3f;  // average dt Drho/Dt / rho0 (0.1 %)
-  uint32_t min_iterations = 2, max_iterations = 100;
+  uint32_t min_iterations = 2, max_iterations = 100;  // min: of the density solve; the divergence solve needs 1
   bool divergence_solve = true;
   float xsph = 0.0f;  // XSPH viscosity coefficient c (0: off)
   // Warm start: each solve begins with last step's kappa sum times the scale,
@@ -57,6 +57,10 @@ struct DfsphParams {
   // Open domain: a particle whose position leaves the search domain is
   // removed by the caller (outflow, see Lifecycle) instead of failing.
   bool outflow = false;
+  // Keep m_j gradW_ij per fluid pair from the density pass for the solver
+  // iterations (16 B per pair, ~480 B per particle at 30 neighbours) instead
+  // of evaluating the kernel gradient in every iteration.
+  bool cache_gradients = true;
   // Surface tension, adhesion and boundary friction (stages/akinci_forces).
   AkinciForceParams forces;
 };
@@ -171,7 +175,7 @@ class Dfsph {
   double speed_limit_ = 0;  // max_speed, raised to 10x the initial speeds
   float dt_ = 0;  // the current step
   Scan scan_;
-  Buffer<cl_float4> x_, v_, tmp4_, gb_;  // gb: sum_k psi_k gradW_ik, fixed within a step
+  Buffer<cl_float4> x_, v_, tmp4_, gb_, pair_grad_;  // gb: sum_k psi_k gradW_ik, fixed within a step
   Buffer<cl_float> m_, rho_, alpha_, kappa_, kappa_sum_div_, kappa_sum_den_, err_, tmp1_;
   Buffer<cl_uint> id_, tmpu_;
   Buffer<cl_float4> no_boundary_x_;
