@@ -96,3 +96,6 @@ if(OCLGRIND)
   soak_oclgrind(akinci_forces test_akinci_forces "*")
   soak_oclgrind(lifecycle test_lifecycle "*")
 endif()
+
+soak_gtest(test_cloth cloth.cpp fixture.cpp)
+target_link_libraries(test_cloth PRIVATE soak_internal Eigen3::Eigen)

@@ -1,0 +1,65 @@
+/* Mass-spring cloth (Provot 1995 springs, semi-implicit Euler substeps as the
+ * seed paper's "previous technique").  Node arrays in mesh order; springs in
+ * a per-node CSR (every spring listed at both ends), so each node gathers its
+ * own force: no atomics, bitwise reproducible. */
+#include "common.h"
+
+/* x, v, mass (solid + liquid), springs of i: adj_off/adj_node/adj_rest/adj_k, pinned ->
+ * x_out, v_out after one substep: v += dt (F/m + g), x += dt v; pinned nodes stay.
+ * F_i = sum_j k (|x_ij| - L) x_ij/|x_ij| + c ((v_j - v_i) . e) e with x_ij = x_j - x_i, e = x_ij/|x_ij|,
+ * minus air damping d v_i (per unit mass). */
+__kernel void cloth_substep(__global const float4* x, __global const float4* v, __global const float* m_solid,
+                            __global const float* m_liquid, __global const uint* adj_off,
+                            __global const uint* adj_node, __global const float* adj_rest,
+                            __global const float* adj_k, __global const uint* pinned, uint n, float4 g,
+                            float spring_damping, float air_damping, float dt, __global float4* x_out,
+                            __global float4* v_out) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float4 xi = x[i], vi = v[i];
+  if (pinned[i]) {
+    x_out[i] = xi;
+    v_out[i] = (float4)(0.0f);
+    return;
+  }
+  float4 f = (float4)(0.0f);
+  for (uint o = adj_off[i]; o < adj_off[i + 1u]; ++o) {
+    uint j = adj_node[o];
+    float4 d = x[j] - xi;
+    float len = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+    if (len <= 0.0f) continue;
+    float4 e = d / len;
+    f += (adj_k[o] * (len - adj_rest[o]) + spring_damping * dot(v[j] - vi, e)) * e;
+  }
+  float mi = m_solid[i] + m_liquid[i];
+  float4 vn = vi + dt * (f / mi + g - air_damping * vi);
+  vn.w = 0.0f;
+  v_out[i] = vn;
+  x_out[i] = xi + dt * vn;
+}
+
+/* x, v, springs (any order) -> partial[w] over chunk w of nodes: (max |v|, non-finite
+ * count, max spring strain |len - L| / L, 0). */
+__kernel void cloth_health(__global const float4* x, __global const float4* v, __global const uint* adj_off,
+                           __global const uint* adj_node, __global const float* adj_rest, uint n, uint chunk,
+                           uint W, __global float4* partial) {
+  uint w = get_global_id(0);
+  if (w >= W) return;
+  uint begin = min(w * chunk, n), end = min(begin + chunk, n);
+  float vmax = 0.0f, bad = 0.0f, strain = 0.0f;
+  for (uint i = begin; i < end; ++i) {
+    float4 xi = x[i], vi = v[i];
+    int4 fx = isfinite(xi), fv = isfinite(vi);
+    if ((fx.x & fx.y & fx.z & fv.x & fv.y & fv.z) == 0) {
+      bad += 1.0f;
+      continue;
+    }
+    vmax = fmax(vmax, length(vi.xyz));
+    for (uint o = adj_off[i]; o < adj_off[i + 1u]; ++o) {
+      float4 d = x[adj_node[o]] - xi;
+      float len = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+      strain = fmax(strain, fabs(len - adj_rest[o]) / adj_rest[o]);
+    }
+  }
+  partial[w] = (float4)(vmax, bad, strain, 0.0f);
+}

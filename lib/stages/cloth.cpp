@@ -1,0 +1,313 @@
+#include "stages/cloth.hpp"
+
+#include "core/error.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+
+namespace soak {
+namespace {
+
+double dist(const Point& a, const Point& b) {
+  double s = 0;
+  for (int k = 0; k < 3; ++k) s += double(a[k] - b[k]) * (a[k] - b[k]);
+  return std::sqrt(s);
+}
+
+std::pair<uint32_t, uint32_t> edge_key(uint32_t a, uint32_t b) { return {std::min(a, b), std::max(a, b)}; }
+
+}  // namespace
+
+ClothMesh make_grid_mesh(const float o[3], const float u[3], const float v[3], uint32_t nu, uint32_t nv) {
+  if (nu < 2 || nv < 2) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth grid: need at least 2 x 2 nodes");
+  if (uint64_t(nu) * nv > (1u << 26)) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth grid: more than 2^26 nodes");
+  ClothMesh m;
+  m.nu = nu, m.nv = nv;
+  for (uint32_t j = 0; j < nv; ++j)
+    for (uint32_t i = 0; i < nu; ++i) {
+      const double a = double(i) / (nu - 1), b = double(j) / (nv - 1);
+      m.vertices.push_back({float(o[0] + a * u[0] + b * v[0]), float(o[1] + a * u[1] + b * v[1]),
+                            float(o[2] + a * u[2] + b * v[2])});
+    }
+  for (uint32_t j = 0; j + 1 < nv; ++j)
+    for (uint32_t i = 0; i + 1 < nu; ++i) {
+      const uint32_t p = j * nu + i;
+      m.triangles.push_back({p, p + 1, p + nu + 1});
+      m.triangles.push_back({p, p + nu + 1, p + nu});
+    }
+  return m;
+}
+
+void check_cloth_mesh(const ClothMesh& mesh) {
+  if (mesh.vertices.size() < 3 || mesh.triangles.empty())
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth mesh: needs at least 3 vertices and 1 triangle");
+  std::map<std::pair<uint32_t, uint32_t>, int> uses;
+  for (size_t t = 0; t < mesh.triangles.size(); ++t) {
+    const auto& tr = mesh.triangles[t];
+    const std::string name = "cloth mesh: triangle " + std::to_string(t);
+    for (uint32_t k : tr)
+      if (k >= mesh.vertices.size())
+        fail(SOAK_ERROR_INVALID_ARGUMENT, name + " names vertex " + std::to_string(k) + " of " +
+                                              std::to_string(mesh.vertices.size()));
+    if (tr[0] == tr[1] || tr[1] == tr[2] || tr[0] == tr[2])
+      fail(SOAK_ERROR_INVALID_ARGUMENT, name + " repeats a vertex");
+    const Point &a = mesh.vertices[tr[0]], &b = mesh.vertices[tr[1]], &c = mesh.vertices[tr[2]];
+    const double e1[3] = {double(b[0]) - a[0], double(b[1]) - a[1], double(b[2]) - a[2]};
+    const double e2[3] = {double(c[0]) - a[0], double(c[1]) - a[1], double(c[2]) - a[2]};
+    const double cr[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
+    const double area2 = std::sqrt(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]);
+    const double scale = dist(a, b) * dist(a, b) + dist(a, c) * dist(a, c);
+    if (!(area2 > 1e-10 * scale)) fail(SOAK_ERROR_INVALID_ARGUMENT, name + " is degenerate (zero area)");
+    for (int k = 0; k < 3; ++k)
+      if (++uses[edge_key(tr[k], tr[(k + 1) % 3])] > 2)
+        fail(SOAK_ERROR_INVALID_ARGUMENT, name + " shares edge (" + std::to_string(tr[k]) + ", " +
+                                              std::to_string(tr[(k + 1) % 3]) +
+                                              ") with two other triangles: the mesh is not manifold");
+  }
+}
+
+std::vector<Spring> build_springs(const ClothMesh& mesh) {
+  std::vector<Spring> s;
+  auto add = [&](uint32_t a, uint32_t b, SpringKind k) {
+    s.push_back({a, b, float(dist(mesh.vertices[a], mesh.vertices[b])), k});
+  };
+  if (mesh.nu > 0) {
+    const uint32_t nu = mesh.nu, nv = mesh.nv;
+    auto id = [&](uint32_t i, uint32_t j) { return j * nu + i; };
+    for (uint32_t j = 0; j < nv; ++j)
+      for (uint32_t i = 0; i < nu; ++i) {
+        if (i + 1 < nu) add(id(i, j), id(i + 1, j), SpringKind::Stretch);
+        if (j + 1 < nv) add(id(i, j), id(i, j + 1), SpringKind::Stretch);
+        if (i + 1 < nu && j + 1 < nv) {
+          add(id(i, j), id(i + 1, j + 1), SpringKind::Shear);
+          add(id(i + 1, j), id(i, j + 1), SpringKind::Shear);
+        }
+        if (i + 2 < nu) add(id(i, j), id(i + 2, j), SpringKind::Bend);
+        if (j + 2 < nv) add(id(i, j), id(i, j + 2), SpringKind::Bend);
+      }
+    return s;
+  }
+  // general meshes: every edge stretches; across each interior edge the two
+  // opposite vertices form a bend spring
+  std::map<std::pair<uint32_t, uint32_t>, std::vector<uint32_t>> opposite;
+  for (const auto& t : mesh.triangles)
+    for (int k = 0; k < 3; ++k) opposite[edge_key(t[k], t[(k + 1) % 3])].push_back(t[(k + 2) % 3]);
+  for (const auto& [e, opp] : opposite) {
+    add(e.first, e.second, SpringKind::Stretch);
+    if (opp.size() == 2 && opp[0] != opp[1]) add(opp[0], opp[1], SpringKind::Bend);
+  }
+  return s;
+}
+
+std::vector<uint32_t> pin_preset(const ClothMesh& mesh, const std::string& name) {
+  if (mesh.nu == 0) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth pins: preset '" + name + "' needs a generated grid");
+  const uint32_t nu = mesh.nu, nv = mesh.nv;
+  std::vector<uint32_t> p;
+  if (name == "corners") p = {0, nu - 1, (nv - 1) * nu, nv * nu - 1};
+  else if (name == "top_corners") p = {(nv - 1) * nu, nv * nu - 1};
+  else if (name == "top_edge")
+    for (uint32_t i = 0; i < nu; ++i) p.push_back((nv - 1) * nu + i);
+  else if (name == "all_edges") {
+    for (uint32_t j = 0; j < nv; ++j)
+      for (uint32_t i = 0; i < nu; ++i)
+        if (i == 0 || j == 0 || i == nu - 1 || j == nv - 1) p.push_back(j * nu + i);
+  } else {
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth pins: unknown preset '" + name +
+                                          "' (expected corners, top_corners, top_edge or all_edges)");
+  }
+  return p;
+}
+
+std::vector<uint32_t> pin_box(const ClothMesh& mesh, const float lo[3], const float hi[3]) {
+  std::vector<uint32_t> p;
+  for (uint32_t i = 0; i < mesh.vertices.size(); ++i) {
+    bool in = true;
+    for (int a = 0; a < 3; ++a) in = in && mesh.vertices[i][a] >= lo[a] && mesh.vertices[i][a] <= hi[a];
+    if (in) p.push_back(i);
+  }
+  if (p.empty()) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth pins: the box holds no node");
+  return p;
+}
+
+Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const std::vector<uint32_t>& pinned,
+             const std::vector<float>& node_mass, const std::vector<Spring>& springs)
+    : ctx_(ctx),
+      p_(p),
+      n_(mesh.vertices.size()),
+      substep_(ctx, "cloth", "cloth_substep"),
+      health_(ctx, "cloth", "cloth_health"),
+      scan_(ctx) {
+  if (!mesh.triangles.empty() || springs.empty()) check_cloth_mesh(mesh);
+  if (mesh.triangles.empty() && node_mass.empty())
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: a mesh without triangles needs node masses");
+  for (float k : {p.k_stretch, p.k_shear, p.k_bend, p.spring_damping, p.air_damping})
+    if (!(k >= 0.0f) || !std::isfinite(k))
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: stiffness and damping must be finite and >= 0");
+  if (!(p.areal_density > 0.0f) || !std::isfinite(p.areal_density))
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: areal density must be > 0");
+  if (p.substeps < 1) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: substeps must be >= 1");
+  std::vector<cl_uint> pin(n_, 0);
+  for (uint32_t i : pinned) {
+    if (i >= n_)
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth pins: node " + std::to_string(i) + " does not exist (the mesh has " +
+                                            std::to_string(n_) + " nodes)");
+    pin[i] = 1;
+  }
+  springs_ = springs.empty() ? build_springs(mesh) : springs;
+  for (const Spring& sp : springs_)
+    if (sp.a >= n_ || sp.b >= n_ || sp.a == sp.b || !(sp.rest > 0.0f))
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: a spring joins missing or equal nodes, or has no rest length");
+  solid_.assign(n_, 0.0f);
+  if (!node_mass.empty()) {
+    if (node_mass.size() != n_) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: node masses and nodes differ in count");
+    solid_ = node_mass;
+  } else {
+    for (const auto& t : mesh.triangles) {
+      const Point &a = mesh.vertices[t[0]], &b = mesh.vertices[t[1]], &c = mesh.vertices[t[2]];
+      const double e1[3] = {double(b[0]) - a[0], double(b[1]) - a[1], double(b[2]) - a[2]};
+      const double e2[3] = {double(c[0]) - a[0], double(c[1]) - a[1], double(c[2]) - a[2]};
+      const double cr[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                            e1[0] * e2[1] - e1[1] * e2[0]};
+      const double area = 0.5 * std::sqrt(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]);
+      for (uint32_t k : t) solid_[k] += float(area * p.areal_density / 3.0);
+    }
+  }
+  for (size_t i = 0; i < n_; ++i)
+    if (!(solid_[i] > 0.0f))
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: node " + std::to_string(i) + " has no mass (it is in no triangle)");
+  liquid_.assign(n_, 0.0f);
+  // per-node CSR of springs, each listed at both ends in spring order
+  std::vector<std::vector<std::pair<uint32_t, uint32_t>>> adj(n_);  // (other node, spring)
+  for (uint32_t s = 0; s < springs_.size(); ++s) {
+    adj[springs_[s].a].push_back({springs_[s].b, s});
+    adj[springs_[s].b].push_back({springs_[s].a, s});
+  }
+  std::vector<cl_uint> node;
+  std::vector<cl_float> rest;
+  adj_off_host_.assign(1, 0);
+  for (size_t i = 0; i < n_; ++i) {
+    for (auto [j, s] : adj[i]) {
+      const Spring& sp = springs_[s];
+      node.push_back(j);
+      rest.push_back(sp.rest);
+      adj_k_host_.push_back(sp.kind == SpringKind::Stretch ? p.k_stretch
+                            : sp.kind == SpringKind::Shear ? p.k_shear
+                                                           : p.k_bend);
+    }
+    adj_off_host_.push_back(cl_uint(node.size()));
+  }
+  std::vector<cl_float4> x(n_);
+  for (size_t i = 0; i < n_; ++i) x[i] = {{mesh.vertices[i][0], mesh.vertices[i][1], mesh.vertices[i][2], 0.0f}};
+  auto up1 = [&](Buffer<cl_float>& b, const std::vector<cl_float>& h, const char* name) {
+    b = Buffer<cl_float>(ctx, std::max<size_t>(h.size(), 1), name);
+    b.write(h.data(), h.size());
+  };
+  auto upu = [&](Buffer<cl_uint>& b, const std::vector<cl_uint>& h, const char* name) {
+    b = Buffer<cl_uint>(ctx, std::max<size_t>(h.size(), 1), name);
+    b.write(h.data(), h.size());
+  };
+  x_ = Buffer<cl_float4>(ctx, n_, "cloth.x");
+  v_ = Buffer<cl_float4>(ctx, n_, "cloth.v");
+  x2_ = Buffer<cl_float4>(ctx, n_, "cloth.x2");
+  v2_ = Buffer<cl_float4>(ctx, n_, "cloth.v2");
+  x_.write(x);
+  v_.fill(cl_float4{{0, 0, 0, 0}}, n_);
+  up1(m_solid_, solid_, "cloth.m_solid");
+  up1(m_liquid_, liquid_, "cloth.m_liquid");
+  up1(adj_rest_, rest, "cloth.adj_rest");
+  up1(adj_k_, adj_k_host_, "cloth.adj_k");
+  upu(adj_off_, adj_off_host_, "cloth.adj_off");
+  upu(adj_node_, node, "cloth.adj_node");
+  upu(pinned_, pin, "cloth.pinned");
+}
+
+double Cloth::stable_substep() const {
+  // omega_max^2 <= max_i 2 sum_j k_ij / m_i (Gershgorin on M^-1 K; method.md section 5)
+  double w2 = 0;
+  for (size_t i = 0; i < n_; ++i) {
+    double k = 0;
+    for (uint32_t o = adj_off_host_[i]; o < adj_off_host_[i + 1]; ++o) k += adj_k_host_[o];
+    w2 = std::max(w2, 2.0 * k / (double(solid_[i]) + liquid_[i]));
+  }
+  return w2 > 0 ? 2.0 / std::sqrt(w2) : INFINITY;
+}
+
+ClothStepStats Cloth::step(float dt) {
+  if (!(dt > 0.0f) || !std::isfinite(dt)) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: dt must be > 0");
+  ++steps_;
+  const float h = dt / float(p_.substeps);
+  const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
+  for (uint32_t s = 0; s < p_.substeps; ++s) {
+    substep_.args(x_, v_, m_solid_, m_liquid_, adj_off_, adj_node_, adj_rest_, adj_k_, pinned_, cl_uint(n_), g,
+                  p_.spring_damping, p_.air_damping, h, x2_, v2_)
+        .run(n_);
+    x_.swap(x2_);
+    v_.swap(v2_);
+  }
+  // one small readback per step: max speed, non-finite nodes, max strain
+  const cl_uint W = cl_uint(scan_.chunks_for(n_)), chunk = cl_uint((n_ + W - 1) / W);
+  if (partial_.size() < W) partial_ = Buffer<cl_float4>(ctx_, W, "cloth.health");
+  health_.args(x_, v_, adj_off_, adj_node_, adj_rest_, cl_uint(n_), chunk, W, partial_).run(W);
+  ClothStepStats st;
+  double bad = 0;
+  for (const cl_float4& q : partial_.to_vector(W)) {
+    st.max_speed = std::max<double>(st.max_speed, q.s[0]);
+    bad += q.s[1];
+    st.max_strain = std::max<double>(st.max_strain, q.s[2]);
+  }
+  if (bad > 0 || st.max_strain > p_.max_strain || st.max_speed > p_.max_speed) {
+    char msg[400];
+    std::snprintf(msg, sizeof msg,
+                  "cloth: step %llu went unstable (%s): substep %.3g s against the explicit bound 2/omega_max = "
+                  "%.3g s (stiffest spring sum over lightest node); raise substeps, lower the stiffness, or use "
+                  "the implicit integrator",
+                  (unsigned long long)steps_,
+                  bad > 0 ? "non-finite nodes"
+                  : st.max_strain > p_.max_strain ? "a spring strained beyond max_strain"
+                                                  : "a node beyond max_speed",
+                  double(h), stable_substep());
+    fail(SOAK_ERROR_NUMERICAL, msg);
+  }
+  return st;
+}
+
+std::vector<Point> Cloth::positions() const {
+  std::vector<Point> out;
+  for (const cl_float4& p : x_.to_vector(n_)) out.push_back({p.s[0], p.s[1], p.s[2]});
+  return out;
+}
+
+std::vector<Point> Cloth::velocities() const {
+  std::vector<Point> out;
+  for (const cl_float4& p : v_.to_vector(n_)) out.push_back({p.s[0], p.s[1], p.s[2]});
+  return out;
+}
+
+std::vector<float> Cloth::masses() const {
+  std::vector<float> m(n_);
+  for (size_t i = 0; i < n_; ++i) m[i] = solid_[i] + liquid_[i];
+  return m;
+}
+
+void Cloth::set_liquid_mass(const std::vector<float>& m) {
+  if (m.size() != n_) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: liquid masses and nodes differ in count");
+  for (float x : m)
+    if (!(x >= 0.0f) || !std::isfinite(x)) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: liquid mass must be >= 0");
+  liquid_ = m;
+  m_liquid_.write(liquid_);
+}
+
+void Cloth::set_state(const std::vector<Point>& x, const std::vector<Point>& v) {
+  if (x.size() != n_ || v.size() != n_) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: state and nodes differ in count");
+  std::vector<cl_float4> hx(n_), hv(n_);
+  for (size_t i = 0; i < n_; ++i) {
+    hx[i] = {{x[i][0], x[i][1], x[i][2], 0.0f}};
+    hv[i] = {{v[i][0], v[i][1], v[i][2], 0.0f}};
+  }
+  x_.write(hx);
+  v_.write(hv);
+}
+
+}  // namespace soak

@@ -1,0 +1,111 @@
+// Mass-spring cloth: a triangle mesh (generated grid or the caller's),
+// stretch / shear / bend springs with rest lengths from the mesh, node mass
+// from an areal density plus the liquid a node holds (method.md section 2:
+// m_n = m_{n,s} + m_{n,f}, the one mass every cloth kernel uses), pinned
+// nodes, and an explicit integrator: semi-implicit Euler with substeps (the
+// class of method the seed paper uses).  Stable only below
+// dt = 2 / omega_max (omega_max^2 <= max_i 2 sum_j k_ij / m_i, Gershgorin;
+// method.md section 5); the step reports when it goes unstable.
+#pragma once
+
+#include "core/buffer.hpp"
+#include "core/kernel.hpp"
+#include "core/scan.hpp"
+#include "stages/boundary.hpp"
+
+#include <array>
+#include <string>
+#include <vector>
+
+namespace soak {
+
+struct ClothMesh {
+  std::vector<Point> vertices;
+  std::vector<std::array<uint32_t, 3>> triangles;
+  // for generated grids: nodes per side (row-major, index = j * nu + i); 0 otherwise
+  uint32_t nu = 0, nv = 0;
+};
+
+// A rectangle origin + a u + b v (a, b in [0, 1]) as nu x nv nodes, each
+// quad split along the same diagonal.
+ClothMesh make_grid_mesh(const float origin[3], const float u[3], const float v[3], uint32_t nu, uint32_t nv);
+
+// Rejects meshes a cloth cannot use, naming the triangle: an index out of
+// range, a repeated vertex, zero area, an edge shared by more than two
+// triangles (non-manifold).  SOAK_ERROR_INVALID_ARGUMENT.
+void check_cloth_mesh(const ClothMesh& mesh);
+
+enum class SpringKind : uint32_t { Stretch = 0, Shear = 1, Bend = 2 };
+
+struct Spring {
+  uint32_t a, b;
+  float rest;
+  SpringKind kind;
+};
+
+// Grids (nu, nv > 0): stretch along rows and columns, shear on both quad
+// diagonals, bend between nodes two apart along rows and columns (Provot
+// 1995).  Other meshes: stretch on every edge, bend across every interior
+// edge (the two opposite vertices), no shear.
+std::vector<Spring> build_springs(const ClothMesh& mesh);
+
+struct ClothParams {
+  float areal_density = 0.2f;  // kg/m^2
+  float k_stretch = 1000.0f, k_shear = 100.0f, k_bend = 10.0f;  // N/m
+  float spring_damping = 0.0f;  // N s/m along each spring
+  float air_damping = 0.0f;     // 1/s, on every node's velocity
+  float gravity[3] = {0.0f, 0.0f, -9.81f};
+  uint32_t substeps = 10;       // per step
+  // A step fails (SOAK_ERROR_NUMERICAL) past these: non-finite state, a
+  // spring strained beyond max_strain, a node faster than max_speed.
+  float max_strain = 10.0f, max_speed = 100.0f;
+};
+
+struct ClothStepStats {
+  double max_speed = 0, max_strain = 0;
+};
+
+class Cloth {
+ public:
+  // pinned: node indices held in place.  Springs: build_springs(mesh) unless
+  // given (a mesh without triangles, a chain, needs them and node_mass).
+  // Masses: each triangle's area times the areal density, a third to each
+  // corner, unless `node_mass` is given.
+  Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const std::vector<uint32_t>& pinned,
+        const std::vector<float>& node_mass = {}, const std::vector<Spring>& springs = {});
+
+  // dt split into `substeps` explicit substeps.
+  ClothStepStats step(float dt);
+  // The largest stable substep now: 2 / omega_max with the Gershgorin bound.
+  double stable_substep() const;
+
+  size_t nodes() const { return n_; }
+  const std::vector<Spring>& springs() const { return springs_; }
+  std::vector<Point> positions() const;
+  std::vector<Point> velocities() const;
+  std::vector<float> masses() const;  // solid + liquid
+  void set_liquid_mass(const std::vector<float>& m);
+  void set_state(const std::vector<Point>& x, const std::vector<Point>& v);
+
+ private:
+  Context& ctx_;
+  ClothParams p_;
+  size_t n_;
+  std::vector<Spring> springs_;
+  std::vector<float> solid_, liquid_;
+  std::vector<uint32_t> adj_off_host_;
+  std::vector<float> adj_k_host_;
+  Kernel substep_, health_;
+  Scan scan_;
+  Buffer<cl_float4> x_, v_, x2_, v2_, partial_;
+  Buffer<cl_float> m_solid_, m_liquid_, adj_rest_, adj_k_;
+  Buffer<cl_uint> adj_off_, adj_node_, pinned_;
+  uint64_t steps_ = 0;
+};
+
+// Pin presets of a grid: "corners" (4), "top_corners" (the 2 of the last
+// row), "top_edge" (the last row), "all_edges"; any mesh: nodes inside a box.
+std::vector<uint32_t> pin_preset(const ClothMesh& mesh, const std::string& name);
+std::vector<uint32_t> pin_box(const ClothMesh& mesh, const float lo[3], const float hi[3]);
+
+}  // namespace soak

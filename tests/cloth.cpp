@@ -1,0 +1,265 @@
+// Mass-spring cloth: spring forces and a substep against a double-precision
+// reference (Eigen), free fall, the static sag of a chain (method.md 4.7:
+// 54.0 mm, 108.0 mm with doubled mass) and of a pinned sheet against a Newton
+// solve of the same network, the explicit stability bound, bad input.
+#include "stages/cloth.hpp"
+
+#include "core/error.hpp"
+#include "fixture.hpp"
+
+#include <Eigen/Dense>
+
+#include <cmath>
+#include <random>
+
+using namespace soak;
+using Vec = Eigen::Vector3d;
+
+namespace {
+
+class ClothTest : public soak_test::SoakTest {};
+
+Vec vec(const Point& p) { return Vec(p[0], p[1], p[2]); }
+
+double stiffness(const ClothParams& p, SpringKind k) {
+  return k == SpringKind::Stretch ? p.k_stretch : k == SpringKind::Shear ? p.k_shear : p.k_bend;
+}
+
+// Spring and damping forces on every node, in double.
+std::vector<Vec> forces(const std::vector<Vec>& x, const std::vector<Vec>& v, const std::vector<Spring>& springs,
+                        const ClothParams& p) {
+  std::vector<Vec> f(x.size(), Vec::Zero());
+  for (const Spring& s : springs) {
+    Vec d = x[s.b] - x[s.a];
+    double len = d.norm();
+    Vec e = d / len;
+    Vec fa = (stiffness(p, s.kind) * (len - s.rest) + p.spring_damping * (v[s.b] - v[s.a]).dot(e)) * e;
+    f[s.a] += fa;
+    f[s.b] -= fa;
+  }
+  return f;
+}
+
+// A vertical chain of n nodes 0.1 m apart, node 0 on top.
+ClothMesh chain_mesh(int n) {
+  ClothMesh m;
+  for (int i = 0; i < n; ++i) m.vertices.push_back({0.0f, 0.0f, -0.1f * i});
+  return m;
+}
+std::vector<Spring> chain_springs(int n) {
+  std::vector<Spring> s;
+  for (int i = 0; i + 1 < n; ++i) s.push_back({uint32_t(i), uint32_t(i + 1), 0.1f, SpringKind::Stretch});
+  return s;
+}
+
+}  // namespace
+
+TEST_F(ClothTest, SpringForcesAndOneSubstepMatchDoubleReference) {
+  const float o[3] = {0, 0, 0}, u[3] = {0.5f, 0, 0}, v[3] = {0, 0.4f, 0};
+  ClothMesh mesh = make_grid_mesh(o, u, v, 6, 5);
+  ClothParams p;
+  p.k_stretch = 800, p.k_shear = 90, p.k_bend = 7, p.spring_damping = 0.3f, p.air_damping = 0.5f;
+  p.substeps = 1;
+  const std::vector<uint32_t> pins = {0, 5};
+  Cloth c(ctx(), mesh, p, pins);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> jit(-0.01f, 0.01f), vel(-0.5f, 0.5f);
+  std::vector<Point> x0 = mesh.vertices, v0(x0.size());
+  for (size_t i = 0; i < x0.size(); ++i)
+    for (int a = 0; a < 3; ++a) x0[i][a] += jit(rng), v0[i][a] = vel(rng);
+  for (uint32_t i : pins) v0[i] = {0, 0, 0};
+  c.set_state(x0, v0);
+  const float dt = 1e-4f;
+  c.step(dt);
+  std::vector<Vec> X, V;
+  for (size_t i = 0; i < x0.size(); ++i) X.push_back(vec(x0[i])), V.push_back(vec(v0[i]));
+  std::vector<Vec> F = forces(X, V, c.springs(), p);
+  std::vector<float> m = c.masses();
+  std::vector<Point> gx = c.positions(), gv = c.velocities();
+  double worst = 0, scale = 0;
+  for (size_t i = 0; i < x0.size(); ++i) {
+    Vec vn = V[i], xn = X[i];
+    if (i != 0 && i != 5) {
+      vn = V[i] + dt * (F[i] / m[i] + Vec(0, 0, -9.81) - p.air_damping * V[i]);
+      xn = X[i] + dt * vn;
+    }
+    worst = std::max(worst, (vec(gv[i]) - vn).norm());
+    scale = std::max(scale, (vn - V[i]).norm());
+    EXPECT_LT((vec(gx[i]) - xn).norm(), 1e-6) << i;
+  }
+  ASSERT_GT(scale, 0.1) << "the springs changed nothing: not a test";
+  EXPECT_LT(worst, 1e-4 * scale);
+  // node mass: area x areal density, a third per triangle corner; total exact
+  double total = 0;
+  for (float mi : m) total += mi;
+  EXPECT_NEAR(total, 0.5 * 0.4 * 0.2, 1e-7);
+}
+
+TEST_F(ClothTest, FreeFallOfAnUnstretchedSheetIsExact) {
+  // every node gets the same acceleration, so no spring ever stretches; the
+  // semi-implicit Euler solution after k substeps of h is
+  // v = k h g, x = x0 + h^2 g k (k + 1) / 2 (which differs from g t^2 / 2 by g h t / 2)
+  const float o[3] = {0, 0, 1}, u[3] = {1, 0, 0}, v[3] = {0, 1, 0};
+  ClothMesh mesh = make_grid_mesh(o, u, v, 9, 9);
+  ClothParams p;
+  p.substeps = 4;
+  p.gravity[2] = -8.0f;  // a power of two: every product below is exact in float
+  Cloth c(ctx(), mesh, p, {});
+  const float dt = 1.0f / 256;  // h = 2^-10
+  for (int s = 0; s < 16; ++s) c.step(dt);
+  const double h = 1.0 / 1024, k = 64;
+  std::vector<Point> x = c.positions(), vv = c.velocities();
+  // to round-off: the rest lengths of the diagonal springs are rounded to
+  // float, which leaves forces of k x 1e-8 m; the fall is 0.02 m
+  for (size_t i = 0; i < x.size(); ++i) {
+    EXPECT_NEAR(vv[i][2], -8.0 * k * h, 1e-5);
+    EXPECT_NEAR(x[i][2], mesh.vertices[i][2] - 8.0 * h * h * k * (k + 1) / 2, 2e-7);
+    EXPECT_NEAR(x[i][0], mesh.vertices[i][0], 2e-7);
+    EXPECT_NEAR(x[i][1], mesh.vertices[i][1], 2e-7);
+  }
+}
+
+TEST_F(ClothTest, ChainSagsAsTheStaticSolutionAndTwiceWhenWet) {
+  // 11 nodes of 0.01 kg, k = 100 N/m, top pinned: the springs stretch by
+  // m g (10 + 9 + ... + 1) / k = 53.955 mm in all (method.md 4.7); doubling
+  // every node's mass through the liquid it holds doubles it: 107.91 mm
+  const int n = 11;
+  ClothParams p;
+  p.k_stretch = 100;
+  p.air_damping = 4.0f;
+  p.substeps = 20;
+  for (int wet = 0; wet < 2; ++wet) {
+    Cloth c(ctx(), chain_mesh(n), p, {0}, std::vector<float>(n, 0.01f), chain_springs(n));
+    if (wet) c.set_liquid_mass(std::vector<float>(n, 0.01f));
+    EXPECT_NEAR(c.stable_substep(), std::sqrt((wet ? 0.02 : 0.01) / 100.0), 1e-6);  // 2 / sqrt(2 * 2k / m)
+    for (int s = 0; s < 600; ++s) c.step(0.01f);  // 6 s: e^-24 of the motion is left
+    const double stretch = -(c.positions()[n - 1][2] - (-0.1 * (n - 1)));
+    const double expect = (wet ? 0.02 : 0.01) * 9.81 * 55 / 100;
+    EXPECT_NEAR(stretch, expect, 1e-3 * expect) << (wet ? "wet" : "dry");
+  }
+}
+
+TEST_F(ClothTest, PinnedSheetSettlesAtTheNewtonEquilibrium) {
+  // a 0.5 m sheet of 11 x 11 nodes pinned on all edges sags under its weight;
+  // the same spring network solved statically in double (Newton, from the
+  // device's answer) must agree within 1 % of the sag
+  const float o[3] = {0, 0, 0}, u[3] = {0.5f, 0, 0}, v[3] = {0, 0.5f, 0};
+  ClothMesh mesh = make_grid_mesh(o, u, v, 11, 11);
+  ClothParams p;
+  p.areal_density = 5.0f;
+  p.k_stretch = 200, p.k_shear = 20, p.k_bend = 2;
+  p.air_damping = 8.0f;
+  p.substeps = 10;
+  std::vector<uint32_t> pins = pin_preset(mesh, "all_edges");
+  Cloth c(ctx(), mesh, p, pins);
+  ASSERT_GT(c.stable_substep(), 1e-3);
+  for (int s = 0; s < 400; ++s) c.step(0.01f);
+  std::vector<Point> got = c.positions();
+  // Newton on F(x) = spring forces + m g = 0 over the free nodes
+  const size_t N = got.size();
+  std::vector<bool> pinned(N, false);
+  for (uint32_t i : pins) pinned[i] = true;
+  std::vector<int> dof(N, -1);
+  int nd = 0;
+  for (size_t i = 0; i < N; ++i)
+    if (!pinned[i]) dof[i] = nd++;
+  std::vector<Vec> X;
+  for (const Point& q : got) X.push_back(vec(q));
+  std::vector<float> m = c.masses();
+  for (int it = 0; it < 20; ++it) {
+    Eigen::VectorXd R = Eigen::VectorXd::Zero(3 * nd);
+    Eigen::MatrixXd K = Eigen::MatrixXd::Zero(3 * nd, 3 * nd);
+    for (size_t i = 0; i < N; ++i)
+      if (dof[i] >= 0) R.segment<3>(3 * dof[i]) += m[i] * Vec(0, 0, -9.81);
+    for (const Spring& s : c.springs()) {
+      Vec d = X[s.b] - X[s.a];
+      const double l = d.norm(), k = stiffness(p, s.kind);
+      Vec e = d / l;
+      Vec fa = k * (l - s.rest) * e;  // on a, towards b
+      Eigen::Matrix3d J = k * ((1 - s.rest / l) * (Eigen::Matrix3d::Identity() - e * e.transpose()) + e * e.transpose());
+      // dfa/dxb = J, dfa/dxa = -J; fb = -fa
+      int a = dof[s.a], b = dof[s.b];
+      if (a >= 0) R.segment<3>(3 * a) += fa;
+      if (b >= 0) R.segment<3>(3 * b) -= fa;
+      if (a >= 0) K.block<3, 3>(3 * a, 3 * a) -= J;
+      if (b >= 0) K.block<3, 3>(3 * b, 3 * b) -= J;
+      if (a >= 0 && b >= 0) K.block<3, 3>(3 * a, 3 * b) += J, K.block<3, 3>(3 * b, 3 * a) += J;
+    }
+    Eigen::VectorXd dx = K.partialPivLu().solve(-R);
+    for (size_t i = 0; i < N; ++i)
+      if (dof[i] >= 0) X[i] += dx.segment<3>(3 * dof[i]);
+    if (dx.norm() < 1e-13) break;
+  }
+  double sag = 0, worst = 0;
+  for (size_t i = 0; i < N; ++i) {
+    sag = std::max(sag, -X[i].z());
+    worst = std::max(worst, (vec(got[i]) - X[i]).norm());
+  }
+  ASSERT_GT(sag, 0.01) << "the sheet does not sag: not a test";
+  EXPECT_LT(worst, 0.01 * sag) << "sag " << sag;
+}
+
+TEST_F(ClothTest, ExplicitStepsFailBeyondTwoOverOmegaMaxAndSaySo) {
+  // the chain's Gershgorin bound 2 / sqrt(2 * 2k / m) = sqrt(m / k) is tight:
+  // substeps below it stay bounded, above it the library reports the blow-up
+  const int n = 11;
+  for (float k : {100.0f, 1000.0f}) {
+    ClothParams p;
+    p.k_stretch = k;
+    p.substeps = 1;
+    const double bound = std::sqrt(0.01 / k);
+    for (double factor : {0.9, 1.2}) {
+      Cloth c(ctx(), chain_mesh(n), p, {0}, std::vector<float>(n, 0.01f), chain_springs(n));
+      EXPECT_NEAR(c.stable_substep(), bound, 1e-9);
+      bool failed = false;
+      std::string msg;
+      try {
+        for (int s = 0; s < 3000; ++s) c.step(float(factor * bound));
+      } catch (const Error& e) {
+        failed = true;
+        msg = e.what();
+      }
+      EXPECT_EQ(failed, factor > 1) << "k " << k << ", dt = " << factor << " x bound";
+      if (failed) {
+        EXPECT_NE(msg.find("2/omega_max"), std::string::npos) << msg;
+      }
+    }
+  }
+}
+
+TEST_F(ClothTest, BadMeshesAndPinsAreClearErrors) {
+  auto message = [&](auto&& f) {
+    try {
+      f();
+    } catch (const Error& e) {
+      EXPECT_EQ(e.status(), SOAK_ERROR_INVALID_ARGUMENT);
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  ClothMesh m;
+  m.vertices = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {2, 0, 0}, {0, 0, 1}, {0, 0, -1}};
+  m.triangles = {{0, 1, 2}, {0, 1, 3}};  // triangle 1 is a line
+  EXPECT_NE(message([&] { check_cloth_mesh(m); }).find("triangle 1 is degenerate"), std::string::npos);
+  m.triangles = {{0, 1, 2}, {0, 1, 4}, {1, 0, 5}};  // edge (0, 1) in three triangles
+  EXPECT_NE(message([&] { check_cloth_mesh(m); }).find("triangle 2 shares edge (1, 0)"), std::string::npos);
+  m.triangles = {{0, 1, 9}};
+  EXPECT_NE(message([&] { check_cloth_mesh(m); }).find("triangle 0 names vertex 9"), std::string::npos);
+  const float o[3] = {0, 0, 0}, u[3] = {1, 0, 0}, v[3] = {0, 1, 0};
+  ClothMesh g = make_grid_mesh(o, u, v, 4, 4);
+  EXPECT_NE(message([&] { Cloth(ctx(), g, ClothParams{}, {16}); }).find("node 16 does not exist"), std::string::npos);
+  EXPECT_NE(message([&] { pin_preset(g, "left"); }).find("unknown preset 'left'"), std::string::npos);
+  EXPECT_EQ(pin_preset(g, "corners"), (std::vector<uint32_t>{0, 3, 12, 15}));
+  EXPECT_EQ(pin_preset(g, "all_edges").size(), 12u);
+  const float lo[3] = {-1, -1, -1}, hi[3] = {0.1f, 2, 1};
+  EXPECT_EQ(pin_box(g, lo, hi), (std::vector<uint32_t>{0, 4, 8, 12}));
+  ClothParams bad;
+  bad.k_stretch = -1;
+  EXPECT_NE(message([&] { Cloth(ctx(), g, bad, {}); }).find("stiffness"), std::string::npos);
+  // springs of a grid: 2 x 4 x 3 stretch, 2 x 9 shear, 2 x 4 x 2 bend
+  size_t count[3] = {0, 0, 0};
+  for (const Spring& s : build_springs(g)) ++count[size_t(s.kind)];
+  EXPECT_EQ(count[0], 24u);
+  EXPECT_EQ(count[1], 18u);
+  EXPECT_EQ(count[2], 16u);
+}
