@@ -63,3 +63,76 @@ __kernel void cloth_health(__global const float4* x, __global const float4* v, _
   }
   partial[w] = (float4)(vmax, bad, strain, 0.0f);
 }
+
+/* XPBD (Macklin, Mueller & Chentanez 2016) with Jacobi iterations: each spring is the
+ * constraint C = |x_a - x_b| - L with compliance 1/k.  Substep: predict, iterate
+ * (springs compute their own multiplier update, nodes gather their springs'
+ * corrections), then v = (x - x_prev) / h.  Unconditionally stable in h; too few
+ * iterations make the cloth softer, never unstable. */
+
+/* x, v, pinned -> x_prev = x, v += h (g - air v), x += h v (pinned nodes stay). */
+__kernel void cloth_xpbd_predict(__global float4* x, __global float4* v, __global float4* x_prev,
+                                 __global const uint* pinned, uint n, float4 g, float air_damping, float h) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float4 xi = x[i];
+  x_prev[i] = xi;
+  if (pinned[i]) {
+    v[i] = (float4)(0.0f);
+    return;
+  }
+  float4 vi = v[i];
+  vi += h * (g - air_damping * vi);
+  vi.w = 0.0f;
+  v[i] = vi;
+  x[i] = xi + h * vi;
+}
+
+/* x, springs (a, b, rest, compliance), inverse masses, lambda -> for spring s:
+ * dl = (-C - at lambda_s) / (w_a + w_b + at) with at = compliance / h^2, scaled by beta_s
+ * (1 / the larger spring count of its ends: under-relaxed Jacobi, same fixed point);
+ * lambda_s += dl, corr_s = dl * (x_a - x_b) / |x_a - x_b|. */
+__kernel void cloth_xpbd_springs(__global const float4* x, __global const uint2* ends,
+                                 __global const float* rest, __global const float* compliance,
+                                 __global const float* beta, __global const float* inv_mass,
+                                 __global float* lambda, __global float4* corr, uint springs, float h) {
+  uint s = get_global_id(0);
+  if (s >= springs) return;
+  uint2 e = ends[s];
+  float4 d = x[e.x] - x[e.y];
+  float len = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+  float wsum = inv_mass[e.x] + inv_mass[e.y];
+  if (len <= 0.0f || wsum <= 0.0f) {
+    corr[s] = (float4)(0.0f);
+    return;
+  }
+  float at = compliance[s] / (h * h);
+  float dl = beta[s] * (-(len - rest[s]) - at * lambda[s]) / (wsum + at);
+  lambda[s] += dl;
+  corr[s] = dl * d / len;
+}
+
+/* corr (per spring), node -> spring CSR (node_spring, with the node at end a or b) ->
+ * x_i += w_i * sum of its springs' corrections (+ at end a, - at end b). */
+__kernel void cloth_xpbd_gather(__global float4* x, __global const uint* adj_off,
+                                __global const uint* adj_spring, __global const uint2* ends,
+                                __global const float4* corr, __global const float* inv_mass, uint n) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float w = inv_mass[i];
+  if (w == 0.0f) return;
+  float4 dx = (float4)(0.0f);
+  for (uint o = adj_off[i]; o < adj_off[i + 1u]; ++o) {
+    uint s = adj_spring[o];
+    dx += ends[s].x == i ? corr[s] : -corr[s];
+  }
+  dx.w = 0.0f;
+  x[i] += w * dx;
+}
+
+/* x, x_prev -> v = (x - x_prev) / h. */
+__kernel void cloth_xpbd_velocity(__global const float4* x, __global const float4* x_prev, __global float4* v,
+                                  uint n, float h) {
+  uint i = get_global_id(0);
+  if (i < n) v[i] = (x[i] - x_prev[i]) / h;
+}

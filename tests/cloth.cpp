@@ -10,6 +10,8 @@
 #include <Eigen/Dense>
 
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <random>
 
 using namespace soak;
@@ -225,6 +227,65 @@ TEST_F(ClothTest, ExplicitStepsFailBeyondTwoOverOmegaMaxAndSaySo) {
       }
     }
   }
+}
+
+TEST_F(ClothTest, StabilityMapExplicitFailsWhereTheBoundSaysXpbdStaysBounded) {
+  // stiffness x substep over the chain (11 nodes of 0.01 kg, top pinned,
+  // released from rest length): the explicit integrator must fail exactly
+  // beyond dt = 2/omega_max = sqrt(m/k) and say so; XPBD (10 Jacobi
+  // iterations) must stay bounded (finite, strain below 50 %) everywhere, up
+  // to 30x the bound
+  const int n = 11;
+  const char* csv = std::getenv("SOAK_CLOTH_STABILITY_CSV");
+  FILE* out = csv ? std::fopen(csv, "w") : nullptr;
+  if (out) std::fprintf(out, "integrator,k,dt_over_bound,dt,failed,max_strain\n");
+  for (float k : {100.0f, 1000.0f, 10000.0f, 100000.0f})
+    for (double dt : {1e-4, 3e-4, 1.5e-3, 5e-3, 1.5e-2})  // none within 5 % of a bound
+      for (ClothIntegrator integ : {ClothIntegrator::Explicit, ClothIntegrator::Xpbd}) {
+        ClothParams p;
+        p.k_stretch = k;
+        p.substeps = 1;
+        p.integrator = integ;
+        p.xpbd_iterations = 10;
+        const double bound = std::sqrt(0.01 / k), factor = dt / bound;
+        Cloth c(ctx(), chain_mesh(n), p, {0}, std::vector<float>(n, 0.01f), chain_springs(n));
+        bool failed = false;
+        double strain = 0;
+        const int steps = int(std::min(3000.0, 1.0 / dt) + 10);  // a second of motion or 3000 steps
+        try {
+          for (int s = 0; s < steps; ++s) strain = std::max(strain, c.step(float(dt)).max_strain);
+        } catch (const Error& e) {
+          failed = true;
+          EXPECT_NE(std::string(e.what()).find("2/omega_max"), std::string::npos) << e.what();
+        }
+        const bool xpbd = integ == ClothIntegrator::Xpbd;
+        if (out) std::fprintf(out, "%s,%g,%g,%g,%d,%g\n", xpbd ? "xpbd" : "explicit", k, factor, dt, failed, strain);
+        if (xpbd) {
+          EXPECT_FALSE(failed) << "XPBD, k " << k << ", dt " << factor << " x bound";
+          EXPECT_LT(strain, 0.5) << "XPBD, k " << k << ", dt " << factor << " x bound";
+        } else {
+          EXPECT_EQ(failed, factor > 1) << "explicit, k " << k << ", dt " << factor << " x bound";
+        }
+      }
+  if (out) std::fclose(out);
+}
+
+TEST_F(ClothTest, XpbdChainSettlesNearTheStaticSag) {
+  // converged XPBD has the spring network's equilibrium; with a finite
+  // iteration count it is softer.  Measured and bounded here.
+  const int n = 11;
+  ClothParams p;
+  p.k_stretch = 100;
+  p.air_damping = 4.0f;
+  p.substeps = 10;
+  p.xpbd_iterations = 40;
+  p.integrator = ClothIntegrator::Xpbd;
+  Cloth c(ctx(), chain_mesh(n), p, {0}, std::vector<float>(n, 0.01f), chain_springs(n));
+  for (int s = 0; s < 600; ++s) c.step(0.01f);
+  const double stretch = -(c.positions()[n - 1][2] - (-0.1 * (n - 1)));
+  const double expect = 0.01 * 9.81 * 55 / 100;
+  std::printf("XPBD chain: stretch %.3f mm (static %.3f mm)\n", 1e3 * stretch, 1e3 * expect);
+  EXPECT_NEAR(stretch, expect, 0.05 * expect);
 }
 
 TEST_F(ClothTest, BadMeshesAndPinsAreClearErrors) {

@@ -184,13 +184,14 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
     adj[springs_[s].a].push_back({springs_[s].b, s});
     adj[springs_[s].b].push_back({springs_[s].a, s});
   }
-  std::vector<cl_uint> node;
+  std::vector<cl_uint> node, adj_spring;
   std::vector<cl_float> rest;
   adj_off_host_.assign(1, 0);
   for (size_t i = 0; i < n_; ++i) {
     for (auto [j, s] : adj[i]) {
       const Spring& sp = springs_[s];
       node.push_back(j);
+      adj_spring.push_back(s);
       rest.push_back(sp.rest);
       adj_k_host_.push_back(sp.kind == SpringKind::Stretch ? p.k_stretch
                             : sp.kind == SpringKind::Shear ? p.k_shear
@@ -221,6 +222,42 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
   upu(adj_off_, adj_off_host_, "cloth.adj_off");
   upu(adj_node_, node, "cloth.adj_node");
   upu(pinned_, pin, "cloth.pinned");
+  pinned_host_ = pin;
+  if (p.integrator == ClothIntegrator::Xpbd) {
+    if (p.xpbd_iterations < 1) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: xpbd_iterations must be >= 1");
+    predict_ = Kernel(ctx, "cloth", "cloth_xpbd_predict");
+    xpbd_springs_ = Kernel(ctx, "cloth", "cloth_xpbd_springs");
+    xpbd_gather_ = Kernel(ctx, "cloth", "cloth_xpbd_gather");
+    xpbd_velocity_ = Kernel(ctx, "cloth", "cloth_xpbd_velocity");
+    const size_t S = springs_.size();
+    std::vector<cl_uint2> ends(S);
+    std::vector<cl_float> srest(S), comp(S), beta(S);
+    for (size_t k = 0; k < S; ++k) {
+      const Spring& sp = springs_[k];
+      ends[k] = {{sp.a, sp.b}};
+      srest[k] = sp.rest;
+      const float ks = sp.kind == SpringKind::Stretch ? p.k_stretch : sp.kind == SpringKind::Shear ? p.k_shear : p.k_bend;
+      comp[k] = ks > 0 ? 1.0f / ks : 1e30f;
+      beta[k] = 1.0f / float(std::max(adj[sp.a].size(), adj[sp.b].size()));
+    }
+    ends_ = Buffer<cl_uint2>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_ends");
+    ends_.write(ends.data(), S);
+    up1(spring_rest_, srest, "cloth.xpbd_rest");
+    up1(compliance_, comp, "cloth.xpbd_compliance");
+    up1(beta_, beta, "cloth.xpbd_beta");
+    lambda_ = Buffer<cl_float>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_lambda");
+    corr_ = Buffer<cl_float4>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_corr");
+    upu(adj_spring_, adj_spring, "cloth.adj_spring");
+    inv_mass_ = Buffer<cl_float>(ctx, n_, "cloth.inv_mass");
+    upload_inverse_masses();
+  }
+}
+
+void Cloth::upload_inverse_masses() {
+  if (p_.integrator != ClothIntegrator::Xpbd) return;
+  std::vector<cl_float> w(n_);
+  for (size_t i = 0; i < n_; ++i) w[i] = pinned_host_[i] ? 0.0f : 1.0f / (solid_[i] + liquid_[i]);
+  inv_mass_.write(w);
 }
 
 double Cloth::stable_substep() const {
@@ -239,7 +276,17 @@ ClothStepStats Cloth::step(float dt) {
   ++steps_;
   const float h = dt / float(p_.substeps);
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
-  for (uint32_t s = 0; s < p_.substeps; ++s) {
+  const cl_uint S = cl_uint(springs_.size());
+  for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Xpbd; ++s) {
+    predict_.args(x_, v_, x2_, pinned_, cl_uint(n_), g, p_.air_damping, h).run(n_);
+    lambda_.fill(0.0f, std::max<size_t>(S, 1));
+    for (uint32_t it = 0; it < p_.xpbd_iterations; ++it) {
+      xpbd_springs_.args(x_, ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, S, h).run(S);
+      xpbd_gather_.args(x_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_)).run(n_);
+    }
+    xpbd_velocity_.args(x_, x2_, v_, cl_uint(n_), h).run(n_);
+  }
+  for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Explicit; ++s) {
     substep_.args(x_, v_, m_solid_, m_liquid_, adj_off_, adj_node_, adj_rest_, adj_k_, pinned_, cl_uint(n_), g,
                   p_.spring_damping, p_.air_damping, h, x2_, v2_)
         .run(n_);
@@ -262,7 +309,7 @@ ClothStepStats Cloth::step(float dt) {
     std::snprintf(msg, sizeof msg,
                   "cloth: step %llu went unstable (%s): substep %.3g s against the explicit bound 2/omega_max = "
                   "%.3g s (stiffest spring sum over lightest node); raise substeps, lower the stiffness, or use "
-                  "the implicit integrator",
+                  "the XPBD integrator",
                   (unsigned long long)steps_,
                   bad > 0 ? "non-finite nodes"
                   : st.max_strain > p_.max_strain ? "a spring strained beyond max_strain"
@@ -297,6 +344,7 @@ void Cloth::set_liquid_mass(const std::vector<float>& m) {
     if (!(x >= 0.0f) || !std::isfinite(x)) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: liquid mass must be >= 0");
   liquid_ = m;
   m_liquid_.write(liquid_);
+  upload_inverse_masses();
 }
 
 void Cloth::set_state(const std::vector<Point>& x, const std::vector<Point>& v) {

@@ -49,10 +49,17 @@ struct Spring {
 // edge (the two opposite vertices), no shear.
 std::vector<Spring> build_springs(const ClothMesh& mesh);
 
+enum class ClothIntegrator : uint32_t {
+  Explicit = 0,  // semi-implicit Euler substeps: stable below 2/omega_max only
+  Xpbd = 1       // XPBD with Jacobi iterations: stable at any step (softer when under-iterated)
+};
+
 struct ClothParams {
+  ClothIntegrator integrator = ClothIntegrator::Explicit;
+  uint32_t xpbd_iterations = 20;  // per substep
   float areal_density = 0.2f;  // kg/m^2
   float k_stretch = 1000.0f, k_shear = 100.0f, k_bend = 10.0f;  // N/m
-  float spring_damping = 0.0f;  // N s/m along each spring
+  float spring_damping = 0.0f;  // N s/m along each spring (explicit integrator only)
   float air_damping = 0.0f;     // 1/s, on every node's velocity
   float gravity[3] = {0.0f, 0.0f, -9.81f};
   uint32_t substeps = 10;       // per step
@@ -95,7 +102,14 @@ class Cloth {
   std::vector<float> solid_, liquid_;
   std::vector<uint32_t> adj_off_host_;
   std::vector<float> adj_k_host_;
+  void upload_inverse_masses();
   Kernel substep_, health_;
+  Kernel predict_, xpbd_springs_, xpbd_gather_, xpbd_velocity_;  // XPBD only
+  Buffer<cl_uint2> ends_;
+  Buffer<cl_float> spring_rest_, compliance_, beta_, inv_mass_, lambda_;
+  Buffer<cl_float4> corr_;
+  Buffer<cl_uint> adj_spring_;
+  std::vector<cl_uint> pinned_host_;
   Scan scan_;
   Buffer<cl_float4> x_, v_, x2_, v2_, partial_;
   Buffer<cl_float> m_solid_, m_liquid_, adj_rest_, adj_k_;
