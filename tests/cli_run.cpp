@@ -14,7 +14,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <regex>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -62,13 +61,21 @@ std::string bytes(const fs::path& p) {
 }
 const std::string kTank = std::string(SOAK_TEST_DATA) + "/run_tank.json";
 
-// Every frame the index names opens and holds `position` with the count the index says.
+// Every frame the index names opens and holds `position` with the count the
+// index says.  (Plain string search: std::regex trips GCC 12's
+// maybe-uninitialized warning in the sanitizer build.)
 size_t check_index(const fs::path& dir) {
-  std::string x = bytes(dir / "fluid.xdmf");
-  std::regex grid("NumberOfElements=\"(\\d+)\"/>\\n<Geometry GeometryType=\"XYZ\"><DataItem[^>]*>(frames/[^:]+):/position");
-  size_t frames = 0;
-  for (auto it = std::sregex_iterator(x.begin(), x.end(), grid); it != std::sregex_iterator(); ++it) {
-    const fs::path f = dir / (*it)[2].str();
+  const std::string x = bytes(dir / "fluid.xdmf");
+  const std::string count_key = "NumberOfElements=\"", file_key = ">frames/";
+  size_t frames = 0, at = 0;
+  while ((at = x.find(file_key, at)) != std::string::npos) {
+    const size_t name_begin = at + 1, name_end = x.find(':', name_begin);
+    const std::string name = x.substr(name_begin, name_end - name_begin);
+    at = name_end;
+    if (x.compare(name_end, 10, ":/position") != 0) continue;  // one item per frame: its geometry
+    const size_t c = x.rfind(count_key, name_begin);
+    const uint64_t count = std::stoull(x.substr(c + count_key.size()));
+    const fs::path f = dir / name;
     hid_t file = H5Fopen(f.string().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
     EXPECT_GE(file, 0) << f;
     if (file < 0) continue;
@@ -76,7 +83,7 @@ size_t check_index(const fs::path& dir) {
     hid_t space = H5Dget_space(set);
     hsize_t dims[2] = {0, 0};
     H5Sget_simple_extent_dims(space, dims, nullptr);
-    EXPECT_EQ(dims[0], std::stoull((*it)[1].str())) << f;
+    EXPECT_EQ(dims[0], count) << f;
     H5Sclose(space);
     H5Dclose(set);
     H5Fclose(file);
