@@ -136,3 +136,54 @@ __kernel void cloth_xpbd_velocity(__global const float4* x, __global const float
   uint i = get_global_id(0);
   if (i < n) v[i] = (x[i] - x_prev[i]) / h;
 }
+
+/* x, v, pinned, shapes -> nodes closer than `thickness` to a static shape (two float4
+ * each: (a.xyz, kind), (b.xyz, 0); kind 1 box [a, b], 2 sphere centre a radius b.x,
+ * 3 half-space through a with outward normal b) are moved out to that distance; the
+ * velocity loses its inward normal part dv_n and, Coulomb, up to mu |dv_n| of its
+ * tangential part (Bridson et al. 2002, the velocity filter of section 7.2). */
+__kernel void cloth_collide(__global float4* x, __global float4* v, __global const uint* pinned, uint n,
+                            __global const float4* shapes, uint n_shapes, float thickness, float mu) {
+  uint i = get_global_id(0);
+  if (i >= n || pinned[i]) return;
+  float4 xi = x[i], vi = v[i];
+  for (uint s = 0u; s < n_shapes; ++s) {
+    float4 a = shapes[2u * s], b = shapes[2u * s + 1u];
+    float4 nrm = (float4)(0.0f);
+    float depth = -1.0f; /* > 0: penetration below `thickness` */
+    if (a.w == 2.0f) {
+      float4 d = (float4)(xi.xyz - a.xyz, 0.0f);
+      float len = length(d.xyz);
+      depth = b.x + thickness - len;
+      nrm = len > 0.0f ? d / len : (float4)(0.0f, 0.0f, 1.0f, 0.0f);
+    } else if (a.w == 3.0f) {
+      nrm = (float4)(b.xyz, 0.0f);
+      depth = thickness - dot((float4)(xi.xyz - a.xyz, 0.0f), nrm);
+    } else if (a.w == 1.0f) {
+      /* inside the box grown by thickness: out through the nearest face */
+      float4 lo = (float4)(a.xyz - thickness, 0.0f), hi = (float4)(b.xyz + thickness, 0.0f);
+      if (xi.x > lo.x && xi.y > lo.y && xi.z > lo.z && xi.x < hi.x && xi.y < hi.y && xi.z < hi.z) {
+        float dd[6] = {xi.x - lo.x, hi.x - xi.x, xi.y - lo.y, hi.y - xi.y, xi.z - lo.z, hi.z - xi.z};
+        uint best = 0u;
+        for (uint k = 1u; k < 6u; ++k)
+          if (dd[k] < dd[best]) best = k;
+        depth = dd[best];
+        float sign = (best & 1u) ? 1.0f : -1.0f;
+        nrm = (float4)(best / 2u == 0u ? sign : 0.0f, best / 2u == 1u ? sign : 0.0f, best / 2u == 2u ? sign : 0.0f, 0.0f);
+      }
+    }
+    if (depth <= 0.0f) continue;
+    xi += depth * nrm;
+    float vn = dot(vi, nrm);
+    if (vn < 0.0f) {
+      float4 vt = vi - vn * nrm;
+      float t = length(vt.xyz);
+      float keep = t > 0.0f ? fmax(0.0f, 1.0f - mu * (-vn) / t) : 0.0f;
+      vi = keep * vt;
+    }
+  }
+  xi.w = 0.0f;
+  vi.w = 0.0f;
+  x[i] = xi;
+  v[i] = vi;
+}

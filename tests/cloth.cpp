@@ -9,6 +9,7 @@
 
 #include <Eigen/Dense>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -286,6 +287,74 @@ TEST_F(ClothTest, XpbdChainSettlesNearTheStaticSag) {
   const double expect = 0.01 * 9.81 * 55 / 100;
   std::printf("XPBD chain: stretch %.3f mm (static %.3f mm)\n", 1e3 * stretch, 1e3 * expect);
   EXPECT_NEAR(stretch, expect, 0.05 * expect);
+}
+
+TEST_F(ClothTest, SheetDrapesOverASphereWithoutEnteringIt) {
+  // the seed paper's Fig. 4 set-up, reduced: a 1 m sheet (21 x 21 nodes)
+  // dropped from 0.2 m above a sphere of radius 0.3 m onto a floor; both
+  // integrators: no node ever inside the sphere or below the floor by more
+  // than the cloth's thickness, the centre comes to rest on the top
+  for (ClothIntegrator integ : {ClothIntegrator::Explicit, ClothIntegrator::Xpbd}) {
+    const float o[3] = {-0.5f, -0.5f, 0.5f}, u[3] = {1, 0, 0}, v[3] = {0, 1, 0};
+    ClothMesh mesh = make_grid_mesh(o, u, v, 21, 21);
+    ClothParams p;
+    p.integrator = integ;
+    p.k_stretch = 500, p.k_shear = 50, p.k_bend = 1;
+    p.air_damping = 1.0f;
+    p.substeps = 20;
+    p.thickness = 0.01f;
+    p.friction = 0.5f;
+    p.shapes = {cl_float4{{0, 0, 0, 2.0f}}, cl_float4{{0.3f, 0, 0, 0}},  // sphere at the origin
+                cl_float4{{0, 0, -0.3f, 3.0f}}, cl_float4{{0, 0, 1, 0}}};  // floor z = -0.3
+    Cloth c(ctx(), mesh, p, {});
+    ASSERT_GT(c.stable_substep(), 1e-3 / 20 * 1.1);
+    double deepest = 0;
+    for (int s = 0; s < 150; ++s) {  // 1.5 s
+      c.step(0.01f);
+      for (const Point& q : c.positions()) {
+        const double r = std::sqrt(double(q[0]) * q[0] + double(q[1]) * q[1] + double(q[2]) * q[2]);
+        deepest = std::max({deepest, 0.3 - r, -0.3 - double(q[2])});
+      }
+    }
+    const char* name = integ == ClothIntegrator::Xpbd ? "XPBD" : "explicit";
+    EXPECT_LE(deepest, 1e-4) << name << ": a node entered the sphere or the floor";
+    const Point top = c.positions()[10 * 21 + 10];
+    EXPECT_NEAR(top[2], 0.31f, 2e-3) << name << ": the centre rests on the sphere at R + thickness";
+    EXPECT_LT(std::fabs(c.velocities()[10 * 21 + 10][2]), 0.05f) << name;
+    // the rim hangs below the sphere's equator: the sheet draped
+    EXPECT_LT(c.positions()[0][2], 0.0f) << name;
+  }
+}
+
+TEST_F(ClothTest, FrictionHoldsASheetOnAnInclineOnlyBelowItsAngle) {
+  // a small sheet on a 20 degree incline: it stays with mu = 0.5 > tan 20 = 0.36
+  // and slides with mu = 0.2
+  const double th = 20 * M_PI / 180;
+  for (float mu : {0.5f, 0.2f}) {
+    const float o[3] = {-0.05f, -0.05f, 0.011f}, u[3] = {0.1f, 0, 0}, v[3] = {0, 0.1f, 0};
+    ClothMesh mesh = make_grid_mesh(o, u, v, 5, 5);
+    // rotate the sheet onto the incline (about y), the plane through the origin
+    for (Point& q : mesh.vertices) {
+      const double x = q[0], z = q[2];
+      q[0] = float(x * std::cos(th) + z * std::sin(th));
+      q[2] = float(-x * std::sin(th) + z * std::cos(th));
+    }
+    ClothParams p;
+    p.k_stretch = 200, p.k_shear = 20, p.k_bend = 1;
+    p.substeps = 20;
+    p.thickness = 0.01f;
+    p.friction = mu;
+    p.shapes = {cl_float4{{0, 0, 0, 3.0f}}, cl_float4{{float(std::sin(th)), 0, float(std::cos(th)), 0}}};
+    Cloth c(ctx(), mesh, p, {});
+    const Point start = c.positions()[12];
+    for (int s = 0; s < 50; ++s) c.step(0.01f);  // 0.5 s: sliding at g (sin - mu cos) covers > 0.1 m
+    const Point end = c.positions()[12];
+    const double moved = std::hypot(end[0] - start[0], end[2] - start[2]);
+    if (mu > std::tan(th))
+      EXPECT_LT(moved, 0.01) << "mu " << mu << ": the sheet slid";  // it settles by ~3 mm
+    else
+      EXPECT_GT(moved, 0.1) << "mu " << mu << ": the sheet stuck";  // g (sin - mu cos) t^2 / 2 = 0.19 m
+  }
 }
 
 TEST_F(ClothTest, BadMeshesAndPinsAreClearErrors) {

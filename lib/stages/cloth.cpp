@@ -223,6 +223,19 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
   upu(adj_node_, node, "cloth.adj_node");
   upu(pinned_, pin, "cloth.pinned");
   pinned_host_ = pin;
+  if (!p.shapes.empty()) {
+    if (p.shapes.size() % 2) fail(SOAK_ERROR_INTERNAL, "cloth: shapes come in pairs of float4");
+    for (size_t k = 0; k < p.shapes.size(); k += 2) {
+      const float kind = p.shapes[k].s[3];
+      if (kind != 1.0f && kind != 2.0f && kind != 3.0f)
+        fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: shape " + std::to_string(k / 2) + " has an unknown kind");
+    }
+    if (!(p.thickness >= 0.0f) || !(p.friction >= 0.0f))
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: thickness and friction must be >= 0");
+    collide_ = Kernel(ctx, "cloth", "cloth_collide");
+    shapes_ = Buffer<cl_float4>(ctx, p.shapes.size(), "cloth.shapes");
+    shapes_.write(p.shapes);
+  }
   if (p.integrator == ClothIntegrator::Xpbd) {
     if (p.xpbd_iterations < 1) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: xpbd_iterations must be >= 1");
     predict_ = Kernel(ctx, "cloth", "cloth_xpbd_predict");
@@ -260,6 +273,12 @@ void Cloth::upload_inverse_masses() {
   inv_mass_.write(w);
 }
 
+void Cloth::collide() {
+  if (p_.shapes.empty()) return;
+  collide_.args(x_, v_, pinned_, cl_uint(n_), shapes_, cl_uint(p_.shapes.size() / 2), p_.thickness, p_.friction)
+      .run(n_);
+}
+
 double Cloth::stable_substep() const {
   // omega_max^2 <= max_i 2 sum_j k_ij / m_i (Gershgorin on M^-1 K; method.md section 5)
   double w2 = 0;
@@ -285,6 +304,7 @@ ClothStepStats Cloth::step(float dt) {
       xpbd_gather_.args(x_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_)).run(n_);
     }
     xpbd_velocity_.args(x_, x2_, v_, cl_uint(n_), h).run(n_);
+    collide();
   }
   for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Explicit; ++s) {
     substep_.args(x_, v_, m_solid_, m_liquid_, adj_off_, adj_node_, adj_rest_, adj_k_, pinned_, cl_uint(n_), g,
@@ -292,6 +312,7 @@ ClothStepStats Cloth::step(float dt) {
         .run(n_);
     x_.swap(x2_);
     v_.swap(v2_);
+    collide();
   }
   // one small readback per step: max speed, non-finite nodes, max strain
   const cl_uint W = cl_uint(scan_.chunks_for(n_)), chunk = cl_uint((n_ + W - 1) / W);

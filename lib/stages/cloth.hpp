@@ -63,6 +63,12 @@ struct ClothParams {
   float air_damping = 0.0f;     // 1/s, on every node's velocity
   float gravity[3] = {0.0f, 0.0f, -9.81f};
   uint32_t substeps = 10;       // per step
+  // Static shapes the nodes collide with, two float4 each: (a.xyz, kind),
+  // (b.xyz, 0); kind 1 box [a, b], 2 sphere (centre a, radius b.x), 3
+  // half-space through a with outward unit normal b.  Nodes keep `thickness`
+  // from them; `friction` is the Coulomb coefficient.
+  std::vector<cl_float4> shapes;
+  float thickness = 0.005f, friction = 0.3f;
   // A step fails (SOAK_ERROR_NUMERICAL) past these: non-finite state, a
   // spring strained beyond max_strain, a node faster than max_speed.
   float max_strain = 10.0f, max_speed = 100.0f;
@@ -105,6 +111,9 @@ class Cloth {
   void upload_inverse_masses();
   Kernel substep_, health_;
   Kernel predict_, xpbd_springs_, xpbd_gather_, xpbd_velocity_;  // XPBD only
+  Kernel collide_;                                               // with shapes only
+  Buffer<cl_float4> shapes_;
+  void collide();
   Buffer<cl_uint2> ends_;
   Buffer<cl_float> spring_rest_, compliance_, beta_, inv_mass_, lambda_;
   Buffer<cl_float4> corr_;
