@@ -139,7 +139,8 @@ __kernel void cloth_xpbd_velocity(__global const float4* x, __global const float
 
 /* x, v, pinned, shapes -> nodes closer than `thickness` to a static shape (two float4
  * each: (a.xyz, kind), (b.xyz, 0); kind 1 box [a, b], 2 sphere centre a radius b.x,
- * 3 half-space through a with outward normal b) are moved out to that distance; the
+ * 3 half-space through a with outward normal b, 4 the inside of box [a, b], a container)
+ * are moved out to that distance; the
  * velocity loses its inward normal part dv_n and, Coulomb, up to mu |dv_n| of its
  * tangential part (Bridson et al. 2002, the velocity filter of section 7.2). */
 __kernel void cloth_collide(__global float4* x, __global float4* v, __global const uint* pinned, uint n,
@@ -171,6 +172,16 @@ __kernel void cloth_collide(__global float4* x, __global float4* v, __global con
         float sign = (best & 1u) ? 1.0f : -1.0f;
         nrm = (float4)(best / 2u == 0u ? sign : 0.0f, best / 2u == 1u ? sign : 0.0f, best / 2u == 2u ? sign : 0.0f, 0.0f);
       }
+    } else if (a.w == 4.0f) {
+      /* container: the deepest of the six walls the node is too close to */
+      float dd[6] = {a.x + thickness - xi.x, xi.x - (b.x - thickness), a.y + thickness - xi.y,
+                     xi.y - (b.y - thickness), a.z + thickness - xi.z, xi.z - (b.z - thickness)};
+      uint best = 0u;
+      for (uint k = 1u; k < 6u; ++k)
+        if (dd[k] > dd[best]) best = k;
+      depth = dd[best];
+      float sign = (best & 1u) ? -1.0f : 1.0f;
+      nrm = (float4)(best / 2u == 0u ? sign : 0.0f, best / 2u == 1u ? sign : 0.0f, best / 2u == 2u ? sign : 0.0f, 0.0f);
     }
     if (depth <= 0.0f) continue;
     xi += depth * nrm;

@@ -15,6 +15,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <array>
 #include <memory>
 
 namespace soak_cli {
@@ -141,6 +142,29 @@ int run_scene(const RunOptions& o) {
     soak_solver_get_stats(sv.s, &st);
     return st;
   };
+  uint32_t n_cloth = 0;
+  soak_solver_cloth_count(sv.s, &n_cloth);
+  struct ClothBuf {
+    std::vector<soak::io::Vec3> x, v;
+    std::vector<float> m;
+    std::vector<std::array<uint32_t, 3>> tris;
+  };
+  std::vector<ClothBuf> cloth(n_cloth);
+  auto read_cloth = [&](uint32_t k, bool topology) {
+    soak_cloth_state cs;
+    soak_cloth_state_init(&cs);
+    soak_solver_get_cloth(sv.s, k, &cs);  // counts
+    ClothBuf& b = cloth[k];
+    b.x.resize(cs.node_count), b.v.resize(cs.node_count), b.m.resize(cs.node_count);
+    cs.capacity = cs.node_count;
+    cs.positions = b.x[0].data(), cs.velocities = b.v[0].data(), cs.masses = b.m.data();
+    if (topology) {
+      b.tris.resize(cs.triangle_count);
+      cs.triangle_capacity = cs.triangle_count;
+      cs.triangles = b.tris[0].data();
+    }
+    if (soak_solver_get_cloth(sv.s, k, &cs) < 0) throw std::runtime_error(soak_context_last_error(c.ctx));
+  };
   auto write_frame = [&]() {
     soak_solver_stats st = stats();
     const size_t n = st.particles_active;
@@ -156,6 +180,10 @@ int run_scene(const RunOptions& o) {
     soak::io::ParticleFrame f;
     f.time = st.time;
     f.position = &x, f.velocity = &v, f.density = &rho, f.mass = &m, f.id = &id;
+    for (uint32_t k = 0; k < n_cloth; ++k) {
+      read_cloth(k, false);
+      f.meshes.push_back({"cloth" + std::to_string(k), &cloth[k].x, &cloth[k].v, &cloth[k].m});
+    }
     f.attributes = {{"step", double(st.steps)},
                     {"mass_initial", st.mass_initial},
                     {"mass_active", st.mass_active},
@@ -172,6 +200,10 @@ int run_scene(const RunOptions& o) {
     std::vector<soak::io::Vec3> b(nb);
     soak_solver_get_boundary(sv.s, nb ? b[0].data() : nullptr, nb, &nb);
     if (nb) writer->write_static("boundary", b);
+    for (uint32_t k = 0; k < n_cloth; ++k) {
+      read_cloth(k, true);
+      writer->add_mesh_series("cloth" + std::to_string(k), cloth[k].tris, cloth[k].x.size());
+    }
     if (!o.resume.empty()) {
       json meta;
       std::vector<uint8_t> blob;
@@ -273,6 +305,7 @@ int run_scene(const RunOptions& o) {
       {"sim_time", st.time},
       {"wall_s", wall()},
       {"stage_s", stage},
+      {"cloths", n_cloth},
       {"particles", {{"initial", st.particles_initial}, {"final", st.particles_active}, {"emitted", st.particles_emitted},
                      {"removed", st.particles_removed}, {"boundary", st.boundary_particles}}},
       {"mass", {{"initial", st.mass_initial}, {"final", st.mass_active}, {"emitted", st.mass_emitted},

@@ -396,3 +396,81 @@ TEST_F(SolverTest, ASceneBuildsOnlyTheProgramsItNeeds) {
   std::swap(mine, ctx_);
   soak_context_destroy(mine);
 }
+
+TEST_F(SolverTest, ClothOnlySceneHangsFromItsPinsAndCheckpoints) {
+  soak_scene* s = scene(1.0f / 200, 0.0f);  // no fluid: the cloth steps at the scene's dt
+  const float lo[3] = {-0.1f, -0.1f, -0.5f}, hi[3] = {0.1f, 0.1f, -0.3f};
+  box(s, lo, hi, false);  // an obstacle the sheet falls onto
+  soak_cloth_desc c;
+  soak_cloth_desc_init(&c);
+  c.origin[0] = -0.25f, c.origin[2] = 0.0f;
+  c.u[0] = 0.5f, c.v[1] = 0.5f;
+  c.grid_nu = 11, c.grid_nv = 11;
+  c.k_stretch = 500, c.k_shear = 50, c.k_bend = 5;
+  c.air_damping = 1.0f;
+  c.substeps = 20;
+  c.pin_preset = SOAK_CLOTH_PIN_TOP_CORNERS;
+  c.label = "cloths[0]";
+  ASSERT_EQ(soak_scene_add_cloth(s, &c), SOAK_OK) << err();
+  soak_solver* v = solver(s);
+  uint32_t count = 0;
+  ASSERT_EQ(soak_solver_cloth_count(v, &count), SOAK_OK);
+  ASSERT_EQ(count, 1u);
+  auto nodes = [&](soak_solver* sv) {
+    std::vector<float> x(3 * 121), m(121);
+    std::vector<uint32_t> t(3 * 200);
+    soak_cloth_state cs;
+    soak_cloth_state_init(&cs);
+    cs.capacity = 121, cs.positions = x.data(), cs.masses = m.data();
+    cs.triangle_capacity = 200, cs.triangles = t.data();
+    EXPECT_EQ(soak_solver_get_cloth(sv, 0, &cs), SOAK_OK) << err();
+    EXPECT_EQ(cs.node_count, 121u);
+    EXPECT_EQ(cs.triangle_count, 200u);
+    double total = 0;
+    for (float mi : m) total += mi;
+    EXPECT_NEAR(total, 0.25 * 0.2, 1e-6);  // area x areal density
+    return x;
+  };
+  const std::vector<float> x0 = nodes(v);
+  for (int i = 0; i < 100; ++i) ASSERT_EQ(soak_solver_step(v, nullptr), SOAK_OK) << err();
+  size_t size = 0;
+  ASSERT_EQ(soak_solver_checkpoint_size(v, &size), SOAK_OK);
+  std::vector<uint8_t> blob(size);
+  ASSERT_EQ(soak_solver_save_checkpoint(v, blob.data(), size), SOAK_OK);
+  for (int i = 0; i < 100; ++i) ASSERT_EQ(soak_solver_step(v, nullptr), SOAK_OK) << err();
+  const std::vector<float> x1 = nodes(v);
+  // the pinned corners (nodes 110 and 120) stay, the free corner 0 falls
+  for (int k : {110, 120})
+    for (int a = 0; a < 3; ++a) EXPECT_EQ(x1[3 * k + a], x0[3 * k + a]);
+  EXPECT_LT(x1[2], x0[2] - 0.2f);
+  // nothing inside the obstacle (grown by the 5 mm thickness)
+  for (int k = 0; k < 121; ++k) {
+    const float* q = &x1[3 * k];
+    const bool inside = q[0] > lo[0] - 0.0049f && q[0] < hi[0] + 0.0049f && q[1] > lo[1] - 0.0049f &&
+                        q[1] < hi[1] + 0.0049f && q[2] > lo[2] - 0.0049f && q[2] < hi[2] + 0.0049f;
+    EXPECT_FALSE(inside) << "node " << k;
+  }
+  soak_solver_stats st = stats(v);
+  EXPECT_EQ(st.particles_active, 0u);
+  EXPECT_GT(st.stage_seconds[SOAK_STAGE_CLOTH], 0);
+  EXPECT_NEAR(st.time, 1.0, 1e-5);
+  // a checkpoint continues bitwise
+  soak_solver* w = solver(s);
+  ASSERT_EQ(soak_solver_load_checkpoint(w, blob.data(), size), SOAK_OK) << err();
+  for (int i = 0; i < 100; ++i) ASSERT_EQ(soak_solver_step(w, nullptr), SOAK_OK) << err();
+  const std::vector<float> x2 = nodes(w);
+  EXPECT_EQ(std::memcmp(x1.data(), x2.data(), x1.size() * sizeof(float)), 0);
+
+  Expect e;
+  soak_cloth_desc bad = c;
+  bad.grid_nu = 1;
+  EXPECT_EQ(soak_scene_add_cloth(s, &bad), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "cloths[0]") && contains(err(), "grid_nu")) << err();
+  bad = c;
+  const uint32_t far[1] = {500};
+  bad.pin_count = 1, bad.pin_indices = far;
+  ASSERT_EQ(soak_scene_add_cloth(s, &bad), SOAK_OK);
+  soak_solver* none = nullptr;
+  EXPECT_EQ(soak_solver_create(ctx_, s, &none), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "cloths[0]") && contains(err(), "node 500 does not exist")) << err();
+}

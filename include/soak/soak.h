@@ -397,7 +397,8 @@ enum {
   SOAK_STAGE_PRESSURE = 4,    /* constant-density solve */
   SOAK_STAGE_INTEGRATE = 5,   /* health checks, advection */
   SOAK_STAGE_LIFECYCLE = 6,   /* emission and removal */
-  SOAK_STAGE_COUNT = 7
+  SOAK_STAGE_CLOTH = 7,       /* cloth substeps and collisions */
+  SOAK_STAGE_COUNT = 8
 };
 SOAK_API const char* soak_stage_name(soak_stage stage); /* "neighbors", ...; NULL if unknown */
 
@@ -490,6 +491,89 @@ SOAK_API soak_status soak_solver_get_boundary(soak_solver* solver, float* positi
 SOAK_API soak_status soak_solver_checkpoint_size(soak_solver* solver, size_t* size);
 SOAK_API soak_status soak_solver_save_checkpoint(soak_solver* solver, void* data, size_t size);
 SOAK_API soak_status soak_solver_load_checkpoint(soak_solver* solver, const void* data, size_t size);
+
+/* ---- cloth ------------------------------------------------------------- */
+
+typedef uint32_t soak_cloth_integrator;
+enum {
+  SOAK_CLOTH_EXPLICIT = 0, /* semi-implicit Euler substeps: stable below 2/omega_max only (reported beyond) */
+  SOAK_CLOTH_XPBD = 1      /* XPBD, Jacobi iterations: stable at any substep, softer when under-iterated */
+};
+
+typedef uint32_t soak_cloth_pins;
+enum {
+  SOAK_CLOTH_PIN_NONE = 0,
+  SOAK_CLOTH_PIN_CORNERS = 1,     /* grids: the 4 corners */
+  SOAK_CLOTH_PIN_TOP_CORNERS = 2, /* grids: both ends of the last row (v = 1) */
+  SOAK_CLOTH_PIN_TOP_EDGE = 3,    /* grids: the last row */
+  SOAK_CLOTH_PIN_ALL_EDGES = 4    /* grids: every border node */
+};
+
+/* A mass-spring cloth: a generated grid (mesh_vertices NULL) of grid_nu x
+ * grid_nv nodes spanning origin + a u + b v, or a triangle mesh (copied).
+ * Pins combine: a preset, a list of node indices, and every node inside
+ * [pin_box_min, pin_box_max] when that box is non-empty.  Collisions: with
+ * the scene's box and sphere boundaries (containers from the inside). */
+typedef struct soak_cloth_desc {
+  uint32_t struct_size;
+  soak_cloth_integrator integrator;
+  float origin[3], u[3], v[3];        /* grid */
+  uint32_t grid_nu, grid_nv;          /* grid nodes per side, >= 2 */
+  uint32_t vertex_count, triangle_count;
+  const float* mesh_vertices;         /* vertex_count * 3, or NULL for the grid */
+  const uint32_t* mesh_indices;       /* triangle_count * 3 */
+  float areal_density;                /* kg/m^2; _init(): 0.2 */
+  float k_stretch, k_shear, k_bend;   /* N/m; _init(): 1000, 100, 10 */
+  float spring_damping;               /* N s/m along springs (explicit only) */
+  float air_damping;                  /* 1/s */
+  uint32_t substeps;                  /* per fluid step; _init(): 10 */
+  uint32_t xpbd_iterations;           /* per substep; _init(): 20 */
+  float thickness;                    /* m kept from shapes; _init(): 0.005 */
+  float friction;                     /* Coulomb coefficient; _init(): 0.3 */
+  soak_cloth_pins pin_preset;
+  uint32_t pin_count;
+  const uint32_t* pin_indices;        /* pin_count node indices (copied) */
+  float pin_box_min[3], pin_box_max[3];
+  const char* label;                  /* optional, copied */
+} soak_cloth_desc;
+
+static inline void soak_cloth_desc_init(soak_cloth_desc* d) {
+  memset(d, 0, sizeof(*d));
+  d->struct_size = (uint32_t)sizeof(*d);
+  d->areal_density = 0.2f;
+  d->k_stretch = 1000.0f;
+  d->k_shear = 100.0f;
+  d->k_bend = 10.0f;
+  d->substeps = 10;
+  d->xpbd_iterations = 20;
+  d->thickness = 0.005f;
+  d->friction = 0.3f;
+}
+
+SOAK_API soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc);
+
+/* Cloth `index` (in the order added): its triangles (written once) and its
+ * nodes now.  Any pointer may be NULL; SOAK_TRUNCATED when capacity is short. */
+typedef struct soak_cloth_state {
+  uint32_t struct_size;
+  uint32_t capacity;            /* nodes the arrays hold */
+  uint32_t node_count;          /* out */
+  uint32_t triangle_capacity;   /* triangles the index array holds */
+  uint32_t triangle_count;      /* out */
+  uint32_t reserved0;
+  float* positions;             /* capacity * 3 */
+  float* velocities;            /* capacity * 3 */
+  float* masses;                /* capacity: solid + held liquid, kg */
+  uint32_t* triangles;          /* triangle_capacity * 3 */
+} soak_cloth_state;
+
+static inline void soak_cloth_state_init(soak_cloth_state* s) {
+  memset(s, 0, sizeof(*s));
+  s->struct_size = (uint32_t)sizeof(*s);
+}
+
+SOAK_API soak_status soak_solver_cloth_count(soak_solver* solver, uint32_t* count);
+SOAK_API soak_status soak_solver_get_cloth(soak_solver* solver, uint32_t index, soak_cloth_state* state);
 
 #ifdef __cplusplus
 }

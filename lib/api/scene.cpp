@@ -229,4 +229,64 @@ soak_status soak_scene_add_emitter(soak_scene* scene, const soak_emitter_desc* d
   });
 }
 
+soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc) {
+  return guard(scene ? scene->ctx : nullptr, "soak_scene_add_cloth", [&] {
+    soak_cloth_desc d = copy_in(desc, sizeof(soak_cloth_desc), "desc");
+    const std::string w = label_or(d.label, "cloth " + std::to_string(scene->spec.cloths.size()));
+    ClothSpec c;
+    c.label = w;
+    if (d.integrator != SOAK_CLOTH_EXPLICIT && d.integrator != SOAK_CLOTH_XPBD)
+      bad(w, "unknown integrator " + std::to_string(d.integrator));
+    c.integrator = d.integrator;
+    if (d.mesh_vertices) {
+      if (d.vertex_count < 3 || d.triangle_count < 1 || !d.mesh_indices)
+        bad(w, "a mesh needs at least 3 vertices, 1 triangle and its indices");
+      c.grid = false;
+      for (uint32_t i = 0; i < d.vertex_count; ++i) {
+        if (!finite3(d.mesh_vertices + 3 * size_t(i))) bad(w, "vertex " + std::to_string(i) + " is not finite");
+        c.vertices.push_back(vec(d.mesh_vertices + 3 * size_t(i)));
+      }
+      for (uint32_t t = 0; t < d.triangle_count; ++t) {
+        const uint32_t* ix = d.mesh_indices + 3 * size_t(t);
+        c.triangles.push_back({ix[0], ix[1], ix[2]});
+      }
+      if (d.pin_preset != SOAK_CLOTH_PIN_NONE) bad(w, "pin presets need a generated grid; give pin indices or a box");
+    } else {
+      need_finite3(w, "origin", d.origin);
+      need_finite3(w, "u", d.u);
+      need_finite3(w, "v", d.v);
+      if (!(norm(d.u) > 0) || !(norm(d.v) > 0)) bad(w, "u and v must be non-zero");
+      if (d.grid_nu < 2 || d.grid_nv < 2) bad(w, "grid_nu and grid_nv must be at least 2");
+      if (uint64_t(d.grid_nu) * d.grid_nv > (1u << 26)) bad(w, "more than 2^26 grid nodes");
+      c.origin = vec(d.origin), c.u = vec(d.u), c.v = vec(d.v);
+      c.nu = d.grid_nu, c.nv = d.grid_nv;
+    }
+    need_positive(w, "areal_density", d.areal_density);
+    need_nonnegative(w, "k_stretch", d.k_stretch);
+    need_nonnegative(w, "k_shear", d.k_shear);
+    need_nonnegative(w, "k_bend", d.k_bend);
+    need_nonnegative(w, "spring_damping", d.spring_damping);
+    need_nonnegative(w, "air_damping", d.air_damping);
+    need_nonnegative(w, "thickness", d.thickness);
+    need_nonnegative(w, "friction", d.friction);
+    if (d.substeps < 1 || d.substeps > 100000) bad(w, "substeps must be in [1, 100000]");
+    if (d.xpbd_iterations < 1 || d.xpbd_iterations > 10000) bad(w, "xpbd_iterations must be in [1, 10000]");
+    if (d.pin_preset > SOAK_CLOTH_PIN_ALL_EDGES) bad(w, "unknown pin preset " + std::to_string(d.pin_preset));
+    if (d.pin_count && !d.pin_indices) bad(w, "pin_indices is NULL with pin_count > 0");
+    c.areal_density = d.areal_density, c.k_stretch = d.k_stretch, c.k_shear = d.k_shear, c.k_bend = d.k_bend;
+    c.spring_damping = d.spring_damping, c.air_damping = d.air_damping;
+    c.substeps = d.substeps, c.xpbd_iterations = d.xpbd_iterations;
+    c.thickness = d.thickness, c.friction = d.friction;
+    c.pin_preset = d.pin_preset;
+    c.pins.assign(d.pin_indices, d.pin_indices + d.pin_count);
+    need_finite3(w, "pin_box_min", d.pin_box_min);
+    need_finite3(w, "pin_box_max", d.pin_box_max);
+    c.pin_box = d.pin_box_min[0] < d.pin_box_max[0] || d.pin_box_min[1] < d.pin_box_max[1] ||
+                d.pin_box_min[2] < d.pin_box_max[2];
+    c.pin_box_min = vec(d.pin_box_min), c.pin_box_max = vec(d.pin_box_max);
+    scene->spec.cloths.push_back(std::move(c));
+    return soak_status(SOAK_OK);
+  });
+}
+
 }  // extern "C"

@@ -14,7 +14,7 @@ using namespace soak::api;
 static_assert(size_t(SOAK_STAGE_NEIGHBORS) == size_t(kNeighbors) && size_t(SOAK_STAGE_DENSITY) == size_t(kDensity) &&
                   size_t(SOAK_STAGE_DIVERGENCE) == size_t(kDivergence) && size_t(SOAK_STAGE_FORCES) == size_t(kForces) &&
                   size_t(SOAK_STAGE_PRESSURE) == size_t(kPressure) && size_t(SOAK_STAGE_INTEGRATE) == size_t(kIntegrate) &&
-                  size_t(SOAK_STAGE_LIFECYCLE) == size_t(kLifecycle) && size_t(SOAK_STAGE_COUNT) == size_t(kStageCount),
+                  size_t(SOAK_STAGE_LIFECYCLE) == size_t(kLifecycle) && size_t(SOAK_STAGE_CLOTH) == size_t(kCloth) && size_t(SOAK_STAGE_COUNT) == size_t(kStageCount),
               "soak_stage and soak::Stage must agree");
 
 soak_solver::~soak_solver() = default;
@@ -34,6 +34,7 @@ const char* soak_stage_name(soak_stage stage) {
     case SOAK_STAGE_PRESSURE: return "pressure";
     case SOAK_STAGE_INTEGRATE: return "integrate";
     case SOAK_STAGE_LIFECYCLE: return "lifecycle";
+    case SOAK_STAGE_CLOTH: return "cloth";
     default: return nullptr;
   }
 }
@@ -66,7 +67,7 @@ soak_status soak_solver_step(soak_solver* solver, soak_step_info* info) {
       soak_step_info_init(&o);
       o.density_iterations = f.density_iterations;
       o.divergence_iterations = f.divergence_iterations;
-      o.particles = uint32_t(solver->impl->fluid()->count());
+      o.particles = solver->impl->fluid() ? uint32_t(solver->impl->fluid()->count()) : 0;
       o.step = solver->impl->totals().steps;
       o.time = r.time;
       o.dt = f.dt;
@@ -97,13 +98,13 @@ soak_status soak_solver_get_stats(soak_solver* solver, soak_solver_stats* stats)
     o.steps = t.steps;
     o.time = p.time();
     o.particles_initial = t.particles_initial;
-    o.particles_active = p.fluid()->count();
+    o.particles_active = p.fluid() ? p.fluid()->count() : 0;
     o.particles_emitted = t.emitted;
     o.particles_removed = t.removed;
     o.capacity = p.capacity();
     o.boundary_particles = p.boundary_points().size();
     o.mass_initial = t.mass_initial;
-    o.mass_active = p.fluid()->total_mass();
+    o.mass_active = p.fluid() ? p.fluid()->total_mass() : 0.0;
     o.mass_emitted = t.mass_emitted;
     o.mass_left_domain = t.mass_left_domain;
     const double n = t.steps ? double(t.steps) : 1.0;
@@ -125,6 +126,10 @@ soak_status soak_solver_get_stats(soak_solver* solver, soak_solver_stats* stats)
 soak_status soak_solver_get_particles(soak_solver* solver, soak_particles* out) {
   return guard(ctx_of(solver), "soak_solver_get_particles", [&] {
     soak_particles d = copy_in(out, sizeof(soak_particles), "particles");
+    if (!solver->impl->fluid()) {
+      out->count = 0;
+      return soak_status(SOAK_OK);
+    }
     const Dfsph& f = *solver->impl->fluid();
     const size_t n = f.count();
     out->count = uint32_t(n);
@@ -183,6 +188,41 @@ soak_status soak_solver_load_checkpoint(soak_solver* solver, const void* data, s
   return guard(ctx_of(solver), "soak_solver_load_checkpoint", [&] {
     if (!data) fail(SOAK_ERROR_INVALID_ARGUMENT, "data is NULL");
     solver->impl->load(static_cast<const uint8_t*>(data), size);
+    return soak_status(SOAK_OK);
+  });
+}
+
+soak_status soak_solver_cloth_count(soak_solver* solver, uint32_t* count) {
+  return guard(ctx_of(solver), "soak_solver_cloth_count", [&] {
+    if (!count) fail(SOAK_ERROR_INVALID_ARGUMENT, "count is NULL");
+    *count = uint32_t(solver->impl->cloth_count());
+    return soak_status(SOAK_OK);
+  });
+}
+
+soak_status soak_solver_get_cloth(soak_solver* solver, uint32_t index, soak_cloth_state* state) {
+  return guard(ctx_of(solver), "soak_solver_get_cloth", [&] {
+    soak_cloth_state d = copy_in(state, sizeof(soak_cloth_state), "state");
+    if (index >= solver->impl->cloth_count())
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth " + std::to_string(index) + " does not exist (the scene has " +
+                                            std::to_string(solver->impl->cloth_count()) + ")");
+    const Cloth& c = solver->impl->cloth(index);
+    const auto& tris = solver->impl->cloth_topology(index).triangles;
+    const size_t n = c.nodes();
+    state->node_count = uint32_t(n);
+    state->triangle_count = uint32_t(tris.size());
+    const size_t k = std::min<size_t>(n, d.capacity);
+    auto vec3 = [&](float* dst, const std::vector<Point>& src) {
+      for (size_t i = 0; i < k; ++i) std::memcpy(dst + 3 * i, src[i].data(), 3 * sizeof(float));
+    };
+    if (d.positions) vec3(d.positions, c.positions());
+    if (d.velocities) vec3(d.velocities, c.velocities());
+    if (d.masses) std::copy_n(c.masses().begin(), k, d.masses);
+    if (d.triangles)
+      for (size_t t = 0; t < std::min<size_t>(tris.size(), d.triangle_capacity); ++t)
+        std::memcpy(d.triangles + 3 * t, tris[t].data(), 3 * sizeof(uint32_t));
+    if (d.capacity < n || (d.triangles && d.triangle_capacity < tris.size()))
+      return solver->ctx->record("soak_solver_get_cloth", SOAK_TRUNCATED, "capacity too small for the cloth");
     return soak_status(SOAK_OK);
   });
 }

@@ -83,6 +83,14 @@ void XdmfWriter::write_static(const std::string& name, const std::vector<Vec3>& 
   write_index();
 }
 
+void XdmfWriter::add_mesh_series(const std::string& name, const std::vector<std::array<uint32_t, 3>>& triangles,
+                                 size_t nodes) {
+  H5File f((fs::path(dir_) / (name + ".h5")).string());
+  f.dataset("triangles", H5T_NATIVE_UINT32, triangles.data(), triangles.size(), 3);
+  f.close();
+  meshes_.push_back({name, triangles.size(), nodes});
+}
+
 std::string XdmfWriter::write_frame(const ParticleFrame& fr) {
   if (!fr.position) fail(SOAK_ERROR_INVALID_ARGUMENT, "output frame without positions");
   const size_t n = fr.position->size();
@@ -95,6 +103,15 @@ std::string XdmfWriter::write_frame(const ParticleFrame& fr) {
   check(fr.density, "density");
   check(fr.mass, "mass");
   check(fr.id, "id");
+  if (fr.meshes.size() != meshes_.size())
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "output frame: " + std::to_string(fr.meshes.size()) + " meshes, " +
+                                          std::to_string(meshes_.size()) + " registered");
+  for (size_t k = 0; k < meshes_.size(); ++k) {
+    const MeshFrame& m = fr.meshes[k];
+    if (m.name != meshes_[k].name || !m.position || !m.velocity || !m.mass || m.position->size() != meshes_[k].nodes ||
+        m.velocity->size() != meshes_[k].nodes || m.mass->size() != meshes_[k].nodes)
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "output frame: mesh '" + meshes_[k].name + "' is missing or has other lengths");
+  }
   char rel[64];
   std::snprintf(rel, sizeof rel, "frames/frame_%06zu.h5", frames_.size() + 1);
   H5File f((fs::path(dir_) / rel).string());
@@ -106,6 +123,11 @@ std::string XdmfWriter::write_frame(const ParticleFrame& fr) {
   optional(fr.density, "density", H5T_NATIVE_FLOAT, 1);
   optional(fr.mass, "mass", H5T_NATIVE_FLOAT, 1);
   optional(fr.id, "id", H5T_NATIVE_UINT32, 1);
+  for (const MeshFrame& m : fr.meshes) {
+    f.dataset((m.name + "_position").c_str(), H5T_NATIVE_FLOAT, m.position->data(), m.position->size(), 3);
+    f.dataset((m.name + "_velocity").c_str(), H5T_NATIVE_FLOAT, m.velocity->data(), m.velocity->size(), 3);
+    f.dataset((m.name + "_mass").c_str(), H5T_NATIVE_FLOAT, m.mass->data(), m.mass->size(), 1);
+  }
   f.attribute("time", fr.time);
   for (const auto& [k, v] : fr.attributes) f.attribute(k, v);
   f.close();  // the frame is complete on disk before the index names it
@@ -146,6 +168,22 @@ void XdmfWriter::write_index() const {
     x << "</Grid>\n";
   }
   x << "</Grid>\n";
+  for (const MeshSeries& m : meshes_) {
+    x << "<Grid Name=\"" << m.name << "\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+    for (const FrameEntry& e : frames_) {
+      x << "<Grid Name=\"" << m.name << "\" GridType=\"Uniform\">\n<Time Value=\"" << e.time << "\"/>\n";
+      x << "<Topology TopologyType=\"Triangle\" NumberOfElements=\"" << m.triangles << "\">"
+        << item(m.name + ".h5", "triangles", m.triangles, 3, "UInt", 4) << "</Topology>\n";
+      x << "<Geometry GeometryType=\"XYZ\">" << item(e.file, (m.name + "_position").c_str(), m.nodes, 3, "Float", 4)
+        << "</Geometry>\n";
+      x << "<Attribute Name=\"velocity\" AttributeType=\"Vector\" Center=\"Node\">"
+        << item(e.file, (m.name + "_velocity").c_str(), m.nodes, 3, "Float", 4) << "</Attribute>\n";
+      x << "<Attribute Name=\"mass\" AttributeType=\"Scalar\" Center=\"Node\">"
+        << item(e.file, (m.name + "_mass").c_str(), m.nodes, 1, "Float", 4) << "</Attribute>\n";
+      x << "</Grid>\n";
+    }
+    x << "</Grid>\n";
+  }
   for (const auto& [name, count] : statics_) {
     x << "<Grid Name=\"" << name << "\" GridType=\"Uniform\">\n";
     x << "<Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << count << "\"/>\n";

@@ -16,6 +16,14 @@ namespace soak::io {
 
 using Vec3 = std::array<float, 3>;
 
+// One mesh's nodes in a frame (a cloth): same-length arrays.
+struct MeshFrame {
+  std::string name;                              // as registered with add_mesh_series
+  const std::vector<Vec3>* position = nullptr;   // required
+  const std::vector<Vec3>* velocity = nullptr;   // required
+  const std::vector<float>* mass = nullptr;      // required
+};
+
 struct ParticleFrame {
   double time = 0;
   const std::vector<Vec3>* position = nullptr;  // required
@@ -24,6 +32,7 @@ struct ParticleFrame {
   const std::vector<float>* mass = nullptr;
   const std::vector<uint32_t>* id = nullptr;
   std::vector<std::pair<std::string, double>> attributes;  // e.g. mass budget, stored on the frame
+  std::vector<MeshFrame> meshes;  // every registered mesh series, every frame
 };
 
 class XdmfWriter {
@@ -32,6 +41,11 @@ class XdmfWriter {
   explicit XdmfWriter(const std::string& dir, const std::string& name = "fluid");
   // A point set written once (boundary particles), shown in every frame.
   void write_static(const std::string& name, const std::vector<Vec3>& position);
+  // A triangle mesh whose nodes move (a cloth): the triangles are written once
+  // (<name>.h5), the nodes with every frame (<name>_position, _velocity,
+  // _mass in the frame file); the index shows it as its own time series.
+  void add_mesh_series(const std::string& name, const std::vector<std::array<uint32_t, 3>>& triangles,
+                       size_t nodes);
   // Appends a frame and rewrites the index; returns the frame's file.
   std::string write_frame(const ParticleFrame& frame);
 
@@ -54,6 +68,11 @@ class XdmfWriter {
   std::string dir_, name_, index_;
   std::vector<FrameEntry> frames_;
   std::vector<std::pair<std::string, size_t>> statics_;  // name, count (file = <name>.h5)
+  struct MeshSeries {
+    std::string name;
+    size_t triangles, nodes;
+  };
+  std::vector<MeshSeries> meshes_;
 };
 
 }  // namespace soak::io

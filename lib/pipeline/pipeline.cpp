@@ -124,6 +124,17 @@ uint64_t fingerprint(const SceneSpec& s) {
   }
   for (const EmitterSpec& e : s.emitters)
     f.pod(e.position), f.pod(e.direction), f.pod(e.radius), f.pod(e.speed), f.pod(e.start), f.pod(e.end);
+  for (const ClothSpec& c : s.cloths) {
+    f.pod(c.integrator), f.pod(c.grid), f.pod(c.origin), f.pod(c.u), f.pod(c.v), f.pod(c.nu), f.pod(c.nv);
+    f.bytes(c.vertices.data(), c.vertices.size() * sizeof(Vec3f));
+    f.bytes(c.triangles.data(), c.triangles.size() * sizeof(c.triangles[0]));
+    for (float v : {c.areal_density, c.k_stretch, c.k_shear, c.k_bend, c.spring_damping, c.air_damping, c.thickness,
+                    c.friction})
+      f.pod(v);
+    f.pod(c.substeps), f.pod(c.xpbd_iterations), f.pod(c.pin_preset), f.pod(c.pin_box), f.pod(c.pin_box_min),
+        f.pod(c.pin_box_max);
+    f.bytes(c.pins.data(), c.pins.size() * sizeof(uint32_t));
+  }
   return f.h;
 }
 
@@ -147,7 +158,68 @@ std::vector<Point> sample_block(const BlockSpec& b, float r) {
 
 Pipeline::Pipeline(Context& ctx, const SceneSpec& scene)
     : ctx_(ctx), scene_(scene), fingerprint_(fingerprint(scene)), clock_(ctx) {
-  if (!scene.has_fluid) fail(SOAK_ERROR_SCENE, "the scene has no fluid: nothing to simulate");
+  if (!scene.has_fluid && scene.cloths.empty())
+    fail(SOAK_ERROR_SCENE, "the scene has neither fluid nor cloth: nothing to simulate");
+  if (scene.has_fluid) build_fluid(scene);
+  for (const ClothSpec& c : scene.cloths) build_cloth(c);
+}
+
+void Pipeline::build_cloth(const ClothSpec& c) {
+  ClothMesh mesh;
+  if (c.grid) {
+    mesh = make_grid_mesh(c.origin.data(), c.u.data(), c.v.data(), c.nu, c.nv);
+  } else {
+    mesh.vertices = c.vertices;
+    mesh.triangles = c.triangles;
+  }
+  auto named = [&](auto&& f) {
+    try {
+      return f();
+    } catch (const Error& e) {
+      fail(e.status(), c.label + ": " + e.what());
+    }
+  };
+  named([&] {
+    check_cloth_mesh(mesh);
+    return 0;
+  });
+  std::vector<uint32_t> pins = c.pins;
+  static const char* presets[] = {"", "corners", "top_corners", "top_edge", "all_edges"};
+  if (c.pin_preset) {
+    std::vector<uint32_t> p = named([&] { return pin_preset(mesh, presets[c.pin_preset]); });
+    pins.insert(pins.end(), p.begin(), p.end());
+  }
+  if (c.pin_box) {
+    std::vector<uint32_t> p = named([&] { return pin_box(mesh, c.pin_box_min.data(), c.pin_box_max.data()); });
+    pins.insert(pins.end(), p.begin(), p.end());
+  }
+  ClothParams p;
+  p.integrator = c.integrator == 1 ? ClothIntegrator::Xpbd : ClothIntegrator::Explicit;
+  p.xpbd_iterations = c.xpbd_iterations;
+  p.areal_density = c.areal_density;
+  p.k_stretch = c.k_stretch, p.k_shear = c.k_shear, p.k_bend = c.k_bend;
+  p.spring_damping = c.spring_damping, p.air_damping = c.air_damping;
+  for (int a = 0; a < 3; ++a) p.gravity[a] = scene_.gravity[a];
+  p.substeps = c.substeps;
+  p.thickness = c.thickness, p.friction = c.friction;
+  // the scene's analytic shapes, as the cloth's collision shapes
+  for (const BoundarySpec& b : scene_.boundaries) {
+    if (b.shape == Shape::Box) {
+      p.shapes.push_back(cl_float4{{b.min[0], b.min[1], b.min[2], b.container ? 4.0f : 1.0f}});
+      p.shapes.push_back(cl_float4{{b.max[0], b.max[1], b.max[2], 0.0f}});
+    } else if (b.shape == Shape::Sphere) {
+      p.shapes.push_back(cl_float4{{b.center[0], b.center[1], b.center[2], 2.0f}});
+      p.shapes.push_back(cl_float4{{b.radius, 0.0f, 0.0f, 0.0f}});
+    }
+  }
+  ClothTopology topo;
+  topo.triangles = mesh.triangles;
+  cloth_meshes_.push_back(topo);
+  cloths_.push_back(named([&] { return std::make_unique<Cloth>(ctx_, mesh, p, pins); }));
+}
+
+void Pipeline::build_fluid(const SceneSpec& scene) {
+  Context& ctx = ctx_;
   const FluidSpec& fs = scene.fluid;
   const float r = fs.radius, h = 4.0f * r;
   const float spacing = fs.boundary_spacing > 0 ? fs.boundary_spacing : r;
@@ -271,14 +343,22 @@ StepReport Pipeline::step() {
     StepReport rep;
     clock_.start();
     if (lifecycle_) fluid_->raise_speed(lifecycle_->speed_at(time_));
-    double dt;
-    if (fluid_->count() > 0) {
+    double dt = scene_.dt;
+    if (fluid_ && fluid_->count() > 0) {
       rep.fluid = fluid_->step();
       dt = rep.fluid.dt;
-    } else {
+    } else if (fluid_) {
       dt = fluid_->step_size();
       rep.fluid.dt = dt;
+    } else {
+      rep.fluid.dt = dt;
     }
+    for (auto& c : cloths_) {
+      ClothStepStats cs = c->step(float(dt));
+      rep.cloth_max_speed = std::max(rep.cloth_max_speed, cs.max_speed);
+      rep.cloth_max_strain = std::max(rep.cloth_max_strain, cs.max_strain);
+    }
+    if (!cloths_.empty()) clock_.lap(kCloth);
     if (lifecycle_) {
       if (rep.fluid.leaving_domain > 0) rep.removed = lifecycle_->remove_outside(totals_.mass_left_domain);
       rep.emitted = lifecycle_->emit(time_, dt);
@@ -314,8 +394,12 @@ std::vector<uint8_t> Pipeline::save() const {
   put(out, time_);
   put(out, totals_);
   put(out, clock_.seconds());
-  fluid_->save(out);
+  if (fluid_) fluid_->save(out);
   if (lifecycle_) lifecycle_->save(out);
+  for (const auto& c : cloths_) {
+    for (const Point& q : c->positions()) put(out, q);
+    for (const Point& q : c->velocities()) put(out, q);
+  }
   return out;
 }
 
@@ -337,8 +421,14 @@ void Pipeline::load(const uint8_t* data, size_t size) {
   take(p, end, t);
   take(p, end, tot);
   take(p, end, secs);
-  fluid_->load(p, end);
+  if (fluid_) fluid_->load(p, end);
   if (lifecycle_) lifecycle_->load(p, end);
+  for (auto& c : cloths_) {
+    std::vector<Point> x(c->nodes()), v(c->nodes());
+    for (Point& q : x) take(p, end, q);
+    for (Point& q : v) take(p, end, q);
+    c->set_state(x, v);
+  }
   if (p != end) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: trailing bytes");
   time_ = t;
   totals_ = tot;

@@ -7,6 +7,7 @@
 #include "core/stage_clock.hpp"
 #include "pipeline/scene.hpp"
 #include "stages/boundary.hpp"
+#include "stages/cloth.hpp"
 #include "stages/dfsph.hpp"
 #include "stages/lifecycle.hpp"
 #include "stages/neighbor_search.hpp"
@@ -20,6 +21,11 @@ struct StepReport {
   DfsphStepStats fluid;
   double time = 0;  // after the step
   uint32_t emitted = 0, removed = 0;
+  double cloth_max_speed = 0, cloth_max_strain = 0;
+};
+
+struct ClothTopology {
+  std::vector<std::array<uint32_t, 3>> triangles;
 };
 
 // Totals of a run, as soak_solver_stats reports them.
@@ -45,9 +51,11 @@ class Pipeline {
 
   double time() const { return time_; }
   const RunTotals& totals() const { return totals_; }
-  const Grid& grid() const { return ns_->grid(); }
   size_t capacity() const { return fluid_ ? fluid_->capacity() : 0; }
-  const Dfsph* fluid() const { return fluid_.get(); }
+  const Dfsph* fluid() const { return fluid_.get(); }  // null in a cloth-only scene
+  size_t cloth_count() const { return cloths_.size(); }
+  const Cloth& cloth(size_t i) const { return *cloths_.at(i); }
+  const ClothTopology& cloth_topology(size_t i) const { return cloth_meshes_.at(i); }
   const std::vector<Point>& boundary_points() const { return boundary_points_; }
   StageClock<kStageCount>& clock() { return clock_; }
   uint64_t device_bytes() const;
@@ -57,6 +65,9 @@ class Pipeline {
   void load(const uint8_t* data, size_t size);
 
  private:
+  void build_fluid(const SceneSpec& scene);
+  void build_cloth(const ClothSpec& c);
+
   Context& ctx_;
   SceneSpec scene_;
   uint64_t fingerprint_;
@@ -65,6 +76,8 @@ class Pipeline {
   std::unique_ptr<Dfsph> fluid_;
   std::unique_ptr<Lifecycle> lifecycle_;
   std::vector<Point> boundary_points_;
+  std::vector<std::unique_ptr<Cloth>> cloths_;
+  std::vector<ClothTopology> cloth_meshes_;
   StageClock<kStageCount> clock_;
   double time_ = 0;
   RunTotals totals_;

@@ -47,6 +47,23 @@ struct EmitterSpec {
   std::string label;
 };
 
+struct ClothSpec {
+  uint32_t integrator = 0;  // 0 explicit, 1 XPBD
+  bool grid = true;
+  Vec3f origin{}, u{}, v{};
+  uint32_t nu = 0, nv = 0;
+  std::vector<Vec3f> vertices;
+  std::vector<std::array<uint32_t, 3>> triangles;
+  float areal_density = 0.2f, k_stretch = 1000, k_shear = 100, k_bend = 10, spring_damping = 0, air_damping = 0;
+  uint32_t substeps = 10, xpbd_iterations = 20;
+  float thickness = 0.005f, friction = 0.3f;
+  uint32_t pin_preset = 0;  // soak_cloth_pins
+  std::vector<uint32_t> pins;
+  bool pin_box = false;
+  Vec3f pin_box_min{}, pin_box_max{};
+  std::string label;
+};
+
 struct SceneSpec {
   Vec3f gravity{0, 0, -9.81f};
   Vec3f domain_min{}, domain_max{};  // equal: fitted
@@ -56,6 +73,7 @@ struct SceneSpec {
   std::vector<BlockSpec> blocks;
   std::vector<BoundarySpec> boundaries;
   std::vector<EmitterSpec> emitters;
+  std::vector<ClothSpec> cloths;
 };
 
 // A 64-bit FNV-1a fingerprint of everything that shapes the state, so a

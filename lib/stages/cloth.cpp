@@ -227,7 +227,7 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
     if (p.shapes.size() % 2) fail(SOAK_ERROR_INTERNAL, "cloth: shapes come in pairs of float4");
     for (size_t k = 0; k < p.shapes.size(); k += 2) {
       const float kind = p.shapes[k].s[3];
-      if (kind != 1.0f && kind != 2.0f && kind != 3.0f)
+      if (kind != 1.0f && kind != 2.0f && kind != 3.0f && kind != 4.0f)
         fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: shape " + std::to_string(k / 2) + " has an unknown kind");
     }
     if (!(p.thickness >= 0.0f) || !(p.friction >= 0.0f))

@@ -65,7 +65,8 @@ struct ClothParams {
   uint32_t substeps = 10;       // per step
   // Static shapes the nodes collide with, two float4 each: (a.xyz, kind),
   // (b.xyz, 0); kind 1 box [a, b], 2 sphere (centre a, radius b.x), 3
-  // half-space through a with outward unit normal b.  Nodes keep `thickness`
+  // half-space through a with outward unit normal b, 4 the inside of box
+  // [a, b] (a container).  Nodes keep `thickness`
   // from them; `friction` is the Coulomb coefficient.
   std::vector<cl_float4> shapes;
   float thickness = 0.005f, friction = 0.3f;
@@ -99,6 +100,7 @@ class Cloth {
   std::vector<float> masses() const;  // solid + liquid
   void set_liquid_mass(const std::vector<float>& m);
   void set_state(const std::vector<Point>& x, const std::vector<Point>& v);
+  const std::vector<float>& liquid_mass() const { return liquid_; }
 
  private:
   Context& ctx_;
