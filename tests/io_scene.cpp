@@ -1,6 +1,7 @@
 // Scene files (lib/io/scene_file.*, lib/io/mesh.*): every shipped scene and
 // test scene builds; the built SceneSpec holds what the file says; overrides;
-// meshes through assimp in several formats; and each kind of bad scene gives a
+// meshes through assimp in several formats; cloths (grids and mesh files,
+// pins, with or without a fluid); and each kind of bad scene gives a
 // SceneError naming the file and the exact key path.
 //
 // The scene is built through the shared library's C API; its SceneSpec is
@@ -129,29 +130,101 @@ double particle_estimate(const soak::SceneSpec& s) {
   return n;
 }
 
+// Cloth nodes a scene simulates.
+size_t cloth_nodes(const soak::SceneSpec& s) {
+  size_t n = 0;
+  for (const auto& c : s.cloths) n += c.grid ? size_t(c.nu) * c.nv : c.vertices.size();
+  return n;
+}
+
+// The explicit integrator's stable substep for a grid cloth, as
+// Cloth::stable_substep() computes it (lib/stages/cloth.cpp): 2 / omega_max
+// with omega_max^2 = max_i 2 sum_j k_ij / m_i, node masses a third of each
+// triangle's areal mass (each quad split along one diagonal), the springs of
+// build_springs (stretch along rows and columns, shear on both diagonals,
+// bend two nodes apart).  Computed here from the spec alone, independently.
+double explicit_bound(const soak::ClothSpec& c) {
+  const uint32_t nu = c.nu, nv = c.nv;
+  std::vector<double> m(size_t(nu) * nv, 0.0), k(m.size(), 0.0);
+  auto at = [&](uint32_t i, uint32_t j) { return size_t(j) * nu + i; };
+  const soak::Vec3f du{c.u[0] / (nu - 1), c.u[1] / (nu - 1), c.u[2] / (nu - 1)};
+  const soak::Vec3f dv{c.v[0] / (nv - 1), c.v[1] / (nv - 1), c.v[2] / (nv - 1)};
+  const double cx = double(du[1]) * dv[2] - double(du[2]) * dv[1], cy = double(du[2]) * dv[0] - double(du[0]) * dv[2],
+               cz = double(du[0]) * dv[1] - double(du[1]) * dv[0];
+  const double third = 0.5 * std::sqrt(cx * cx + cy * cy + cz * cz) * c.areal_density / 3;  // per triangle corner
+  auto spring = [&](size_t a, size_t b, double ks) { k[a] += ks, k[b] += ks; };
+  for (uint32_t j = 0; j < nv; ++j)
+    for (uint32_t i = 0; i < nu; ++i) {
+      if (i + 1 < nu && j + 1 < nv) {
+        const size_t p = at(i, j);
+        for (size_t q : {p, p + 1, p + nu + 1, p, p + nu + 1, p + nu}) m[q] += third;
+        spring(at(i, j), at(i + 1, j + 1), c.k_shear);
+        spring(at(i + 1, j), at(i, j + 1), c.k_shear);
+      }
+      if (i + 1 < nu) spring(at(i, j), at(i + 1, j), c.k_stretch);
+      if (j + 1 < nv) spring(at(i, j), at(i, j + 1), c.k_stretch);
+      if (i + 2 < nu) spring(at(i, j), at(i + 2, j), c.k_bend);
+      if (j + 2 < nv) spring(at(i, j), at(i, j + 2), c.k_bend);
+    }
+  double w2 = 0;
+  for (size_t i = 0; i < m.size(); ++i) w2 = std::max(w2, 2 * k[i] / m[i]);
+  return 2 / std::sqrt(w2);
+}
+
 }  // namespace
 
 // ---- good scenes ------------------------------------------------------------
 
-TEST_F(SceneFileTest, EveryShippedSceneBuildsAtAFewThousandParticles) {
+TEST_F(SceneFileTest, EveryShippedSceneBuildsAtAFewThousandParticlesOrNodes) {
   const auto files = json_files(kScenes);
   std::set<std::string> names;
   for (const auto& f : files) names.insert(fs::path(f).stem().string());
-  for (const char* want : {"hydrostatic_tank", "dam_break_mm", "dam_break_ko", "jet_obstacle", "dam_break_mesh"})
+  for (const char* want : {"hydrostatic_tank", "dam_break_mm", "dam_break_ko", "jet_obstacle", "dam_break_mesh",
+                           "cloth_hanging", "cloth_sphere"})
     EXPECT_TRUE(names.count(want)) << want << ".json is not in " << kScenes;
   for (const auto& f : files) {
     SCOPED_TRACE(f);
     LoadedScene s = load(f);
     ASSERT_NE(s.scene, nullptr);
     EXPECT_EQ(s.name, fs::path(f).stem().string()) << "a shipped scene's name is its file's stem";
-    EXPECT_TRUE(spec(s).has_fluid);
+    EXPECT_TRUE(spec(s).has_fluid || !spec(s).cloths.empty());
     // sized to run on a 2-core machine in about a minute at its default end time
-    const double n = particle_estimate(spec(s));
-    EXPECT_GT(n, 2000);
-    EXPECT_LT(n, 20000);
+    if (spec(s).has_fluid) {
+      const double n = particle_estimate(spec(s));
+      EXPECT_GT(n, 2000);
+      EXPECT_LT(n, 20000);
+    }
+    if (!spec(s).cloths.empty()) {
+      const size_t n = cloth_nodes(spec(s));
+      EXPECT_GE(n, 100u);
+      EXPECT_LE(n, 5000u);
+    }
     EXPECT_GT(s.run.end_time, 0);
     EXPECT_FALSE(s.text.empty());
   }
+}
+
+TEST_F(SceneFileTest, ShippedExplicitClothsSubstepBelowTheirStabilityBound) {
+  // an explicit cloth is only stable with dt / substeps below 2 / omega_max
+  // (docs/scene-format.md); the shipped ones keep a margin
+  int checked = 0;
+  for (const auto& f : json_files(kScenes)) {
+    LoadedScene s = load(f);
+    for (const auto& c : spec(s).cloths) {
+      if (c.integrator != SOAK_CLOTH_EXPLICIT || !c.grid) continue;  // XPBD: stable at any substep
+      SCOPED_TRACE(f + ": " + c.label);
+      const double h = double(spec(s).dt) / c.substeps, bound = explicit_bound(c);
+      EXPECT_LT(h, 0.8 * bound) << "substep " << h << " s, bound " << bound << " s";
+      ++checked;
+    }
+  }
+  EXPECT_GE(checked, 1) << "cloth_hanging is explicit";
+  // the bound as computed: a 3 x 3 grid over 2 m x 2 m at 0.5 kg/m^2, only stretch springs of
+  // 100 N/m: the lightest node, a corner in one triangle, has 1/6 of 0.5 kg and 2 springs
+  soak::ClothSpec c;
+  c.u = {2, 0, 0}, c.v = {0, 2, 0}, c.nu = c.nv = 3;
+  c.areal_density = 0.5f, c.k_stretch = 100, c.k_shear = 0, c.k_bend = 0;
+  EXPECT_NEAR(explicit_bound(c), 2 / std::sqrt(2 * 200 / (0.5 / 6)), 1e-9);
 }
 
 TEST_F(SceneFileTest, EveryShippedSceneMakesASolverThatSteps) {
@@ -168,10 +241,15 @@ TEST_F(SceneFileTest, EveryShippedSceneMakesASolverThatSteps) {
     soak_solver_stats stats;
     soak_solver_stats_init(&stats);
     EXPECT_EQ(soak_solver_get_stats(solver, &stats), SOAK_OK);
-    EXPECT_GT(stats.boundary_particles, 0u);
+    if (spec(s).has_fluid) {
+      EXPECT_GT(stats.boundary_particles, 0u);  // boundaries are sampled for the fluid only
+    }
     if (!spec(s).blocks.empty()) {
       EXPECT_GT(stats.particles_initial, 1000u);
     }
+    uint32_t cloths = 0;
+    EXPECT_EQ(soak_solver_cloth_count(solver, &cloths), SOAK_OK) << soak_context_last_error(ctx_);
+    EXPECT_EQ(cloths, spec(s).cloths.size());
     soak_solver_destroy(solver);
   }
 }
@@ -417,6 +495,229 @@ TEST_F(SceneFileTest, MeshLoaderReportsMissingGarbageAndEmptyFiles) {
   EXPECT_EQ(m.indices.size(), 24u);
 }
 
+// ---- cloths -----------------------------------------------------------------
+
+TEST_F(SceneFileTest, EveryClothKeyReachesTheSceneSpec) {
+  LoadedScene s = load(kData + "/cloth_full.json");
+  const soak::SceneSpec& sp = spec(s);
+  EXPECT_TRUE(sp.has_fluid) << "cloth beside a fluid";
+  EXPECT_EQ(sp.blocks.size(), 1u);
+  ASSERT_EQ(sp.cloths.size(), 2u);
+
+  const soak::ClothSpec& g = sp.cloths[0];
+  EXPECT_EQ(g.label, "cloths[0]") << "the key path is the label";
+  EXPECT_EQ(g.integrator, uint32_t(SOAK_CLOTH_XPBD));
+  EXPECT_TRUE(g.grid);
+  expect_vec(g.origin, -0.5f, -0.4f, 1.0f, "grid origin");
+  expect_vec(g.u, 1, 0, 0, "grid u");
+  expect_vec(g.v, 0, 0.8f, 0, "grid v");
+  EXPECT_EQ(g.nu, 11u);
+  EXPECT_EQ(g.nv, 9u);
+  EXPECT_FLOAT_EQ(g.areal_density, 0.3f);
+  EXPECT_FLOAT_EQ(g.k_stretch, 2000);
+  EXPECT_FLOAT_EQ(g.k_shear, 150);
+  EXPECT_FLOAT_EQ(g.k_bend, 5);
+  EXPECT_FLOAT_EQ(g.spring_damping, 0.01f);
+  EXPECT_FLOAT_EQ(g.air_damping, 0.25f);
+  EXPECT_EQ(g.substeps, 7u);
+  EXPECT_EQ(g.xpbd_iterations, 33u);
+  EXPECT_FLOAT_EQ(g.thickness, 0.002f);
+  EXPECT_FLOAT_EQ(g.friction, 0.6f);
+  EXPECT_EQ(g.pin_preset, uint32_t(SOAK_CLOTH_PIN_TOP_EDGE));
+  EXPECT_EQ(g.pins, (std::vector<uint32_t>{0, 5, 98}));
+  EXPECT_TRUE(g.pin_box);
+  expect_vec(g.pin_box_min, -0.6f, -0.5f, 0.9f, "pin box min");
+  expect_vec(g.pin_box_max, -0.45f, 0.5f, 1.1f, "pin box max");
+
+  const soak::ClothSpec& m = sp.cloths[1];
+  EXPECT_EQ(m.label, "cloths[1]");
+  EXPECT_EQ(m.integrator, uint32_t(SOAK_CLOTH_EXPLICIT)) << "the default integrator";
+  EXPECT_FALSE(m.grid);
+  EXPECT_EQ(m.triangles.size(), 8u) << "4 quads, triangulated";
+  EXPECT_EQ(m.vertices.size(), 9u) << "corners welded";
+  soak::Vec3f lo = m.vertices.at(0), hi = lo;
+  for (const auto& v : m.vertices)
+    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], v[a]), hi[a] = std::max(hi[a], v[a]);
+  // cloth_sheet.obj [0, 0.2]^2 at z = 0, scaled (2, 1, 1), moved by (0.1, 0.2, 0.3)
+  expect_vec(lo, 0.1f, 0.2f, 0.3f, "mesh cloth min");
+  expect_vec(hi, 0.5f, 0.4f, 0.3f, "mesh cloth max");
+  for (const auto& t : m.triangles)
+    for (uint32_t k : t) EXPECT_LT(k, m.vertices.size());
+  EXPECT_EQ(m.pin_preset, uint32_t(SOAK_CLOTH_PIN_NONE));
+  EXPECT_EQ(m.pins, (std::vector<uint32_t>{0}));
+  EXPECT_TRUE(m.pin_box);
+
+  const auto text = nlohmann::json::parse(s.text);
+  EXPECT_EQ(text["cloths"].size(), 2u);
+  EXPECT_EQ(text["cloths"][0]["integrator"], "xpbd");
+}
+
+TEST_F(SceneFileTest, AClothAloneIsAScene) {
+  LoadedScene s = load(kData + "/cloth_only.json");
+  const soak::SceneSpec& sp = spec(s);
+  EXPECT_FALSE(sp.has_fluid) << "no \"fluid\": a cloth-only scene";
+  EXPECT_TRUE(sp.blocks.empty());
+  ASSERT_EQ(sp.cloths.size(), 1u);
+  // omitted keys take soak_cloth_desc_init()'s values
+  soak_cloth_desc d;
+  soak_cloth_desc_init(&d);
+  const soak::ClothSpec& c = sp.cloths[0];
+  EXPECT_EQ(c.integrator, d.integrator);
+  EXPECT_EQ(c.nu, 5u);
+  EXPECT_EQ(c.nv, 4u);
+  EXPECT_FLOAT_EQ(c.areal_density, d.areal_density);
+  EXPECT_FLOAT_EQ(c.k_stretch, d.k_stretch);
+  EXPECT_FLOAT_EQ(c.k_shear, d.k_shear);
+  EXPECT_FLOAT_EQ(c.k_bend, d.k_bend);
+  EXPECT_FLOAT_EQ(c.spring_damping, d.spring_damping);
+  EXPECT_FLOAT_EQ(c.air_damping, d.air_damping);
+  EXPECT_EQ(c.substeps, d.substeps);
+  EXPECT_EQ(c.xpbd_iterations, d.xpbd_iterations);
+  EXPECT_FLOAT_EQ(c.thickness, d.thickness);
+  EXPECT_FLOAT_EQ(c.friction, d.friction);
+  EXPECT_EQ(c.pin_preset, uint32_t(SOAK_CLOTH_PIN_NONE));
+  EXPECT_TRUE(c.pins.empty());
+  EXPECT_FALSE(c.pin_box);
+  // every preset name maps to its enum value
+  const std::vector<std::pair<const char*, soak_cloth_pins>> presets = {
+      {"none", SOAK_CLOTH_PIN_NONE},         {"corners", SOAK_CLOTH_PIN_CORNERS},
+      {"top_corners", SOAK_CLOTH_PIN_TOP_CORNERS}, {"top_edge", SOAK_CLOTH_PIN_TOP_EDGE},
+      {"all_edges", SOAK_CLOTH_PIN_ALL_EDGES}};
+  for (const auto& [name, value] : presets) {
+    LoadedScene p = load(kData + "/cloth_only.json", {std::string("cloths[0].pins.preset=\"") + name + "\""});
+    EXPECT_EQ(spec(p).cloths.at(0).pin_preset, uint32_t(value)) << name;
+  }
+  LoadedScene x = load(kData + "/cloth_only.json", {"cloths[0].integrator=xpbd"});
+  EXPECT_EQ(spec(x).cloths.at(0).integrator, uint32_t(SOAK_CLOTH_XPBD)) << "a bare word is a string";
+}
+
+TEST_F(SceneFileTest, ShippedClothScenesHaveTheirGeometry) {
+  {
+    LoadedScene s = load(kScenes + "/cloth_hanging.json");
+    const auto& sp = spec(s);
+    EXPECT_FALSE(sp.has_fluid);
+    ASSERT_EQ(sp.cloths.size(), 1u);
+    const auto& c = sp.cloths[0];
+    EXPECT_EQ(c.integrator, uint32_t(SOAK_CLOTH_EXPLICIT));
+    EXPECT_EQ(c.pin_preset, uint32_t(SOAK_CLOTH_PIN_TOP_CORNERS));
+    EXPECT_TRUE(c.grid);
+    EXPECT_EQ(c.nu, 21u);
+    EXPECT_EQ(c.nv, 21u);
+    const double lu = std::hypot(c.u[0], c.u[1], c.u[2]), lv = std::hypot(c.v[0], c.v[1], c.v[2]);
+    EXPECT_NEAR(lu, 1.0, 1e-3) << "1 m x 1 m";
+    EXPECT_NEAR(lv, 1.0, 1e-3);
+    EXPECT_GT(c.v[2], 0.9 * lv) << "v runs up: the last row (the pinned top) is above the first";
+    EXPECT_FLOAT_EQ(c.k_stretch, 1000);
+    EXPECT_FLOAT_EQ(c.air_damping, 0.5f);
+    EXPECT_DOUBLE_EQ(s.run.end_time, 3.0);
+    EXPECT_DOUBLE_EQ(s.run.frame_interval, 1.0 / 30);
+    EXPECT_NEAR(sp.dt, 1.0 / 300, 1e-9);
+  }
+  {
+    LoadedScene s = load(kScenes + "/cloth_sphere.json");
+    const auto& sp = spec(s);
+    EXPECT_FALSE(sp.has_fluid);
+    ASSERT_EQ(sp.cloths.size(), 1u);
+    const auto& c = sp.cloths[0];
+    EXPECT_EQ(c.integrator, uint32_t(SOAK_CLOTH_XPBD));
+    EXPECT_EQ(c.nu, 41u);
+    EXPECT_EQ(c.nv, 41u);
+    EXPECT_FLOAT_EQ(c.u[0], 1.5f);
+    EXPECT_FLOAT_EQ(c.v[1], 1.5f);
+    EXPECT_EQ(c.pin_preset, uint32_t(SOAK_CLOTH_PIN_NONE));
+    EXPECT_TRUE(c.pins.empty());
+    ASSERT_EQ(sp.boundaries.size(), 2u);
+    const auto& ball = sp.boundaries[0];
+    ASSERT_EQ(ball.shape, soak::Shape::Sphere);
+    EXPECT_FLOAT_EQ(ball.radius, 0.5f);
+    // centred under the sheet, 0.3 m below it
+    EXPECT_FLOAT_EQ(ball.center[0], c.origin[0] + 0.5f * c.u[0]);
+    EXPECT_FLOAT_EQ(ball.center[1], c.origin[1] + 0.5f * c.v[1]);
+    EXPECT_NEAR(c.origin[2] - (ball.center[2] + ball.radius), 0.3, 1e-6);
+    const auto& floor = sp.boundaries[1];
+    ASSERT_EQ(floor.shape, soak::Shape::Box);
+    EXPECT_FALSE(floor.container);
+    EXPECT_LE(floor.max[2], ball.center[2] - ball.radius) << "the floor is below the sphere";
+    EXPECT_DOUBLE_EQ(s.run.end_time, 2.0);
+    // the paper's size through an override
+    LoadedScene big = load(kScenes + "/cloth_sphere.json", {"cloths[0].grid.nodes=[121,121]"});
+    EXPECT_EQ(spec(big).cloths.at(0).nu * spec(big).cloths.at(0).nv, 14641u);
+    EXPECT_TRUE(contains(nlohmann::json::parse(s.text)["description"].get<std::string>(),
+                         "--set cloths[0].grid.nodes=[121,121]"));
+  }
+}
+
+TEST_F(SceneFileTest, BadClothValuesNameTheirKey) {
+  struct Case {
+    const char* set;
+    const char* key;
+    const char* says;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"cloths[0].grid.nodes=[5]", "cloths[0].grid.nodes",
+            "expected an array of 2 whole numbers >= 2: nodes along u, nodes along v, found an array of 1"},
+           {"cloths[0].grid.nodes=[5, 4, 3]", "cloths[0].grid.nodes", "found an array of 3"},
+           {"cloths[0].grid.nodes=12", "cloths[0].grid.nodes", "found the number 12"},
+           {"cloths[0].grid.nodes=[0, 4]", "cloths[0].grid.nodes[0]", "expected a whole number >= 2"},
+           {"cloths[0].grid.nodes=[5, 2.5]", "cloths[0].grid.nodes[1]", "found the number 2.5"},
+           {"cloths[0].grid.nodes=[-3, 4]", "cloths[0].grid.nodes[0]", "found the number -3"},
+           {"cloths[0].grid.nodes=[\"5\", 4]", "cloths[0].grid.nodes[0]", "found the string \"5\""},
+           {"cloths[0].grid.nodes=[10000, 10000]", "cloths[0].grid.nodes", "more than 2^26 nodes (10000 x 10000)"},
+           {"cloths[0].grid.u=[0, 0, 0]", "cloths[0].grid.u", "must be non-zero"},
+           {"cloths[0].grid.v=[2, 0, 0]", "cloths[0].grid", "are parallel: the grid has no area"},
+           {"cloths[0].integrator=1", "cloths[0].integrator", "expected \"explicit\" or \"xpbd\", found the number 1"},
+           {"cloths[0].areal_density=0", "cloths[0].areal_density", "must be > 0, found 0"},
+           {"cloths[0].stiffness.stretch=-1", "cloths[0].stiffness.stretch", "must be >= 0, found -1"},
+           {"cloths[0].damping.air=-0.5", "cloths[0].damping.air", "must be >= 0, found -0.5"},
+           {"cloths[0].damping.drag=1", "cloths[0].damping.drag", "unknown key (cloths[0].damping takes spring, air)"},
+           {"cloths[0].friction=-1", "cloths[0].friction", "must be >= 0"},
+           {"cloths[0].substeps=0", "cloths[0].substeps", "expected a whole number >= 1, found the number 0"},
+           {"cloths[0].xpbd_iterations=1.5", "cloths[0].xpbd_iterations", "expected a whole number >= 1"},
+           {"cloths[0].grid.origin=[0, 0]", "cloths[0].grid.origin", "expected an array of 3 numbers"},
+           {"cloths[0].grid={\"u\": [1, 0, 0], \"v\": [0, 1, 0], \"nodes\": [2, 2]}", "cloths[0].grid.origin",
+            "required key missing"},
+           {"cloths[0].pins.box={\"min\": [0, 0, 0], \"max\": [1, -1, 1]}", "cloths[0].pins.box",
+            "min must not exceed max on any axis (axis 1: 0 > -1)"},
+           {"cloths[0].pins.box={\"min\": [0, 0, 1], \"max\": [0, 0, 1]}", "cloths[0].pins.box",
+            "the box is empty"},
+           {"cloths[0].pins.nodes=[1, -1]", "cloths[0].pins.nodes[1]", "expected a whole number >= 0"},
+           {"cloths[0].pins.nodes=3", "cloths[0].pins.nodes", "expected an array, found the number 3"},
+           {"cloths={}", "cloths", "expected an array, found an object"},
+           {"cloths=[]", "fluid", "the scene has neither fluid nor cloth"},
+       }) {
+    SCOPED_TRACE(c.set);
+    const SceneError e = error_of(kData + "/cloth_only.json", {c.set});
+    EXPECT_EQ(e.key, c.key);
+    EXPECT_EQ(e.status, SOAK_ERROR_SCENE) << soak_status_name(e.status);
+    EXPECT_EQ(std::string(e.what()).rfind(kData + "/cloth_only.json: " + c.key + ": ", 0), 0u) << e.what();
+    EXPECT_TRUE(contains(e.what(), c.says)) << e.what();
+  }
+}
+
+TEST_F(SceneFileTest, CoreRejectionsOfAClothNameTheirKey) {
+  struct Case {
+    const char* set;
+    const char* key;
+    const char* says;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"cloths[0].substeps=200000", "cloths[0].substeps", "cloths[0]: substeps must be in [1, 100000]"},
+           {"cloths[0].xpbd_iterations=20000", "cloths[0].xpbd_iterations",
+            "cloths[0]: xpbd_iterations must be in [1, 10000]"},
+       }) {
+    SCOPED_TRACE(c.set);
+    const size_t logged = log_.errors.size();
+    const SceneError e = error_of(kData + "/cloth_only.json", {c.set});
+    EXPECT_EQ(e.key, c.key);
+    EXPECT_EQ(e.status, SOAK_ERROR_INVALID_ARGUMENT);
+    EXPECT_TRUE(contains(e.what(), std::string("cloth_only.json: ") + c.key + ": soak_scene_add_cloth: ")) << e.what();
+    EXPECT_TRUE(contains(e.what(), c.says)) << e.what();
+    EXPECT_TRUE(contains(e.what(), std::string("(set by the override '") + c.set + "')")) << e.what();
+    EXPECT_EQ(log_.errors.size() - logged, 1u) << "the core logged its rejection";
+  }
+  expected_errors_ = log_.errors.size();
+}
+
 // ---- overrides --------------------------------------------------------------
 
 TEST_F(SceneFileTest, OverridesChangeNumbersArraysBoolsAndStrings) {
@@ -522,14 +823,37 @@ TEST_F(SceneFileTest, EveryBadSceneNamesTheFileAndTheKeyPath) {
       {"bad_mesh_empty.json", "boundaries[0].file", "lines.obj has no triangles", SOAK_ERROR_SCENE},
       {"bad_mesh_scale.json", "boundaries[0].scale[1]", "must be > 0, found 0", SOAK_ERROR_SCENE},
       {"bad_missing_key.json", "boundaries[0].max", "required key missing", SOAK_ERROR_SCENE},
-      {"bad_missing_fluid.json", "fluid", "required key missing", SOAK_ERROR_SCENE},
+      {"bad_missing_fluid.json", "fluid", "required key missing: the scene has neither fluid nor cloth",
+       SOAK_ERROR_SCENE},
       {"bad_missing_emitter_speed.json", "fluid.emitters[0].speed", "required key missing", SOAK_ERROR_SCENE},
       {"bad_boundary_type.json", "boundaries[0].type",
        "expected \"box\", \"sphere\", \"plane\" or \"mesh\", found the string \"cone\"", SOAK_ERROR_SCENE},
+      {"bad_cloth_integrator.json", "cloths[0].integrator",
+       "expected \"explicit\" or \"xpbd\", found the string \"implicit\"", SOAK_ERROR_SCENE},
+      {"bad_cloth_nodes.json", "cloths[0].grid.nodes[1]",
+       "expected a whole number >= 2 (a side has at least 2 nodes), found the number 1", SOAK_ERROR_SCENE},
+      {"bad_cloth_grid_and_mesh.json", "cloths[1]", "has both \"grid\" and \"mesh\": give exactly one",
+       SOAK_ERROR_SCENE},
+      {"bad_cloth_no_sheet.json", "cloths[0]", "has neither \"grid\" nor \"mesh\": give exactly one",
+       SOAK_ERROR_SCENE},
+      {"bad_cloth_pin_preset.json", "cloths[0].pins.preset",
+       "expected \"none\", \"corners\", \"top_corners\", \"top_edge\" or \"all_edges\", found the string "
+       "\"bottom_edge\"",
+       SOAK_ERROR_SCENE},
+      {"bad_cloth_unknown_key.json", "cloths[1].stiffness.shaer",
+       "unknown key (cloths[1].stiffness takes stretch, shear, bend)", SOAK_ERROR_SCENE},
+      {"bad_cloth_pin_node.json", "cloths[0].pins.nodes[2]",
+       "node 25 does not exist (the cloth has 25 nodes, 0 to 24)", SOAK_ERROR_SCENE},
+      {"bad_cloth_mesh_preset.json", "cloths[0].pins.preset",
+       "the preset \"corners\" needs a generated grid", SOAK_ERROR_SCENE},
+      {"bad_cloth_pin_box.json", "cloths[0].pins.box", "holds no node of the cloth", SOAK_ERROR_SCENE},
+      {"bad_cloth_parallel.json", "cloths[0].grid", "are parallel: the grid has no area", SOAK_ERROR_SCENE},
       // rejected by the core: the desc's label carries the key path into its message
       {"bad_core_thin_block.json", "fluid.blocks[1]", "fluid.blocks[1]: thinner than one particle",
        SOAK_ERROR_INVALID_ARGUMENT},
       {"bad_mesh_degenerate.json", "boundaries[0]", "boundaries[0]: triangle 4 is degenerate",
+       SOAK_ERROR_INVALID_ARGUMENT},
+      {"bad_cloth_core_substeps.json", "cloths[0].substeps", "cloths[0]: substeps must be in [1, 100000]",
        SOAK_ERROR_INVALID_ARGUMENT},
       // not JSON: the position instead of a key path
       {"bad_not_json.json", "", "line 4, column 38: not valid JSON", SOAK_ERROR_SCENE},

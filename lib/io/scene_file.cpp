@@ -162,16 +162,27 @@ class Parser {
 
   void parse_fluid(const json& f, double end_time);
   void parse_boundary(const json& b, const std::string& path);
-  // A C API error: the element's key path (or, for the fluid and the scene's
-  // own settings, the key of the field the core's message starts with) and
-  // the core's message.
+  void parse_cloth(const json& c, const std::string& path);
+  // "file", "scale" and "translate" of `obj` (at `path`): the mesh, scaled then moved
+  Mesh mesh_file(const json& obj, const std::string& path) const;
+  // a name of `names` (JSON strings), its index
+  size_t choice(const json& j, const std::string& path, std::initializer_list<const char*> names) const;
+  // A C API error: the element's key path (or, for the fluid, the scene's
+  // own settings and a cloth's numbers, the key of the field the core's
+  // message starts with) and the core's message.
   using Fields = std::initializer_list<std::pair<const char*, const char*>>;
   void check(soak_status s, const std::string& key, Fields fields = {}) const {
+    std::vector<std::pair<std::string, std::string>> v;
+    for (const auto& f : fields) v.emplace_back(f.first, f.second);
+    check(s, key, v);
+  }
+  void check(soak_status s, const std::string& key,
+             const std::vector<std::pair<std::string, std::string>>& fields) const {
     if (s >= 0) return;
     const std::string msg = soak_context_last_error(ctx_);
     std::string at = key;
     for (const auto& f : fields)
-      if (msg.find(": " + std::string(f.first) + " ") != std::string::npos) {
+      if (msg.find(": " + f.first + " ") != std::string::npos) {
         at = f.second;
         break;
       }
@@ -193,12 +204,22 @@ class Parser {
     std::string label;
     D desc;
   };
+  struct Cloth {
+    std::string label;
+    soak_cloth_desc desc;
+    Mesh mesh;
+    std::vector<uint32_t> pins;
+    // the JSON key of each field the core may name in its message
+    std::vector<std::pair<std::string, std::string>> fields;
+  };
   soak_scene_desc scene_{};
+  bool has_fluid_ = false;
   soak_fluid_desc fluid_{};
   bool has_domain_ = false;
   std::vector<Labeled<soak_fluid_block_desc>> blocks_;
   std::vector<Labeled<soak_emitter_desc>> emitters_;
   std::vector<Boundary> boundaries_;
+  std::vector<Cloth> cloths_;
 };
 
 // ---- overrides --------------------------------------------------------------
@@ -348,6 +369,32 @@ void Parser::parse_fluid(const json& f, double end_time) {
     fail(P, "empty fluid: no blocks and no emitters (give fluid.blocks or fluid.emitters at least one element)");
 }
 
+Mesh Parser::mesh_file(const json& obj, const std::string& path) const {
+  const std::string fp = sub(path, "file");
+  const std::string name = string(req(obj, path, "file", "a path relative to the scene file's folder"), fp);
+  if (name.empty()) fail(fp, "expected a mesh file name, found an empty string");
+  float scale[3] = {1, 1, 1}, shift[3] = {0, 0, 0};
+  get(obj, path, "scale", [&](const json& j, const std::string& p) {
+    if (j.is_number()) {
+      scale[0] = scale[1] = scale[2] = positive(j, p);
+    } else {
+      vec3(j, p, scale);
+      for (size_t a = 0; a < 3; ++a)
+        if (!(scale[a] > 0)) fail(item(p, a), "must be > 0, found " + j[a].dump());
+    }
+  });
+  get_vec3(obj, path, "translate", shift);
+  const fs::path file = fs::path(name).is_absolute() ? fs::path(name) : dir_ / name;
+  Mesh mesh;
+  try {
+    mesh = load_mesh(file.lexically_normal().string());
+  } catch (const MeshError& e) {
+    fail(fp, e.what(), e.missing ? SOAK_ERROR_IO : SOAK_ERROR_SCENE);
+  }
+  for (size_t i = 0; i < mesh.vertices.size(); ++i) mesh.vertices[i] = mesh.vertices[i] * scale[i % 3] + shift[i % 3];
+  return mesh;
+}
+
 void Parser::parse_boundary(const json& b, const std::string& bp) {
   if (!b.is_object()) fail(bp, "expected an object, found " + found(b));
   const std::string type = string(req(b, bp, "type", "\"box\", \"sphere\", \"plane\" or \"mesh\""), sub(bp, "type"));
@@ -377,37 +424,185 @@ void Parser::parse_boundary(const json& b, const std::string& bp) {
   } else if (type == "mesh") {
     object(b, bp, {"type", "file", "scale", "translate"});
     d.shape = SOAK_SHAPE_MESH;
-    const std::string fp = sub(bp, "file");
-    const std::string name = string(req(b, bp, "file", "a path relative to the scene file's folder"), fp);
-    if (name.empty()) fail(fp, "expected a mesh file name, found an empty string");
-    float scale[3] = {1, 1, 1}, shift[3] = {0, 0, 0};
-    get(b, bp, "scale", [&](const json& j, const std::string& p) {
-      if (j.is_number()) {
-        scale[0] = scale[1] = scale[2] = positive(j, p);
-      } else {
-        vec3(j, p, scale);
-        for (size_t a = 0; a < 3; ++a)
-          if (!(scale[a] > 0)) fail(item(p, a), "must be > 0, found " + j[a].dump());
-      }
-    });
-    get_vec3(b, bp, "translate", shift);
-    const fs::path file = fs::path(name).is_absolute() ? fs::path(name) : dir_ / name;
-    try {
-      x.mesh = load_mesh(file.lexically_normal().string());
-    } catch (const MeshError& e) {
-      fail(fp, e.what(), e.missing ? SOAK_ERROR_IO : SOAK_ERROR_SCENE);
-    }
-    for (size_t i = 0; i < x.mesh.vertices.size(); ++i)
-      x.mesh.vertices[i] = x.mesh.vertices[i] * scale[i % 3] + shift[i % 3];
+    x.mesh = mesh_file(b, bp);
   } else {
     fail(sub(bp, "type"), "expected \"box\", \"sphere\", \"plane\" or \"mesh\", found " + found(b["type"]));
   }
   boundaries_.push_back(std::move(x));
 }
 
+size_t Parser::choice(const json& j, const std::string& path, std::initializer_list<const char*> names) const {
+  std::string list;
+  size_t i = 0;
+  for (const char* k : names) {
+    list += std::string(i == 0 ? "" : i + 1 == names.size() ? " or " : ", ") + "\"" + k + "\"";
+    ++i;
+  }
+  if (j.is_string()) {
+    i = 0;
+    for (const char* k : names) {
+      if (j.get<std::string>() == k) return i;
+      ++i;
+    }
+  }
+  fail(path, "expected " + list + ", found " + found(j));
+}
+
+void Parser::parse_cloth(const json& c, const std::string& cp) {
+  object(c, cp, {"integrator", "grid", "mesh", "areal_density", "stiffness", "damping", "substeps", "xpbd_iterations",
+                 "thickness", "friction", "pins"});
+  Cloth x{cp, {}, {}, {}, {}};
+  soak_cloth_desc& d = x.desc;
+  soak_cloth_desc_init(&d);
+  get(c, cp, "integrator", [&](const json& j, const std::string& p) {
+    d.integrator = choice(j, p, {"explicit", "xpbd"}) == 0 ? SOAK_CLOTH_EXPLICIT : SOAK_CLOTH_XPBD;
+  });
+
+  // the sheet: a generated grid or a mesh file, exactly one
+  const json* grid = opt(c, "grid");
+  const json* mesh = opt(c, "mesh");
+  if (grid && mesh) fail(cp, "has both \"grid\" and \"mesh\": give exactly one (a generated grid or a mesh file)");
+  if (!grid && !mesh)
+    fail(cp, "has neither \"grid\" nor \"mesh\": give exactly one (a generated grid or a mesh file)");
+  size_t node_count = 0;
+  if (grid) {
+    const std::string gp = sub(cp, "grid");
+    object(*grid, gp, {"origin", "u", "v", "nodes"});
+    vec3(req(*grid, gp, "origin", "an array of 3 numbers, m"), sub(gp, "origin"), d.origin);
+    vec3(req(*grid, gp, "u", "an array of 3 numbers, m: the side the first index runs along"), sub(gp, "u"), d.u);
+    vec3(req(*grid, gp, "v", "an array of 3 numbers, m: the side the second index runs along"), sub(gp, "v"), d.v);
+    auto len = [](const float* a) {
+      return std::sqrt(double(a[0]) * a[0] + double(a[1]) * a[1] + double(a[2]) * a[2]);
+    };
+    if (!(len(d.u) > 0)) fail(sub(gp, "u"), "must be non-zero, found " + vec_text(d.u));
+    if (!(len(d.v) > 0)) fail(sub(gp, "v"), "must be non-zero, found " + vec_text(d.v));
+    const float cr[3] = {d.u[1] * d.v[2] - d.u[2] * d.v[1], d.u[2] * d.v[0] - d.u[0] * d.v[2],
+                         d.u[0] * d.v[1] - d.u[1] * d.v[0]};
+    if (!(len(cr) > 1e-6 * len(d.u) * len(d.v)))
+      fail(gp, "u " + vec_text(d.u) + " and v " + vec_text(d.v) + " are parallel: the grid has no area");
+    const std::string np = sub(gp, "nodes");
+    const char* nodes_what = "an array of 2 whole numbers >= 2: nodes along u, nodes along v";
+    const json& n = req(*grid, gp, "nodes", nodes_what);
+    if (!n.is_array() || n.size() != 2) fail(np, std::string("expected ") + nodes_what + ", found " + found(n));
+    uint32_t nn[2];
+    for (size_t a = 0; a < 2; ++a) {
+      const double k = n[a].is_number() ? n[a].get<double>() : 0;
+      if (!n[a].is_number() || !(k >= 2 && k <= 4294967295.0 && std::floor(k) == k))
+        fail(item(np, a), "expected a whole number >= 2 (a side has at least 2 nodes), found " + found(n[a]));
+      nn[a] = uint32_t(k);
+    }
+    if (uint64_t(nn[0]) * nn[1] > (uint64_t(1) << 26))
+      fail(np, "more than 2^26 nodes (" + std::to_string(nn[0]) + " x " + std::to_string(nn[1]) + ")");
+    d.grid_nu = nn[0], d.grid_nv = nn[1];
+    node_count = size_t(nn[0]) * nn[1];
+  } else {
+    const std::string mp = sub(cp, "mesh");
+    object(*mesh, mp, {"file", "scale", "translate"});
+    x.mesh = mesh_file(*mesh, mp);
+    node_count = x.mesh.vertex_count();
+  }
+  // node n's position as the library makes it (a grid: make_grid_mesh in
+  // lib/stages/cloth.cpp, row-major j * nu + i)
+  auto node = [&](size_t n, float* out) {
+    if (!grid) {
+      for (int k = 0; k < 3; ++k) out[k] = x.mesh.vertices[3 * n + k];
+      return;
+    }
+    const size_t i = n % d.grid_nu, j = n / d.grid_nu;
+    const double a = double(i) / (d.grid_nu - 1), b = double(j) / (d.grid_nv - 1);
+    for (int k = 0; k < 3; ++k) out[k] = float(d.origin[k] + a * d.u[k] + b * d.v[k]);
+  };
+
+  auto nonnegative = [&](const json& j, const std::string& p) {
+    const float v = real(j, p);
+    if (!(v >= 0)) fail(p, "must be >= 0, found " + j.dump());
+    return v;
+  };
+  auto at_least_one = [&](const json& j, const std::string& p) {
+    const double k = j.is_number() ? j.get<double>() : 0;
+    if (!j.is_number() || !(k >= 1 && k <= 4294967295.0 && std::floor(k) == k))
+      fail(p, "expected a whole number >= 1, found " + found(j));
+    return uint32_t(k);
+  };
+  get(c, cp, "areal_density", [&](const json& j, const std::string& p) { d.areal_density = positive(j, p); });
+  get(c, cp, "stiffness", [&](const json& s, const std::string& sp) {
+    object(s, sp, {"stretch", "shear", "bend"});
+    get(s, sp, "stretch", [&](const json& j, const std::string& p) { d.k_stretch = nonnegative(j, p); });
+    get(s, sp, "shear", [&](const json& j, const std::string& p) { d.k_shear = nonnegative(j, p); });
+    get(s, sp, "bend", [&](const json& j, const std::string& p) { d.k_bend = nonnegative(j, p); });
+  });
+  get(c, cp, "damping", [&](const json& s, const std::string& sp) {
+    object(s, sp, {"spring", "air"});
+    get(s, sp, "spring", [&](const json& j, const std::string& p) { d.spring_damping = nonnegative(j, p); });
+    get(s, sp, "air", [&](const json& j, const std::string& p) { d.air_damping = nonnegative(j, p); });
+  });
+  get(c, cp, "substeps", [&](const json& j, const std::string& p) { d.substeps = at_least_one(j, p); });
+  get(c, cp, "xpbd_iterations", [&](const json& j, const std::string& p) { d.xpbd_iterations = at_least_one(j, p); });
+  get(c, cp, "thickness", [&](const json& j, const std::string& p) { d.thickness = nonnegative(j, p); });
+  get(c, cp, "friction", [&](const json& j, const std::string& p) { d.friction = nonnegative(j, p); });
+
+  get(c, cp, "pins", [&](const json& pj, const std::string& pp) {
+    object(pj, pp, {"preset", "nodes", "box"});
+    get(pj, pp, "preset", [&](const json& j, const std::string& p) {
+      static const soak_cloth_pins presets[] = {SOAK_CLOTH_PIN_NONE, SOAK_CLOTH_PIN_CORNERS, SOAK_CLOTH_PIN_TOP_CORNERS,
+                                                SOAK_CLOTH_PIN_TOP_EDGE, SOAK_CLOTH_PIN_ALL_EDGES};
+      d.pin_preset = presets[choice(j, p, {"none", "corners", "top_corners", "top_edge", "all_edges"})];
+      if (!grid && d.pin_preset != SOAK_CLOTH_PIN_NONE)
+        fail(p, "the preset \"" + j.get<std::string>() +
+                    "\" needs a generated grid (\"grid\"); pin a mesh cloth with pins.nodes or pins.box");
+    });
+    get(pj, pp, "nodes", [&](const json& arr, const std::string& ap) {
+      for (size_t i = 0; i < array(arr, ap).size(); ++i) {
+        const uint32_t k = count(arr[i], item(ap, i));
+        if (k >= node_count)
+          fail(item(ap, i), "node " + std::to_string(k) + " does not exist (the cloth has " +
+                                std::to_string(node_count) + " nodes, 0 to " + std::to_string(node_count - 1) + ")");
+        x.pins.push_back(k);
+      }
+    });
+    get(pj, pp, "box", [&](const json& b, const std::string& bp) {
+      object(b, bp, {"min", "max"});
+      vec3(req(b, bp, "min", "an array of 3 numbers, m"), sub(bp, "min"), d.pin_box_min);
+      vec3(req(b, bp, "max", "an array of 3 numbers, m"), sub(bp, "max"), d.pin_box_max);
+      const float *lo = d.pin_box_min, *hi = d.pin_box_max;
+      bool point = true;
+      for (int a = 0; a < 3; ++a) {
+        if (!(lo[a] <= hi[a]))
+          fail(bp, "min must not exceed max on any axis (axis " + std::to_string(a) + ": " + num_text(lo[a]) + " > " +
+                       num_text(hi[a]) + ")");
+        point = point && lo[a] == hi[a];
+      }
+      if (point) fail(bp, "min and max are the same point: the box is empty (pin single nodes with pins.nodes)");
+      size_t held = 0;
+      for (size_t i = 0; i < node_count && !held; ++i) {
+        float q[3];
+        node(i, q);
+        bool in = true;
+        for (int a = 0; a < 3; ++a) in = in && q[a] >= lo[a] && q[a] <= hi[a];
+        held += in;
+      }
+      if (!held)
+        fail(bp, "holds no node of the cloth: " + vec_text(lo) + " to " + vec_text(hi) +
+                     " (the box is inclusive; it pins the nodes inside it)");
+    });
+  });
+
+  x.fields = {{"areal_density", sub(cp, "areal_density")},
+              {"k_stretch", sub(cp, "stiffness.stretch")},
+              {"k_shear", sub(cp, "stiffness.shear")},
+              {"k_bend", sub(cp, "stiffness.bend")},
+              {"spring_damping", sub(cp, "damping.spring")},
+              {"air_damping", sub(cp, "damping.air")},
+              {"substeps", sub(cp, "substeps")},
+              {"xpbd_iterations", sub(cp, "xpbd_iterations")},
+              {"thickness", sub(cp, "thickness")},
+              {"friction", sub(cp, "friction")}};
+  cloths_.push_back(std::move(x));
+}
+
 LoadedScene Parser::build(const json& root, const std::string& path) {
   dir_ = fs::path(path).parent_path();
-  object(root, "", {"name", "description", "gravity", "domain", "time", "run", "fluid", "boundaries"});
+  object(root, "", {"name", "description", "gravity", "domain", "time", "run", "fluid", "boundaries", "cloths"});
   LoadedScene out;
   out.path = path;
   out.name = fs::path(path).stem().string();
@@ -440,8 +635,16 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
     get(j, p, "fps", [&](const json& v, const std::string& vp) { out.run.frame_interval = 1.0 / positive(v, vp); });
     get_count(j, p, "checkpoint_every", out.run.checkpoint_every);
   });
-  parse_fluid(req(root, "", "fluid", "an object with the fluid's particle_radius and blocks or emitters"),
-              out.run.end_time);
+  get(root, "", "fluid", [&](const json& j, const std::string&) {
+    parse_fluid(j, out.run.end_time);
+    has_fluid_ = true;
+  });
+  get(root, "", "cloths", [&](const json& arr, const std::string& ap) {
+    for (size_t i = 0; i < array(arr, ap).size(); ++i) parse_cloth(arr[i], item(ap, i));
+  });
+  if (!has_fluid_ && cloths_.empty())
+    fail("fluid", "required key missing: the scene has neither fluid nor cloth (give \"fluid\" with blocks or "
+                  "emitters, or \"cloths\" with at least one element)");
   get(root, "", "boundaries", [&](const json& arr, const std::string& ap) {
     for (size_t i = 0; i < array(arr, ap).size(); ++i) parse_boundary(arr[i], item(ap, i));
   });
@@ -468,18 +671,19 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
   // Everything parsed: build it through the C API.
   check(soak_scene_create(ctx_, &scene_, &out.scene), "",
         {{"gravity", "gravity"}, {"time_step", "time.dt"}, {"cfl", "time.cfl"}});
-  check(soak_scene_set_fluid(out.scene, &fluid_), "fluid",
-        {{"particle_radius", "fluid.particle_radius"},
-         {"rest_density", "fluid.rest_density"},
-         {"density_tolerance", "fluid.solver.density_tolerance"},
-         {"divergence_tolerance", "fluid.solver.divergence_tolerance"},
-         {"max_speed", "fluid.solver.max_speed"},
-         {"max_unconverged_steps", "fluid.solver.max_unconverged_steps"},
-         {"xsph", "fluid.viscosity.xsph"},
-         {"boundary_viscosity", "fluid.viscosity.boundary"},
-         {"surface_tension", "fluid.surface_tension"},
-         {"adhesion", "fluid.adhesion"},
-         {"boundary_spacing", "fluid.boundary_spacing"}});
+  if (has_fluid_)
+    check(soak_scene_set_fluid(out.scene, &fluid_), "fluid",
+          {{"particle_radius", "fluid.particle_radius"},
+           {"rest_density", "fluid.rest_density"},
+           {"density_tolerance", "fluid.solver.density_tolerance"},
+           {"divergence_tolerance", "fluid.solver.divergence_tolerance"},
+           {"max_speed", "fluid.solver.max_speed"},
+           {"max_unconverged_steps", "fluid.solver.max_unconverged_steps"},
+           {"xsph", "fluid.viscosity.xsph"},
+           {"boundary_viscosity", "fluid.viscosity.boundary"},
+           {"surface_tension", "fluid.surface_tension"},
+           {"adhesion", "fluid.adhesion"},
+           {"boundary_spacing", "fluid.boundary_spacing"}});
   for (auto& b : boundaries_) {
     b.desc.label = b.label.c_str();
     if (b.desc.shape == SOAK_SHAPE_MESH) {
@@ -497,6 +701,18 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
   for (auto& e : emitters_) {
     e.desc.label = e.label.c_str();
     check(soak_scene_add_emitter(out.scene, &e.desc), e.label);
+  }
+  for (auto& c : cloths_) {
+    c.desc.label = c.label.c_str();
+    if (!c.mesh.indices.empty()) {
+      c.desc.vertex_count = uint32_t(c.mesh.vertex_count());
+      c.desc.triangle_count = uint32_t(c.mesh.triangle_count());
+      c.desc.mesh_vertices = c.mesh.vertices.data();
+      c.desc.mesh_indices = c.mesh.indices.data();
+    }
+    c.desc.pin_count = uint32_t(c.pins.size());
+    c.desc.pin_indices = c.pins.empty() ? nullptr : c.pins.data();
+    check(soak_scene_add_cloth(out.scene, &c.desc), c.label, c.fields);
   }
   out.text = root.dump(2);
   return out;
