@@ -186,3 +186,36 @@ TEST(CliRun, AKilledRunLeavesEveryFinishedFrameReadable) {
   ASSERT_TRUE(WIFSIGNALED(status)) << "the run ended before it was killed";
   EXPECT_GE(check_index(out), 3u);
 }
+
+TEST(CliRun, AClothSceneWritesItsTriangleSeries) {
+  const fs::path out = fresh("cloth");
+  Result r = soak("run " + std::string(SOAK_TEST_DATA) + "/cloth_only.json --frames 2 --json --out " + out.string());
+  ASSERT_EQ(r.code, 0) << stderr_text();
+  json j = json::parse(r.out);
+  EXPECT_EQ(j["cloths"], 1);
+  EXPECT_EQ(j["particles"]["initial"], 0);
+  const std::string x = bytes(out / "fluid.xdmf");
+  EXPECT_NE(x.find("<Grid Name=\"cloth0\" GridType=\"Collection\" CollectionType=\"Temporal\">"), std::string::npos);
+  EXPECT_NE(x.find("TopologyType=\"Triangle\""), std::string::npos);
+  // the triangles once, the nodes in every frame, with the counts the index names
+  hid_t tri = H5Fopen((out / "cloth0.h5").string().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  ASSERT_GE(tri, 0);
+  hid_t set = H5Dopen2(tri, "triangles", H5P_DEFAULT);
+  hid_t space = H5Dget_space(set);
+  hsize_t tdims[2] = {0, 0};
+  H5Sget_simple_extent_dims(space, tdims, nullptr);
+  H5Sclose(space), H5Dclose(set), H5Fclose(tri);
+  EXPECT_GT(tdims[0], 0u);
+  EXPECT_EQ(tdims[1], 3u);
+  EXPECT_NE(x.find("NumberOfElements=\"" + std::to_string(tdims[0]) + "\""), std::string::npos);
+  for (const char* frame : {"frames/frame_000001.h5", "frames/frame_000003.h5"}) {
+    hid_t f = H5Fopen((out / frame).string().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+    ASSERT_GE(f, 0) << frame;
+    for (const char* name : {"cloth0_position", "cloth0_velocity", "cloth0_mass"}) {
+      hid_t d = H5Dopen2(f, name, H5P_DEFAULT);
+      EXPECT_GE(d, 0) << frame << " " << name;
+      if (d >= 0) H5Dclose(d);
+    }
+    H5Fclose(f);
+  }
+}
