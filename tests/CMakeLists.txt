@@ -99,3 +99,10 @@ endif()
 
 soak_gtest(test_cloth cloth.cpp fixture.cpp)
 target_link_libraries(test_cloth PRIVATE soak_internal Eigen3::Eigen)
+
+soak_gtest(test_cloth_porous cloth_porous.cpp fixture.cpp)
+target_link_libraries(test_cloth_porous PRIVATE soak_internal Eigen3::Eigen)
+if(OCLGRIND)
+  soak_oclgrind(cloth test_cloth "*Reference*:*FreeFall*:*BadMeshes*")
+  soak_oclgrind(cloth_porous test_cloth_porous "*")
+endif()

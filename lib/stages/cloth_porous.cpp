@@ -1,0 +1,104 @@
+#include "stages/cloth_porous.hpp"
+
+#include "core/error.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace soak {
+
+std::vector<PorousSample> sample_porous(const ClothMesh& mesh, float spacing) {
+  if (!(spacing > 0.0f) || !std::isfinite(spacing))
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "porous particles: spacing must be > 0");
+  std::vector<PorousSample> out;
+  for (uint32_t f = 0; f < mesh.triangles.size(); ++f) {
+    const auto& t = mesh.triangles[f];
+    double longest = 0;
+    for (int k = 0; k < 3; ++k) {
+      const Point &a = mesh.vertices.at(t[k]), &b = mesh.vertices.at(t[(k + 1) % 3]);
+      longest = std::max(longest, std::sqrt(double(a[0] - b[0]) * (a[0] - b[0]) + double(a[1] - b[1]) * (a[1] - b[1]) +
+                                            double(a[2] - b[2]) * (a[2] - b[2])));
+    }
+    const double nd = std::ceil(longest / (std::sqrt(3.0) * spacing) * (1 - 1e-9));
+    if (nd > 4096) fail(SOAK_ERROR_INVALID_ARGUMENT, "porous particles: more than 4096 subdivisions of face " + std::to_string(f));
+    const int n = std::max(1, int(nd));
+    // centroids of the upward (i, j) and downward sub-triangles, in barycentric (b1, b2)
+    auto add = [&](double b1, double b2) {
+      const double b0 = 1.0 - b1 - b2;
+      out.push_back({f, {t[0], t[1], t[2]}, {float(b0), float(b1), float(b2)}});
+    };
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; i + j < n; ++j) {
+        add((i + 1.0 / 3) / n, (j + 1.0 / 3) / n);
+        if (i + j < n - 1) add((i + 2.0 / 3) / n, (j + 2.0 / 3) / n);
+      }
+  }
+  return out;
+}
+
+ClothPorous::ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh, float spacing, float rest_density)
+    : ctx_(ctx),
+      ns_(ns),
+      set_(ns.add_set("porous")),
+      nodes_(mesh.vertices.size()),
+      rho0_(rest_density),
+      samples_(sample_porous(mesh, spacing)),
+      interpolate_(ctx, "cloth_porous", "porous_interpolate"),
+      to_nodes_(ctx, "cloth_porous", "porous_to_nodes"),
+      psi_kernel_(ctx, "cloth_porous", "porous_psi") {
+  ns_.link(set_, set_);
+  const size_t n = samples_.size();
+  // node -> (particle, weight), particles in sampling order within a node
+  std::vector<std::vector<std::pair<uint32_t, float>>> per(nodes_);
+  std::vector<cl_uint4> corner(n);
+  std::vector<cl_float4> weight(n);
+  for (uint32_t p = 0; p < n; ++p) {
+    const PorousSample& s = samples_[p];
+    corner[p] = {{s.corner[0], s.corner[1], s.corner[2], 0u}};
+    weight[p] = {{s.weight[0], s.weight[1], s.weight[2], 0.0f}};
+    for (int k = 0; k < 3; ++k) per[s.corner[k]].push_back({p, s.weight[k]});
+  }
+  off_.assign(1, 0);
+  for (const auto& v : per) {
+    for (auto [p, w] : v) part_.push_back(p), w_.push_back(w);
+    off_.push_back(uint32_t(part_.size()));
+  }
+  corner_ = Buffer<cl_uint4>(ctx, std::max<size_t>(n, 1), "porous.corner");
+  weight_ = Buffer<cl_float4>(ctx, std::max<size_t>(n, 1), "porous.weight");
+  x_ = Buffer<cl_float4>(ctx, std::max<size_t>(n, 1), "porous.x");
+  v_ = Buffer<cl_float4>(ctx, std::max<size_t>(n, 1), "porous.v");
+  ones_ = Buffer<cl_float>(ctx, std::max<size_t>(n, 1), "porous.unit_mass");
+  sum_ = Buffer<cl_float>(ctx, std::max<size_t>(n, 1), "porous.kernel_sum");
+  psi_sorted_ = Buffer<cl_float>(ctx, std::max<size_t>(n, 1), "porous.psi");
+  psi_ = Buffer<cl_float>(ctx, std::max<size_t>(n, 1), "porous.psi_user");
+  map_off_ = Buffer<cl_uint>(ctx, off_.size(), "porous.map_offsets");
+  map_part_ = Buffer<cl_uint>(ctx, std::max<size_t>(part_.size(), 1), "porous.map_particles");
+  map_w_ = Buffer<cl_float>(ctx, std::max<size_t>(w_.size(), 1), "porous.map_weights");
+  corner_.write(corner.data(), n);
+  weight_.write(weight.data(), n);
+  ones_.fill(1.0f, std::max<size_t>(n, 1));
+  map_off_.write(off_.data(), off_.size());
+  map_part_.write(part_.data(), part_.size());
+  map_w_.write(w_.data(), w_.size());
+}
+
+void ClothPorous::update(const Buffer<cl_float4>& node_x, const Buffer<cl_float4>& node_v) {
+  const size_t n = samples_.size();
+  if (n == 0) return;
+  interpolate_.args(node_x, node_v, corner_, weight_, cl_uint(n), x_, v_).run(n);
+  // Akinci 2012 volumes of the moved particles: psi = rho0 / sum_k W_pk
+  ns_.update(set_, x_, n);
+  ns_.density(set_, set_, ones_, sum_);  // unit masses: the kernel sum, sorted order
+  psi_kernel_.args(sum_, cl_uint(n), rho0_, psi_sorted_).run(n);
+}
+
+std::vector<float> ClothPorous::psi() {
+  ns_.to_user(set_, psi_sorted_, psi_);
+  return psi_.to_vector(samples_.size());
+}
+
+void ClothPorous::to_nodes(const Buffer<cl_float4>& f, Buffer<cl_float4>& node_f) {
+  to_nodes_.args(f, map_off_, map_part_, map_w_, cl_uint(nodes_), node_f).run(nodes_);
+}
+
+}  // namespace soak

@@ -1,0 +1,65 @@
+// Porous particles of a cloth: sampled once on its triangles (a face and
+// barycentric weights each), moved with the nodes every step, and given
+// Akinci volumes (psi = rho0 / sum_k W over the porous particles) from their
+// own neighbourhood every step, as the cloth moves.  The node -> (particle,
+// weight) map is a CSR, so each node gathers what its particles carry
+// (forces now; absorbed mass with the porous stages) without atomics.
+#pragma once
+
+#include "stages/cloth.hpp"
+#include "stages/neighbor_search.hpp"
+
+#include <array>
+#include <vector>
+
+namespace soak {
+
+struct PorousSample {
+  uint32_t face;
+  std::array<uint32_t, 3> corner;
+  std::array<float, 3> weight;  // barycentric, sum 1, each > 0
+};
+
+// The centroids of the n^2 sub-triangles of each face, n = ceil(longest edge /
+// (sqrt 3 spacing)): strictly inside the face, none shared between faces,
+// neighbours about `spacing` apart on a regular mesh.
+std::vector<PorousSample> sample_porous(const ClothMesh& mesh, float spacing);
+
+class ClothPorous {
+ public:
+  // Adds a point set named "porous" to `ns` (linked to itself).
+  ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh, float spacing, float rest_density);
+
+  // Positions and velocities from the cloth's nodes, then psi.
+  void update(const Buffer<cl_float4>& node_x, const Buffer<cl_float4>& node_v);
+  // node_f = sum over each node's particles of w * f (f: one float4 per particle).
+  void to_nodes(const Buffer<cl_float4>& f, Buffer<cl_float4>& node_f);
+
+  size_t count() const { return samples_.size(); }
+  size_t set() const { return set_; }
+  const std::vector<PorousSample>& samples() const { return samples_; }
+  const Buffer<cl_float4>& positions() const { return x_; }  // sampling order
+  const Buffer<cl_float4>& velocities() const { return v_; }
+  std::vector<float> psi();  // sampling order (a readback)
+  const Buffer<cl_float>& psi_sorted() const { return psi_sorted_; }  // the porous set's sorted order
+  // The CSR, for tests: offsets (nodes + 1), particle indices, weights.
+  const std::vector<uint32_t>& map_offsets() const { return off_; }
+  const std::vector<uint32_t>& map_particles() const { return part_; }
+  const std::vector<float>& map_weights() const { return w_; }
+
+ private:
+  Context& ctx_;
+  NeighborSearch& ns_;
+  size_t set_, nodes_;
+  float rho0_;
+  std::vector<PorousSample> samples_;
+  std::vector<uint32_t> off_, part_;
+  std::vector<float> w_;
+  Kernel interpolate_, to_nodes_, psi_kernel_;
+  Buffer<cl_uint4> corner_;
+  Buffer<cl_float4> weight_, x_, v_;
+  Buffer<cl_uint> map_off_, map_part_;
+  Buffer<cl_float> map_w_, ones_, sum_, psi_sorted_, psi_;
+};
+
+}  // namespace soak
