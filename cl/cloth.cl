@@ -198,3 +198,36 @@ __kernel void cloth_collide(__global float4* x, __global float4* v, __global con
   x[i] = xi;
   v[i] = vi;
 }
+
+/* Self-collision as particle repulsion between nodes.  In the sorted order of the
+ * neighbour search's node set (perm: sorted -> node): node i and each listed j
+ * that were more than 2d apart at rest (not neighbours in the fabric) and are now
+ * closer than d are pushed apart, half the overlap each, and lose their approaching
+ * relative normal velocity, half each.  x, v (node order) -> x_out, v_out. */
+__kernel void cloth_self_repel(__global const float4* x, __global const float4* v, __global const float4* rest_x,
+                               __global const uint* pinned, __global const uint* perm, __global const uint* off,
+                               __global const uint* idx, uint n, float d, __global float4* x_out,
+                               __global float4* v_out) {
+  uint q = get_global_id(0);
+  if (q >= n) return;
+  uint i = perm[q];
+  float4 xi = x[i], vi = v[i], ri = rest_x[i];
+  float4 dx = (float4)(0.0f), dv = (float4)(0.0f);
+  if (!pinned[i]) {
+    for (uint o = off[q]; o < off[q + 1u]; ++o) {
+      uint j = perm[idx[o]];
+      if (j == i) continue;
+      float4 r0 = ri - rest_x[j];
+      if (dot(r0.xyz, r0.xyz) <= 4.0f * d * d) continue; /* fabric neighbours */
+      float4 e = xi - x[j];
+      float len = length(e.xyz);
+      if (len >= d || len <= 0.0f) continue;
+      float4 nrm = (float4)(e.xyz / len, 0.0f);
+      dx += 0.5f * (d - len) * nrm;
+      float vrel = dot(vi - v[j], nrm);
+      if (vrel < 0.0f) dv -= 0.5f * vrel * nrm;
+    }
+  }
+  x_out[i] = xi + dx;
+  v_out[i] = vi + dv;
+}

@@ -357,6 +357,57 @@ TEST_F(ClothTest, FrictionHoldsASheetOnAnInclineOnlyBelowItsAngle) {
   }
 }
 
+TEST_F(ClothTest, SelfCollisionKeepsALayerFromPassingThroughAnother) {
+  // one cloth of two sheets (9 x 9 nodes, 0.04 m apart in the grid): the
+  // lower one lies on a floor, the upper one, offset by half a cell, falls on
+  // it from 0.1 m.  With self-collision at d = 0.75 x spacing the upper sheet
+  // comes to rest on the lower one; without it, it falls through to the floor.
+  const float sp = 0.04f;
+  auto two_sheets = [&] {
+    ClothMesh m;
+    for (int layer = 0; layer < 2; ++layer) {
+      const float o[3] = {layer ? sp / 2 : 0.0f, layer ? sp / 2 : 0.0f, layer ? 0.1f : 0.0051f};
+      const float u[3] = {8 * sp, 0, 0}, v[3] = {0, 8 * sp, 0};
+      ClothMesh g = make_grid_mesh(o, u, v, 9, 9);
+      const uint32_t base = uint32_t(m.vertices.size());
+      m.vertices.insert(m.vertices.end(), g.vertices.begin(), g.vertices.end());
+      for (auto t : g.triangles) m.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+    }
+    return m;
+  };
+  for (float d : {0.0f, 0.75f * sp}) {
+    ClothParams p;
+    p.integrator = ClothIntegrator::Xpbd;
+    p.k_stretch = 200, p.k_shear = 20, p.k_bend = 2;
+    p.air_damping = 2.0f;
+    p.substeps = 10;
+    p.thickness = 0.005f;
+    p.shapes = {cl_float4{{0, 0, 0, 3.0f}}, cl_float4{{0, 0, 1, 0}}};  // the floor z = 0
+    p.self_distance = d;
+    Cloth c(ctx(), two_sheets(), p, {});
+    for (int s = 0; s < 100; ++s) c.step(0.01f);  // 1 s
+    std::vector<Point> x = c.positions();
+    double upper_min = 1e9, lower_max = -1e9, gap = 1e9;
+    for (size_t j = 0; j < 81; ++j) lower_max = std::max<double>(lower_max, x[j][2]);
+    for (size_t i = 81; i < 162; ++i) {
+      upper_min = std::min<double>(upper_min, x[i][2]);
+      for (size_t j = 0; j < 81; ++j)
+        gap = std::min(gap, std::sqrt(double(x[i][0] - x[j][0]) * (x[i][0] - x[j][0]) +
+                                      double(x[i][1] - x[j][1]) * (x[i][1] - x[j][1]) +
+                                      double(x[i][2] - x[j][2]) * (x[i][2] - x[j][2])));
+    }
+    // offset by half a cell, the upper nodes settle in the lower sheet's
+    // holes, d from their four lower neighbours: sqrt(d^2 - (sp/sqrt 2)^2) =
+    // 9.6 mm above them
+    if (d > 0) {
+      EXPECT_GT(upper_min, lower_max + 0.005) << "the upper sheet passed through the lower one";
+      EXPECT_GT(gap, 0.9 * d) << "nodes of the two layers closer than the self-collision distance";
+    } else {
+      EXPECT_LT(upper_min, lower_max + 0.002) << "without self-collision the sheet should fall through (not a test)";
+    }
+  }
+}
+
 TEST_F(ClothTest, BadMeshesAndPinsAreClearErrors) {
   auto message = [&](auto&& f) {
     try {

@@ -530,6 +530,7 @@ typedef struct soak_cloth_desc {
   uint32_t xpbd_iterations;           /* per substep; _init(): 20 */
   float thickness;                    /* m kept from shapes; _init(): 0.005 */
   float friction;                     /* Coulomb coefficient; _init(): 0.3 */
+  float self_distance;                /* m: nodes that were > 2x apart at rest keep this apart (self-collision); 0: off */
   soak_cloth_pins pin_preset;
   uint32_t pin_count;
   const uint32_t* pin_indices;        /* pin_count node indices (copied) */

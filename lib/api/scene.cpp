@@ -269,6 +269,7 @@ soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc)
     need_nonnegative(w, "air_damping", d.air_damping);
     need_nonnegative(w, "thickness", d.thickness);
     need_nonnegative(w, "friction", d.friction);
+    need_nonnegative(w, "self_distance", d.self_distance);
     if (d.substeps < 1 || d.substeps > 100000) bad(w, "substeps must be in [1, 100000]");
     if (d.xpbd_iterations < 1 || d.xpbd_iterations > 10000) bad(w, "xpbd_iterations must be in [1, 10000]");
     if (d.pin_preset > SOAK_CLOTH_PIN_ALL_EDGES) bad(w, "unknown pin preset " + std::to_string(d.pin_preset));
@@ -276,7 +277,7 @@ soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc)
     c.areal_density = d.areal_density, c.k_stretch = d.k_stretch, c.k_shear = d.k_shear, c.k_bend = d.k_bend;
     c.spring_damping = d.spring_damping, c.air_damping = d.air_damping;
     c.substeps = d.substeps, c.xpbd_iterations = d.xpbd_iterations;
-    c.thickness = d.thickness, c.friction = d.friction;
+    c.thickness = d.thickness, c.friction = d.friction, c.self_distance = d.self_distance;
     c.pin_preset = d.pin_preset;
     c.pins.assign(d.pin_indices, d.pin_indices + d.pin_count);
     need_finite3(w, "pin_box_min", d.pin_box_min);

@@ -450,7 +450,7 @@ size_t Parser::choice(const json& j, const std::string& path, std::initializer_l
 
 void Parser::parse_cloth(const json& c, const std::string& cp) {
   object(c, cp, {"integrator", "grid", "mesh", "areal_density", "stiffness", "damping", "substeps", "xpbd_iterations",
-                 "thickness", "friction", "pins"});
+                 "thickness", "friction", "self_collision", "pins"});
   Cloth x{cp, {}, {}, {}, {}};
   soak_cloth_desc& d = x.desc;
   soak_cloth_desc_init(&d);
@@ -540,6 +540,7 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
   get(c, cp, "xpbd_iterations", [&](const json& j, const std::string& p) { d.xpbd_iterations = at_least_one(j, p); });
   get(c, cp, "thickness", [&](const json& j, const std::string& p) { d.thickness = nonnegative(j, p); });
   get(c, cp, "friction", [&](const json& j, const std::string& p) { d.friction = nonnegative(j, p); });
+  get(c, cp, "self_collision", [&](const json& j, const std::string& p) { d.self_distance = nonnegative(j, p); });
 
   get(c, cp, "pins", [&](const json& pj, const std::string& pp) {
     object(pj, pp, {"preset", "nodes", "box"});
@@ -596,7 +597,8 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
               {"substeps", sub(cp, "substeps")},
               {"xpbd_iterations", sub(cp, "xpbd_iterations")},
               {"thickness", sub(cp, "thickness")},
-              {"friction", sub(cp, "friction")}};
+              {"friction", sub(cp, "friction")},
+              {"self_distance", sub(cp, "self_collision")}};
   cloths_.push_back(std::move(x));
 }
 

@@ -129,7 +129,7 @@ uint64_t fingerprint(const SceneSpec& s) {
     f.bytes(c.vertices.data(), c.vertices.size() * sizeof(Vec3f));
     f.bytes(c.triangles.data(), c.triangles.size() * sizeof(c.triangles[0]));
     for (float v : {c.areal_density, c.k_stretch, c.k_shear, c.k_bend, c.spring_damping, c.air_damping, c.thickness,
-                    c.friction})
+                    c.friction, c.self_distance})
       f.pod(v);
     f.pod(c.substeps), f.pod(c.xpbd_iterations), f.pod(c.pin_preset), f.pod(c.pin_box), f.pod(c.pin_box_min),
         f.pod(c.pin_box_max);
@@ -202,6 +202,7 @@ void Pipeline::build_cloth(const ClothSpec& c) {
   for (int a = 0; a < 3; ++a) p.gravity[a] = scene_.gravity[a];
   p.substeps = c.substeps;
   p.thickness = c.thickness, p.friction = c.friction;
+  p.self_distance = c.self_distance;
   // the scene's analytic shapes, as the cloth's collision shapes
   for (const BoundarySpec& b : scene_.boundaries) {
     if (b.shape == Shape::Box) {

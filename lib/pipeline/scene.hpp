@@ -56,7 +56,7 @@ struct ClothSpec {
   std::vector<std::array<uint32_t, 3>> triangles;
   float areal_density = 0.2f, k_stretch = 1000, k_shear = 100, k_bend = 10, spring_damping = 0, air_damping = 0;
   uint32_t substeps = 10, xpbd_iterations = 20;
-  float thickness = 0.005f, friction = 0.3f;
+  float thickness = 0.005f, friction = 0.3f, self_distance = 0;
   uint32_t pin_preset = 0;  // soak_cloth_pins
   std::vector<uint32_t> pins;
   bool pin_box = false;

@@ -236,6 +236,28 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
     shapes_ = Buffer<cl_float4>(ctx, p.shapes.size(), "cloth.shapes");
     shapes_.write(p.shapes);
   }
+  if (p.self_distance != 0.0f) {
+    if (!(p.self_distance > 0.0f) || !(p.self_skin >= 0.0f))
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: self_distance must be > 0 and self_skin >= 0");
+    if (p_.self_skin == 0.0f) p_.self_skin = 0.5f * p.self_distance;
+    // a grid around the rest shape, grown generously; nodes that leave it
+    // are clamped into its border cells, which stays exact
+    float lo[3], hi[3];
+    for (int a = 0; a < 3; ++a) lo[a] = INFINITY, hi[a] = -INFINITY;
+    for (const Point& q : mesh.vertices)
+      for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], q[a]), hi[a] = std::max(hi[a], q[a]);
+    const float h = p_.self_distance + p_.self_skin;
+    for (int a = 0; a < 3; ++a) {
+      const float grow = std::max(4 * h, 0.5f * (hi[a] - lo[a]));
+      lo[a] -= grow, hi[a] += grow;
+    }
+    self_ns_ = std::make_unique<NeighborSearch>(ctx, make_grid(lo, hi, h));
+    self_set_ = self_ns_->add_set("cloth_nodes");
+    self_ns_->link(self_set_, self_set_);
+    self_ = Kernel(ctx, "cloth", "cloth_self_repel");
+    rest_x_ = Buffer<cl_float4>(ctx, n_, "cloth.rest_x");
+    rest_x_.write(x);
+  }
   if (p.integrator == ClothIntegrator::Xpbd) {
     if (p.xpbd_iterations < 1) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: xpbd_iterations must be >= 1");
     predict_ = Kernel(ctx, "cloth", "cloth_xpbd_predict");
@@ -279,6 +301,16 @@ void Cloth::collide() {
       .run(n_);
 }
 
+void Cloth::self_collide() {
+  if (!self_ns_) return;
+  const NeighborLists& l = self_ns_->lists(self_set_, self_set_);
+  self_.args(x_, v_, rest_x_, pinned_, self_ns_->set(self_set_).perm, l.offsets, l.indices, cl_uint(n_),
+             p_.self_distance, x2_, v2_)
+      .run(n_);
+  x_.swap(x2_);
+  v_.swap(v2_);
+}
+
 double Cloth::stable_substep() const {
   // omega_max^2 <= max_i 2 sum_j k_ij / m_i (Gershgorin on M^-1 K; method.md section 5)
   double w2 = 0;
@@ -296,6 +328,10 @@ ClothStepStats Cloth::step(float dt) {
   const float h = dt / float(p_.substeps);
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
   const cl_uint S = cl_uint(springs_.size());
+  if (self_ns_) {  // pairs for the whole step, within d + skin
+    self_ns_->update(self_set_, x_, n_);
+    self_ns_->build_lists(self_set_, self_set_);
+  }
   for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Xpbd; ++s) {
     predict_.args(x_, v_, x2_, pinned_, cl_uint(n_), g, p_.air_damping, h).run(n_);
     lambda_.fill(0.0f, std::max<size_t>(S, 1));
@@ -305,6 +341,7 @@ ClothStepStats Cloth::step(float dt) {
     }
     xpbd_velocity_.args(x_, x2_, v_, cl_uint(n_), h).run(n_);
     collide();
+    self_collide();
   }
   for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Explicit; ++s) {
     substep_.args(x_, v_, m_solid_, m_liquid_, adj_off_, adj_node_, adj_rest_, adj_k_, pinned_, cl_uint(n_), g,
@@ -313,6 +350,7 @@ ClothStepStats Cloth::step(float dt) {
     x_.swap(x2_);
     v_.swap(v2_);
     collide();
+    self_collide();
   }
   // one small readback per step: max speed, non-finite nodes, max strain
   const cl_uint W = cl_uint(scan_.chunks_for(n_)), chunk = cl_uint((n_ + W - 1) / W);

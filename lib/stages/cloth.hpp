@@ -12,6 +12,9 @@
 #include "core/kernel.hpp"
 #include "core/scan.hpp"
 #include "stages/boundary.hpp"
+#include "stages/neighbor_search.hpp"
+
+#include <memory>
 
 #include <array>
 #include <string>
@@ -70,6 +73,11 @@ struct ClothParams {
   // from them; `friction` is the Coulomb coefficient.
   std::vector<cl_float4> shapes;
   float thickness = 0.005f, friction = 0.3f;
+  // Self-collision (0: off): nodes that were more than 2d apart at rest keep
+  // at least d apart (particle repulsion; d must be about 0.75 of the node
+  // spacing or more, or a node slips between the nodes of another layer).
+  // Pairs are found once per step within d + self_skin.
+  float self_distance = 0.0f, self_skin = 0.0f;  // skin 0: d / 2
   // A step fails (SOAK_ERROR_NUMERICAL) past these: non-finite state, a
   // spring strained beyond max_strain, a node faster than max_speed.
   float max_strain = 10.0f, max_speed = 100.0f;
@@ -114,6 +122,11 @@ class Cloth {
   Kernel substep_, health_;
   Kernel predict_, xpbd_springs_, xpbd_gather_, xpbd_velocity_;  // XPBD only
   Kernel collide_;                                               // with shapes only
+  Kernel self_;                                                  // with self-collision only
+  std::unique_ptr<NeighborSearch> self_ns_;
+  size_t self_set_ = 0;
+  Buffer<cl_float4> rest_x_;
+  void self_collide();
   Buffer<cl_float4> shapes_;
   void collide();
   Buffer<cl_uint2> ends_;
