@@ -4,11 +4,11 @@
 #include "common.h"
 
 /* disc[0..k) (offsets from the nozzle centre), origin, velocity, mass, first_id ->
- * particles n..n+k) of x, v, m, kappa sums (0) and id. */
+ * particles n..n+k) of x, v, m, kappa sums (0), rho (rho0: the disc is a rest lattice) and id. */
 __kernel void lifecycle_emit(__global float4* x, __global float4* v, __global float* m,
-                             __global float* ksum_div, __global float* ksum_den, __global uint* id, uint n,
-                             __global const float4* disc, uint k, float4 origin, float4 velocity, float mass,
-                             uint first_id) {
+                             __global float* ksum_div, __global float* ksum_den, __global float* rho,
+                             __global uint* id, uint n, __global const float4* disc, uint k, float4 origin,
+                             float4 velocity, float mass, float rho0, uint first_id) {
   uint i = get_global_id(0);
   if (i >= k) return;
   uint o = n + i;
@@ -17,6 +17,7 @@ __kernel void lifecycle_emit(__global float4* x, __global float4* v, __global fl
   m[o] = mass;
   ksum_div[o] = 0.0f;
   ksum_den[o] = 0.0f;
+  rho[o] = rho0;
   id[o] = first_id + i;
 }
 
@@ -39,9 +40,10 @@ __kernel void lifecycle_compact(__global const uint* keep, __global const uint* 
                                 __global const uint* gdst, uint n,
                                 __global const float4* x, __global const float4* v, __global const float* m,
                                 __global const float* ksum_div, __global const float* ksum_den,
-                                __global const uint* id, __global float4* x2, __global float4* v2,
-                                __global float* m2, __global float* ksum_div2, __global float* ksum_den2,
-                                __global uint* id2, __global float* gone_mass) {
+                                __global const float* rho, __global const uint* id, __global float4* x2,
+                                __global float4* v2, __global float* m2, __global float* ksum_div2,
+                                __global float* ksum_den2, __global float* rho2, __global uint* id2,
+                                __global float* gone_mass) {
   uint i = get_global_id(0);
   if (i >= n) return;
   if (keep[i] == 0u) {
@@ -54,5 +56,6 @@ __kernel void lifecycle_compact(__global const uint* keep, __global const uint* 
   m2[o] = m[i];
   ksum_div2[o] = ksum_div[i];
   ksum_den2[o] = ksum_den[i];
+  rho2[o] = rho[i];
   id2[o] = id[i];
 }

@@ -253,9 +253,10 @@ int run_scene(const RunOptions& o) {
         const int fi = int(frames.size()) - 1;
         if (ckpt_every > 0 && fi % ckpt_every == 0) {
           size_t size = 0;
-          soak_solver_checkpoint_size(sv.s, &size);
+          if (soak_solver_checkpoint_size(sv.s, &size) < 0) throw std::runtime_error(soak_context_last_error(c.ctx));
           std::vector<uint8_t> blob(size);
-          soak_solver_save_checkpoint(sv.s, blob.data(), blob.size());
+          if (soak_solver_save_checkpoint(sv.s, blob.data(), blob.size()) < 0)
+            throw std::runtime_error(soak_context_last_error(c.ctx));
           json fl = json::array();
           for (const Frame& f : frames) fl.push_back({f.time, f.count});
           write_checkpoint(out, {{"frame", fi}, {"time", t}, {"frames", fl}, {"not_converged", not_converged},

@@ -46,16 +46,30 @@ TEST_F(LifecycleTest, OutflowRemovesExactlyTheParticlesThatLeft) {
         x.push_back({0.2f + 3 * h * i, 0.2f + 3 * h * j, 0.2f + 3 * h * k});
         v.push_back({0.4f * (i - 3.5f), 0.3f * (j - 3.5f), 0.2f * (k - 3.5f)});
       }
-  rig.fluid.set_particles(x, v, std::vector<float>(x.size(), 0.001f));
+  // distinct masses: an isolated particle's density is its own m W(0), so a
+  // density left behind by the compaction shows as another particle's
+  std::vector<float> m(x.size());
+  for (size_t i = 0; i < m.size(); ++i) m[i] = 0.001f * (1.0f + float(i) / 1024.0f);
+  rig.fluid.set_particles(x, v, m);
   Lifecycle life(ctx(), rig.fluid, {}, r, 0.001f, lo, hi);
   double gone_mass = 0;
   uint32_t gone = 0;
   double t = 0;
+  const float w0 = 8.0f / (float(M_PI) * h * h * h);
+  int checked = 0;
   for (int s = 0; s < 40; ++s) {
     DfsphStepStats st = rig.fluid.step();
     t += st.dt;
-    if (st.leaving_domain) gone += life.remove_outside(gone_mass);
+    if (!st.leaving_domain) continue;
+    const uint32_t now_gone = life.remove_outside(gone_mass);
+    gone += now_gone;
+    if (!now_gone) continue;
+    // right after a compaction every survivor still carries its own density
+    std::vector<float> rho = rig.fluid.densities(), mass = rig.fluid.masses();
+    for (size_t k = 0; k < rho.size(); ++k) ASSERT_NEAR(rho[k], mass[k] * w0, 1e-5f * rho[k]) << "step " << s;
+    ++checked;
   }
+  EXPECT_GT(checked, 3);
   // the host's ballistic twin, with the same float steps
   std::vector<uint32_t> expect_ids;
   for (size_t i = 0; i < x.size(); ++i) {
@@ -72,7 +86,17 @@ TEST_F(LifecycleTest, OutflowRemovesExactlyTheParticlesThatLeft) {
   ASSERT_GT(expect_ids.size(), 10u);
   EXPECT_EQ(rig.fluid.ids(), expect_ids);
   EXPECT_EQ(gone, x.size() - expect_ids.size());
-  EXPECT_EQ(gone_mass, double(0.001f) * gone);
+  double removed_mass = 0;
+  for (size_t i = 0, k = 0; i < x.size(); ++i) {
+    if (k < expect_ids.size() && expect_ids[k] == i) {
+      ++k;
+      continue;
+    }
+    removed_mass += m[i];
+  }
+  EXPECT_NEAR(gone_mass, removed_mass, 1e-12 * removed_mass);
+  std::vector<float> mass = rig.fluid.masses();
+  for (size_t k = 0; k < expect_ids.size(); ++k) EXPECT_EQ(mass[k], m[expect_ids[k]]) << "particle " << expect_ids[k];
   std::vector<Point> now = rig.fluid.positions();
   for (size_t k = 0; k < expect_ids.size(); ++k) {
     const size_t i = expect_ids[k];
@@ -98,7 +122,7 @@ TEST_F(LifecycleTest, NozzleEmitsDiscsEvery2rOfJet) {
   const std::vector<Point> disc = Lifecycle::disc(e, r);
   EXPECT_EQ(disc.size(), 9u);  // (0,0), 4 at 1 cm, 4 at 1.41 cm; 2 cm is beyond 0.016 m
   for (const Point& p : disc) EXPECT_NEAR(p[0], 0.0f, 1e-7f);
-  const uint64_t cap = Lifecycle::max_emitted({e}, r);
+  const uint64_t cap = Lifecycle::max_emitted({e}, r, 0.001);
   rig.fluid.set_particles({}, {}, {}, size_t(cap));
   Lifecycle life(ctx(), rig.fluid, {e}, r, 0.001f, lo, hi);
   rig.fluid.raise_speed(e.speed);  // as the pipeline does for an active nozzle

@@ -487,7 +487,9 @@ SOAK_API soak_status soak_solver_get_boundary(soak_solver* solver, float* positi
 
 /* Checkpoints: an opaque blob of the whole solver state (internal order kept,
  * so a restored solver continues bitwise as the uninterrupted one on the same
- * device).  Loading checks the scene and library version it was made with. */
+ * device).  Loading checks the scene and library version it was made with;
+ * pass exactly the size soak_solver_checkpoint_size gave.  A failed load
+ * leaves the solver as it was. */
 SOAK_API soak_status soak_solver_checkpoint_size(soak_solver* solver, size_t* size);
 SOAK_API soak_status soak_solver_save_checkpoint(soak_solver* solver, void* data, size_t size);
 SOAK_API soak_status soak_solver_load_checkpoint(soak_solver* solver, const void* data, size_t size);

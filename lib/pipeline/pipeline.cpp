@@ -322,7 +322,7 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
   fluid_ = std::make_unique<Dfsph>(ctx, *ns_, boundary_.get(), p);
   if (boundary_) boundary_->set_points(boundary_points_);
 
-  const uint64_t emitted_max = Lifecycle::max_emitted(scene.emitters, r);
+  const uint64_t emitted_max = Lifecycle::max_emitted(scene.emitters, r, scene.dt);
   uint64_t cap = fs.capacity ? fs.capacity : x.size() + emitted_max;
   if (cap < x.size())
     fail(SOAK_ERROR_SCENE, "fluid.capacity (" + std::to_string(cap) + ") is below the " + std::to_string(x.size()) +
@@ -405,6 +405,21 @@ std::vector<uint8_t> Pipeline::save() const {
 }
 
 void Pipeline::load(const uint8_t* data, size_t size) {
+  // all or nothing: a blob that fails part-way puts the state saved here back
+  const std::vector<uint8_t> backup = save();
+  try {
+    load_unchecked(data, size);
+  } catch (...) {
+    try {
+      load_unchecked(backup.data(), backup.size());
+    } catch (...) {
+      failed_ = true;  // could not even restore: refuse to step
+    }
+    throw;
+  }
+}
+
+void Pipeline::load_unchecked(const uint8_t* data, size_t size) {
   const uint8_t *p = data, *end = data + size;
   if (size < 8 || std::memcmp(p, kMagic, 8) != 0) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: not a soak checkpoint");
   p += 8;
@@ -434,7 +449,6 @@ void Pipeline::load(const uint8_t* data, size_t size) {
   time_ = t;
   totals_ = tot;
   clock_.set(secs);
-  failed_ = false;
 }
 
 }  // namespace soak

@@ -60,11 +60,13 @@ class Pipeline {
   StageClock<kStageCount>& clock() { return clock_; }
   uint64_t device_bytes() const;
 
-  // Checkpoint: the scene's fingerprint, time, totals, fluid and emitters.
+  // Checkpoint: the scene's fingerprint, time, totals, fluid, emitters and
+  // cloth.  load() is all or nothing: on error the previous state is back.
   std::vector<uint8_t> save() const;
   void load(const uint8_t* data, size_t size);
 
  private:
+  void load_unchecked(const uint8_t* data, size_t size);
   void build_fluid(const SceneSpec& scene);
   void build_cloth(const ClothSpec& c);
 

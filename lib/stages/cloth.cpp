@@ -363,6 +363,19 @@ ClothStepStats Cloth::step(float dt) {
     bad += q.s[1];
     st.max_strain = std::max<double>(st.max_strain, q.s[2]);
   }
+  if ((bad > 0 || st.max_strain > p_.max_strain || st.max_speed > p_.max_speed) &&
+      p_.integrator == ClothIntegrator::Xpbd) {
+    char msg[300];
+    std::snprintf(msg, sizeof msg,
+                  "cloth: step %llu failed (%s) with the XPBD integrator (substep %.3g s, %u iterations); a "
+                  "collision shape or the pins may be pulling it apart: check them, or raise xpbd_iterations",
+                  (unsigned long long)steps_,
+                  bad > 0 ? "non-finite nodes"
+                  : st.max_strain > p_.max_strain ? "a spring strained beyond max_strain"
+                                                  : "a node beyond max_speed",
+                  double(h), p_.xpbd_iterations);
+    fail(SOAK_ERROR_NUMERICAL, msg);
+  }
   if (bad > 0 || st.max_strain > p_.max_strain || st.max_speed > p_.max_speed) {
     char msg[400];
     std::snprintf(msg, sizeof msg,

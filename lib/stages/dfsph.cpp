@@ -406,16 +406,15 @@ DfsphStepStats Dfsph::step() {
 
 template <class T>
 std::vector<T> Dfsph::by_id(const Buffer<T>& b) const {
-  // ids are unique and below next_id_: place by id, then drop the gaps
-  // (removed particles), which keeps ascending id order
+  // ascending id: sort (id, internal index) pairs, O(n log n) in the active
+  // count however many ids were ever handed out
   std::vector<T> sorted = b.to_vector(n_);
   std::vector<cl_uint> id = id_.to_vector(n_);
-  std::vector<int64_t> slot(next_id_, -1);
-  for (size_t i = 0; i < n_; ++i) slot.at(id[i]) = int64_t(i);
-  std::vector<T> out;
-  out.reserve(n_);
-  for (int64_t s : slot)
-    if (s >= 0) out.push_back(sorted[size_t(s)]);
+  std::vector<std::pair<cl_uint, uint32_t>> order(n_);
+  for (size_t i = 0; i < n_; ++i) order[i] = {id[i], uint32_t(i)};
+  std::sort(order.begin(), order.end());
+  std::vector<T> out(n_);
+  for (size_t k = 0; k < n_; ++k) out[k] = sorted[order[k].second];
   return out;
 }
 
@@ -442,6 +441,7 @@ void Dfsph::save(std::vector<uint8_t>& out) const {
   put_buffer(out, m_, n_);
   put_buffer(out, kappa_sum_div_, n_);
   put_buffer(out, kappa_sum_den_, n_);
+  put_buffer(out, rho_, n_);
   put_buffer(out, id_, n_);
 }
 
@@ -461,6 +461,7 @@ void Dfsph::load(const uint8_t*& p, const uint8_t* end) {
   take_buffer(p, end, m_, n_);
   take_buffer(p, end, kappa_sum_div_, n_);
   take_buffer(p, end, kappa_sum_den_, n_);
+  take_buffer(p, end, rho_, n_);
   take_buffer(p, end, id_, n_);
 }
 

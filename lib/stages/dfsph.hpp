@@ -99,10 +99,10 @@ class Dfsph {
   // current internal order, capacity-sized; set_count() after changing it.
   struct State {
     Buffer<cl_float4>&x, &v;
-    Buffer<cl_float>&m, &kappa_sum_div, &kappa_sum_den;
+    Buffer<cl_float>&m, &kappa_sum_div, &kappa_sum_den, &rho;
     Buffer<cl_uint>& id;
   };
-  State state() { return {x_, v_, m_, kappa_sum_div_, kappa_sum_den_, id_}; }
+  State state() { return {x_, v_, m_, kappa_sum_div_, kappa_sum_den_, rho_, id_}; }
   void set_count(size_t n);
   uint32_t next_id() const { return next_id_; }
   void set_next_id(uint32_t id) { next_id_ = id; }

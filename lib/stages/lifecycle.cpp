@@ -57,13 +57,17 @@ std::vector<Point> Lifecycle::disc(const EmitterSpec& e, float r) {
   return out;
 }
 
-uint64_t Lifecycle::max_emitted(const std::vector<EmitterSpec>& emitters, float r) {
-  uint64_t total = 0;
+uint64_t Lifecycle::max_emitted(const std::vector<EmitterSpec>& emitters, float r, double dt_max) {
+  // the jet can run one step past its window: (end - start + dt) speed / 2r discs, plus the first
+  double total = 0;
   for (const EmitterSpec& e : emitters) {
-    const double discs = std::floor(double(e.end - e.start) * e.speed / (2.0 * r)) + 2;
-    total += uint64_t(discs) * disc(e, r).size();
+    const double discs = std::floor((double(e.end) - e.start + dt_max) * e.speed / (2.0 * r)) + 2;
+    total += discs * double(disc(e, r).size());
   }
-  return total;
+  if (!(total < 4.0e9))
+    fail(SOAK_ERROR_SCENE, "the emitters would add more than 4e9 particles over their lifetime (" +
+                               std::to_string(total) + "); shorten them or give fluid.capacity");
+  return uint64_t(total);
 }
 
 double Lifecycle::speed_at(double t) const {
@@ -85,15 +89,16 @@ uint32_t Lifecycle::emit(double t, double dt) {
       const size_t n = fluid_.count();
       if (n + z.count > fluid_.capacity())
         fail(SOAK_ERROR_INVALID_ARGUMENT, e.label + ": the fluid's capacity of " + std::to_string(fluid_.capacity()) +
-                                              " particles is full; raise fluid.capacity");
+                                              " particles is full (fluid.capacity, or without it the blocks plus "
+                                              "what the nozzles emit over their windows); raise fluid.capacity");
       const double ahead = z.travelled - dx;  // how far the disc has moved since it left
       const cl_float4 origin{{float(e.position[0] + ahead * e.direction[0]),
                               float(e.position[1] + ahead * e.direction[1]),
                               float(e.position[2] + ahead * e.direction[2]), 0.0f}};
       const cl_float4 vel{{e.speed * e.direction[0], e.speed * e.direction[1], e.speed * e.direction[2], 0.0f}};
       Dfsph::State s = fluid_.state();
-      emit_.args(s.x, s.v, s.m, s.kappa_sum_div, s.kappa_sum_den, s.id, cl_uint(n), z.disc, cl_uint(z.count), origin,
-                 vel, m0_, cl_uint(fluid_.next_id()))
+      emit_.args(s.x, s.v, s.m, s.kappa_sum_div, s.kappa_sum_den, s.rho, s.id, cl_uint(n), z.disc, cl_uint(z.count),
+                 origin, vel, m0_, m0_ / (8.0f * r_ * r_ * r_), cl_uint(fluid_.next_id()))
           .run(z.count);
       fluid_.set_next_id(fluid_.next_id() + z.count);
       fluid_.set_count(n + z.count);
@@ -118,6 +123,7 @@ uint32_t Lifecycle::remove_outside(double& mass_removed) {
     m2_ = Buffer<cl_float>(ctx_, cap, "lifecycle.m");
     kd2_ = Buffer<cl_float>(ctx_, cap, "lifecycle.kappa_sum_div");
     kn2_ = Buffer<cl_float>(ctx_, cap, "lifecycle.kappa_sum_den");
+    rho2_ = Buffer<cl_float>(ctx_, cap, "lifecycle.rho");
     id2_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.id");
   }
   Dfsph::State s = fluid_.state();
@@ -126,8 +132,8 @@ uint32_t Lifecycle::remove_outside(double& mass_removed) {
   if (kept == n) return 0;
   scan_.exclusive(keep_, dst_, n);
   scan_.exclusive(gone_, gdst_, n);
-  compact_.args(keep_, dst_, gdst_, cl_uint(n), s.x, s.v, s.m, s.kappa_sum_div, s.kappa_sum_den, s.id, x2_, v2_, m2_,
-                kd2_, kn2_, id2_, gone_mass_)
+  compact_.args(keep_, dst_, gdst_, cl_uint(n), s.x, s.v, s.m, s.kappa_sum_div, s.kappa_sum_den, s.rho, s.id, x2_, v2_,
+                m2_, kd2_, kn2_, rho2_, id2_, gone_mass_)
       .run(n);
   // the removed masses, compacted (few), summed in double in a fixed order:
   // the budget closes to double round-off
@@ -137,6 +143,7 @@ uint32_t Lifecycle::remove_outside(double& mass_removed) {
   s.m.swap(m2_);
   s.kappa_sum_div.swap(kd2_);
   s.kappa_sum_den.swap(kn2_);
+  s.rho.swap(rho2_);
   s.id.swap(id2_);
   fluid_.set_count(size_t(kept));
   return uint32_t(n - kept);

@@ -21,8 +21,9 @@ class Lifecycle {
 
   // Disc of one nozzle: offsets from its centre, square lattice 2r, within radius.
   static std::vector<Point> disc(const EmitterSpec& e, float r);
-  // Particles the emitters add over their lifetime (an upper bound: capacity).
-  static uint64_t max_emitted(const std::vector<EmitterSpec>& emitters, float r);
+  // Particles the emitters add over their lifetime with steps up to dt_max
+  // (an upper bound: capacity).  More than 4e9 is SOAK_ERROR_SCENE.
+  static uint64_t max_emitted(const std::vector<EmitterSpec>& emitters, float r, double dt_max);
   // The highest emitter speed active at time t (0 if none).
   double speed_at(double t) const;
 
@@ -56,7 +57,7 @@ class Lifecycle {
   Buffer<cl_uint> keep_, dst_, gone_, gdst_;
   Buffer<cl_float> gone_mass_;
   Buffer<cl_float4> x2_, v2_;
-  Buffer<cl_float> m2_, kd2_, kn2_;
+  Buffer<cl_float> m2_, kd2_, kn2_, rho2_;
   Buffer<cl_uint> id2_;
 };
 
