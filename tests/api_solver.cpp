@@ -278,6 +278,18 @@ TEST_F(SolverTest, CheckpointContinuesBitwise) {
   Expect e;
   EXPECT_EQ(soak_solver_load_checkpoint(b, blob.data(), size / 2), SOAK_ERROR_INVALID_ARGUMENT);
   EXPECT_TRUE(contains(err(), "truncated")) << err();
+  // a failed load changed nothing: b still steps on from where it was, as a does
+  std::vector<uint8_t> longer(blob);
+  longer.push_back(0);
+  EXPECT_EQ(soak_solver_load_checkpoint(b, longer.data(), longer.size()), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "trailing")) << err();
+  EXPECT_EQ(stats(b).steps, 25u);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(soak_solver_step(a, nullptr), SOAK_OK) << err();
+    EXPECT_EQ(soak_solver_step(b, nullptr), SOAK_OK) << err();
+  }
+  sa = state(a), sb = state(b);
+  EXPECT_EQ(std::memcmp(sa.x.data(), sb.x.data(), sa.x.size() * sizeof(float)), 0) << "a failed load left a trace";
   soak_solver* other = solver(tank(2e-3f));
   EXPECT_EQ(soak_solver_load_checkpoint(other, blob.data(), size), SOAK_ERROR_INVALID_ARGUMENT);
   EXPECT_TRUE(contains(err(), "different scene")) << err();
