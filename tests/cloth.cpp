@@ -408,6 +408,30 @@ TEST_F(ClothTest, SelfCollisionKeepsALayerFromPassingThroughAnother) {
   }
 }
 
+TEST_F(ClothTest, SmallXpbdRunWithEveryShapeAndSelfCollision) {
+  // every cloth kernel in a few steps, small enough for the oclgrind run:
+  // XPBD, the four shape kinds, self-collision; nodes stay finite and outside
+  const float o[3] = {-0.1f, -0.1f, 0.3f}, u[3] = {0.2f, 0, 0}, v[3] = {0, 0.2f, 0};
+  ClothMesh mesh = make_grid_mesh(o, u, v, 5, 5);
+  ClothParams p;
+  p.integrator = ClothIntegrator::Xpbd;
+  p.substeps = 2;
+  p.xpbd_iterations = 3;
+  p.self_distance = 0.04f;
+  p.shapes = {cl_float4{{0, 0, 0.1f, 2.0f}}, cl_float4{{0.15f, 0, 0, 0}},         // sphere
+              cl_float4{{0.3f, 0.3f, 0, 1.0f}}, cl_float4{{0.4f, 0.4f, 0.1f, 0}},  // box obstacle
+              cl_float4{{0, 0, -0.05f, 3.0f}}, cl_float4{{0, 0, 1, 0}},            // floor
+              cl_float4{{-1, -1, -1, 4.0f}}, cl_float4{{1, 1, 1, 0}}};             // container
+  Cloth c(ctx(), mesh, p, {});
+  for (int s = 0; s < 5; ++s) c.step(0.02f);
+  for (const Point& q : c.positions()) {
+    for (int a = 0; a < 3; ++a) ASSERT_TRUE(std::isfinite(q[a]));
+    const double r = std::sqrt(double(q[0]) * q[0] + double(q[1]) * q[1] + double(q[2] - 0.1f) * (q[2] - 0.1f));
+    EXPECT_GE(r, 0.15 + p.thickness - 1e-4);
+    EXPECT_GE(q[2], -0.05f + p.thickness - 1e-4f);
+  }
+}
+
 TEST_F(ClothTest, BadMeshesAndPinsAreClearErrors) {
   auto message = [&](auto&& f) {
     try {
