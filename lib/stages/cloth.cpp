@@ -18,6 +18,10 @@ double dist(const Point& a, const Point& b) {
 
 std::pair<uint32_t, uint32_t> edge_key(uint32_t a, uint32_t b) { return {std::min(a, b), std::max(a, b)}; }
 
+float stiffness(const ClothParams& p, SpringKind k) {
+  return k == SpringKind::Stretch ? p.k_stretch : k == SpringKind::Shear ? p.k_shear : p.k_bend;
+}
+
 }  // namespace
 
 ClothMesh make_grid_mesh(const float o[3], const float u[3], const float v[3], uint32_t nu, uint32_t nv) {
@@ -193,9 +197,7 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
       node.push_back(j);
       adj_spring.push_back(s);
       rest.push_back(sp.rest);
-      adj_k_host_.push_back(sp.kind == SpringKind::Stretch ? p.k_stretch
-                            : sp.kind == SpringKind::Shear ? p.k_shear
-                                                           : p.k_bend);
+      adj_k_host_.push_back(stiffness(p, sp.kind));
     }
     adj_off_host_.push_back(cl_uint(node.size()));
   }
@@ -271,7 +273,7 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
       const Spring& sp = springs_[k];
       ends[k] = {{sp.a, sp.b}};
       srest[k] = sp.rest;
-      const float ks = sp.kind == SpringKind::Stretch ? p.k_stretch : sp.kind == SpringKind::Shear ? p.k_shear : p.k_bend;
+      const float ks = stiffness(p, sp.kind);
       comp[k] = ks > 0 ? 1.0f / ks : 1e30f;
       beta[k] = 1.0f / float(std::max(adj[sp.a].size(), adj[sp.b].size()));
     }
