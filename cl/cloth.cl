@@ -4,14 +4,15 @@
  * own force: no atomics, bitwise reproducible. */
 #include "common.h"
 
-/* x, v, mass (solid + liquid), springs of i: adj_off/adj_node/adj_rest/adj_k, pinned ->
+/* x, v, mass (solid + liquid), springs of i: adj_off/adj_node/adj_rest/adj_k, pinned, f_ext ->
  * x_out, v_out after one substep: v += dt (F/m + g), x += dt v; pinned nodes stay.
- * F_i = sum_j k (|x_ij| - L) x_ij/|x_ij| + c ((v_j - v_i) . e) e with x_ij = x_j - x_i, e = x_ij/|x_ij|,
+ * F_i = f_ext_i (the fluid's, held for the step) + sum_j k (|x_ij| - L) x_ij/|x_ij| + c ((v_j - v_i) . e) e with x_ij = x_j - x_i, e = x_ij/|x_ij|,
  * minus air damping d v_i (per unit mass). */
 __kernel void cloth_substep(__global const float4* x, __global const float4* v, __global const float* m_solid,
                             __global const float* m_liquid, __global const uint* adj_off,
                             __global const uint* adj_node, __global const float* adj_rest,
-                            __global const float* adj_k, __global const uint* pinned, uint n, float4 g,
+                            __global const float* adj_k, __global const uint* pinned,
+                            __global const float4* f_ext, uint n, float4 g,
                             float spring_damping, float air_damping, float dt, __global float4* x_out,
                             __global float4* v_out) {
   uint i = get_global_id(0);
@@ -22,7 +23,7 @@ __kernel void cloth_substep(__global const float4* x, __global const float4* v, 
     v_out[i] = (float4)(0.0f);
     return;
   }
-  float4 f = (float4)(0.0f);
+  float4 f = f_ext[i];
   for (uint o = adj_off[i]; o < adj_off[i + 1u]; ++o) {
     uint j = adj_node[o];
     float4 d = x[j] - xi;
@@ -70,9 +71,11 @@ __kernel void cloth_health(__global const float4* x, __global const float4* v, _
  * corrections), then v = (x - x_prev) / h.  Unconditionally stable in h; too few
  * iterations make the cloth softer, never unstable. */
 
-/* x, v, pinned -> x_prev = x, v += h (g - air v), x += h v (pinned nodes stay). */
+/* x, v, pinned, f_ext, inverse mass -> x_prev = x, v += h (g + w f_ext - air v), x += h v
+ * (pinned nodes stay). */
 __kernel void cloth_xpbd_predict(__global float4* x, __global float4* v, __global float4* x_prev,
-                                 __global const uint* pinned, uint n, float4 g, float air_damping, float h) {
+                                 __global const uint* pinned, __global const float4* f_ext,
+                                 __global const float* inv_mass, uint n, float4 g, float air_damping, float h) {
   uint i = get_global_id(0);
   if (i >= n) return;
   float4 xi = x[i];
@@ -82,7 +85,7 @@ __kernel void cloth_xpbd_predict(__global float4* x, __global float4* v, __globa
     return;
   }
   float4 vi = v[i];
-  vi += h * (g - air_damping * vi);
+  vi += h * (g + inv_mass[i] * f_ext[i] - air_damping * vi);
   vi.w = 0.0f;
   v[i] = vi;
   x[i] = xi + h * vi;

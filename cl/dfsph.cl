@@ -11,7 +11,8 @@
  * (the 2017 paper's alpha, whose m_j^2 becomes m_i m_j for unequal masses). */
 #include "common.h"
 
-/* x, m, lists -> rho_i = sum_j m_j W_ij + sum_k psi_k W_ik, alpha_i (0 without neighbours),
+/* x, m, lists -> rho_i = sum_j m_j W_ij + sum_k psi_k W_ik (static and moving boundary),
+ * alpha_i (0 without neighbours),
  * gb_i = sum_k psi_k gradW_ik (static boundary: fixed for the step, so the solver
  * iterations use it instead of looping over the boundary again), and with cache != 0
  * G[o] = m_j gradW_ij for every list entry o = (i, j) (positions are fixed during the
@@ -19,9 +20,12 @@
 __kernel void dfsph_density_alpha(__global const float4* x, __global const float* m, uint n,
                                   __global const uint* ff_off, __global const uint* ff_idx,
                                   __global const float4* xb, __global const float* psi,
-                                  __global const uint* fb_off, __global const uint* fb_idx, float h,
-                                  __global float* rho, __global float* alpha, __global float4* gb, uint cache,
-                                  __global float4* G) {
+                                  __global const uint* fb_off, __global const uint* fb_idx,
+                                  __global const float4* xp, __global const float4* vp,
+                                  __global const float* psip, __global const uint* fp_off,
+                                  __global const uint* fp_idx, __global const float* wp, float h,
+                                  __global float* rho, __global float* alpha, __global float4* gb,
+                                  __global float* gbv, uint cache, __global float4* G) {
   uint i = get_global_id(0);
   if (i >= n) return;
   float4 xi = x[i];
@@ -45,9 +49,26 @@ __kernel void dfsph_density_alpha(__global const float4* x, __global const float
     rho_i += psi[k] * soak_cubic_w(r, h);
     gbi += psi[k] * soak_cubic_grad(d, r, h);
   }
+  /* moving boundary (a cloth's porous particles, velocities vp): its gradient joins
+   * gb, and -sum_p psi_p vp . gradW_ip, fixed within the step, joins Drho/Dt */
+  float bv = 0.0f;
+  for (uint o = fp_off[i]; o < fp_off[i + 1u]; ++o) {
+    uint k = fp_idx[o];
+    float4 d = xi - xp[k];
+    float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+    rho_i += psip[k] * soak_cubic_w(r, h);
+    float4 gw = psip[k] * soak_cubic_grad(d, r, h);
+    gbi += gw;
+    bv -= dot(vp[k], gw);
+    /* the particle yields: its velocity changes by w_k times the force i puts on it
+     * (w_k = sum_n b_n^2 / m_n over its face's nodes), which the Jacobi step of
+     * kappa_i must count as a fluid neighbour of mass 1/w_k would be counted */
+    sq += m[i] * wp[k] * dot(gw, gw);
+  }
   g += gbi;
   float denom = dot(g, g) + sq;
   gb[i] = gbi;
+  gbv[i] = bv;
   rho[i] = rho_i;
   alpha[i] = denom > 0.0f ? rho_i / denom : 0.0f;
 }
@@ -55,19 +76,21 @@ __kernel void dfsph_density_alpha(__global const float4* x, __global const float
 /* x, v, m, rho, alpha, lists -> the solver residual of i and its kappa.
  * mode 0 (divergence): e_i = max(Drho_i/Dt, 0) * dt, kappa_i = e_i alpha_i / dt^2;
  * mode 1 (density):    e_i = max(rho_i + dt Drho_i/Dt - rho0, 0), kappa_i = e_i alpha_i / dt^2;
- * Drho_i/Dt = sum_j m_j (v_i - v_j) . gW_ij + v_i . gb_i (static boundary: gb_i = sum_k psi_k gW_ik).
+ * Drho_i/Dt = sum_j m_j (v_i - v_j) . gW_ij + sum_k psi_k (v_i - v_k) . gW_ik = ... + v_i . gb_i + gbv_i
+ * (gb_i = sum_k psi_k gW_ik, gbv_i = -sum_k psi_k v_k . gW_ik: only a cloth's particles move).
  * Only compression is corrected (a free surface may expand). */
 __kernel void dfsph_residual(__global const float4* x, __global const float4* v, __global const float* m,
                              __global const float* rho, __global const float* alpha, uint n,
                              __global const uint* ff_off, __global const uint* ff_idx,
-                             __global const float4* gb, __global const uint* fb_off, float h, float dt,
+                             __global const float4* gb, __global const float* gbv,
+                             __global const uint* fb_off, __global const uint* fp_off, float h, float dt,
                              float rho0, uint mode, uint min_neighbours, __global float* kappa,
                              __global float* err) {
   uint i = get_global_id(0);
   if (i >= n) return;
   /* neighbours other than i itself: a particle short of them (at a free
    * surface) has no meaningful divergence to correct (as SPlisHSPlasH: 20 in 3D) */
-  uint neighbours = ff_off[i + 1u] - ff_off[i] - 1u + fb_off[i + 1u] - fb_off[i];
+  uint neighbours = ff_off[i + 1u] - ff_off[i] - 1u + fb_off[i + 1u] - fb_off[i] + fp_off[i + 1u] - fp_off[i];
   float4 xi = x[i], vi = v[i];
   float rate = 0.0f;
   for (uint o = ff_off[i]; o < ff_off[i + 1u]; ++o) {
@@ -76,7 +99,7 @@ __kernel void dfsph_residual(__global const float4* x, __global const float4* v,
     float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
     rate += m[j] * dot(vi - v[j], soak_cubic_grad(d, r, h));
   }
-  rate += dot(vi, gb[i]);
+  rate += dot(vi, gb[i]) + gbv[i];
   /* fmax(NaN, 0) would be 0: keep a NaN so the average error exposes it */
   float raw = mode == 0u ? rate * dt : rho[i] + dt * rate - rho0;
   float e = isnan(raw) ? raw : fmax(raw, 0.0f);
@@ -198,15 +221,16 @@ __kernel void dfsph_warm_start(__global float* kappa_sum, __global const float* 
 __kernel void dfsph_residual_cached(__global const float4* v, __global const float* rho,
                                     __global const float* alpha, uint n, __global const uint* ff_off,
                                     __global const uint* ff_idx, __global const float4* G,
-                                    __global const float4* gb, __global const uint* fb_off, float dt, float rho0,
+                                    __global const float4* gb, __global const float* gbv,
+                                    __global const uint* fb_off, __global const uint* fp_off, float dt, float rho0,
                                     uint mode, uint min_neighbours, __global float* kappa, __global float* err) {
   uint i = get_global_id(0);
   if (i >= n) return;
-  uint neighbours = ff_off[i + 1u] - ff_off[i] - 1u + fb_off[i + 1u] - fb_off[i];
+  uint neighbours = ff_off[i + 1u] - ff_off[i] - 1u + fb_off[i + 1u] - fb_off[i] + fp_off[i + 1u] - fp_off[i];
   float4 vi = v[i];
   float rate = 0.0f;
   for (uint o = ff_off[i]; o < ff_off[i + 1u]; ++o) rate += dot(vi - v[ff_idx[o]], G[o]);
-  rate += dot(vi, gb[i]);
+  rate += dot(vi, gb[i]) + gbv[i];
   float raw = mode == 0u ? rate * dt : rho[i] + dt * rate - rho0;
   float e = isnan(raw) ? raw : fmax(raw, 0.0f);
   if (neighbours < min_neighbours) e = 0.0f;

@@ -106,3 +106,6 @@ if(OCLGRIND)
   soak_oclgrind(cloth test_cloth "*Reference*:*FreeFall*:*BadMeshes*:*SmallXpbdRun*")
   soak_oclgrind(cloth_porous test_cloth_porous "*")
 endif()
+
+soak_gtest(test_coupling coupling.cpp fixture.cpp)
+target_link_libraries(test_coupling PRIVATE soak_internal Eigen3::Eigen)

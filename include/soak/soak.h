@@ -398,8 +398,11 @@ enum {
   SOAK_STAGE_INTEGRATE = 5,   /* health checks, advection */
   SOAK_STAGE_LIFECYCLE = 6,   /* emission and removal */
   SOAK_STAGE_CLOTH = 7,       /* cloth substeps and collisions */
-  SOAK_STAGE_COUNT = 8
+  SOAK_STAGE_COUPLING = 8,    /* fluid-cloth forces through the porous particles, the no-leak check */
+  SOAK_STAGE_COUNT = 9
 };
+/* Room for later stages in soak_solver_stats, so adding one keeps the ABI. */
+#define SOAK_STAGE_SLOTS 16
 SOAK_API const char* soak_stage_name(soak_stage stage); /* "neighbors", ...; NULL if unknown */
 
 /* Builds the stages the scene needs (a fluid-only scene builds no cloth or
@@ -448,7 +451,7 @@ typedef struct soak_solver_stats {
   uint32_t density_iterations_max, divergence_iterations_max;
   uint64_t unconverged_steps;       /* steps whose density solve hit its cap */
   double max_speed;                 /* over the run */
-  double stage_seconds[SOAK_STAGE_COUNT];
+  double stage_seconds[SOAK_STAGE_SLOTS]; /* by soak_stage; slots from SOAK_STAGE_COUNT on are 0 */
   uint64_t device_bytes;
 } soak_solver_stats;
 

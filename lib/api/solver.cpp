@@ -14,7 +14,9 @@ using namespace soak::api;
 static_assert(size_t(SOAK_STAGE_NEIGHBORS) == size_t(kNeighbors) && size_t(SOAK_STAGE_DENSITY) == size_t(kDensity) &&
                   size_t(SOAK_STAGE_DIVERGENCE) == size_t(kDivergence) && size_t(SOAK_STAGE_FORCES) == size_t(kForces) &&
                   size_t(SOAK_STAGE_PRESSURE) == size_t(kPressure) && size_t(SOAK_STAGE_INTEGRATE) == size_t(kIntegrate) &&
-                  size_t(SOAK_STAGE_LIFECYCLE) == size_t(kLifecycle) && size_t(SOAK_STAGE_CLOTH) == size_t(kCloth) && size_t(SOAK_STAGE_COUNT) == size_t(kStageCount),
+                  size_t(SOAK_STAGE_LIFECYCLE) == size_t(kLifecycle) && size_t(SOAK_STAGE_CLOTH) == size_t(kCloth) &&
+                  size_t(SOAK_STAGE_COUPLING) == size_t(kCoupling) && size_t(SOAK_STAGE_COUNT) == size_t(kStageCount) &&
+                  SOAK_STAGE_COUNT <= SOAK_STAGE_SLOTS,
               "soak_stage and soak::Stage must agree");
 
 soak_solver::~soak_solver() = default;
@@ -35,6 +37,7 @@ const char* soak_stage_name(soak_stage stage) {
     case SOAK_STAGE_INTEGRATE: return "integrate";
     case SOAK_STAGE_LIFECYCLE: return "lifecycle";
     case SOAK_STAGE_CLOTH: return "cloth";
+    case SOAK_STAGE_COUPLING: return "coupling";
     default: return nullptr;
   }
 }

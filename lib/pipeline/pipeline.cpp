@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <stdexcept>
 #include <unordered_map>
 
 namespace soak {
@@ -95,6 +96,34 @@ std::vector<Point> sample(const BoundarySpec& b, float r, float spacing) {
   return {};
 }
 
+ClothMesh cloth_mesh(const ClothSpec& c) {
+  ClothMesh mesh;
+  if (c.grid) {
+    mesh = make_grid_mesh(c.origin.data(), c.u.data(), c.v.data(), c.nu, c.nv);
+  } else {
+    mesh.vertices = c.vertices;
+    mesh.triangles = c.triangles;
+  }
+  return mesh;
+}
+
+// Porous particle positions of a cloth at rest, for the quiet start and the domain.
+std::vector<Point> porous_points(const ClothSpec& c, float spacing) {
+  ClothMesh mesh = cloth_mesh(c);
+  std::vector<Point> out;
+  try {
+    for (const PorousSample& s : sample_porous(mesh, spacing)) {
+      Point q{};
+      for (int k = 0; k < 3; ++k)
+        for (int a = 0; a < 3; ++a) q[a] += s.weight[k] * mesh.vertices.at(s.corner[k])[a];
+      out.push_back(q);
+    }
+  } catch (const std::out_of_range&) {
+    // a bad mesh: build_cloth names the triangle
+  }
+  return out;
+}
+
 constexpr char kMagic[8] = {'S', 'O', 'A', 'K', 'C', 'K', 'P', 'T'};
 constexpr uint32_t kCheckpointVersion = 1;
 
@@ -160,18 +189,16 @@ Pipeline::Pipeline(Context& ctx, const SceneSpec& scene)
     : ctx_(ctx), scene_(scene), fingerprint_(fingerprint(scene)), clock_(ctx) {
   if (!scene.has_fluid && scene.cloths.empty())
     fail(SOAK_ERROR_SCENE, "the scene has neither fluid nor cloth: nothing to simulate");
+  if (scene.has_fluid && scene.cloths.size() > 1)
+    fail(SOAK_ERROR_SCENE, scene.cloths[1].label +
+                               ": a scene with fluid couples one cloth (" + std::to_string(scene.cloths.size()) +
+                               " given); more than one is not supported yet");
   if (scene.has_fluid) build_fluid(scene);
   for (const ClothSpec& c : scene.cloths) build_cloth(c);
 }
 
 void Pipeline::build_cloth(const ClothSpec& c) {
-  ClothMesh mesh;
-  if (c.grid) {
-    mesh = make_grid_mesh(c.origin.data(), c.u.data(), c.v.data(), c.nu, c.nv);
-  } else {
-    mesh.vertices = c.vertices;
-    mesh.triangles = c.triangles;
-  }
+  ClothMesh mesh = cloth_mesh(c);
   auto named = [&](auto&& f) {
     try {
       return f();
@@ -217,6 +244,18 @@ void Pipeline::build_cloth(const ClothSpec& c) {
   topo.triangles = mesh.triangles;
   cloth_meshes_.push_back(topo);
   cloths_.push_back(named([&] { return std::make_unique<Cloth>(ctx_, mesh, p, pins); }));
+  if (!fluid_) return;
+  // two-way coupling through the porous particles (stages/coupling.hpp)
+  const FluidSpec& fs = scene_.fluid;
+  const float spacing = fs.boundary_spacing > 0 ? fs.boundary_spacing : fs.radius;
+  Cloth& cloth = *cloths_.back();
+  porous_ = named([&] { return std::make_unique<ClothPorous>(ctx_, *ns_, mesh, spacing, fs.rest_density); });
+  porous_->interpolate(cloth.x(), cloth.v());
+  fluid_->set_porous(porous_->set(), &porous_->velocities_sorted(), &porous_->psi_sorted(),
+                     &porous_->inverse_mass_sorted());
+  CouplingParams cp;
+  cp.friction = fs.boundary_viscosity;
+  coupling_ = std::make_unique<Coupling>(ctx_, *ns_, *fluid_, cloth, *porous_, fs.radius, spacing, cp);
 }
 
 void Pipeline::build_fluid(const SceneSpec& scene) {
@@ -246,7 +285,12 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
 
   // fluid: block lattices, less the sites too close to a boundary (quiet start)
   std::vector<Point> x, v;
-  PointHash near(boundary_points_, kQuietGap * r);
+  std::vector<Point> solid = boundary_points_;  // and the cloths' porous particles at rest
+  for (const ClothSpec& c : scene.cloths) {
+    std::vector<Point> q = porous_points(c, spacing);
+    solid.insert(solid.end(), q.begin(), q.end());
+  }
+  PointHash near(solid, kQuietGap * r);
   const float keep_gap = kQuietGap * r * 0.98f;  // the first layer of a container sits at 2.2r exactly
   for (const BlockSpec& b : scene.blocks) {
     size_t before = x.size();
@@ -274,6 +318,17 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
     for (const Point& p : x) grow(p);
     for (const Point& p : boundary_points_) grow(p);
     for (const EmitterSpec& e : scene.emitters) grow(e.position);
+    // a cloth, with room to sag or swing: a quarter of its size each way
+    for (const ClothSpec& c : scene.cloths) {
+      ClothMesh m = cloth_mesh(c);
+      float clo[3] = {INFINITY, INFINITY, INFINITY}, chi[3] = {-INFINITY, -INFINITY, -INFINITY};
+      for (const Point& q : m.vertices)
+        for (int a = 0; a < 3; ++a) clo[a] = std::min(clo[a], q[a]), chi[a] = std::max(chi[a], q[a]);
+      float ext = 0;
+      for (int a = 0; a < 3; ++a) ext = std::max(ext, chi[a] - clo[a]);
+      for (int a = 0; a < 3 && !m.vertices.empty(); ++a)
+        lo[a] = std::min(lo[a], clo[a] - 0.25f * ext), hi[a] = std::max(hi[a], chi[a] + 0.25f * ext);
+    }
     for (int a = 0; a < 3; ++a) lo[a] -= 4 * h, hi[a] += 4 * h;
   } else {
     for (int a = 0; a < 3; ++a) lo[a] = scene.domain_min[a], hi[a] = scene.domain_max[a];
@@ -344,22 +399,29 @@ StepReport Pipeline::step() {
     StepReport rep;
     clock_.start();
     if (lifecycle_) fluid_->raise_speed(lifecycle_->speed_at(time_));
+    if (fluid_) fluid_->raise_speed(cloth_speed_);
     double dt = scene_.dt;
-    if (fluid_ && fluid_->count() > 0) {
-      rep.fluid = fluid_->step();
+    if (coupling_) {
+      step_coupled(rep);
       dt = rep.fluid.dt;
-    } else if (fluid_) {
-      dt = fluid_->step_size();
-      rep.fluid.dt = dt;
     } else {
-      rep.fluid.dt = dt;
+      if (fluid_ && fluid_->count() > 0) {
+        rep.fluid = fluid_->step();
+        dt = rep.fluid.dt;
+      } else if (fluid_) {
+        dt = fluid_->step_size();
+        rep.fluid.dt = dt;
+      } else {
+        rep.fluid.dt = dt;
+      }
+      for (auto& c : cloths_) {
+        ClothStepStats cs = c->step(float(dt));
+        rep.cloth_max_speed = std::max(rep.cloth_max_speed, cs.max_speed);
+        rep.cloth_max_strain = std::max(rep.cloth_max_strain, cs.max_strain);
+      }
+      if (!cloths_.empty()) clock_.lap(kCloth);
     }
-    for (auto& c : cloths_) {
-      ClothStepStats cs = c->step(float(dt));
-      rep.cloth_max_speed = std::max(rep.cloth_max_speed, cs.max_speed);
-      rep.cloth_max_strain = std::max(rep.cloth_max_strain, cs.max_strain);
-    }
-    if (!cloths_.empty()) clock_.lap(kCloth);
+    cloth_speed_ = rep.cloth_max_speed;
     if (lifecycle_) {
       if (rep.fluid.leaving_domain > 0) rep.removed = lifecycle_->remove_outside(totals_.mass_left_domain);
       rep.emitted = lifecycle_->emit(time_, dt);
@@ -381,10 +443,39 @@ StepReport Pipeline::step() {
     t.density_iterations_max = std::max(t.density_iterations_max, f.density_iterations);
     t.divergence_iterations_max = std::max(t.divergence_iterations_max, f.divergence_iterations);
     t.max_speed = std::max(t.max_speed, f.max_speed);
+    t.crossed += rep.crossed;
     return rep;
   } catch (...) {
     failed_ = true;
     throw;
+  }
+}
+
+void Pipeline::step_coupled(StepReport& rep) {
+  Cloth& cloth = *cloths_.front();
+  porous_->sort();  // positions at t (interpolated at the end of the last step)
+  coupling_->prepare();
+  const bool fluid = fluid_->count() > 0;
+  if (fluid) {
+    clock_.lap(kCoupling);
+    rep.fluid = fluid_->begin();
+    coupling_->begin();
+    clock_.lap(kCoupling);
+    fluid_->pressure(rep.fluid);
+  } else {
+    rep.fluid.dt = fluid_->step_size();  // nothing to exchange: zero node forces
+  }
+  coupling_->exchange();
+  clock_.lap(kCoupling);
+  ClothStepStats cs = cloth.step(float(rep.fluid.dt));
+  rep.cloth_max_speed = cs.max_speed;
+  rep.cloth_max_strain = cs.max_strain;
+  porous_->interpolate(cloth.x(), cloth.v());
+  clock_.lap(kCloth);
+  if (fluid) {
+    fluid_->advect();
+    rep.crossed = coupling_->resolve().crossed;
+    clock_.lap(kCoupling);
   }
 }
 
@@ -446,6 +537,7 @@ void Pipeline::load_unchecked(const uint8_t* data, size_t size) {
     c->set_state(x, v);
   }
   if (p != end) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: trailing bytes");
+  if (porous_) porous_->interpolate(cloths_.front()->x(), cloths_.front()->v());
   time_ = t;
   totals_ = tot;
   clock_.set(secs);

@@ -1,13 +1,18 @@
 // Orders the stages of a scene's step and owns them: neighbour search ->
 // boundary (static, once) -> DFSPH fluid (density, divergence, forces,
-// pressure, integration) -> lifecycle (emission, outflow).  Only the stages a
-// scene needs are built: no emitter, no emission buffers; no fluid, no solver.
+// pressure, integration) -> cloth -> lifecycle (emission, outflow).  With
+// fluid and a cloth, the coupling stage runs inside the fluid step (see
+// stages/coupling.hpp for the order).  Only the stages a scene needs are
+// built: no emitter, no emission buffers; no fluid, no solver; no cloth, no
+// porous particles.
 #pragma once
 
 #include "core/stage_clock.hpp"
 #include "pipeline/scene.hpp"
 #include "stages/boundary.hpp"
 #include "stages/cloth.hpp"
+#include "stages/cloth_porous.hpp"
+#include "stages/coupling.hpp"
 #include "stages/dfsph.hpp"
 #include "stages/lifecycle.hpp"
 #include "stages/neighbor_search.hpp"
@@ -22,6 +27,7 @@ struct StepReport {
   double time = 0;  // after the step
   uint32_t emitted = 0, removed = 0;
   double cloth_max_speed = 0, cloth_max_strain = 0;
+  uint32_t crossed = 0;  // fluid particles the coupling's no-leak check put back
 };
 
 struct ClothTopology {
@@ -36,6 +42,7 @@ struct RunTotals {
   uint64_t density_iterations_sum = 0, divergence_iterations_sum = 0;
   uint32_t density_iterations_max = 0, divergence_iterations_max = 0;
   double max_speed = 0;
+  uint64_t crossed = 0;  // fluid particles the no-leak check put back, summed over steps
 };
 
 // Fluid lattice of one block: spacing 2r from min + r, inside [min, max].
@@ -57,6 +64,8 @@ class Pipeline {
   const Cloth& cloth(size_t i) const { return *cloths_.at(i); }
   const ClothTopology& cloth_topology(size_t i) const { return cloth_meshes_.at(i); }
   const std::vector<Point>& boundary_points() const { return boundary_points_; }
+  const ClothPorous* porous() const { return porous_.get(); }      // the coupled cloth's, or null
+  const Coupling* coupling() const { return coupling_.get(); }
   StageClock<kStageCount>& clock() { return clock_; }
   uint64_t device_bytes() const;
 
@@ -69,6 +78,7 @@ class Pipeline {
   void load_unchecked(const uint8_t* data, size_t size);
   void build_fluid(const SceneSpec& scene);
   void build_cloth(const ClothSpec& c);
+  void step_coupled(StepReport& rep);
 
   Context& ctx_;
   SceneSpec scene_;
@@ -80,6 +90,9 @@ class Pipeline {
   std::vector<Point> boundary_points_;
   std::vector<std::unique_ptr<Cloth>> cloths_;
   std::vector<ClothTopology> cloth_meshes_;
+  std::unique_ptr<ClothPorous> porous_;  // of cloth 0, with fluid
+  std::unique_ptr<Coupling> coupling_;
+  double cloth_speed_ = 0;  // the last step's, for the fluid's CFL step
   StageClock<kStageCount> clock_;
   double time_ = 0;
   RunTotals totals_;

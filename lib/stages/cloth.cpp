@@ -217,6 +217,8 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
   v2_ = Buffer<cl_float4>(ctx, n_, "cloth.v2");
   x_.write(x);
   v_.fill(cl_float4{{0, 0, 0, 0}}, n_);
+  f_ext_ = Buffer<cl_float4>(ctx, n_, "cloth.external_force");
+  f_ext_.fill(cl_float4{{0, 0, 0, 0}}, n_);
   up1(m_solid_, solid_, "cloth.m_solid");
   up1(m_liquid_, liquid_, "cloth.m_liquid");
   up1(adj_rest_, rest, "cloth.adj_rest");
@@ -335,7 +337,7 @@ ClothStepStats Cloth::step(float dt) {
     self_ns_->build_lists(self_set_, self_set_);
   }
   for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Xpbd; ++s) {
-    predict_.args(x_, v_, x2_, pinned_, cl_uint(n_), g, p_.air_damping, h).run(n_);
+    predict_.args(x_, v_, x2_, pinned_, f_ext_, inv_mass_, cl_uint(n_), g, p_.air_damping, h).run(n_);
     lambda_.fill(0.0f, std::max<size_t>(S, 1));
     for (uint32_t it = 0; it < p_.xpbd_iterations; ++it) {
       xpbd_springs_.args(x_, ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, S, h).run(S);
@@ -346,7 +348,7 @@ ClothStepStats Cloth::step(float dt) {
     self_collide();
   }
   for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Explicit; ++s) {
-    substep_.args(x_, v_, m_solid_, m_liquid_, adj_off_, adj_node_, adj_rest_, adj_k_, pinned_, cl_uint(n_), g,
+    substep_.args(x_, v_, m_solid_, m_liquid_, adj_off_, adj_node_, adj_rest_, adj_k_, pinned_, f_ext_, cl_uint(n_), g,
                   p_.spring_damping, p_.air_damping, h, x2_, v2_)
         .run(n_);
     x_.swap(x2_);
@@ -403,6 +405,12 @@ std::vector<Point> Cloth::positions() const {
 std::vector<Point> Cloth::velocities() const {
   std::vector<Point> out;
   for (const cl_float4& p : v_.to_vector(n_)) out.push_back({p.s[0], p.s[1], p.s[2]});
+  return out;
+}
+
+std::vector<Point> Cloth::external_forces() const {
+  std::vector<Point> out;
+  for (const cl_float4& p : f_ext_.to_vector(n_)) out.push_back({p.s[0], p.s[1], p.s[2]});
   return out;
 }
 

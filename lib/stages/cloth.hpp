@@ -102,6 +102,15 @@ class Cloth {
   double stable_substep() const;
 
   size_t nodes() const { return n_; }
+  // Per-node external force (N), held for the next step(): what the fluid
+  // exerts on the cloth (stages/coupling writes it; zero otherwise).
+  Buffer<cl_float4>& external_force() { return f_ext_; }
+  std::vector<Point> external_forces() const;  // a readback
+  // Device state, node order (the coupling reads it).
+  const Buffer<cl_float4>& x() const { return x_; }
+  const Buffer<cl_float4>& v() const { return v_; }
+  const std::vector<cl_uint>& pinned() const { return pinned_host_; }  // 1 where pinned
+  const ClothParams& params() const { return p_; }
   const std::vector<Spring>& springs() const { return springs_; }
   std::vector<Point> positions() const;
   std::vector<Point> velocities() const;
@@ -135,7 +144,7 @@ class Cloth {
   Buffer<cl_uint> adj_spring_;
   std::vector<cl_uint> pinned_host_;
   Scan scan_;
-  Buffer<cl_float4> x_, v_, x2_, v2_, partial_;
+  Buffer<cl_float4> x_, v_, x2_, v2_, partial_, f_ext_;
   Buffer<cl_float> m_solid_, m_liquid_, adj_rest_, adj_k_;
   Buffer<cl_uint> adj_off_, adj_node_, pinned_;
   uint64_t steps_ = 0;

@@ -45,7 +45,8 @@ ClothPorous::ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh
       samples_(sample_porous(mesh, spacing)),
       interpolate_(ctx, "cloth_porous", "porous_interpolate"),
       to_nodes_(ctx, "cloth_porous", "porous_to_nodes"),
-      psi_kernel_(ctx, "cloth_porous", "porous_psi") {
+      psi_kernel_(ctx, "cloth_porous", "porous_psi"),
+      inverse_mass_(ctx, "cloth_porous", "porous_inverse_mass") {
   ns_.link(set_, set_);
   const size_t n = samples_.size();
   // node -> (particle, weight), particles in sampling order within a node
@@ -67,10 +68,13 @@ ClothPorous::ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh
   weight_ = Buffer<cl_float4>(ctx, std::max<size_t>(n, 1), "porous.weight");
   x_ = Buffer<cl_float4>(ctx, std::max<size_t>(n, 1), "porous.x");
   v_ = Buffer<cl_float4>(ctx, std::max<size_t>(n, 1), "porous.v");
+  v_sorted_ = Buffer<cl_float4>(ctx, std::max<size_t>(n, 1), "porous.v_sorted");
   ones_ = Buffer<cl_float>(ctx, std::max<size_t>(n, 1), "porous.unit_mass");
   sum_ = Buffer<cl_float>(ctx, std::max<size_t>(n, 1), "porous.kernel_sum");
   psi_sorted_ = Buffer<cl_float>(ctx, std::max<size_t>(n, 1), "porous.psi");
   psi_ = Buffer<cl_float>(ctx, std::max<size_t>(n, 1), "porous.psi_user");
+  w_sorted_ = Buffer<cl_float>(ctx, std::max<size_t>(n, 1), "porous.inverse_mass");
+  w_sorted_.fill(0.0f, std::max<size_t>(n, 1));
   map_off_ = Buffer<cl_uint>(ctx, off_.size(), "porous.map_offsets");
   map_part_ = Buffer<cl_uint>(ctx, std::max<size_t>(part_.size(), 1), "porous.map_particles");
   map_w_ = Buffer<cl_float>(ctx, std::max<size_t>(w_.size(), 1), "porous.map_weights");
@@ -83,13 +87,30 @@ ClothPorous::ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh
 }
 
 void ClothPorous::update(const Buffer<cl_float4>& node_x, const Buffer<cl_float4>& node_v) {
+  interpolate(node_x, node_v);
+  sort();
+}
+
+void ClothPorous::interpolate(const Buffer<cl_float4>& node_x, const Buffer<cl_float4>& node_v) {
   const size_t n = samples_.size();
   if (n == 0) return;
   interpolate_.args(node_x, node_v, corner_, weight_, cl_uint(n), x_, v_).run(n);
+}
+
+void ClothPorous::sort() {
+  const size_t n = samples_.size();
+  if (n == 0) return;
   // Akinci 2012 volumes of the moved particles: psi = rho0 / sum_k W_pk
   ns_.update(set_, x_, n);
+  ns_.to_sorted(set_, v_, v_sorted_);
   ns_.density(set_, set_, ones_, sum_);  // unit masses: the kernel sum, sorted order
   psi_kernel_.args(sum_, cl_uint(n), rho0_, psi_sorted_).run(n);
+}
+
+void ClothPorous::inverse_masses_from(const Buffer<cl_float>& node_w) {
+  const size_t n = samples_.size();
+  if (n == 0) return;
+  inverse_mass_.args(node_w, corner_, weight_, ns_.set(set_).perm, cl_uint(n), w_sorted_).run(n);
 }
 
 std::vector<float> ClothPorous::psi() {

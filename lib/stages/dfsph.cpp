@@ -96,6 +96,7 @@ void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>&
   alloc4(v_, "dfsph.v");
   alloc4(tmp4_, "dfsph.tmp4");
   alloc4(gb_, "dfsph.boundary_gradient");
+  alloc1(gbv_, "dfsph.boundary_velocity_term");
   alloc1(m_, "dfsph.m");
   alloc1(rho_, "dfsph.rho");
   alloc1(alpha_, "dfsph.alpha");
@@ -149,10 +150,39 @@ void Dfsph::sort_and_list() {
   id_.swap(tmpu_);
   ns_.build_lists(set_, set_);
   if (boundary_) ns_.build_lists(set_, boundary_->set());
+  if (porous_v_) {
+    ns_.build_lists(set_, porous_set_);
+    ns_.build_lists(porous_set_, set_);  // the reaction on the particles is gathered from their side
+  }
+}
+
+
+void Dfsph::set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buffer<cl_float>* psi_sorted,
+                       const Buffer<cl_float>* inv_mass_sorted) {
+  if (!v_sorted || !psi_sorted || !inv_mass_sorted)
+    fail(SOAK_ERROR_INTERNAL, "fluid: a moving boundary needs velocities, psi and inverse masses");
+  porous_set_ = set;
+  porous_v_ = v_sorted;
+  porous_psi_ = psi_sorted;
+  porous_w_ = inv_mass_sorted;
+
+  ns_.link(set_, set);
+  ns_.link(set, set_);
 }
 
 Dfsph::Neighbours Dfsph::neighbours() const {
-  Neighbours nb{&ns_.lists(set_, set_), &no_boundary_x_, &no_boundary_psi_, &no_boundary_off_, &no_boundary_off_};
+  Neighbours nb{&ns_.lists(set_, set_), &no_boundary_x_,   &no_boundary_psi_, &no_boundary_off_, &no_boundary_off_,
+                &no_boundary_x_,        &no_boundary_x_,   &no_boundary_psi_, &no_boundary_off_, &no_boundary_off_,
+                &no_boundary_psi_};
+  if (porous_v_) {
+    const NeighborLists& fp = ns_.lists(set_, porous_set_);
+    nb.xp = &ns_.set(porous_set_).sorted_pos;
+    nb.vp = porous_v_;
+    nb.psip = porous_psi_;
+    nb.fp_off = &fp.offsets;
+    nb.fp_idx = &fp.indices;
+    nb.wp = porous_w_;
+  }
   if (boundary_) {
     const NeighborLists& fb = ns_.lists(set_, boundary_->set());
     nb.xb = &ns_.set(boundary_->set()).sorted_pos;
@@ -178,8 +208,9 @@ void Dfsph::density_alpha() {
   const Neighbours nb = neighbours();
   if (p_.cache_gradients) pair_grad_.ensure(std::max<size_t>(nb.ff->total, 1));
   density_alpha_
-      .args(x_, m_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, *nb.xb, *nb.psi, *nb.fb_off, *nb.fb_idx,
-            ns_.grid().cell, rho_, alpha_, gb_, cl_uint(p_.cache_gradients ? 1 : 0), pair_grad_)
+      .args(x_, m_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, *nb.xb, *nb.psi, *nb.fb_off, *nb.fb_idx, *nb.xp,
+            *nb.vp, *nb.psip, *nb.fp_off, *nb.fp_idx, *nb.wp, ns_.grid().cell, rho_, alpha_, gb_, gbv_,
+            cl_uint(p_.cache_gradients ? 1 : 0), pair_grad_)
       .run(n_);
 }
 
@@ -197,13 +228,13 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
   auto residual = [&] {
     if (p_.cache_gradients)
       residual_
-          .args(v_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, pair_grad_, gb_, *nb.fb_off, dt,
-                p_.rest_density, mode, min_neighbours, kappa_, err_)
+          .args(v_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, pair_grad_, gb_, gbv_, *nb.fb_off,
+                *nb.fp_off, dt, p_.rest_density, mode, min_neighbours, kappa_, err_)
           .run(n_);
     else
       residual_
-          .args(x_, v_, m_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, gb_, *nb.fb_off, h, dt,
-                p_.rest_density, mode, min_neighbours, kappa_, err_)
+          .args(x_, v_, m_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, gb_, gbv_, *nb.fb_off,
+                *nb.fp_off, h, dt, p_.rest_density, mode, min_neighbours, kappa_, err_)
           .run(n_);
   };
   if (p_.warm_start) {
@@ -270,11 +301,17 @@ float Dfsph::step_size() const {
 
 DfsphStepStats Dfsph::step() {
   if (n_ == 0) return {};
+  DfsphStepStats st = begin();
+  pressure(st);
+  advect();
+  return st;
+}
+
+DfsphStepStats Dfsph::begin() {
   if (boundary_ && ns_.set(boundary_->set()).generation == 0)
     fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: the boundary has no points yet (Boundary::set_points)");
   ++steps_;
   dt_ = step_size();
-  const float diameter = ns_.grid().cell / 2.0f;
   sort_and_list();
   lap(kNeighbors);
   density_alpha();
@@ -291,6 +328,11 @@ DfsphStepStats Dfsph::step() {
   lap(kDivergence);
   nonpressure();
   lap(kForces);
+  return st;
+}
+
+void Dfsph::pressure(DfsphStepStats& st) {
+  const float diameter = ns_.grid().cell / 2.0f;
   DfsphStepStats d = solve(1);
   lap(kPressure);
   st.density_iterations = d.density_iterations;
@@ -399,9 +441,12 @@ DfsphStepStats Dfsph::step() {
                                    ", error " + std::to_string(st.density_error) + ")");
   last_max_speed_ = vmax;
   st.max_speed = vmax;
+  lap(kIntegrate);
+}
+
+void Dfsph::advect() {
   advect_.args(x_, v_, cl_uint(n_), dt_).run(n_);
   lap(kIntegrate);
-  return st;
 }
 
 template <class T>

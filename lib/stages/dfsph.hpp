@@ -92,6 +92,26 @@ class Dfsph {
   // failing; positions are then not advanced (the caller's last frame stays
   // the last good one), but velocities hold the failed step: the run is over.
   DfsphStepStats step();
+  // step() = begin(), pressure(), advect(): a coupled cloth acts between them
+  // (friction after begin, its own step before advect).
+  DfsphStepStats begin();             // sort, lists, density, divergence solve, non-pressure forces
+  void pressure(DfsphStepStats& st);  // density solve and the health checks (throws on failure)
+  void advect();                      // x += dt v
+
+  // A moving boundary: a cloth's porous particles, set `set` of the search,
+  // with their velocities and psi in that set's sorted order (ClothPorous).
+  // They enter the densities and alpha, and the divergence with their
+  // velocity: Drho/Dt gains sum_k psi_k (v_i - v_k) . gradW_ik.
+  // inv_mass_sorted: how much each particle yields (its velocity change per
+  // unit impulse on it alone, 0 if held), counted in alpha.
+  void set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buffer<cl_float>* psi_sorted,
+                  const Buffer<cl_float>* inv_mass_sorted);
+  bool has_porous() const { return porous_v_ != nullptr; }
+  size_t porous_set() const { return porous_set_; }
+  float dt() const { return dt_; }    // the current step's size
+  Buffer<cl_float4>& scratch4() { return tmp4_; }  // capacity-sized, free between the stage's kernels
+  float rest_density() const { return p_.rest_density; }
+  float support() const { return ns_.grid().cell; }
 
   size_t count() const { return n_; }
   size_t capacity() const { return x_.size(); }
@@ -151,6 +171,12 @@ class Dfsph {
     const Buffer<cl_float>* psi;
     const Buffer<cl_uint>* fb_off;
     const Buffer<cl_uint>* fb_idx;
+    const Buffer<cl_float4>* xp;  // moving boundary (porous), as the static one
+    const Buffer<cl_float4>* vp;
+    const Buffer<cl_float>* psip;
+    const Buffer<cl_uint>* fp_off;
+    const Buffer<cl_uint>* fp_idx;
+    const Buffer<cl_float>* wp;
   };
   Neighbours neighbours() const;
   void correct(const Neighbours& nb, Buffer<cl_float>& kappa_sum);
@@ -176,6 +202,12 @@ class Dfsph {
   float dt_ = 0;  // the current step
   Scan scan_;
   Buffer<cl_float4> x_, v_, tmp4_, gb_, pair_grad_;  // gb: sum_k psi_k gradW_ik, fixed within a step
+  size_t porous_set_ = 0;
+  const Buffer<cl_float4>* porous_v_ = nullptr;
+  const Buffer<cl_float>* porous_psi_ = nullptr;
+  const Buffer<cl_float>* porous_w_ = nullptr;
+
+  Buffer<cl_float> gbv_;  // -sum_k psi_k v_k . gradW_ik over the moving boundary (0 without one)
   Buffer<cl_float> m_, rho_, alpha_, kappa_, kappa_sum_div_, kappa_sum_den_, err_, tmp1_;
   Buffer<cl_uint> id_, tmpu_;
   Buffer<cl_float4> no_boundary_x_;

@@ -1,0 +1,68 @@
+// Two-way coupling of the fluid with one cloth through its porous particles
+// (seed paper section 3, Fig. 1a; method.md section 2), with the porous
+// stages off: the porous particles are a moving Akinci boundary.
+//
+// Per step, around Dfsph's three parts:
+//   ClothPorous::sort -> Dfsph::begin -> begin() (porous -> fluid lists;
+//   friction: the fluid's acceleration and its reaction on the particles) ->
+//   Dfsph::pressure -> exchange() (pressure force of both solves on each
+//   particle, + friction, -> node forces by barycentric weights; the CCD
+//   pick) -> Cloth::step -> ClothPorous::interpolate -> Dfsph::advect ->
+//   resolve() (particles that crossed the moving sheet are put back).
+// The density and divergence terms of the moving boundary are in Dfsph
+// (set_porous).  No atomics: every force is gathered from its own side.
+#pragma once
+
+#include "core/scan.hpp"
+#include "stages/cloth.hpp"
+#include "stages/cloth_porous.hpp"
+#include "stages/dfsph.hpp"
+
+namespace soak {
+
+struct CouplingParams {
+  float friction = 0.0f;  // nu, m^2/s: viscous friction of the fluid on the cloth (0: free slip)
+  // No-leak check: a fluid particle whose signed distance from the plane of
+  // its nearest porous particle's face changes sign within `reach` of it
+  // along the plane crossed the sheet; it is put back at `gap`.
+  float gap = 0.0f, reach = 0.0f;  // m; 0: r / 2 and 1.5 x the porous spacing
+};
+
+struct CouplingStepStats {
+  uint32_t crossed = 0;  // fluid particles the no-leak check put back this step
+};
+
+class Coupling {
+ public:
+  // `fluid` must have been given the porous set (Dfsph::set_porous); `r` is
+  // the fluid particle radius, `spacing` the porous one.
+  Coupling(Context& ctx, NeighborSearch& ns, Dfsph& fluid, Cloth& cloth, ClothPorous& porous, float r,
+           float spacing, const CouplingParams& p);
+
+  // After ClothPorous::sort: the particles' inverse masses for alpha.
+  void prepare();
+  void begin();                  // after Dfsph::begin
+  void exchange();               // after Dfsph::pressure, before Cloth::step
+  CouplingStepStats resolve();   // after Dfsph::advect (one readback: the count)
+
+  // The force of the fluid on each porous particle this step (sampling
+  // order) and its total, for tests (readbacks).
+  std::vector<Point> particle_forces() const;
+  const Buffer<cl_float4>& particle_force_buffer() const { return f_; }
+
+ private:
+  Context& ctx_;
+  NeighborSearch& ns_;
+  Dfsph& fluid_;
+  Cloth& cloth_;
+  ClothPorous& porous_;
+  CouplingParams p_;
+  Kernel friction_fluid_, friction_porous_, pressure_, pick_, resolve_;
+  Buffer<cl_float> node_w_;  // node inverse masses, 0 pinned
+  Scan scan_;
+  Buffer<cl_float4> f_s_, f_;   // friction (porous sorted order), total force (sampling order)
+  Buffer<cl_uint> near_;
+  Buffer<cl_float> side_, crossed_;
+};
+
+}  // namespace soak
