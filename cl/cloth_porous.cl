@@ -33,17 +33,3 @@ __kernel void porous_psi(__global const float* kernel_sum, uint n, float rho0, _
   uint p = get_global_id(0);
   if (p < n) psi[p] = rho0 / kernel_sum[p];
 }
-
-/* node inverse masses (0 pinned), particle faces and weights, perm -> w_s[k] =
- * sum_m b_m^2 / m_m of particle perm[k]: its velocity change per unit impulse on it
- * alone (the diagonal of the barycentric map; sorted order). */
-__kernel void porous_inverse_mass(__global const float* node_w, __global const uint4* corner,
-                                  __global const float4* weight, __global const uint* perm, uint n,
-                                  __global float* w_s) {
-  uint k = get_global_id(0);
-  if (k >= n) return;
-  uint p = perm[k];
-  uint4 c = corner[p];
-  float4 b = weight[p];
-  w_s[k] = b.x * b.x * node_w[c.x] + b.y * b.y * node_w[c.y] + b.z * b.z * node_w[c.z];
-}

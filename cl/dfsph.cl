@@ -23,7 +23,7 @@ __kernel void dfsph_density_alpha(__global const float4* x, __global const float
                                   __global const uint* fb_off, __global const uint* fb_idx,
                                   __global const float4* xp, __global const float4* vp,
                                   __global const float* psip, __global const uint* fp_off,
-                                  __global const uint* fp_idx, __global const float* wp, float h,
+                                  __global const uint* fp_idx, float h,
                                   __global float* rho, __global float* alpha, __global float4* gb,
                                   __global float* gbv, uint cache, __global float4* G) {
   uint i = get_global_id(0);
@@ -60,10 +60,6 @@ __kernel void dfsph_density_alpha(__global const float4* x, __global const float
     float4 gw = psip[k] * soak_cubic_grad(d, r, h);
     gbi += gw;
     bv -= dot(vp[k], gw);
-    /* the particle yields: its velocity changes by w_k times the force i puts on it
-     * (w_k = sum_n b_n^2 / m_n over its face's nodes), which the Jacobi step of
-     * kappa_i must count as a fluid neighbour of mass 1/w_k would be counted */
-    sq += m[i] * wp[k] * dot(gw, gw);
   }
   g += gbi;
   float denom = dot(g, g) + sq;

@@ -17,6 +17,11 @@ namespace {
 
 class CouplingTest : public soak_test::SoakTest {};
 
+// Areal density of the jet test's sheet: two thirds of one fluid layer at
+// r = 3 mm (rho0 2r = 6 kg/m^2), the stable side of the force exchange
+// (docs/benchmarks.md, coupling stability).
+constexpr float kSheetDensity = 4.0f;
+
 // Water resting in a square sheet pinned on all four edges.
 SceneSpec hammock(float areal_density, uint32_t integrator) {
   SceneSpec s;
@@ -25,7 +30,6 @@ SceneSpec hammock(float areal_density, uint32_t integrator) {
   s.cfl = 0.4f;
   s.fluid.radius = 0.004f;
   s.fluid.xsph = 0.1f;
-  s.fluid.boundary_viscosity = getenv("HM_NU") ? atof(getenv("HM_NU")) : 0.0f;
   BlockSpec b;
   b.min = {-0.06f, -0.06f, 0.215f};
   b.max = {0.06f, 0.06f, 0.27f};
@@ -71,23 +75,292 @@ double pin_support_z(const Pipeline& p) {
   return -fz;
 }
 
-TEST_F(CouplingTest, DiagnoseHammock) {
-  const float areal = getenv("HM_A") ? atof(getenv("HM_A")) : 0.2f;
-  const int integ = getenv("HM_I") ? atoi(getenv("HM_I")) : 1;
-  const int steps = getenv("HM_N") ? atoi(getenv("HM_N")) : 400;
-  Pipeline p(ctx(), hammock(areal, integ));
+
+// One step at stage level: the force of the fluid on every porous particle
+// (pressure of both solves + friction) against a double-precision sum over
+// the pairs, the node forces against the barycentric map of the reference,
+// and the friction's reaction against the fluid's own momentum change.
+TEST_F(CouplingTest, ExchangeMatchesADoubleReferenceBothWays) {
+  const float r = 0.005f, h = 4 * r;
+  const float lo[3] = {-0.05f, -0.05f, -0.05f}, hi[3] = {0.15f, 0.15f, 0.15f};
+  NeighborSearch ns(ctx(), make_grid(lo, hi, h));
+  DfsphParams dp;
+  dp.dt = 1e-3f;
+  Dfsph fluid(ctx(), ns, nullptr, dp);
+  const float o[3] = {0, 0, 0.02f}, u[3] = {0.1f, 0, 0}, v[3] = {0, 0.1f, 0};
+  ClothMesh mesh = make_grid_mesh(o, u, v, 11, 11);
+  ClothParams cp;
+  cp.areal_density = 5.0f;
+  Cloth cloth(ctx(), mesh, cp, {});
+  ClothPorous porous(ctx(), ns, mesh, r, 1000.0f);
+  std::vector<Point> x, vel;
+  for (int k = 0; k < 4; ++k)
+    for (int j = 0; j < 8; ++j)
+      for (int i = 0; i < 8; ++i) {
+        x.push_back({0.015f + 2 * r * i, 0.015f + 2 * r * j, 0.02f + 2.2f * r + 2 * r * k});
+        vel.push_back({0.1f * (j - 4) / 4, 0.05f, -0.5f});  // falling, and sliding: pressure and friction
+      }
+  fluid.set_particles(x, vel, {});
+  porous.interpolate(cloth.x(), cloth.v());
+  CouplingParams p;
+  p.friction = 1e-3f;
+  Coupling c(ctx(), ns, fluid, cloth, porous, r, r, p);
+  porous.sort();
+  DfsphStepStats st = fluid.begin();
+  const size_t n = fluid.count(), np = porous.count();
+  Dfsph::State s = fluid.state();
+  const std::vector<cl_float4> v0 = s.v.to_vector(n);
+  // the particles' velocities friction sees (after the divergence solve moved them)
+  const std::vector<cl_float4> vp = porous.velocities_sorted().to_vector(porous.count());
+  c.begin();
+  const std::vector<cl_float4> v1 = s.v.to_vector(n);
+  fluid.pressure(st);
+  c.exchange();
+  const double dt = fluid.dt();
+  const std::vector<cl_float4> xs = s.x.to_vector(n);
+  const std::vector<float> m = s.m.to_vector(n), rho = s.rho.to_vector(n), kd = s.kappa_sum_div.to_vector(n),
+                           kn = s.kappa_sum_den.to_vector(n);
+  const PointSet& ps = ns.set(porous.set());
+  const std::vector<cl_float4> xp = ps.sorted_pos.to_vector(np);
+  const std::vector<float> psi = porous.psi_sorted().to_vector(np);
+  const std::vector<cl_uint> perm = ps.perm.to_vector(np);
+  auto v4 = [](const cl_float4& q) { return soak_test::Vec(q.s[0], q.s[1], q.s[2]); };
+  std::vector<soak_test::Vec> ref(np, soak_test::Vec::Zero());
+  soak_test::Vec fluid_friction = soak_test::Vec::Zero();  // sum_i m_i a_i(friction), double reference
+  double fmax = 0;
+  size_t pairs = 0;
+  for (size_t k = 0; k < np; ++k) {
+    soak_test::Vec f = soak_test::Vec::Zero();
+    for (size_t i = 0; i < n; ++i) {
+      const soak_test::Vec d = v4(xs[i]) - v4(xp[k]);
+      if (d.norm() >= h) continue;
+      ++pairs;
+      const soak_test::Vec g = soak_test::grad_w(d, h);
+      f += psi[k] * m[i] * (double(kd[i]) + kn[i]) / rho[i] * g;
+      const soak_test::Vec a = 10.0 * p.friction * psi[k] / rho[i] * (v4(v0[i]) - v4(vp[k])).dot(d) /
+                               (d.squaredNorm() + 0.01 * h * h) * g;
+      f -= m[i] * a;
+      fluid_friction += m[i] * a;
+    }
+    ref[perm[k]] = f;
+    fmax = std::max(fmax, f.norm());
+  }
+  ASSERT_GT(pairs, 1000u);
+  ASSERT_GT(fmax, 1e-3);
+  const std::vector<Point> dev = c.particle_forces();
+  double worst = 0;
+  soak_test::Vec total_dev = soak_test::Vec::Zero(), total_ref = soak_test::Vec::Zero();
+  for (size_t q = 0; q < np; ++q) {
+    worst = std::max(worst, (soak_test::vec(dev[q]) - ref[q]).norm());
+    total_dev += soak_test::vec(dev[q]);
+    total_ref += ref[q];
+  }
+  EXPECT_LT(worst, 1e-4 * fmax) << "largest particle force " << fmax << " N";
+  EXPECT_LT((total_dev - total_ref).norm(), 1e-4 * total_ref.norm());
+  // nodes: the barycentric map of the reference
+  std::vector<soak_test::Vec> node_ref(cloth.nodes(), soak_test::Vec::Zero());
+  for (size_t q = 0; q < np; ++q)
+    for (int a = 0; a < 3; ++a) node_ref[porous.samples()[q].corner[a]] += double(porous.samples()[q].weight[a]) * ref[q];
+  const std::vector<Point> fn = cloth.external_forces();
+  soak_test::Vec node_total = soak_test::Vec::Zero();
+  for (size_t i = 0; i < fn.size(); ++i) {
+    EXPECT_LT((soak_test::vec(fn[i]) - node_ref[i]).norm(), 1e-4 * fmax) << "node " << i;
+    node_total += soak_test::vec(fn[i]);
+  }
+  EXPECT_LT((node_total - total_ref).norm(), 1e-4 * total_ref.norm());
+  // the fluid's momentum change from friction, measured on the device, is minus what the cloth got
+  soak_test::Vec dp_fluid = soak_test::Vec::Zero();
+  for (size_t i = 0; i < n; ++i) dp_fluid += m[i] * (v4(v1[i]) - v4(v0[i])) / dt;
+  ASSERT_GT(fluid_friction.norm(), 1e-4);
+  EXPECT_LT((dp_fluid - fluid_friction).norm(), 1e-3 * fluid_friction.norm());
+}
+
+// Water thrown down onto a free cloth in open space, no other body: each
+// step the total momentum of water and cloth changes by gravity alone, so
+// whatever one got from the other, the other lost.
+TEST_F(CouplingTest, MomentumIsExchangedEqualAndOppositeEveryStep) {
+  SceneSpec s;
+  s.has_fluid = true;
+  s.dt = 1e-3f;
+  s.cfl = 0.4f;
+  s.fluid.radius = 0.004f;
+  s.fluid.xsph = 0;  // XSPH moves momentum between unequal densities
+  BlockSpec b;
+  b.min = {-0.04f, -0.04f, 0.0095f};
+  b.max = {0.04f, 0.04f, 0.04f};
+  b.velocity = {0.2f, 0, -1.0f};
+  b.label = "fluid.blocks[0]";
+  s.blocks.push_back(b);
+  ClothSpec c;
+  c.origin = {-0.1f, -0.1f, 0};
+  c.u = {0.2f, 0, 0};
+  c.v = {0, 0.2f, 0};
+  c.nu = c.nv = 21;
+  c.areal_density = 5.0f;
+  c.label = "cloths[0]";
+  s.cloths.push_back(c);
+  Pipeline p(ctx(), s);
+  auto momentum = [&] {
+    soak_test::Vec P = soak_test::Vec::Zero();
+    std::vector<Point> v = p.fluid()->velocities();
+    std::vector<float> m = p.fluid()->masses();
+    for (size_t i = 0; i < v.size(); ++i) P += double(m[i]) * soak_test::vec(v[i]);
+    std::vector<Point> vc = p.cloth(0).velocities();
+    std::vector<float> mc = p.cloth(0).masses();
+    for (size_t i = 0; i < vc.size(); ++i) P += double(mc[i]) * soak_test::vec(vc[i]);
+    return P;
+  };
+  double mass = p.fluid()->total_mass();
+  for (float q : p.cloth(0).masses()) mass += q;
+  const soak_test::Vec g(0, 0, -9.81f);
+  soak_test::Vec P0 = momentum();
+  double exchanged = 0, worst = 0;
+  for (int k = 0; k < 40; ++k) {
+    StepReport r = p.step();
+    ASSERT_EQ(r.crossed, 0u) << "step " << k;
+    ASSERT_EQ(r.removed, 0u);
+    const soak_test::Vec P1 = momentum();
+    soak_test::Vec F = soak_test::Vec::Zero();
+    for (const Point& f : p.cloth(0).external_forces()) F += soak_test::vec(f);
+    const double J = F.norm() * r.fluid.dt;  // what the water gave the cloth this step
+    const double residual = (P1 - P0 - mass * g * r.fluid.dt).norm();
+    if (J > 0) worst = std::max(worst, residual / J);
+    exchanged += J;
+    EXPECT_LT(residual, 1e-3 * J + 1e-7) << "step " << k << ": exchanged " << J << " N s";
+    P0 = P1;
+  }
+  EXPECT_GT(exchanged, 0.01);  // the water was stopped: about its momentum, 0.5 kg m/s
+  std::printf("momentum exchanged %.4f N s over 40 steps, worst step residual / exchange %.2e\n", exchanged, worst);
+}
+
+// Water resting in a hammock pinned on all four edges: once it settles the
+// pins carry the weight of the cloth and the water (measured from the
+// springs at the pinned nodes, explicit integrator).
+TEST_F(CouplingTest, HammockPinsCarryClothAndWater) {
+  // 0.5 kg of water in a flat layer on a 0.3 m sheet of 4 kg/m^2 (half a
+  // fluid layer's 8 kg/m^2: the stable side of the force exchange)
+  SceneSpec s = hammock(4.0f, 0);
+  s.blocks[0].min = {-0.09f, -0.09f, 0.2f + 2.2f * 0.004f};  // resting on the sheet, well inside its edges
+  s.blocks[0].max = {0.09f, 0.09f, 0.2f + 2.2f * 0.004f + 0.02f};
+  s.cloths[0].k_stretch = 300, s.cloths[0].k_shear = 30;  // a deep bowl: the water stays in
+  s.cloths[0].air_damping = 10.0f;   // settles within the run; the equilibrium is the same
+  s.cloths[0].spring_damping = 0.5f;
+  Pipeline p(ctx(), s);
   double mc = 0;
   for (float q : p.cloth(0).masses()) mc += q;
   const double weight = (mc + p.fluid()->total_mass()) * 9.81;
-  double vmaxf = 0, vmaxc = 0;
-  for (int k = 0; k < steps; ++k) {
+  double sum = 0, t_sum = 0;
+  uint64_t crossed = 0;
+  const double t_end = 1.0;
+  while (p.time() < t_end) {
     StepReport r = p.step();
-    vmaxf = std::max(vmaxf, r.fluid.max_speed);
-    vmaxc = std::max(vmaxc, r.cloth_max_speed);
-    if (k % 50 == 0)
-      std::printf("step %d t %.4f dt %.2e fluid vmax %.3f cloth vmax %.3f support/weight %.4f iters %u/%u crossed %u\n", k,
-                  r.time, r.fluid.dt, r.fluid.max_speed, r.cloth_max_speed, pin_support_z(p) / weight, r.fluid.density_iterations,
-                  r.fluid.divergence_iterations, r.crossed);
+    crossed += r.crossed;
+    if (p.time() > t_end - 0.2) sum += pin_support_z(p) * r.fluid.dt, t_sum += r.fluid.dt;
   }
-  std::printf("RESULT areal %g integ %d t %.3f vmax fluid %.3f cloth %.3f support/weight %.4f\n", areal, integ, p.time(), vmaxf, vmaxc, pin_support_z(p) / weight);
+  const double support = sum / t_sum;
+  std::printf("hammock: weight %.4f N (cloth %.4f kg, water %.4f kg), pins carry %.4f N (%.2f %%) over the last 0.2 s; "
+              "%llu no-leak corrections\n",
+              weight, mc, p.fluid()->total_mass(), support, 100 * (support / weight - 1), (unsigned long long)crossed);
+  EXPECT_NEAR(support / weight, 1.0, 0.05);
+  // and the water's part alone: what the pins carry beyond the cloth's weight
+  const double water = p.fluid()->total_mass() * 9.81;
+  EXPECT_NEAR((support - mc * 9.81) / water, 1.0, 0.05);
+  EXPECT_EQ(p.totals().removed, 0u);  // no water spilled
+}
+
+// Jets into a sheet pinned on all edges, at increasing speed: no water ends
+// up below the sheet (the porous stages are off: it is a wall).
+TEST_F(CouplingTest, JetsDoNotLeakThroughThePinnedSheet) {
+  // with the CFL step up to 5 m/s; then 6 m/s at a fixed 1 ms step, where a
+  // particle moves 2 r per step and the pressure alone does not hold every
+  // one (at 8 m/s the fluid solve itself fails, reported: a density past 2 rho0)
+  for (float speed : {1.0f, 2.0f, 3.5f, 5.0f, -6.0f}) {
+    const bool cfl = speed > 0;
+    speed = std::fabs(speed);
+    SceneSpec s;
+    s.has_fluid = true;
+    s.dt = cfl ? 2e-3f : 1e-3f;
+    s.cfl = cfl ? 0.4f : 0.0f;
+    const float r = 0.003f;
+    s.fluid.radius = r;
+    s.fluid.xsph = 0.1f;
+    EmitterSpec e;
+    e.position = {0, 0, 0.05f};
+    e.direction = {0, 0, -1};
+    e.radius = 0.012f;
+    e.speed = speed;
+    e.start = 0;
+    e.end = 0.04f;
+    e.label = "fluid.emitters[0]";
+    s.emitters.push_back(e);
+    ClothSpec c;
+    c.integrator = 1;
+    c.origin = {-0.1f, -0.1f, 0};
+    c.u = {0.2f, 0, 0};
+    c.v = {0, 0.2f, 0};
+    c.nu = c.nv = 21;
+    c.areal_density = kSheetDensity;
+    c.air_damping = 0.5f;
+    c.pin_preset = 4;
+    c.label = "cloths[0]";
+    s.cloths.push_back(c);
+    Pipeline p(ctx(), s);
+    uint64_t crossed = 0;
+    while (p.time() < 0.05f / speed + 0.06f) crossed += p.step().crossed;
+    // below the sheet: under the bilinear surface of the nodes at the particle's (x, y)
+    std::vector<Point> nodes = p.cloth(0).positions(), x = p.fluid()->positions();
+    size_t below = 0, over = 0;
+    for (const Point& q : x) {
+      const float gx = (q[0] + 0.1f) / 0.01f, gy = (q[1] + 0.1f) / 0.01f;
+      if (gx < 0 || gy < 0 || gx >= 20 || gy >= 20) continue;  // beside the sheet
+      const int i = int(gx), j = int(gy);
+      const float a = gx - i, b = gy - j;
+      auto z = [&](int ii, int jj) { return nodes[size_t(jj) * 21 + ii][2]; };
+      const float zs = (1 - a) * (1 - b) * z(i, j) + a * (1 - b) * z(i + 1, j) + (1 - a) * b * z(i, j + 1) + a * b * z(i + 1, j + 1);
+      if (q[2] < zs - 0.5f * r) ++below;
+      else ++over;
+    }
+    std::printf("jet %.1f m/s (%s): %zu particles on the sheet, %zu below it, %llu put back by the no-leak check\n",
+                speed, cfl ? "CFL step" : "fixed 1 ms", over, below, (unsigned long long)crossed);
+    if (!cfl) {
+      EXPECT_GT(crossed, 0u);  // the check did the holding
+    }
+    EXPECT_GT(over, x.size() / 2) << speed << " m/s";  // the jet reached the sheet
+    EXPECT_EQ(below, 0u) << speed << " m/s";
+  }
+}
+
+// A cloth far lighter than a layer of the water (0.2 kg/m^2 against 8) is
+// warned about when the solver is built, and when the exchange shakes it
+// apart the failure says why.
+TEST_F(CouplingTest, LightClothIsWarnedAndItsFailureNamed) {
+  soak_test::ExpectErrors quiet;
+  Pipeline p(ctx(), hammock(0.2f, 1));
+  bool warned = false;
+  for (const std::string& w : soak_test::shared_log().warnings)
+    warned = warned || w.find("of one fluid layer") != std::string::npos;
+  EXPECT_TRUE(warned);
+  try {
+    for (int k = 0; k < 1000; ++k) p.step();
+    FAIL() << "the light cloth held";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_NUMERICAL);
+    EXPECT_NE(std::string(e.what()).find("raise areal_density"), std::string::npos) << e.what();
+    std::printf("failed at t = %.3f s: %s\n", p.time(), e.what());
+  }
+}
+
+// A scene with fluid couples one cloth; a second is refused by name.
+TEST_F(CouplingTest, SecondCoupledClothIsRefused) {
+  SceneSpec s = hammock(5.0f, 0);
+  s.cloths.push_back(s.cloths[0]);
+  s.cloths[1].label = "cloths[1]";
+  soak_test::ExpectErrors quiet;
+  try {
+    Pipeline p(ctx(), s);
+    FAIL() << "accepted two cloths with fluid";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_SCENE);
+    EXPECT_NE(std::string(e.what()).find("cloths[1]"), std::string::npos) << e.what();
+  }
 }

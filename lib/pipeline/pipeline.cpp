@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <stdexcept>
 #include <unordered_map>
@@ -15,6 +16,7 @@ namespace {
 
 constexpr float kQuietGap = 2.2f;   // fluid-to-boundary-sample distance that starts at rho0 (tests/boundary.cpp)
 constexpr float kWallOffset = 1.2f; // container walls sit this many r outside their box: gap 2.2r from the first layer
+constexpr float kStableLayerRatio = 0.5f;  // coupled cloth areal density / (rho0 2r) the force exchange needs
 
 struct Fnv {
   uint64_t h = 1469598103934665603ull;
@@ -251,8 +253,21 @@ void Pipeline::build_cloth(const ClothSpec& c) {
   Cloth& cloth = *cloths_.back();
   porous_ = named([&] { return std::make_unique<ClothPorous>(ctx_, *ns_, mesh, spacing, fs.rest_density); });
   porous_->interpolate(cloth.x(), cloth.v());
-  fluid_->set_porous(porous_->set(), &porous_->velocities_sorted(), &porous_->psi_sorted(),
-                     &porous_->inverse_mass_sorted());
+  // The force exchange is explicit (weak coupling): stable only for a cloth
+  // heavy against one layer of fluid particles, rho0 2r per area (measured,
+  // docs/benchmarks.md: a ratio of 1/8 blows up, 1/4 shakes, 1/2 holds at
+  // r = 3, 4 and 6 mm).
+  layer_ratio_ = c.areal_density / (fs.rest_density * 2.0f * fs.radius);
+  if (layer_ratio_ < kStableLayerRatio) {
+    char msg[400];
+    std::snprintf(msg, sizeof msg,
+                  "%s: areal density %.3g kg/m^2 is %.2f of one fluid layer (rest density x 2r = %.3g kg/m^2); below "
+                  "%.1f the explicit exchange of forces with the water can shake the cloth apart: raise areal_density "
+                  "or refine the fluid",
+                  c.label.c_str(), double(c.areal_density), double(layer_ratio_),
+                  double(fs.rest_density * 2.0f * fs.radius), double(kStableLayerRatio));
+    ctx_.log(SOAK_LOG_WARNING, msg);
+  }
   CouplingParams cp;
   cp.friction = fs.boundary_viscosity;
   coupling_ = std::make_unique<Coupling>(ctx_, *ns_, *fluid_, cloth, *porous_, fs.radius, spacing, cp);
@@ -454,7 +469,6 @@ StepReport Pipeline::step() {
 void Pipeline::step_coupled(StepReport& rep) {
   Cloth& cloth = *cloths_.front();
   porous_->sort();  // positions at t (interpolated at the end of the last step)
-  coupling_->prepare();
   const bool fluid = fluid_->count() > 0;
   if (fluid) {
     clock_.lap(kCoupling);
@@ -467,7 +481,18 @@ void Pipeline::step_coupled(StepReport& rep) {
   }
   coupling_->exchange();
   clock_.lap(kCoupling);
-  ClothStepStats cs = cloth.step(float(rep.fluid.dt));
+  ClothStepStats cs;
+  try {
+    cs = cloth.step(float(rep.fluid.dt));
+  } catch (const Error& e) {
+    if (e.status() != SOAK_ERROR_NUMERICAL || layer_ratio_ >= kStableLayerRatio) throw;
+    char msg[200];
+    std::snprintf(msg, sizeof msg,
+                  " (the cloth is coupled to water it weighs %.2f of a fluid layer against, below the %.1f the "
+                  "force exchange needs: raise areal_density)",
+                  double(layer_ratio_), double(kStableLayerRatio));
+    fail(SOAK_ERROR_NUMERICAL, e.what() + std::string(msg));
+  }
   rep.cloth_max_speed = cs.max_speed;
   rep.cloth_max_strain = cs.max_strain;
   porous_->interpolate(cloth.x(), cloth.v());

@@ -93,6 +93,7 @@ class Pipeline {
   std::unique_ptr<ClothPorous> porous_;  // of cloth 0, with fluid
   std::unique_ptr<Coupling> coupling_;
   double cloth_speed_ = 0;  // the last step's, for the fluid's CFL step
+  float layer_ratio_ = 1;   // coupled cloth: areal density / (rho0 2r)
   StageClock<kStageCount> clock_;
   double time_ = 0;
   RunTotals totals_;

@@ -45,8 +45,7 @@ ClothPorous::ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh
       samples_(sample_porous(mesh, spacing)),
       interpolate_(ctx, "cloth_porous", "porous_interpolate"),
       to_nodes_(ctx, "cloth_porous", "porous_to_nodes"),
-      psi_kernel_(ctx, "cloth_porous", "porous_psi"),
-      inverse_mass_(ctx, "cloth_porous", "porous_inverse_mass") {
+      psi_kernel_(ctx, "cloth_porous", "porous_psi") {
   ns_.link(set_, set_);
   const size_t n = samples_.size();
   // node -> (particle, weight), particles in sampling order within a node
@@ -73,8 +72,6 @@ ClothPorous::ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh
   sum_ = Buffer<cl_float>(ctx, std::max<size_t>(n, 1), "porous.kernel_sum");
   psi_sorted_ = Buffer<cl_float>(ctx, std::max<size_t>(n, 1), "porous.psi");
   psi_ = Buffer<cl_float>(ctx, std::max<size_t>(n, 1), "porous.psi_user");
-  w_sorted_ = Buffer<cl_float>(ctx, std::max<size_t>(n, 1), "porous.inverse_mass");
-  w_sorted_.fill(0.0f, std::max<size_t>(n, 1));
   map_off_ = Buffer<cl_uint>(ctx, off_.size(), "porous.map_offsets");
   map_part_ = Buffer<cl_uint>(ctx, std::max<size_t>(part_.size(), 1), "porous.map_particles");
   map_w_ = Buffer<cl_float>(ctx, std::max<size_t>(w_.size(), 1), "porous.map_weights");
@@ -107,11 +104,6 @@ void ClothPorous::sort() {
   psi_kernel_.args(sum_, cl_uint(n), rho0_, psi_sorted_).run(n);
 }
 
-void ClothPorous::inverse_masses_from(const Buffer<cl_float>& node_w) {
-  const size_t n = samples_.size();
-  if (n == 0) return;
-  inverse_mass_.args(node_w, corner_, weight_, ns_.set(set_).perm, cl_uint(n), w_sorted_).run(n);
-}
 
 std::vector<float> ClothPorous::psi() {
   ns_.to_user(set_, psi_sorted_, psi_);

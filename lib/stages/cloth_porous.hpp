@@ -36,9 +36,6 @@ class ClothPorous {
   // then the sort of the set, sorted velocities and psi.
   void interpolate(const Buffer<cl_float4>& node_x, const Buffer<cl_float4>& node_v);
   void sort();
-  // Sorted inverse masses from node inverse masses (after sort()).
-  void inverse_masses_from(const Buffer<cl_float>& node_w);
-  const Buffer<cl_float>& inverse_mass_sorted() const { return w_sorted_; }
   // node_f = sum over each node's particles of w * f (f: one float4 per particle).
   void to_nodes(const Buffer<cl_float4>& f, Buffer<cl_float4>& node_f);
 
@@ -51,6 +48,7 @@ class ClothPorous {
   const Buffer<cl_float>& psi_sorted() const { return psi_sorted_; }  // the porous set's sorted order
   const Buffer<cl_float4>& velocities_sorted() const { return v_sorted_; }
   const Buffer<cl_uint4>& corners() const { return corner_; }  // the face's three nodes, sampling order
+  const Buffer<cl_float4>& weights() const { return weight_; }  // their barycentric weights
   // The CSR, for tests: offsets (nodes + 1), particle indices, weights.
   const std::vector<uint32_t>& map_offsets() const { return off_; }
   const std::vector<uint32_t>& map_particles() const { return part_; }
@@ -64,11 +62,11 @@ class ClothPorous {
   std::vector<PorousSample> samples_;
   std::vector<uint32_t> off_, part_;
   std::vector<float> w_;
-  Kernel interpolate_, to_nodes_, psi_kernel_, inverse_mass_;
+  Kernel interpolate_, to_nodes_, psi_kernel_;
   Buffer<cl_uint4> corner_;
   Buffer<cl_float4> weight_, x_, v_, v_sorted_;
   Buffer<cl_uint> map_off_, map_part_;
-  Buffer<cl_float> map_w_, ones_, sum_, psi_sorted_, psi_, w_sorted_;
+  Buffer<cl_float> map_w_, ones_, sum_, psi_sorted_, psi_;
 };
 
 }  // namespace soak

@@ -19,8 +19,6 @@ Coupling::Coupling(Context& ctx, NeighborSearch& ns, Dfsph& fluid, Cloth& cloth,
       pick_(ctx, "coupling", "coupling_ccd_pick"),
       resolve_(ctx, "coupling", "coupling_ccd_resolve"),
       scan_(ctx) {
-  if (!fluid.has_porous() || fluid.porous_set() != porous.set())
-    fail(SOAK_ERROR_INTERNAL, "coupling: the fluid does not see this cloth's porous particles");
   for (float v : {p.friction, p.gap, p.reach})
     if (!(v >= 0.0f) || !std::isfinite(v))
       fail(SOAK_ERROR_INVALID_ARGUMENT, "coupling: friction, gap and reach must be finite and >= 0");
@@ -35,17 +33,11 @@ Coupling::Coupling(Context& ctx, NeighborSearch& ns, Dfsph& fluid, Cloth& cloth,
   f_ = Buffer<cl_float4>(ctx, np, "coupling.force");
   f_.fill(cl_float4{{0, 0, 0, 0}}, np);
   const size_t cap = std::max<size_t>(fluid.capacity(), 1);
+  fluid.set_porous(porous.set(), &porous.velocities_sorted(), &porous.psi_sorted());
   near_ = Buffer<cl_uint>(ctx, cap, "coupling.ccd_near");
   side_ = Buffer<cl_float>(ctx, cap, "coupling.ccd_side");
   crossed_ = Buffer<cl_float>(ctx, cap, "coupling.ccd_crossed");
-  const size_t nodes = cloth.nodes();
-  std::vector<float> m = cloth.masses(), w(nodes);
-  for (size_t i = 0; i < nodes; ++i) w[i] = cloth.pinned()[i] ? 0.0f : 1.0f / m[i];
-  node_w_ = Buffer<cl_float>(ctx, nodes, "coupling.node_inverse_mass");
-  node_w_.write(w);
 }
-
-void Coupling::prepare() { porous_.inverse_masses_from(node_w_); }
 
 void Coupling::begin() {
   const size_t n = fluid_.count(), np = porous_.count(), ps = porous_.set();

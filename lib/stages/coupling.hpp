@@ -34,13 +34,12 @@ struct CouplingStepStats {
 
 class Coupling {
  public:
-  // `fluid` must have been given the porous set (Dfsph::set_porous); `r` is
-  // the fluid particle radius, `spacing` the porous one.
+  // Attaches the porous set to `fluid` (Dfsph::set_porous); build it after
+  // the fluid's particles are set (per-particle buffers take its capacity).
+  // `r` is the fluid particle radius, `spacing` the porous one.
   Coupling(Context& ctx, NeighborSearch& ns, Dfsph& fluid, Cloth& cloth, ClothPorous& porous, float r,
            float spacing, const CouplingParams& p);
 
-  // After ClothPorous::sort: the particles' inverse masses for alpha.
-  void prepare();
   void begin();                  // after Dfsph::begin
   void exchange();               // after Dfsph::pressure, before Cloth::step
   CouplingStepStats resolve();   // after Dfsph::advect (one readback: the count)
@@ -58,7 +57,6 @@ class Coupling {
   ClothPorous& porous_;
   CouplingParams p_;
   Kernel friction_fluid_, friction_porous_, pressure_, pick_, resolve_;
-  Buffer<cl_float> node_w_;  // node inverse masses, 0 pinned
   Scan scan_;
   Buffer<cl_float4> f_s_, f_;   // friction (porous sorted order), total force (sampling order)
   Buffer<cl_uint> near_;

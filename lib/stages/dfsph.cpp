@@ -157,14 +157,11 @@ void Dfsph::sort_and_list() {
 }
 
 
-void Dfsph::set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buffer<cl_float>* psi_sorted,
-                       const Buffer<cl_float>* inv_mass_sorted) {
-  if (!v_sorted || !psi_sorted || !inv_mass_sorted)
-    fail(SOAK_ERROR_INTERNAL, "fluid: a moving boundary needs velocities, psi and inverse masses");
+void Dfsph::set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buffer<cl_float>* psi_sorted) {
+  if (!v_sorted || !psi_sorted) fail(SOAK_ERROR_INTERNAL, "fluid: a moving boundary needs velocities and psi");
   porous_set_ = set;
   porous_v_ = v_sorted;
   porous_psi_ = psi_sorted;
-  porous_w_ = inv_mass_sorted;
 
   ns_.link(set_, set);
   ns_.link(set, set_);
@@ -172,8 +169,7 @@ void Dfsph::set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buff
 
 Dfsph::Neighbours Dfsph::neighbours() const {
   Neighbours nb{&ns_.lists(set_, set_), &no_boundary_x_,   &no_boundary_psi_, &no_boundary_off_, &no_boundary_off_,
-                &no_boundary_x_,        &no_boundary_x_,   &no_boundary_psi_, &no_boundary_off_, &no_boundary_off_,
-                &no_boundary_psi_};
+                &no_boundary_x_,        &no_boundary_x_,   &no_boundary_psi_, &no_boundary_off_, &no_boundary_off_};
   if (porous_v_) {
     const NeighborLists& fp = ns_.lists(set_, porous_set_);
     nb.xp = &ns_.set(porous_set_).sorted_pos;
@@ -181,7 +177,6 @@ Dfsph::Neighbours Dfsph::neighbours() const {
     nb.psip = porous_psi_;
     nb.fp_off = &fp.offsets;
     nb.fp_idx = &fp.indices;
-    nb.wp = porous_w_;
   }
   if (boundary_) {
     const NeighborLists& fb = ns_.lists(set_, boundary_->set());
@@ -209,7 +204,7 @@ void Dfsph::density_alpha() {
   if (p_.cache_gradients) pair_grad_.ensure(std::max<size_t>(nb.ff->total, 1));
   density_alpha_
       .args(x_, m_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, *nb.xb, *nb.psi, *nb.fb_off, *nb.fb_idx, *nb.xp,
-            *nb.vp, *nb.psip, *nb.fp_off, *nb.fp_idx, *nb.wp, ns_.grid().cell, rho_, alpha_, gb_, gbv_,
+            *nb.vp, *nb.psip, *nb.fp_off, *nb.fp_idx, ns_.grid().cell, rho_, alpha_, gb_, gbv_,
             cl_uint(p_.cache_gradients ? 1 : 0), pair_grad_)
       .run(n_);
 }

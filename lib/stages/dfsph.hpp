@@ -102,10 +102,7 @@ class Dfsph {
   // with their velocities and psi in that set's sorted order (ClothPorous).
   // They enter the densities and alpha, and the divergence with their
   // velocity: Drho/Dt gains sum_k psi_k (v_i - v_k) . gradW_ik.
-  // inv_mass_sorted: how much each particle yields (its velocity change per
-  // unit impulse on it alone, 0 if held), counted in alpha.
-  void set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buffer<cl_float>* psi_sorted,
-                  const Buffer<cl_float>* inv_mass_sorted);
+  void set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buffer<cl_float>* psi_sorted);
   bool has_porous() const { return porous_v_ != nullptr; }
   size_t porous_set() const { return porous_set_; }
   float dt() const { return dt_; }    // the current step's size
@@ -176,7 +173,6 @@ class Dfsph {
     const Buffer<cl_float>* psip;
     const Buffer<cl_uint>* fp_off;
     const Buffer<cl_uint>* fp_idx;
-    const Buffer<cl_float>* wp;
   };
   Neighbours neighbours() const;
   void correct(const Neighbours& nb, Buffer<cl_float>& kappa_sum);
@@ -205,7 +201,6 @@ class Dfsph {
   size_t porous_set_ = 0;
   const Buffer<cl_float4>* porous_v_ = nullptr;
   const Buffer<cl_float>* porous_psi_ = nullptr;
-  const Buffer<cl_float>* porous_w_ = nullptr;
 
   Buffer<cl_float> gbv_;  // -sum_k psi_k v_k . gradW_ik over the moving boundary (0 without one)
   Buffer<cl_float> m_, rho_, alpha_, kappa_, kappa_sum_div_, kappa_sum_den_, err_, tmp1_;
