@@ -30,8 +30,8 @@ TEST_F(ClothPorousTest, SamplesLieInsideTheirFacesAtTheSpacing) {
   ClothMesh m = sheet();  // cells 0.02 x 0.02 m, diagonals 0.028 m
   const float r = 0.005f;
   std::vector<PorousSample> s = sample_porous(m, r);
-  // n = ceil(0.0283 / (sqrt 3 x 0.005)) = 4: 16 per face
-  ASSERT_EQ(s.size(), m.triangles.size() * 16);
+  // n = ceil(max(sqrt(2e-4 m^2), 0.0283 m / 2) / 0.005) = 3: 9 per face
+  ASSERT_EQ(s.size(), m.triangles.size() * 9);
   for (const PorousSample& p : s) {
     float sum = 0;
     for (int k = 0; k < 3; ++k) {
@@ -43,7 +43,7 @@ TEST_F(ClothPorousTest, SamplesLieInsideTheirFacesAtTheSpacing) {
   }
   // nearest-neighbour spacing on the flat sheet: at most 1.2 r, never below
   // 0.4 r (the two halves of a square sub-cell have centroids sqrt(2)/3 of
-  // its side apart: 0.47 r here)
+  // its side apart: 0.63 r here)
   std::vector<Vec> x;
   for (const PorousSample& p : s) {
     Vec q = Vec::Zero();
@@ -59,6 +59,17 @@ TEST_F(ClothPorousTest, SamplesLieInsideTheirFacesAtTheSpacing) {
   }
   EXPECT_GT(nmin, 0.4 * r);
   EXPECT_LT(nmax, 1.2 * r);
+  // and no hole: every point of the sheet lies within r of a sample (what
+  // keeps the fluid from slipping between them)
+  double worst = 0;
+  for (int j = 0; j <= 80; ++j)
+    for (int i = 0; i <= 100; ++i) {
+      const Vec q(0.02 + 0.001 * i, 0.02 + 0.001 * j, 0.05);
+      double best = 1e9;
+      for (const Vec& p : x) best = std::min(best, (p - q).norm());
+      worst = std::max(worst, best);
+    }
+  EXPECT_LT(worst, r);
 }
 
 TEST_F(ClothPorousTest, ParticlesFollowTheNodesWithAkinciVolumes) {

@@ -19,7 +19,14 @@ std::vector<PorousSample> sample_porous(const ClothMesh& mesh, float spacing) {
       longest = std::max(longest, std::sqrt(double(a[0] - b[0]) * (a[0] - b[0]) + double(a[1] - b[1]) * (a[1] - b[1]) +
                                             double(a[2] - b[2]) * (a[2] - b[2])));
     }
-    const double nd = std::ceil(longest / (std::sqrt(3.0) * spacing) * (1 - 1e-9));
+    const Point &a = mesh.vertices.at(t[0]), &b = mesh.vertices.at(t[1]), &c = mesh.vertices.at(t[2]);
+    const double e1[3] = {double(b[0]) - a[0], double(b[1]) - a[1], double(b[2]) - a[2]};
+    const double e2[3] = {double(c[0]) - a[0], double(c[1]) - a[1], double(c[2]) - a[2]};
+    const double cr[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
+    const double area = 0.5 * std::sqrt(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]);
+    // about one sample per spacing^2 of area (n^2 = area / spacing^2), and no
+    // fewer than one per two spacings along the longest edge (slivers)
+    const double nd = std::ceil(std::max(std::sqrt(area), 0.5 * longest) / spacing * (1 - 1e-9));
     if (nd > 4096) fail(SOAK_ERROR_INVALID_ARGUMENT, "porous particles: more than 4096 subdivisions of face " + std::to_string(f));
     const int n = std::max(1, int(nd));
     // centroids of the upward (i, j) and downward sub-triangles, in barycentric (b1, b2)

@@ -20,9 +20,10 @@ struct PorousSample {
   std::array<float, 3> weight;  // barycentric, sum 1, each > 0
 };
 
-// The centroids of the n^2 sub-triangles of each face, n = ceil(longest edge /
-// (sqrt 3 spacing)): strictly inside the face, none shared between faces,
-// neighbours about `spacing` apart on a regular mesh.
+// The centroids of the n^2 sub-triangles of each face, n = ceil(max(sqrt(area),
+// longest edge / 2) / spacing): about one per spacing^2 of area, strictly
+// inside the face, none shared between faces, every point of a regular
+// sheet within one spacing of one.
 std::vector<PorousSample> sample_porous(const ClothMesh& mesh, float spacing);
 
 class ClothPorous {

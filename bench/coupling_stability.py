@@ -1,0 +1,92 @@
+#!/usr/bin/python3
+"""Fluid-cloth coupling stability (issue 4): where the explicit force
+exchange holds, as the cloth's areal density against one layer of fluid
+particles (rest density x 2r), at several particle radii.
+
+  bench/coupling_stability.py [--soak build/cli/soak] [--csv docs/coupling_stability.csv]
+                              [--png docs/coupling_stability.png] [--end 0.6]
+
+Runs bench/scenes/coupling_hammock.json (water resting on a pinned cloth)
+with `soak run --set`, reads the cloth's node velocities from the output
+frames (cloth0_velocity) and records the run's status, the largest node speed and the
+largest fluid speed.  Water settling 5 cm moves at about 1 m/s: a cloth node
+far faster than that is being shaken by the exchange.
+"""
+import argparse
+import csv
+import json
+import os
+import subprocess
+import tempfile
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+RADII = [0.003, 0.004, 0.006]
+RATIOS = [0.125, 0.25, 0.5, 1.0]
+
+
+def run(soak, r, ratio, end, out):
+    areal = ratio * 1000.0 * 2 * r
+    cmd = [soak, "run", os.path.join(HERE, "scenes", "coupling_hammock.json"), "--out", out, "--quiet", "--json",
+           "--end", str(end), "--set", f"fluid.particle_radius={r}", "--set", f"cloths[0].areal_density={areal}"]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    d = json.loads(p.stdout) if p.stdout.strip() else {"status": "no output", "max_speed": float("nan")}
+    node_speed = 0.0
+    try:
+        import h5py
+        frames = os.path.join(out, "frames")
+        for name in sorted(os.listdir(frames)):
+            with h5py.File(os.path.join(frames, name)) as f:
+                v = f["cloth0_velocity"][()]
+                node_speed = max(node_speed, float(((v ** 2).sum(axis=1) ** 0.5).max()))
+    except (OSError, KeyError):
+        pass
+    return {"r": r, "ratio": ratio, "areal_density": areal, "status": d["status"], "sim_time": d.get("sim_time", 0),
+            "fluid_max_speed": d.get("max_speed", float("nan")), "cloth_max_speed": node_speed,
+            "wall_s": d.get("wall_s", 0), "error": d.get("error", "")}
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--soak", default=os.path.join(HERE, "..", "build", "cli", "soak"))
+    p.add_argument("--csv", default=os.path.join(HERE, "..", "docs", "coupling_stability.csv"))
+    p.add_argument("--png", default=os.path.join(HERE, "..", "docs", "coupling_stability.png"))
+    p.add_argument("--end", type=float, default=0.6)
+    a = p.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in RADII:
+            for ratio in RATIOS:
+                row = run(a.soak, r, ratio, a.end, os.path.join(tmp, f"r{r}_{ratio}"))
+                print(f"r = {r * 1000:.0f} mm, areal density {row['areal_density']:.2f} kg/m^2 ({ratio} of a layer): "
+                      f"{row['status']} at t = {row['sim_time']:.3f} s, cloth max {row['cloth_max_speed']:.2f} m/s, "
+                      f"fluid max {row['fluid_max_speed']:.2f} m/s, {row['wall_s']:.0f} s", flush=True)
+                rows.append(row)
+    with open(a.csv, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
+        w.writeheader()
+        w.writerows(rows)
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for r in RADII:
+        sub = [x for x in rows if x["r"] == r]
+        ax.plot([x["ratio"] for x in sub], [x["cloth_max_speed"] for x in sub], "o-", label=f"r = {r * 1000:.0f} mm")
+        for x in sub:
+            if x["status"] != "SOAK_OK":
+                ax.scatter([x["ratio"]], [x["cloth_max_speed"]], marker="x", c="red", s=80, zorder=3)
+    ax.axvline(0.5, color="k", ls="--", lw=1, label="warning below 0.5")
+    ax.set_xscale("log", base=2)
+    ax.set_yscale("log")
+    ax.set_xlabel("cloth areal density / (rest density x 2r)")
+    ax.set_ylabel("largest cloth node speed (m/s)")
+    ax.set_title("Water resting in a hammock: x = run failed (reported)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(a.png, dpi=110)
+    print("wrote", a.csv, a.png)
+
+
+if __name__ == "__main__":
+    main()
