@@ -234,3 +234,69 @@ __kernel void cloth_self_repel(__global const float4* x, __global const float4* 
   x_out[i] = xi + dx;
   v_out[i] = vi + dv;
 }
+
+/* Closest point of triangle (a, b, c) to p (Ericson, Real-Time Collision Detection, 5.1.5). */
+inline float4 cloth_closest_on_triangle(float4 p, float4 a, float4 b, float4 c) {
+  float4 ab = b - a, ac = c - a, ap = p - a;
+  float d1 = dot(ab, ap), d2 = dot(ac, ap);
+  if (d1 <= 0.0f && d2 <= 0.0f) return a;
+  float4 bp = p - b;
+  float d3 = dot(ab, bp), d4 = dot(ac, bp);
+  if (d3 >= 0.0f && d4 <= d3) return b;
+  float vc = d1 * d4 - d3 * d2;
+  if (vc <= 0.0f && d1 >= 0.0f && d3 <= 0.0f) return a + (d1 / (d1 - d3)) * ab;
+  float4 cp = p - c;
+  float d5 = dot(ab, cp), d6 = dot(ac, cp);
+  if (d6 >= 0.0f && d5 <= d6) return c;
+  float vb = d5 * d2 - d1 * d6;
+  if (vb <= 0.0f && d2 >= 0.0f && d6 <= 0.0f) return a + (d2 / (d2 - d6)) * ac;
+  float va = d3 * d6 - d5 * d4;
+  if (va <= 0.0f && (d4 - d3) >= 0.0f && (d5 - d6) >= 0.0f) return b + ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b);
+  float den = 1.0f / (va + vb + vc);
+  return a + ab * (vb * den) + ac * (vc * den);
+}
+
+/* x, v, pinned; static triangles (three float4 each) in a uniform grid (origin, cell, dims;
+ * cell -> triangles CSR, each triangle in every cell its box grown by `thickness` touches)
+ * -> a node closer than `thickness` to a triangle (a two-sided shell: planes and meshes)
+ * is moved out to that distance on its own side, with cloth_collide's velocity filter.
+ * Each node reads its own cell only. */
+__kernel void cloth_collide_mesh(__global float4* x, __global float4* v, __global const uint* pinned, uint n,
+                                 __global const float4* tri, __global const uint* cell_off,
+                                 __global const uint* cell_tri, float4 origin, float cell, uint4 dims,
+                                 float thickness, float mu) {
+  uint i = get_global_id(0);
+  if (i >= n || pinned[i]) return;
+  float4 xi = x[i], vi = v[i];
+  float4 g = (xi - origin) / cell;
+  if (g.x < 0.0f || g.y < 0.0f || g.z < 0.0f || g.x >= (float)dims.x || g.y >= (float)dims.y || g.z >= (float)dims.z)
+    return;
+  uint c = ((uint)g.z * dims.y + (uint)g.y) * dims.x + (uint)g.x;
+  for (uint o = cell_off[c]; o < cell_off[c + 1u]; ++o) {
+    uint t = cell_tri[o];
+    float4 a = tri[3u * t], b = tri[3u * t + 1u], cc = tri[3u * t + 2u];
+    float4 q = cloth_closest_on_triangle((float4)(xi.xyz, 0.0f), a, b, cc);
+    float4 d = (float4)(xi.xyz - q.xyz, 0.0f);
+    float len = length(d.xyz);
+    if (len >= thickness) continue;
+    float4 nrm;
+    if (len > 1e-7f * thickness) {
+      nrm = d / len;
+    } else { /* on the triangle: its normal */
+      nrm = (float4)(cross((b - a).xyz, (cc - a).xyz), 0.0f);
+      nrm /= length(nrm.xyz);
+    }
+    xi = (float4)(q.xyz + thickness * nrm.xyz, 0.0f);
+    float vn = dot(vi, nrm);
+    if (vn < 0.0f) {
+      float4 vt = vi - vn * nrm;
+      float tl = length(vt.xyz);
+      float keep = tl > 0.0f ? fmax(0.0f, 1.0f - mu * (-vn) / tl) : 0.0f;
+      vi = keep * vt;
+    }
+  }
+  xi.w = 0.0f;
+  vi.w = 0.0f;
+  x[i] = xi;
+  v[i] = vi;
+}

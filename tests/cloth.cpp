@@ -326,6 +326,53 @@ TEST_F(ClothTest, SheetDrapesOverASphereWithoutEnteringIt) {
   }
 }
 
+TEST_F(ClothTest, SheetRestsOnAPlaneAndDrapesAMeshOfTriangles) {
+  // collision triangles (a two-sided shell): a plane given as two triangles,
+  // then a closed cube of 12; no node may come closer than the thickness
+  // (less round-off), and the sheet's centre rests at the thickness above
+  const float th = 0.01f;
+  auto run = [&](const std::vector<std::array<Point, 3>>& tris, float z0, auto&& inside, float rest_z) {
+    const float o[3] = {-0.5f, -0.5f, z0}, u[3] = {1, 0, 0}, v[3] = {0, 1, 0};
+    ClothMesh mesh = make_grid_mesh(o, u, v, 21, 21);
+    ClothParams p;
+    p.integrator = ClothIntegrator::Xpbd;
+    p.k_stretch = 500, p.k_shear = 50, p.k_bend = 1;
+    p.air_damping = 1.0f;
+    p.thickness = th;
+    p.friction = 0.5f;
+    p.triangles = tris;
+    Cloth c(ctx(), mesh, p, {});
+    int bad = 0;
+    for (int s = 0; s < 120; ++s) {
+      c.step(0.01f);
+      for (const Point& q : c.positions()) bad += inside(q) ? 1 : 0;
+    }
+    EXPECT_EQ(bad, 0) << "node-steps inside the shell";
+    EXPECT_NEAR(c.positions()[10 * 21 + 10][2], rest_z, 2e-3);
+    EXPECT_LT(std::fabs(c.velocities()[10 * 21 + 10][2]), 0.05f);
+    return c.positions();
+  };
+  // the plane z = 0, [-1, 1]^2
+  const Point p00{-1, -1, 0}, p10{1, -1, 0}, p11{1, 1, 0}, p01{-1, 1, 0};
+  std::vector<Point> flat = run({{p00, p10, p11}, {p00, p11, p01}}, 0.2f,
+                                [&](const Point& q) { return q[2] < th - 1e-4f; }, th);
+  for (const Point& q : flat) EXPECT_NEAR(q[2], th, 2e-3);
+  // a cube [-0.2, 0.2]^3 from 8 corners and 12 triangles
+  const float a = 0.2f;
+  std::vector<Point> V;
+  for (int k = 0; k < 8; ++k) V.push_back({k & 1 ? a : -a, k & 2 ? a : -a, k & 4 ? a : -a});
+  const int F[12][3] = {{0, 1, 3}, {0, 3, 2}, {4, 6, 7}, {4, 7, 5}, {0, 4, 5}, {0, 5, 1},
+                        {2, 3, 7}, {2, 7, 6}, {0, 2, 6}, {0, 6, 4}, {1, 5, 7}, {1, 7, 3}};
+  std::vector<std::array<Point, 3>> cube;
+  for (const auto& f : F) cube.push_back({V[f[0]], V[f[1]], V[f[2]]});
+  std::vector<Point> draped = run(cube, 0.4f, [&](const Point& q) {
+    double d2 = 0;  // squared distance from the (solid) cube
+    for (int k = 0; k < 3; ++k) d2 += std::pow(std::max(0.0, std::fabs(double(q[k])) - a), 2);
+    return std::sqrt(d2) < th - 1e-4;
+  }, a + th);
+  EXPECT_LT(draped[0][2], 0.0f);  // the corners hang down the sides
+}
+
 TEST_F(ClothTest, FrictionHoldsASheetOnAnInclineOnlyBelowItsAngle) {
   // a small sheet on a 20 degree incline: it stays with mu = 0.5 > tan 20 = 0.36
   // and slides with mu = 0.2

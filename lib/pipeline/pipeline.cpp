@@ -17,6 +17,10 @@ namespace {
 constexpr float kQuietGap = 2.2f;   // fluid-to-boundary-sample distance that starts at rho0 (tests/boundary.cpp)
 constexpr float kWallOffset = 1.2f; // container walls sit this many r outside their box: gap 2.2r from the first layer
 constexpr float kStableLayerRatio = 0.5f;  // coupled cloth areal density / (rho0 2r) the force exchange needs
+// Porous particles sit this many r apart on the cloth: denser than the fluid's
+// 2r lattice (every point of the sheet within 1.5 r of one), half the count of
+// spacing r; the no-leak check holds what slips (tests/coupling.cpp).
+constexpr float kPorousSpacing = 1.5f;
 
 struct Fnv {
   uint64_t h = 1469598103934665603ull;
@@ -240,6 +244,14 @@ void Pipeline::build_cloth(const ClothSpec& c) {
     } else if (b.shape == Shape::Sphere) {
       p.shapes.push_back(cl_float4{{b.center[0], b.center[1], b.center[2], 2.0f}});
       p.shapes.push_back(cl_float4{{b.radius, 0.0f, 0.0f, 0.0f}});
+    } else if (b.shape == Shape::Plane) {  // the rectangle origin + a u + b v as two triangles
+      Point o, ou, ouv, ov;
+      for (int a = 0; a < 3; ++a)
+        o[a] = b.origin[a], ou[a] = b.origin[a] + b.u[a], ouv[a] = ou[a] + b.v[a], ov[a] = b.origin[a] + b.v[a];
+      p.triangles.push_back({o, ou, ouv});
+      p.triangles.push_back({o, ouv, ov});
+    } else if (b.shape == Shape::Mesh) {
+      for (const auto& t : b.triangles) p.triangles.push_back({b.vertices[t[0]], b.vertices[t[1]], b.vertices[t[2]]});
     }
   }
   ClothTopology topo;
@@ -249,7 +261,7 @@ void Pipeline::build_cloth(const ClothSpec& c) {
   if (!fluid_) return;
   // two-way coupling through the porous particles (stages/coupling.hpp)
   const FluidSpec& fs = scene_.fluid;
-  const float spacing = fs.boundary_spacing > 0 ? fs.boundary_spacing : fs.radius;
+  const float spacing = kPorousSpacing * fs.radius;
   Cloth& cloth = *cloths_.back();
   porous_ = named([&] { return std::make_unique<ClothPorous>(ctx_, *ns_, mesh, spacing, fs.rest_density); });
   porous_->interpolate(cloth.x(), cloth.v());
@@ -302,7 +314,7 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
   std::vector<Point> x, v;
   std::vector<Point> solid = boundary_points_;  // and the cloths' porous particles at rest
   for (const ClothSpec& c : scene.cloths) {
-    std::vector<Point> q = porous_points(c, spacing);
+    std::vector<Point> q = porous_points(c, kPorousSpacing * r);
     solid.insert(solid.end(), q.begin(), q.end());
   }
   PointHash near(solid, kQuietGap * r);
@@ -333,7 +345,8 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
     for (const Point& p : x) grow(p);
     for (const Point& p : boundary_points_) grow(p);
     for (const EmitterSpec& e : scene.emitters) grow(e.position);
-    // a cloth, with room to sag or swing: a quarter of its size each way
+    // a cloth, with room to sag or swing: its size each way (only occupied
+    // cells cost memory)
     for (const ClothSpec& c : scene.cloths) {
       ClothMesh m = cloth_mesh(c);
       float clo[3] = {INFINITY, INFINITY, INFINITY}, chi[3] = {-INFINITY, -INFINITY, -INFINITY};
@@ -342,7 +355,7 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
       float ext = 0;
       for (int a = 0; a < 3; ++a) ext = std::max(ext, chi[a] - clo[a]);
       for (int a = 0; a < 3 && !m.vertices.empty(); ++a)
-        lo[a] = std::min(lo[a], clo[a] - 0.25f * ext), hi[a] = std::max(hi[a], chi[a] + 0.25f * ext);
+        lo[a] = std::min(lo[a], clo[a] - ext), hi[a] = std::max(hi[a], chi[a] + ext);
     }
     for (int a = 0; a < 3; ++a) lo[a] -= 4 * h, hi[a] += 4 * h;
   } else {

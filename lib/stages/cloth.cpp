@@ -240,6 +240,11 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
     shapes_ = Buffer<cl_float4>(ctx, p.shapes.size(), "cloth.shapes");
     shapes_.write(p.shapes);
   }
+  if (!p.triangles.empty()) {
+    if (!(p.thickness > 0.0f) || !(p.friction >= 0.0f))
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: collision triangles need a thickness > 0 and friction >= 0");
+    build_triangle_grid();
+  }
   if (p.self_distance != 0.0f) {
     if (!(p.self_distance > 0.0f) || !(p.self_skin >= 0.0f))
       fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: self_distance must be > 0 and self_skin >= 0");
@@ -300,9 +305,71 @@ void Cloth::upload_inverse_masses() {
 }
 
 void Cloth::collide() {
-  if (p_.shapes.empty()) return;
-  collide_.args(x_, v_, pinned_, cl_uint(n_), shapes_, cl_uint(p_.shapes.size() / 2), p_.thickness, p_.friction)
-      .run(n_);
+  if (!p_.shapes.empty())
+    collide_.args(x_, v_, pinned_, cl_uint(n_), shapes_, cl_uint(p_.shapes.size() / 2), p_.thickness, p_.friction)
+        .run(n_);
+  if (!p_.triangles.empty())
+    collide_mesh_
+        .args(x_, v_, pinned_, cl_uint(n_), tri_, tri_cell_off_, tri_cell_idx_, tri_origin_, tri_cell_, tri_dims_,
+              p_.thickness, p_.friction)
+        .run(n_);
+}
+
+void Cloth::build_triangle_grid() {
+  // a uniform grid over the triangles' box grown by the thickness; the cell
+  // is at least the thickness and the mean edge, and grows until the grid has
+  // at most 2^22 cells
+  const auto& T = p_.triangles;
+  double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY}, edges = 0;
+  for (const auto& t : T)
+    for (int k = 0; k < 3; ++k) {
+      for (int a = 0; a < 3; ++a) {
+        if (!std::isfinite(t[k][a])) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: a collision triangle is not finite");
+        lo[a] = std::min<double>(lo[a], t[k][a]), hi[a] = std::max<double>(hi[a], t[k][a]);
+      }
+      double e = 0;
+      for (int a = 0; a < 3; ++a) e += double(t[(k + 1) % 3][a] - t[k][a]) * (t[(k + 1) % 3][a] - t[k][a]);
+      edges += std::sqrt(e);
+    }
+  const double pad = p_.thickness;
+  double cell = std::max({double(p_.thickness), edges / (3.0 * T.size()), 1e-6});
+  uint64_t dims[3];
+  for (;;) {
+    for (int a = 0; a < 3; ++a) dims[a] = uint64_t(std::ceil((hi[a] - lo[a] + 2 * pad) / cell)) + 1;
+    if (dims[0] * dims[1] * dims[2] <= (1u << 22)) break;
+    cell *= 1.5;
+  }
+  const size_t cells = size_t(dims[0] * dims[1] * dims[2]);
+  std::vector<std::vector<uint32_t>> in(cells);
+  for (uint32_t t = 0; t < T.size(); ++t) {
+    uint64_t c0[3], c1[3];
+    for (int a = 0; a < 3; ++a) {
+      const double mn = std::min({T[t][0][a], T[t][1][a], T[t][2][a]}) - pad, mx = std::max({T[t][0][a], T[t][1][a], T[t][2][a]}) + pad;
+      c0[a] = uint64_t(std::max(0.0, std::floor((mn - (lo[a] - pad)) / cell)));
+      c1[a] = std::min<uint64_t>(dims[a] - 1, uint64_t(std::floor((mx - (lo[a] - pad)) / cell)));
+    }
+    for (uint64_t z = c0[2]; z <= c1[2]; ++z)
+      for (uint64_t y = c0[1]; y <= c1[1]; ++y)
+        for (uint64_t x = c0[0]; x <= c1[0]; ++x) in[(z * dims[1] + y) * dims[0] + x].push_back(t);
+  }
+  std::vector<cl_uint> off(1, 0), idx;
+  for (const auto& c : in) {
+    idx.insert(idx.end(), c.begin(), c.end());
+    off.push_back(cl_uint(idx.size()));
+  }
+  std::vector<cl_float4> tri;
+  for (const auto& t : T)
+    for (int k = 0; k < 3; ++k) tri.push_back({{t[k][0], t[k][1], t[k][2], 0.0f}});
+  tri_ = Buffer<cl_float4>(ctx_, tri.size(), "cloth.collision_triangles");
+  tri_.write(tri);
+  tri_cell_off_ = Buffer<cl_uint>(ctx_, off.size(), "cloth.collision_cell_offsets");
+  tri_cell_off_.write(off);
+  tri_cell_idx_ = Buffer<cl_uint>(ctx_, std::max<size_t>(idx.size(), 1), "cloth.collision_cell_triangles");
+  tri_cell_idx_.write(idx.data(), idx.size());
+  tri_origin_ = {{float(lo[0] - pad), float(lo[1] - pad), float(lo[2] - pad), 0.0f}};
+  tri_cell_ = float(cell);
+  tri_dims_ = {{cl_uint(dims[0]), cl_uint(dims[1]), cl_uint(dims[2]), 0u}};
+  collide_mesh_ = Kernel(ctx_, "cloth", "cloth_collide_mesh");
 }
 
 void Cloth::self_collide() {

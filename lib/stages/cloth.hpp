@@ -73,6 +73,9 @@ struct ClothParams {
   // from them; `friction` is the Coulomb coefficient.
   std::vector<cl_float4> shapes;
   float thickness = 0.005f, friction = 0.3f;
+  // Static triangles (planes, meshes) the nodes keep `thickness` from, on
+  // either side (a two-sided shell), with the same friction.
+  std::vector<std::array<Point, 3>> triangles;
   // Self-collision (0: off): nodes that were more than 2d apart at rest keep
   // at least d apart (particle repulsion; d must be about 0.75 of the node
   // spacing or more, or a node slips between the nodes of another layer).
@@ -131,6 +134,13 @@ class Cloth {
   Kernel substep_, health_;
   Kernel predict_, xpbd_springs_, xpbd_gather_, xpbd_velocity_;  // XPBD only
   Kernel collide_;                                               // with shapes only
+  Kernel collide_mesh_;                                          // with triangles only
+  Buffer<cl_float4> tri_;
+  Buffer<cl_uint> tri_cell_off_, tri_cell_idx_;
+  cl_float4 tri_origin_{};
+  float tri_cell_ = 0;
+  cl_uint4 tri_dims_{};
+  void build_triangle_grid();
   Kernel self_;                                                  // with self-collision only
   std::unique_ptr<NeighborSearch> self_ns_;
   size_t self_set_ = 0;
