@@ -84,74 +84,67 @@ __kernel void coupling_pressure_porous(__global const float4* x, __global const 
   f[perm_p[k]] = fk;
 }
 
-/* Unit normal of the face of porous particle p (sampling order) from node positions. */
-inline float4 coupling_face_normal(__global const float4* node_x, uint4 c) {
-  float4 e1 = node_x[c.y] - node_x[c.x], e2 = node_x[c.z] - node_x[c.x];
-  float4 nrm = (float4)(cross(e1, e2).xyz, 0.0f);
-  float len = length(nrm.xyz);
-  return len > 0.0f ? nrm / len : (float4)(0.0f, 0.0f, 1.0f, 0.0f);
-}
-
-/* Before the fluid advects (t): fluid x, v; porous x_s, perm_p, corners, node x (t); fp
- * lists -> near_i: the porous particle (sampling order) nearest to where i is
- * heading, x_i + dt v_i, or 0xFFFFFFFF with none within h; side_i = (x_i - x_k) . n_k,
- * i's signed distance from that face's plane now. */
-__kernel void coupling_ccd_pick(__global const float4* x, __global const float4* v, uint n,
-                                __global const float4* xp_s, __global const uint* perm_p,
-                                __global const uint4* corner, __global const float4* node_x,
-                                __global const uint* fp_off, __global const uint* fp_idx, float dt,
-                                __global uint* near, __global float* side) {
+/* Continuous collision of fluid particles with the moving sheet.  Before the fluid
+ * advects nothing is needed but its positions at t (x0, kept by the caller); after the
+ * fluid and the cloth moved: fluid x (t + dt, in place), v (in place), x0; fp lists (built
+ * at t: every face the particle can reach within the step has a porous particle in
+ * them while the step moves it less than h - spacing); perm_p, corners; node x at t and
+ * t + dt, node v at t + dt -> each face of a listed porous particle, taken in its own
+ * frame (the segment start moved with the face's centroid, so a face that moves onto a
+ * still particle is a crossing too), is tested against the segment x0' -> x1
+ * (Moller & Trumbore 1997).  The first crossing puts the particle back on its start side
+ * of the face at `gap`, and its approaching normal velocity relative to the face goes;
+ * crossed_i = 1 then, else 0. */
+__kernel void coupling_ccd(__global float4* x, __global float4* v, __global const float4* x0, uint n,
+                           __global const uint* fp_off, __global const uint* fp_idx, __global const uint* perm_p,
+                           __global const uint4* corner, __global const float4* node_x0,
+                           __global const float4* node_x1, __global const float4* node_v1, float gap,
+                           __global float* crossed) {
   uint i = get_global_id(0);
   if (i >= n) return;
-  float4 xi = x[i], ahead = xi + dt * v[i];
-  float best = INFINITY;
-  uint bk = 0xFFFFFFFFu;
+  float4 xi = x[i], xs = x0[i];
+  float best = 2.0f;
+  float4 hit_n = (float4)(0.0f), hit_p = (float4)(0.0f), hit_v = (float4)(0.0f);
+  uint last_face = 0xFFFFFFFFu;
   for (uint o = fp_off[i]; o < fp_off[i + 1u]; ++o) {
-    uint k = fp_idx[o];
-    float4 d = ahead - xp_s[k];
-    float r2 = d.x * d.x + d.y * d.y + d.z * d.z;
-    if (r2 < best) best = r2, bk = k;
+    uint4 c = corner[perm_p[fp_idx[o]]];
+    uint face = c.x * 31u + c.y * 7u + c.z; /* skip runs of the same face (the list is sorted by cell) */
+    if (face == last_face) continue;
+    last_face = face;
+    float4 a1 = node_x1[c.x], b1 = node_x1[c.y], c1 = node_x1[c.z];
+    float4 shift = (a1 + b1 + c1 - node_x0[c.x] - node_x0[c.y] - node_x0[c.z]) / 3.0f;
+    float4 p0 = xs + shift; /* the start, in the face's frame */
+    float4 d = xi - p0;
+    float4 e1 = b1 - a1, e2 = c1 - a1;
+    float3 pv = cross(d.xyz, e2.xyz);
+    float det = dot(e1.xyz, pv);
+    if (fabs(det) < 1e-20f) continue; /* moving along the face */
+    float inv = 1.0f / det;
+    float3 tv = (p0 - a1).xyz;
+    /* a path through an edge or a vertex must hit one of the faces there: a
+     * little slack in the barycentric bounds */
+    const float eps = 1e-4f;
+    float u = dot(tv, pv) * inv;
+    if (u < -eps || u > 1.0f + eps) continue;
+    float3 qv = cross(tv, e1.xyz);
+    float w = dot(d.xyz, qv) * inv;
+    if (w < -eps || u + w > 1.0f + eps) continue;
+    float s = dot(e2.xyz, qv) * inv; /* along the segment */
+    if (s < 0.0f || s > 1.0f || s >= best) continue;
+    best = s;
+    float3 nrm = normalize(cross(e1.xyz, e2.xyz));
+    if (dot((p0 - a1).xyz, nrm) < 0.0f) nrm = -nrm; /* towards the start side */
+    hit_n = (float4)(nrm, 0.0f);
+    hit_p = (float4)((a1 + u * e1 + w * e2).xyz, 0.0f);
+    hit_v = (1.0f - u - w) * node_v1[c.x] + u * node_v1[c.y] + w * node_v1[c.z];
   }
-  if (bk == 0xFFFFFFFFu) {
-    near[i] = bk;
-    side[i] = 0.0f;
-    return;
-  }
-  uint p = perm_p[bk];
-  float4 nrm = coupling_face_normal(node_x, corner[p]);
-  near[i] = p;
-  side[i] = dot((xi - xp_s[bk]).xyz, nrm.xyz);
-}
-
-/* After the fluid and the cloth advected (t + dt): fluid x, v (in place), near, side;
- * porous x, v (sampling order, t + dt), corners, node x (t + dt) -> a particle whose
- * signed distance from its face's plane changed sign while it is within `reach` of
- * the porous particle along the plane crossed the sheet: it is put back on its
- * side at `gap` from the plane and loses its normal velocity relative to the
- * sheet where it approaches; crossed_i = 1 then, else 0. */
-__kernel void coupling_ccd_resolve(__global float4* x, __global float4* v, uint n, __global const uint* near,
-                                   __global const float* side, __global const float4* xp,
-                                   __global const float4* vp, __global const uint4* corner,
-                                   __global const float4* node_x, float gap, float reach,
-                                   __global float* crossed) {
-  uint i = get_global_id(0);
-  if (i >= n) return;
-  uint p = near[i];
   crossed[i] = 0.0f;
-  if (p == 0xFFFFFFFFu) return;
-  float4 nrm = coupling_face_normal(node_x, corner[p]);
-  float4 xi = x[i], d = xi - xp[p];
-  float s1 = dot(d.xyz, nrm.xyz);
-  float4 lateral = d - s1 * nrm;
-  float sgn = side[i] >= 0.0f ? 1.0f : -1.0f;
-  if (sgn * s1 >= 0.0f || dot(lateral.xyz, lateral.xyz) > reach * reach) return;
-  xi += (sgn * gap - s1) * nrm;
-  xi.w = 0.0f;
+  if (best > 1.0f) return;
   float4 vi = v[i];
-  float vr = dot((vi - vp[p]).xyz, nrm.xyz);
-  if (sgn * vr < 0.0f) vi -= vr * nrm;
+  float vr = dot((vi - hit_v).xyz, hit_n.xyz);
+  if (vr < 0.0f) vi -= vr * hit_n;
   vi.w = 0.0f;
-  x[i] = xi;
+  x[i] = hit_p + gap * hit_n;
   v[i] = vi;
   crossed[i] = 1.0f;
 }

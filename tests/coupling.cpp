@@ -104,7 +104,7 @@ TEST_F(CouplingTest, ExchangeMatchesADoubleReferenceBothWays) {
   porous.interpolate(cloth.x(), cloth.v());
   CouplingParams p;
   p.friction = 1e-3f;
-  Coupling c(ctx(), ns, fluid, cloth, porous, r, r, p);
+  Coupling c(ctx(), ns, fluid, cloth, porous, r, p);
   porous.sort();
   DfsphStepStats st = fluid.begin();
   const size_t n = fluid.count(), np = porous.count();
@@ -271,16 +271,14 @@ TEST_F(CouplingTest, HammockPinsCarryClothAndWater) {
 // Jets into a sheet pinned on all edges, at increasing speed: no water ends
 // up below the sheet (the porous stages are off: it is a wall).
 TEST_F(CouplingTest, JetsDoNotLeakThroughThePinnedSheet) {
-  // with the CFL step up to 5 m/s; then 6 m/s at a fixed 1 ms step, where a
-  // particle moves 2 r per step and the pressure alone does not hold every
-  // one (at 8 m/s the fluid solve itself fails, reported: a density past 2 rho0)
-  for (float speed : {1.0f, 2.0f, 3.5f, 5.0f, -6.0f}) {
-    const bool cfl = speed > 0;
-    speed = std::fabs(speed);
+  // with the CFL step (0.4); beyond the no-leak check's reach a step fails
+  // and says so (CouplingTest.StepsBeyondTheNoLeakReachAreRefused), and the
+  // check itself is tested alone (CouplingTest.NoLeakCheckPutsCrossersBack)
+  for (float speed : {1.0f, 2.0f, 3.5f, 5.0f}) {
     SceneSpec s;
     s.has_fluid = true;
-    s.dt = cfl ? 2e-3f : 1e-3f;
-    s.cfl = cfl ? 0.4f : 0.0f;
+    s.dt = 2e-3f;
+    s.cfl = 0.4f;
     const float r = 0.003f;
     s.fluid.radius = r;
     s.fluid.xsph = 0.1f;
@@ -312,7 +310,9 @@ TEST_F(CouplingTest, JetsDoNotLeakThroughThePinnedSheet) {
     size_t below = 0, over = 0;
     for (const Point& q : x) {
       const float gx = (q[0] + 0.1f) / 0.01f, gy = (q[1] + 0.1f) / 0.01f;
-      if (gx < 0 || gy < 0 || gx >= 20 || gy >= 20) continue;  // beside the sheet
+      // beside the sheet, or within 2 cm of its edges (what spills over an
+      // edge may drift back under it as it falls)
+      if (gx < 2 || gy < 2 || gx >= 18 || gy >= 18) continue;
       const int i = int(gx), j = int(gy);
       const float a = gx - i, b = gy - j;
       auto z = [&](int ii, int jj) { return nodes[size_t(jj) * 21 + ii][2]; };
@@ -320,13 +320,86 @@ TEST_F(CouplingTest, JetsDoNotLeakThroughThePinnedSheet) {
       if (q[2] < zs - 0.5f * r) ++below;
       else ++over;
     }
-    std::printf("jet %.1f m/s (%s): %zu particles on the sheet, %zu below it, %llu put back by the no-leak check\n",
-                speed, cfl ? "CFL step" : "fixed 1 ms", over, below, (unsigned long long)crossed);
-    if (!cfl) {
-      EXPECT_GT(crossed, 0u);  // the check did the holding
-    }
+    std::printf("jet %.1f m/s: %zu particles on the sheet, %zu below it, %llu put back by the no-leak check\n", speed,
+                over, below, (unsigned long long)crossed);
     EXPECT_GT(over, x.size() / 2) << speed << " m/s";  // the jet reached the sheet
     EXPECT_EQ(below, 0u) << speed << " m/s";
+  }
+}
+
+// The no-leak check alone: particles moved across a sheet that itself moved
+// up are put back on their side at r from it, their approach stopped;
+// particles that moved without crossing are left as they were.
+TEST_F(CouplingTest, NoLeakCheckPutsCrossersBack) {
+  const float r = 0.003f, h = 4 * r;
+  const float lo[3] = {-0.05f, -0.05f, -0.05f}, hi[3] = {0.15f, 0.15f, 0.15f};
+  NeighborSearch ns(ctx(), make_grid(lo, hi, h));
+  DfsphParams dp;
+  dp.dt = 1e-3f;
+  dp.gravity[2] = 0;
+  Dfsph fluid(ctx(), ns, nullptr, dp);
+  const float o[3] = {0, 0, 0.05f}, u[3] = {0.1f, 0, 0}, v[3] = {0, 0.1f, 0};
+  ClothMesh mesh = make_grid_mesh(o, u, v, 11, 11);
+  ClothParams cp;
+  cp.areal_density = 5.0f;
+  Cloth cloth(ctx(), mesh, cp, {});
+  ClothPorous porous(ctx(), ns, mesh, 1.5f * r, 1000.0f);
+  std::vector<Point> x;
+  for (int j = 0; j < 5; ++j)
+    for (int i = 0; i < 5; ++i) x.push_back({0.03f + 0.01f * i, 0.03f + 0.01f * j, 0.05f + 1.2f * r});
+  fluid.set_particles(x, std::vector<Point>(x.size(), Point{0, 0, -1}), {});
+  porous.interpolate(cloth.x(), cloth.v());
+  Coupling c(ctx(), ns, fluid, cloth, porous, r, {});
+  porous.sort();
+  DfsphStepStats st = fluid.begin();
+  c.begin();
+  fluid.pressure(st);
+  c.exchange();  // keeps the start positions
+  // the sheet moves up 1 mm at 1 m/s; even particles go 7 mm down (across
+  // it), odd ones 2 mm (not across)
+  std::vector<Point> nx = cloth.positions(), nv(nx.size(), Point{0, 0, 1.0f});
+  for (Point& q : nx) q[2] += 0.001f;
+  cloth.set_state(nx, nv);
+  Dfsph::State s = fluid.state();
+  std::vector<cl_float4> xs = s.x.to_vector(fluid.count()), vs = s.v.to_vector(fluid.count());
+  std::vector<cl_uint> id = s.id.to_vector(fluid.count());
+  for (size_t k = 0; k < xs.size(); ++k) {
+    xs[k].s[2] -= id[k] % 2 == 0 ? 0.007f : 0.002f;
+    vs[k] = cl_float4{{0.3f, 0, -7.0f, 0}};
+  }
+  s.x.write(xs);
+  s.v.write(vs);
+  const CouplingStepStats cs = c.resolve();
+  EXPECT_EQ(cs.crossed, 13u);
+  xs = s.x.to_vector(fluid.count());
+  vs = s.v.to_vector(fluid.count());
+  for (size_t k = 0; k < xs.size(); ++k) {
+    if (id[k] % 2 == 0) {
+      EXPECT_NEAR(xs[k].s[2], 0.051f + r, 1e-5f) << "particle " << id[k] << " back above the moved sheet at r";
+      EXPECT_NEAR(vs[k].s[2], 1.0f, 1e-5f) << "moves with the sheet, not into it";
+      EXPECT_NEAR(vs[k].s[0], 0.3f, 1e-6f) << "keeps its tangential velocity";
+    } else {
+      EXPECT_NEAR(xs[k].s[2], 0.05f + 1.2f * r - 0.002f, 1e-6f) << "particle " << id[k] << " did not cross";
+      EXPECT_NEAR(vs[k].s[2], -7.0f, 1e-6f);
+    }
+  }
+}
+
+// A step that moves the fluid further against the cloth than the no-leak
+// check can see (h less the porous spacing) is refused, not leaked through.
+TEST_F(CouplingTest, StepsBeyondTheNoLeakReachAreRefused) {
+  SceneSpec s = hammock(8.0f, 1);
+  s.cfl = 0;  // a fixed 2 ms step at 6 m/s: 12 mm, beyond h less the porous spacing, 16 - 6 = 10 mm at r = 4 mm
+  s.dt = 2e-3f;
+  s.blocks[0].velocity = {0, 0, -6.0f};
+  soak_test::ExpectErrors quiet;
+  Pipeline p(ctx(), s);
+  try {
+    for (int k = 0; k < 50; ++k) p.step();
+    FAIL() << "a 12 mm step against the sheet went through";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_NUMERICAL);
+    EXPECT_NE(std::string(e.what()).find("no-leak check"), std::string::npos) << e.what();
   }
 }
 

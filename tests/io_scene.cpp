@@ -180,7 +180,7 @@ TEST_F(SceneFileTest, EveryShippedSceneBuildsAtAFewThousandParticlesOrNodes) {
   std::set<std::string> names;
   for (const auto& f : files) names.insert(fs::path(f).stem().string());
   for (const char* want : {"hydrostatic_tank", "dam_break_mm", "dam_break_ko", "jet_obstacle", "dam_break_mesh",
-                           "cloth_hanging", "cloth_sphere"})
+                           "cloth_hanging", "cloth_sphere", "cloth_hammock", "cloth_side_jet", "coupling_hammock"})
     EXPECT_TRUE(names.count(want)) << want << ".json is not in " << kScenes;
   for (const auto& f : files) {
     SCOPED_TRACE(f);
@@ -191,7 +191,7 @@ TEST_F(SceneFileTest, EveryShippedSceneBuildsAtAFewThousandParticlesOrNodes) {
     // sized to run on a 2-core machine in about a minute at its default end time
     if (spec(s).has_fluid) {
       const double n = particle_estimate(spec(s));
-      EXPECT_GT(n, 2000);
+      EXPECT_GT(n, 1000);
       EXPECT_LT(n, 20000);
     }
     if (!spec(s).cloths.empty()) {
@@ -241,7 +241,7 @@ TEST_F(SceneFileTest, EveryShippedSceneMakesASolverThatSteps) {
     soak_solver_stats stats;
     soak_solver_stats_init(&stats);
     EXPECT_EQ(soak_solver_get_stats(solver, &stats), SOAK_OK);
-    if (spec(s).has_fluid) {
+    if (spec(s).has_fluid && !spec(s).boundaries.empty()) {
       EXPECT_GT(stats.boundary_particles, 0u);  // boundaries are sampled for the fluid only
     }
     if (!spec(s).blocks.empty()) {

@@ -282,7 +282,7 @@ void Pipeline::build_cloth(const ClothSpec& c) {
   }
   CouplingParams cp;
   cp.friction = fs.boundary_viscosity;
-  coupling_ = std::make_unique<Coupling>(ctx_, *ns_, *fluid_, cloth, *porous_, fs.radius, spacing, cp);
+  coupling_ = std::make_unique<Coupling>(ctx_, *ns_, *fluid_, cloth, *porous_, fs.radius, cp);
 }
 
 void Pipeline::build_fluid(const SceneSpec& scene) {
@@ -489,6 +489,21 @@ void Pipeline::step_coupled(StepReport& rep) {
     coupling_->begin();
     clock_.lap(kCoupling);
     fluid_->pressure(rep.fluid);
+    // the no-leak check sees the faces within h of a particle's start: a step
+    // moving it (relative to the cloth) further than h less the porous spacing
+    // could cross a face it does not see
+    const double reach = fluid_->support() - kPorousSpacing * scene_.fluid.radius;
+    const double moved = (rep.fluid.max_speed + cloth_speed_) * rep.fluid.dt;
+    if (moved > reach) {
+      char msg[300];
+      std::snprintf(msg, sizeof msg,
+                    "coupling: step %llu moves fluid up to %.3g m against the cloth (%.3g m/s fluid, %.3g m/s cloth, "
+                    "dt = %.3g s), beyond the %.3g m the no-leak check covers: use the CFL limit (time.cfl) or a "
+                    "smaller dt",
+                    (unsigned long long)(totals_.steps + 1), moved, rep.fluid.max_speed, cloth_speed_, rep.fluid.dt,
+                    reach);
+      fail(SOAK_ERROR_NUMERICAL, msg);
+    }
   } else {
     rep.fluid.dt = fluid_->step_size();  // nothing to exchange: zero node forces
   }

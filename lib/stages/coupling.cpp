@@ -8,7 +8,7 @@
 namespace soak {
 
 Coupling::Coupling(Context& ctx, NeighborSearch& ns, Dfsph& fluid, Cloth& cloth, ClothPorous& porous, float r,
-                   float spacing, const CouplingParams& p)
+                   const CouplingParams& p)
     : ctx_(ctx),
       ns_(ns),
       fluid_(fluid),
@@ -16,14 +16,12 @@ Coupling::Coupling(Context& ctx, NeighborSearch& ns, Dfsph& fluid, Cloth& cloth,
       porous_(porous),
       p_(p),
       pressure_(ctx, "coupling", "coupling_pressure_porous"),
-      pick_(ctx, "coupling", "coupling_ccd_pick"),
-      resolve_(ctx, "coupling", "coupling_ccd_resolve"),
+      ccd_(ctx, "coupling", "coupling_ccd"),
       scan_(ctx) {
-  for (float v : {p.friction, p.gap, p.reach})
+  for (float v : {p.friction, p.gap})
     if (!(v >= 0.0f) || !std::isfinite(v))
-      fail(SOAK_ERROR_INVALID_ARGUMENT, "coupling: friction, gap and reach must be finite and >= 0");
-  if (p_.gap == 0.0f) p_.gap = 0.5f * r;
-  if (p_.reach == 0.0f) p_.reach = 1.5f * spacing;
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "coupling: friction and gap must be finite and >= 0");
+  if (p_.gap == 0.0f) p_.gap = r;
   if (p_.friction > 0.0f) {
     friction_fluid_ = Kernel(ctx, "coupling", "coupling_friction_fluid");
     friction_porous_ = Kernel(ctx, "coupling", "coupling_friction_porous");
@@ -34,8 +32,8 @@ Coupling::Coupling(Context& ctx, NeighborSearch& ns, Dfsph& fluid, Cloth& cloth,
   f_.fill(cl_float4{{0, 0, 0, 0}}, np);
   const size_t cap = std::max<size_t>(fluid.capacity(), 1);
   fluid.set_porous(porous.set(), &porous.velocities_sorted(), &porous.psi_sorted());
-  near_ = Buffer<cl_uint>(ctx, cap, "coupling.ccd_near");
-  side_ = Buffer<cl_float>(ctx, cap, "coupling.ccd_side");
+  x0_ = Buffer<cl_float4>(ctx, cap, "coupling.fluid_x0");
+  node_x0_ = Buffer<cl_float4>(ctx, cloth.nodes(), "coupling.node_x0");
   crossed_ = Buffer<cl_float>(ctx, cap, "coupling.ccd_crossed");
 }
 
@@ -67,7 +65,6 @@ void Coupling::exchange() {
     f_.fill(cl_float4{{0, 0, 0, 0}}, np);
   } else {
     Dfsph::State s = fluid_.state();
-    const NeighborLists& fp = ns_.lists(fluid_.set(), ps);
     const NeighborLists& pf = ns_.lists(ps, fluid_.set());
     const PointSet& set = ns_.set(ps);
     pressure_
@@ -75,12 +72,9 @@ void Coupling::exchange() {
               cl_uint(np), pf.offsets, pf.indices, set.perm, f_s_, cl_uint(p_.friction > 0.0f ? 1 : 0),
               fluid_.support(), f_)
         .run(np);
-    near_.ensure(fluid_.capacity());
-    side_.ensure(fluid_.capacity());
-    pick_.args(s.x, s.v, cl_uint(n), set.sorted_pos, set.perm, porous_.corners(), cloth_.x(), fp.offsets, fp.indices,
-               fluid_.dt(), near_, side_)
-        .run(n);
+    x0_.copy_from(s.x, n);  // the no-leak check's path start
   }
+  node_x0_.copy_from(cloth_.x(), cloth_.nodes());
   porous_.to_nodes(f_, cloth_.external_force());
 }
 
@@ -90,8 +84,9 @@ CouplingStepStats Coupling::resolve() {
   if (n == 0 || porous_.count() == 0) return st;
   Dfsph::State s = fluid_.state();
   crossed_.ensure(fluid_.capacity());
-  resolve_.args(s.x, s.v, cl_uint(n), near_, side_, porous_.positions(), porous_.velocities(), porous_.corners(),
-                cloth_.x(), p_.gap, p_.reach, crossed_)
+  const NeighborLists& fp = ns_.lists(fluid_.set(), porous_.set());
+  ccd_.args(s.x, s.v, x0_, cl_uint(n), fp.offsets, fp.indices, ns_.set(porous_.set()).perm, porous_.corners(), node_x0_,
+            cloth_.x(), cloth_.v(), p_.gap, crossed_)
       .run(n);
   st.crossed = uint32_t(std::lround(scan_.sum(crossed_, n)));
   return st;

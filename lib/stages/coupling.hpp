@@ -22,10 +22,10 @@ namespace soak {
 
 struct CouplingParams {
   float friction = 0.0f;  // nu, m^2/s: viscous friction of the fluid on the cloth (0: free slip)
-  // No-leak check: a fluid particle whose signed distance from the plane of
-  // its nearest porous particle's face changes sign within `reach` of it
-  // along the plane crossed the sheet; it is put back at `gap`.
-  float gap = 0.0f, reach = 0.0f;  // m; 0: r / 2 and 1.5 x the porous spacing
+  // No-leak check: a fluid particle whose path over the step crosses a face
+  // of the sheet (continuous collision, in the face's moving frame) is put
+  // back on its side at `gap` from it.
+  float gap = 0.0f;  // m; 0: r
 };
 
 struct CouplingStepStats {
@@ -36,9 +36,9 @@ class Coupling {
  public:
   // Attaches the porous set to `fluid` (Dfsph::set_porous); build it after
   // the fluid's particles are set (per-particle buffers take its capacity).
-  // `r` is the fluid particle radius, `spacing` the porous one.
+  // `r` is the fluid particle radius.
   Coupling(Context& ctx, NeighborSearch& ns, Dfsph& fluid, Cloth& cloth, ClothPorous& porous, float r,
-           float spacing, const CouplingParams& p);
+           const CouplingParams& p);
 
   void begin();                  // after Dfsph::begin
   void exchange();               // after Dfsph::pressure, before Cloth::step
@@ -56,11 +56,11 @@ class Coupling {
   Cloth& cloth_;
   ClothPorous& porous_;
   CouplingParams p_;
-  Kernel friction_fluid_, friction_porous_, pressure_, pick_, resolve_;
+  Kernel friction_fluid_, friction_porous_, pressure_, ccd_;
   Scan scan_;
   Buffer<cl_float4> f_s_, f_;   // friction (porous sorted order), total force (sampling order)
-  Buffer<cl_uint> near_;
-  Buffer<cl_float> side_, crossed_;
+  Buffer<cl_float4> x0_, node_x0_;  // fluid and node positions at the step's start
+  Buffer<cl_float> crossed_;
 };
 
 }  // namespace soak
