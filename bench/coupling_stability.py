@@ -7,9 +7,8 @@ particles (rest density x 2r), at several particle radii.
                               [--png docs/coupling_stability.png] [--end 0.6]
 
 Runs bench/scenes/coupling_hammock.json (water resting on a pinned cloth)
-with `soak run --set`, reads the cloth's node velocities from the output
-frames (cloth0_velocity) and records the run's status, the largest node speed and the
-largest fluid speed.  Water settling 5 cm moves at about 1 m/s: a cloth node
+with `soak run --set --json` and records the run's status, the largest cloth
+node speed over every step (`cloth_max_speed`) and the largest fluid speed.  Water settling 5 cm moves at about 1 m/s: a cloth node
 far faster than that is being shaken by the exchange.
 """
 import argparse
@@ -21,7 +20,7 @@ import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 RADII = [0.003, 0.004, 0.006]
-RATIOS = [0.125, 0.25, 0.5, 1.0]
+RATIOS = [0.0625, 0.125, 0.25, 0.5, 1.0]
 
 
 def run(soak, r, ratio, end, out):
@@ -30,16 +29,7 @@ def run(soak, r, ratio, end, out):
            "--end", str(end), "--set", f"fluid.particle_radius={r}", "--set", f"cloths[0].areal_density={areal}"]
     p = subprocess.run(cmd, capture_output=True, text=True)
     d = json.loads(p.stdout) if p.stdout.strip() else {"status": "no output", "max_speed": float("nan")}
-    node_speed = 0.0
-    try:
-        import h5py
-        frames = os.path.join(out, "frames")
-        for name in sorted(os.listdir(frames)):
-            with h5py.File(os.path.join(frames, name)) as f:
-                v = f["cloth0_velocity"][()]
-                node_speed = max(node_speed, float(((v ** 2).sum(axis=1) ** 0.5).max()))
-    except (OSError, KeyError):
-        pass
+    node_speed = d.get("cloth_max_speed", float("nan"))  # over every step of the run
     return {"r": r, "ratio": ratio, "areal_density": areal, "status": d["status"], "sim_time": d.get("sim_time", 0),
             "fluid_max_speed": d.get("max_speed", float("nan")), "cloth_max_speed": node_speed,
             "wall_s": d.get("wall_s", 0), "error": d.get("error", "")}

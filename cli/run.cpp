@@ -317,6 +317,8 @@ int run_scene(const RunOptions& o) {
                       {"divergence_max", st.divergence_iterations_max}}},
       {"not_converged_steps", not_converged},
       {"max_speed", st.max_speed},
+      {"cloth_max_speed", st.cloth_max_speed},
+      {"no_leak_corrections", st.no_leak_corrections},
       {"device_bytes", st.device_bytes},
       {"stable", stable},
       {"status", status_name}};

@@ -100,13 +100,15 @@ TEST(CliRun, JsonSummaryHasTheStableKeys) {
   ASSERT_EQ(r.code, 0) << stderr_text();
   json j = json::parse(r.out);
   for (const char* k : {"scene", "device", "steps", "frames", "sim_time", "wall_s", "stage_s", "particles", "mass",
-                        "density_error", "iterations", "max_speed", "stable", "status"})
+                        "density_error", "iterations", "max_speed", "cloth_max_speed", "no_leak_corrections", "stable",
+                        "status"})
     EXPECT_TRUE(j.contains(k)) << k;
   for (const char* k : {"initial", "final", "emitted", "removed"}) EXPECT_TRUE(j["particles"].contains(k)) << k;
   for (const char* k : {"initial", "final", "left_domain", "relative_drift"}) EXPECT_TRUE(j["mass"].contains(k)) << k;
   for (const char* k : {"density_avg", "density_max", "divergence_avg", "divergence_max"})
     EXPECT_TRUE(j["iterations"].contains(k)) << k;
-  for (const char* k : {"neighbors", "density", "divergence", "forces", "pressure", "integrate", "lifecycle"})
+  for (const char* k : {"neighbors", "density", "divergence", "forces", "pressure", "integrate", "lifecycle", "cloth",
+                        "coupling"})
     EXPECT_TRUE(j["stage_s"].contains(k)) << k;
   EXPECT_EQ(j["scene"], "run_tank");
   EXPECT_EQ(j["status"], "SOAK_OK");

@@ -453,6 +453,8 @@ typedef struct soak_solver_stats {
   double max_speed;                 /* over the run */
   double stage_seconds[SOAK_STAGE_SLOTS]; /* by soak_stage; slots from SOAK_STAGE_COUNT on are 0 */
   uint64_t device_bytes;
+  double cloth_max_speed;           /* m/s, any cloth node over the run */
+  uint64_t no_leak_corrections;     /* fluid particles put back on their side of a coupled cloth, over the run */
 } soak_solver_stats;
 
 static inline void soak_solver_stats_init(soak_solver_stats* s) {

@@ -121,6 +121,8 @@ soak_status soak_solver_get_stats(soak_solver* solver, soak_solver_stats* stats)
     o.max_speed = t.max_speed;
     for (size_t i = 0; i < kStageCount; ++i) o.stage_seconds[i] = solver->impl->clock().seconds()[i];
     o.device_bytes = p.device_bytes();
+    o.cloth_max_speed = t.cloth_max_speed;
+    o.no_leak_corrections = t.crossed;
     copy_out(stats, o, sizeof(uint32_t) * 2, "stats");
     return soak_status(SOAK_OK);
   });

@@ -472,6 +472,7 @@ StepReport Pipeline::step() {
     t.divergence_iterations_max = std::max(t.divergence_iterations_max, f.divergence_iterations);
     t.max_speed = std::max(t.max_speed, f.max_speed);
     t.crossed += rep.crossed;
+    t.cloth_max_speed = std::max(t.cloth_max_speed, rep.cloth_max_speed);
     return rep;
   } catch (...) {
     failed_ = true;

@@ -43,6 +43,7 @@ struct RunTotals {
   uint32_t density_iterations_max = 0, divergence_iterations_max = 0;
   double max_speed = 0;
   uint64_t crossed = 0;  // fluid particles the no-leak check put back, summed over steps
+  double cloth_max_speed = 0;
 };
 
 // Fluid lattice of one block: spacing 2r from min + r, inside [min, max].

@@ -3,14 +3,17 @@
 // stages off: the porous particles are a moving Akinci boundary.
 //
 // Per step, around Dfsph's three parts:
-//   ClothPorous::sort -> Dfsph::begin -> begin() (porous -> fluid lists;
-//   friction: the fluid's acceleration and its reaction on the particles) ->
+//   ClothPorous::sort -> Dfsph::begin (lists both ways) -> begin()
+//   (friction: the fluid's acceleration and its reaction on the particles) ->
 //   Dfsph::pressure -> exchange() (pressure force of both solves on each
-//   particle, + friction, -> node forces by barycentric weights; the CCD
-//   pick) -> Cloth::step -> ClothPorous::interpolate -> Dfsph::advect ->
-//   resolve() (particles that crossed the moving sheet are put back).
+//   particle, + friction, -> node forces by barycentric weights; positions
+//   at t kept) -> Cloth::step -> ClothPorous::interpolate -> Dfsph::advect ->
+//   resolve() (continuous collision of each particle's path with the moving
+//   faces: those that crossed are put back).
 // The density and divergence terms of the moving boundary are in Dfsph
 // (set_porous).  No atomics: every force is gathered from its own side.
+// The exchange is explicit (weak coupling): stable for a cloth of at least
+// half a fluid layer per area (docs/architecture.md, coupling).
 #pragma once
 
 #include "core/scan.hpp"
