@@ -109,3 +109,6 @@ endif()
 
 soak_gtest(test_coupling coupling.cpp fixture.cpp)
 target_link_libraries(test_coupling PRIVATE soak_internal Eigen3::Eigen)
+if(OCLGRIND)
+  soak_oclgrind(coupling test_coupling "*ExchangeMatches*:*NoLeakCheck*")
+endif()
