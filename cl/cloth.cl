@@ -269,7 +269,8 @@ __kernel void cloth_collide_mesh(__global float4* x, __global float4* v, __globa
   if (i >= n || pinned[i]) return;
   float4 xi = x[i], vi = v[i];
   float4 g = (xi - origin) / cell;
-  if (g.x < 0.0f || g.y < 0.0f || g.z < 0.0f || g.x >= (float)dims.x || g.y >= (float)dims.y || g.z >= (float)dims.z)
+  /* written so that a NaN coordinate fails it too */
+  if (!(g.x >= 0.0f && g.y >= 0.0f && g.z >= 0.0f && g.x < (float)dims.x && g.y < (float)dims.y && g.z < (float)dims.z))
     return;
   uint c = ((uint)g.z * dims.y + (uint)g.y) * dims.x + (uint)g.x;
   for (uint o = cell_off[c]; o < cell_off[c + 1u]; ++o) {
@@ -282,9 +283,11 @@ __kernel void cloth_collide_mesh(__global float4* x, __global float4* v, __globa
     float4 nrm;
     if (len > 1e-7f * thickness) {
       nrm = d / len;
-    } else { /* on the triangle: its normal */
+    } else { /* on the triangle: its normal (none for a degenerate one: skip it) */
       nrm = (float4)(cross((b - a).xyz, (cc - a).xyz), 0.0f);
-      nrm /= length(nrm.xyz);
+      float nl = length(nrm.xyz);
+      if (!(nl > 0.0f)) continue;
+      nrm /= nl;
     }
     xi = (float4)(q.xyz + thickness * nrm.xyz, 0.0f);
     float vn = dot(vi, nrm);

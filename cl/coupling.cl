@@ -88,7 +88,8 @@ __kernel void coupling_pressure_porous(__global const float4* x, __global const 
  * advects nothing is needed but its positions at t (x0, kept by the caller); after the
  * fluid and the cloth moved: fluid x (t + dt, in place), v (in place), x0; fp lists (built
  * at t: every face the particle can reach within the step has a porous particle in
- * them while the step moves it less than h - spacing); perm_p, corners; node x at t and
+ * them while the step moves it less than h less the farthest a face point lies from its
+ * sample, ClothPorous::reach_margin); perm_p, corners; node x at t and
  * t + dt, node v at t + dt -> each face of a listed porous particle, taken in its own
  * frame (the segment start moved with the face's centroid, so a face that moves onto a
  * still particle is a crossing too), is tested against the segment x0' -> x1
@@ -105,12 +106,12 @@ __kernel void coupling_ccd(__global float4* x, __global float4* v, __global cons
   float4 xi = x[i], xs = x0[i];
   float best = 2.0f;
   float4 hit_n = (float4)(0.0f), hit_p = (float4)(0.0f), hit_v = (float4)(0.0f);
-  uint last_face = 0xFFFFFFFFu;
+  uint4 last = (uint4)(0xFFFFFFFFu);
   for (uint o = fp_off[i]; o < fp_off[i + 1u]; ++o) {
     uint4 c = corner[perm_p[fp_idx[o]]];
-    uint face = c.x * 31u + c.y * 7u + c.z; /* skip runs of the same face (the list is sorted by cell) */
-    if (face == last_face) continue;
-    last_face = face;
+    /* skip runs of the same face (neighbours in a cell often share it) */
+    if (c.x == last.x && c.y == last.y && c.z == last.z) continue;
+    last = c;
     float4 a1 = node_x1[c.x], b1 = node_x1[c.y], c1 = node_x1[c.z];
     float4 shift = (a1 + b1 + c1 - node_x0[c.x] - node_x0[c.y] - node_x0[c.z]) / 3.0f;
     float4 p0 = xs + shift; /* the start, in the face's frame */

@@ -10,6 +10,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 
 using namespace soak;
 
@@ -389,7 +390,7 @@ TEST_F(CouplingTest, NoLeakCheckPutsCrossersBack) {
 // check can see (h less the porous spacing) is refused, not leaked through.
 TEST_F(CouplingTest, StepsBeyondTheNoLeakReachAreRefused) {
   SceneSpec s = hammock(8.0f, 1);
-  s.cfl = 0;  // a fixed 2 ms step at 6 m/s: 12 mm, beyond h less the porous spacing, 16 - 6 = 10 mm at r = 4 mm
+  s.cfl = 0;  // a fixed 2 ms step at 6 m/s: 12 mm, beyond h less the face-to-sample margin (16 - ~5 mm at r = 4 mm)
   s.dt = 2e-3f;
   s.blocks[0].velocity = {0, 0, -6.0f};
   soak_test::ExpectErrors quiet;
@@ -420,6 +421,70 @@ TEST_F(CouplingTest, LightClothIsWarnedAndItsFailureNamed) {
     EXPECT_EQ(e.status(), SOAK_ERROR_NUMERICAL);
     EXPECT_NE(std::string(e.what()).find("raise areal_density"), std::string::npos) << e.what();
     std::printf("failed at t = %.3f s: %s\n", p.time(), e.what());
+  }
+}
+
+// A coupled run loaded from its checkpoint continues bitwise as the run
+// that saved it (the cloth's last speed, which sets the next CFL step, is in
+// the checkpoint).
+TEST_F(CouplingTest, CheckpointedCoupledRunContinuesBitwise) {
+  // water at rest in a tank, a free cloth falling towards it: the cloth's
+  // speed sets the CFL step
+  SceneSpec s;
+  s.has_fluid = true;
+  s.dt = 5e-3f;
+  s.cfl = 0.4f;
+  s.fluid.radius = 0.004f;
+  BlockSpec water;
+  water.min = {-0.05f, -0.05f, 0};
+  water.max = {0.05f, 0.05f, 0.03f};
+  water.label = "fluid.blocks[0]";
+  s.blocks.push_back(water);
+  BoundarySpec tank;
+  tank.container = true;
+  tank.min = {-0.05f, -0.05f, 0};
+  tank.max = {0.05f, 0.05f, 0.2f};
+  tank.label = "boundaries[0]";
+  s.boundaries.push_back(tank);
+  ClothSpec c;
+  c.integrator = 1;
+  c.origin = {-0.03f, -0.03f, 0.15f};
+  c.u = {0.06f, 0, 0};
+  c.v = {0, 0.06f, 0};
+  c.nu = c.nv = 7;
+  c.areal_density = 8.0f;
+  c.label = "cloths[0]";
+  s.cloths.push_back(c);
+  Pipeline a(ctx(), s);
+  double cloth_speed = 0;
+  for (int k = 0; k < 25; ++k) cloth_speed = a.step().cloth_max_speed;
+  ASSERT_GT(cloth_speed, 0.4 * 2 * 0.004 / s.dt) << "the cloth's speed does not limit the step yet";
+  const std::vector<uint8_t> blob = a.save();
+  for (int k = 0; k < 10; ++k) a.step();
+  Pipeline b(ctx(), s);
+  b.load(blob.data(), blob.size());
+  for (int k = 0; k < 10; ++k) b.step();
+  EXPECT_EQ(a.time(), b.time());
+  const std::vector<Point> xa = a.fluid()->positions(), xb = b.fluid()->positions();
+  ASSERT_EQ(xa.size(), xb.size());
+  EXPECT_EQ(0, std::memcmp(xa.data(), xb.data(), xa.size() * sizeof(Point)));
+  const std::vector<Point> ca = a.cloth(0).positions(), cb = b.cloth(0).positions();
+  EXPECT_EQ(0, std::memcmp(ca.data(), cb.data(), ca.size() * sizeof(Point)));
+}
+
+// With a given domain, a cloth reaching outside it is refused by name.
+TEST_F(CouplingTest, ClothOutsideAGivenDomainIsRefused) {
+  SceneSpec s = hammock(8.0f, 1);
+  s.domain_min = {-0.1f, -0.1f, 0.0f};
+  s.domain_max = {0.1f, 0.1f, 0.4f};  // the cloth spans +-0.15
+  soak_test::ExpectErrors quiet;
+  try {
+    Pipeline p(ctx(), s);
+    FAIL() << "accepted a cloth outside the domain";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_SCENE);
+    EXPECT_NE(std::string(e.what()).find("cloths[0]: the cloth reaches outside the domain"), std::string::npos)
+        << e.what();
   }
 }
 

@@ -131,7 +131,7 @@ std::vector<Point> porous_points(const ClothSpec& c, float spacing) {
 }
 
 constexpr char kMagic[8] = {'S', 'O', 'A', 'K', 'C', 'K', 'P', 'T'};
-constexpr uint32_t kCheckpointVersion = 1;
+constexpr uint32_t kCheckpointVersion = 2;  // 2: stage slots, coupling totals, the cloth's last speed
 
 }  // namespace
 
@@ -372,6 +372,9 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
       if (outside(p)) fail(SOAK_ERROR_SCENE, "a boundary reaches outside the domain (a container's walls sit 1.2r outside its box)");
     for (const EmitterSpec& e : scene.emitters)
       if (outside(e.position)) fail(SOAK_ERROR_SCENE, e.label + ": the nozzle lies outside the domain");
+    for (const ClothSpec& c : scene.cloths)
+      for (const Point& q : cloth_mesh(c).vertices)
+        if (outside(q)) fail(SOAK_ERROR_SCENE, c.label + ": the cloth reaches outside the domain");
   }
   ns_ = std::make_unique<NeighborSearch>(ctx, make_grid(lo, hi, h));
   if (!boundary_points_.empty()) boundary_ = std::make_unique<Boundary>(ctx, *ns_, fs.rest_density);
@@ -480,6 +483,34 @@ StepReport Pipeline::step() {
   }
 }
 
+void Pipeline::check_reach(double fluid_speed, double cloth_speed, double dt, double strain) const {
+  // the no-leak check sees the faces with a porous particle within h of a
+  // fluid particle's start: a step moving it (relative to the cloth) further
+  // than h less the farthest a face point lies from its own porous particle
+  // could cross a face it does not see (the margin is the rest shape's,
+  // grown with the largest spring strain once the cloth has stepped)
+  const double reach = fluid_->support() - porous_->reach_margin() * (1.0 + strain);
+  const double moved = (fluid_speed + cloth_speed) * dt;
+  if (moved <= reach) return;
+  char msg[300];
+  std::snprintf(msg, sizeof msg,
+                "coupling: step %llu moves fluid up to %.3g m against the cloth (%.3g m/s fluid, %.3g m/s cloth, "
+                "dt = %.3g s), beyond the %.3g m the no-leak check covers: use the CFL limit (time.cfl) or a "
+                "smaller dt",
+                (unsigned long long)(totals_.steps + 1), moved, fluid_speed, cloth_speed, dt, reach);
+  fail(SOAK_ERROR_NUMERICAL, msg + light_cloth_hint());
+}
+
+std::string Pipeline::light_cloth_hint() const {
+  if (layer_ratio_ >= kStableLayerRatio) return "";
+  char msg[200];
+  std::snprintf(msg, sizeof msg,
+                " (the cloth is coupled to water it weighs %.2f of a fluid layer against, below the %.1f the force "
+                "exchange needs: raise areal_density)",
+                double(layer_ratio_), double(kStableLayerRatio));
+  return msg;
+}
+
 void Pipeline::step_coupled(StepReport& rep) {
   Cloth& cloth = *cloths_.front();
   porous_->sort();  // positions at t (interpolated at the end of the last step)
@@ -490,21 +521,7 @@ void Pipeline::step_coupled(StepReport& rep) {
     coupling_->begin();
     clock_.lap(kCoupling);
     fluid_->pressure(rep.fluid);
-    // the no-leak check sees the faces within h of a particle's start: a step
-    // moving it (relative to the cloth) further than h less the porous spacing
-    // could cross a face it does not see
-    const double reach = fluid_->support() - kPorousSpacing * scene_.fluid.radius;
-    const double moved = (rep.fluid.max_speed + cloth_speed_) * rep.fluid.dt;
-    if (moved > reach) {
-      char msg[300];
-      std::snprintf(msg, sizeof msg,
-                    "coupling: step %llu moves fluid up to %.3g m against the cloth (%.3g m/s fluid, %.3g m/s cloth, "
-                    "dt = %.3g s), beyond the %.3g m the no-leak check covers: use the CFL limit (time.cfl) or a "
-                    "smaller dt",
-                    (unsigned long long)(totals_.steps + 1), moved, rep.fluid.max_speed, cloth_speed_, rep.fluid.dt,
-                    reach);
-      fail(SOAK_ERROR_NUMERICAL, msg);
-    }
+    check_reach(rep.fluid.max_speed, cloth_speed_, rep.fluid.dt, 0.0);
   } else {
     rep.fluid.dt = fluid_->step_size();  // nothing to exchange: zero node forces
   }
@@ -515,17 +532,13 @@ void Pipeline::step_coupled(StepReport& rep) {
     cs = cloth.step(float(rep.fluid.dt));
   } catch (const Error& e) {
     if (e.status() != SOAK_ERROR_NUMERICAL || layer_ratio_ >= kStableLayerRatio) throw;
-    char msg[200];
-    std::snprintf(msg, sizeof msg,
-                  " (the cloth is coupled to water it weighs %.2f of a fluid layer against, below the %.1f the "
-                  "force exchange needs: raise areal_density)",
-                  double(layer_ratio_), double(kStableLayerRatio));
-    fail(SOAK_ERROR_NUMERICAL, e.what() + std::string(msg));
+    fail(SOAK_ERROR_NUMERICAL, e.what() + light_cloth_hint());
   }
   rep.cloth_max_speed = cs.max_speed;
   rep.cloth_max_strain = cs.max_strain;
   porous_->interpolate(cloth.x(), cloth.v());
   clock_.lap(kCloth);
+  if (fluid) check_reach(rep.fluid.max_speed, cs.max_speed, rep.fluid.dt, cs.max_strain);  // with this step's cloth
   if (fluid) {
     fluid_->advect();
     rep.crossed = coupling_->resolve().crossed;
@@ -539,6 +552,7 @@ std::vector<uint8_t> Pipeline::save() const {
   put(out, fingerprint_);
   put(out, time_);
   put(out, totals_);
+  put(out, cloth_speed_);
   put(out, clock_.seconds());
   if (fluid_) fluid_->save(out);
   if (lifecycle_) lifecycle_->save(out);
@@ -581,6 +595,8 @@ void Pipeline::load_unchecked(const uint8_t* data, size_t size) {
   std::array<double, kStageCount> secs{};
   take(p, end, t);
   take(p, end, tot);
+  double cloth_speed = 0;
+  take(p, end, cloth_speed);
   take(p, end, secs);
   if (fluid_) fluid_->load(p, end);
   if (lifecycle_) lifecycle_->load(p, end);
@@ -594,6 +610,7 @@ void Pipeline::load_unchecked(const uint8_t* data, size_t size) {
   if (porous_) porous_->interpolate(cloths_.front()->x(), cloths_.front()->v());
   time_ = t;
   totals_ = tot;
+  cloth_speed_ = cloth_speed;
   clock_.set(secs);
 }
 

@@ -80,6 +80,8 @@ class Pipeline {
   void build_fluid(const SceneSpec& scene);
   void build_cloth(const ClothSpec& c);
   void step_coupled(StepReport& rep);
+  void check_reach(double fluid_speed, double cloth_speed, double dt, double strain) const;
+  std::string light_cloth_hint() const;  // "" unless the coupled cloth is below the stable layer ratio
 
   Context& ctx_;
   SceneSpec scene_;

@@ -7,7 +7,8 @@
 
 namespace soak {
 
-std::vector<PorousSample> sample_porous(const ClothMesh& mesh, float spacing) {
+std::vector<PorousSample> sample_porous(const ClothMesh& mesh, float spacing, double* margin) {
+  if (margin) *margin = 0;
   if (!(spacing > 0.0f) || !std::isfinite(spacing))
     fail(SOAK_ERROR_INVALID_ARGUMENT, "porous particles: spacing must be > 0");
   std::vector<PorousSample> out;
@@ -29,6 +30,19 @@ std::vector<PorousSample> sample_porous(const ClothMesh& mesh, float spacing) {
     const double nd = std::ceil(std::max(std::sqrt(area), 0.5 * longest) / spacing * (1 - 1e-9));
     if (nd > 4096) fail(SOAK_ERROR_INVALID_ARGUMENT, "porous particles: more than 4096 subdivisions of face " + std::to_string(f));
     const int n = std::max(1, int(nd));
+    if (margin) {  // a sub-triangle is the face scaled by 1/n: its vertices lie 2/3 of a median from the centroid
+      double med = 0;
+      const Point* v[3] = {&a, &b, &c};
+      for (int k = 0; k < 3; ++k) {
+        double m2 = 0;
+        for (int ax = 0; ax < 3; ++ax) {
+          const double mid = 0.5 * (double((*v[(k + 1) % 3])[ax]) + (*v[(k + 2) % 3])[ax]);
+          m2 += (mid - (*v[k])[ax]) * (mid - (*v[k])[ax]);
+        }
+        med = std::max(med, std::sqrt(m2));
+      }
+      *margin = std::max(*margin, 2.0 / 3.0 * med / n);
+    }
     // centroids of the upward (i, j) and downward sub-triangles, in barycentric (b1, b2)
     auto add = [&](double b1, double b2) {
       const double b0 = 1.0 - b1 - b2;
@@ -49,7 +63,7 @@ ClothPorous::ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh
       set_(ns.add_set("porous")),
       nodes_(mesh.vertices.size()),
       rho0_(rest_density),
-      samples_(sample_porous(mesh, spacing)),
+      samples_(sample_porous(mesh, spacing, &margin_)),
       interpolate_(ctx, "cloth_porous", "porous_interpolate"),
       to_nodes_(ctx, "cloth_porous", "porous_to_nodes"),
       psi_kernel_(ctx, "cloth_porous", "porous_psi") {

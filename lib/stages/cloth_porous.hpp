@@ -24,7 +24,10 @@ struct PorousSample {
 // longest edge / 2) / spacing): about one per spacing^2 of area, strictly
 // inside the face, none shared between faces, every point of a regular
 // sheet within one spacing of one.
-std::vector<PorousSample> sample_porous(const ClothMesh& mesh, float spacing);
+std::vector<PorousSample> sample_porous(const ClothMesh& mesh, float spacing, double* margin = nullptr);
+// margin (if given): the farthest any point of a face lies from the porous
+// particle of its own sub-triangle (2/3 of the longest median of the face,
+// over n), over the faces at rest.
 
 class ClothPorous {
  public:
@@ -41,6 +44,7 @@ class ClothPorous {
   void to_nodes(const Buffer<cl_float4>& f, Buffer<cl_float4>& node_f);
 
   size_t count() const { return samples_.size(); }
+  double reach_margin() const { return margin_; }  // sample_porous's margin
   size_t set() const { return set_; }
   const std::vector<PorousSample>& samples() const { return samples_; }
   const Buffer<cl_float4>& positions() const { return x_; }  // sampling order
@@ -60,6 +64,7 @@ class ClothPorous {
   NeighborSearch& ns_;
   size_t set_, nodes_;
   float rho0_;
+  double margin_ = 0;
   std::vector<PorousSample> samples_;
   std::vector<uint32_t> off_, part_;
   std::vector<float> w_;
