@@ -28,8 +28,9 @@ __kernel void porous_to_nodes(__global const float4* f, __global const uint* off
   node_f[i] = s;
 }
 
-/* kernel_sum (sorted order of the porous set) -> psi = rho0 / kernel_sum (Akinci 2012, eq. 4-5). */
+/* kernel_sum (sorted order of the porous set) -> psi = rho0 / kernel_sum (Akinci 2012, eq. 4-5);
+ * 0 where the sum was not computed (0: no fluid near). */
 __kernel void porous_psi(__global const float* kernel_sum, uint n, float rho0, __global float* psi) {
   uint p = get_global_id(0);
-  if (p < n) psi[p] = rho0 / kernel_sum[p];
+  if (p < n) psi[p] = kernel_sum[p] > 0.0f ? rho0 / kernel_sum[p] : 0.0f;
 }

@@ -128,9 +128,14 @@ __kernel void ns_table(__global const uint* q_cell_key, __global const uint2* q_
  * sum_j m_j W(|xi - xj|, h) over |xi - xj| < h (the density-like pass). */
 __kernel void ns_density(__global const float4* qpos, __global const uint* qcell, uint n,
                          __global const uint2* table, __global const float4* tpos,
-                         __global const float* tmass, float h, __global float* out) {
+                         __global const float* tmass, float h, __global const uint* mask, uint masked,
+                         __global float* out) {
   uint i = get_global_id(0);
   if (i >= n) return;
+  if (masked && mask[i + 1u] == mask[i]) { /* not asked for: 0 */
+    out[i] = 0.0f;
+    return;
+  }
   float4 xi = qpos[i];
   float h2 = h * h, sum = 0.0f;
   __global const uint2* row = table + qcell[i] * 27u;

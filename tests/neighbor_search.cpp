@@ -364,6 +364,21 @@ TEST_F(NeighborSearchTest, DensityPassMatchesDoubleReferenceAndListPass) {
   ns.density_lists(s, s, ms, out2);
   std::vector<float> a = out.to_vector(p.size()), bl = out2.to_vector(p.size());
   EXPECT_EQ(0, std::memcmp(a.data(), bl.data(), a.size() * sizeof(float))) << "table and list passes differ";
+  // masked: only the rows whose range in the mask is non-empty, bitwise as
+  // the full pass there, 0 elsewhere
+  std::vector<cl_uint> mask(p.size() + 1, 0);
+  for (size_t i = 0; i < p.size(); ++i) mask[i + 1] = mask[i] + (i % 3 == 0 ? 2u : 0u);
+  Buffer<cl_uint> mb(ctx(), mask.size(), "test.mask");
+  mb.write(mask);
+  Buffer<cl_float> out3(ctx(), p.size(), "test.out3");
+  ns.density_masked(s, s, ms, mb, out3);
+  std::vector<float> mk = out3.to_vector(p.size());
+  for (size_t i = 0; i < p.size(); ++i) {
+    if (i % 3 == 0)
+      EXPECT_EQ(mk[i], a[i]) << i;
+    else
+      EXPECT_EQ(mk[i], 0.0f) << i;
+  }
   ns.to_user(s, out, user);
   std::vector<float> got = user.to_vector(p.size());
   const double h = d.h, sigma = 8.0 / (M_PI * h * h * h);

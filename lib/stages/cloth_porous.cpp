@@ -107,6 +107,7 @@ ClothPorous::ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh
 void ClothPorous::update(const Buffer<cl_float4>& node_x, const Buffer<cl_float4>& node_v) {
   interpolate(node_x, node_v);
   sort();
+  compute_psi();
 }
 
 void ClothPorous::interpolate(const Buffer<cl_float4>& node_x, const Buffer<cl_float4>& node_v) {
@@ -121,7 +122,16 @@ void ClothPorous::sort() {
   // Akinci 2012 volumes of the moved particles: psi = rho0 / sum_k W_pk
   ns_.update(set_, x_, n);
   ns_.to_sorted(set_, v_, v_sorted_);
-  ns_.density(set_, set_, ones_, sum_);  // unit masses: the kernel sum, sorted order
+}
+
+void ClothPorous::compute_psi(const Buffer<cl_uint>* wet) {
+  const size_t n = samples_.size();
+  if (n == 0) return;
+  // unit masses: the kernel sum, sorted order
+  if (wet)
+    ns_.density_masked(set_, set_, ones_, *wet, sum_);
+  else
+    ns_.density(set_, set_, ones_, sum_);
   psi_kernel_.args(sum_, cl_uint(n), rho0_, psi_sorted_).run(n);
 }
 

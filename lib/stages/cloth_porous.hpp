@@ -36,10 +36,13 @@ class ClothPorous {
 
   // Positions and velocities from the cloth's nodes, then psi.
   void update(const Buffer<cl_float4>& node_x, const Buffer<cl_float4>& node_v);
-  // The two halves of update(): positions and velocities (sampling order),
-  // then the sort of the set, sorted velocities and psi.
+  // The parts of update(): positions and velocities (sampling order); the
+  // sort of the set and sorted velocities; psi (of every particle, or with
+  // `wet` (offsets of the porous -> fluid lists) only of those with fluid
+  // near: the others' psi is 0, and nothing reads it).
   void interpolate(const Buffer<cl_float4>& node_x, const Buffer<cl_float4>& node_v);
   void sort();
+  void compute_psi(const Buffer<cl_uint>* wet = nullptr);
   // node_f = sum over each node's particles of w * f (f: one float4 per particle).
   void to_nodes(const Buffer<cl_float4>& f, Buffer<cl_float4>& node_f);
 

@@ -31,7 +31,10 @@ Coupling::Coupling(Context& ctx, NeighborSearch& ns, Dfsph& fluid, Cloth& cloth,
   f_ = Buffer<cl_float4>(ctx, np, "coupling.force");
   f_.fill(cl_float4{{0, 0, 0, 0}}, np);
   const size_t cap = std::max<size_t>(fluid.capacity(), 1);
-  fluid.set_porous(porous.set(), &porous.velocities_sorted(), &porous.psi_sorted());
+  // psi only where fluid is near (the porous -> fluid lists' non-empty rows)
+  fluid.set_porous(porous.set(), &porous.velocities_sorted(), &porous.psi_sorted(), [this] {
+    porous_.compute_psi(&ns_.lists(porous_.set(), fluid_.set()).offsets);
+  });
   x0_ = Buffer<cl_float4>(ctx, cap, "coupling.fluid_x0");
   node_x0_ = Buffer<cl_float4>(ctx, cloth.nodes(), "coupling.node_x0");
   crossed_ = Buffer<cl_float>(ctx, cap, "coupling.ccd_crossed");

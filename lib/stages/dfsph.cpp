@@ -153,11 +153,14 @@ void Dfsph::sort_and_list() {
   if (porous_v_) {
     ns_.build_lists(set_, porous_set_);
     ns_.build_lists(porous_set_, set_);  // the reaction on the particles is gathered from their side
+    if (porous_after_lists_) porous_after_lists_();
   }
 }
 
 
-void Dfsph::set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buffer<cl_float>* psi_sorted) {
+void Dfsph::set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buffer<cl_float>* psi_sorted,
+                       std::function<void()> after_lists) {
+  porous_after_lists_ = std::move(after_lists);
   if (!v_sorted || !psi_sorted) fail(SOAK_ERROR_INTERNAL, "fluid: a moving boundary needs velocities and psi");
   porous_set_ = set;
   porous_v_ = v_sorted;

@@ -13,6 +13,7 @@
 
 #include <algorithm>
 #include <array>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -102,7 +103,10 @@ class Dfsph {
   // with their velocities and psi in that set's sorted order (ClothPorous).
   // They enter the densities and alpha, and the divergence with their
   // velocity: Drho/Dt gains sum_k psi_k (v_i - v_k) . gradW_ik.
-  void set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buffer<cl_float>* psi_sorted);
+  // `after_lists` runs once the step's lists are built, before the densities
+  // (the coupling computes psi there, only where fluid is near).
+  void set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buffer<cl_float>* psi_sorted,
+                  std::function<void()> after_lists = {});
   bool has_porous() const { return porous_v_ != nullptr; }
   size_t porous_set() const { return porous_set_; }
   float dt() const { return dt_; }    // the current step's size
@@ -201,6 +205,7 @@ class Dfsph {
   size_t porous_set_ = 0;
   const Buffer<cl_float4>* porous_v_ = nullptr;
   const Buffer<cl_float>* porous_psi_ = nullptr;
+  std::function<void()> porous_after_lists_;
 
   Buffer<cl_float> gbv_;  // -sum_k psi_k v_k . gradW_ik over the moving boundary (0 without one)
   Buffer<cl_float> m_, rho_, alpha_, kappa_, kappa_sum_div_, kappa_sum_den_, err_, tmp1_;

@@ -268,7 +268,25 @@ void NeighborSearch::density(size_t qi, size_t ti, const Buffer<cl_float>& mass,
     return;
   }
   density_.args(q.sorted_pos, q.particle_cell, static_cast<cl_uint>(q.count), l.table, t.sorted_pos, mass,
-                grid_.cell, out)
+                grid_.cell, q.keys, cl_uint(0), out)
+      .run(q.count);
+}
+
+void NeighborSearch::density_masked(size_t qi, size_t ti, const Buffer<cl_float>& mass, const Buffer<cl_uint>& mask,
+                                    Buffer<cl_float>& out) {
+  const Link& l = current(qi, ti);
+  PointSet& q = sets_[qi];
+  PointSet& t = sets_[ti];
+  check_size(mass, t.count, "target masses");
+  check_size(out, q.count, "density output");
+  if (mask.size() < q.count + 1) fail(SOAK_ERROR_INTERNAL, "neighbour search: density mask shorter than the set + 1");
+  if (q.count == 0) return;
+  if (t.count == 0) {
+    out.fill(0.0f, q.count);
+    return;
+  }
+  density_.args(q.sorted_pos, q.particle_cell, static_cast<cl_uint>(q.count), l.table, t.sorted_pos, mass,
+                grid_.cell, mask, cl_uint(1), out)
       .run(q.count);
 }
 

@@ -97,6 +97,10 @@ class NeighborSearch {
   // out (sorted q order) = sum_j m_j W(|xi - xj|, h), over the cell table or
   // the lists (which must be built from the sets' current state).
   void density(size_t q, size_t t, const Buffer<cl_float>& target_mass_sorted, Buffer<cl_float>& out);
+  // As density(), only for the query particles whose range in `mask`
+  // (offsets, sorted q order: a neighbour list's) is non-empty; 0 elsewhere.
+  void density_masked(size_t q, size_t t, const Buffer<cl_float>& target_mass_sorted, const Buffer<cl_uint>& mask,
+                      Buffer<cl_float>& out);
   void density_lists(size_t q, size_t t, const Buffer<cl_float>& target_mass_sorted, Buffer<cl_float>& out);
 
   // Gathers a user-order array into sorted order of set s, and back.
