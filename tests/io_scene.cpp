@@ -204,6 +204,28 @@ TEST_F(SceneFileTest, EveryShippedSceneBuildsAtAFewThousandParticlesOrNodes) {
   }
 }
 
+TEST_F(SceneFileTest, PaperSizeScenesHaveThePapersSizes) {
+  // bench/scenes/paper: Figs. 3-5 of the seed paper at its node and particle
+  // counts (grids of 121^2 and 135^2 for its 14,569 and 18,199 nodes)
+  const std::string dir = kScenes + "/paper";
+  std::set<std::string> names;
+  for (const auto& f : json_files(dir)) names.insert(fs::path(f).stem().string());
+  EXPECT_EQ(names, (std::set<std::string>{"cloth_hammock", "cloth_side_jet", "cloth_sphere"}));
+  EXPECT_EQ(cloth_nodes(spec(load(dir + "/cloth_sphere.json"))), 14641u);
+  LoadedScene jet = load(dir + "/cloth_side_jet.json");
+  EXPECT_EQ(cloth_nodes(spec(jet)), 18225u);
+  EXPECT_NEAR(particle_estimate(spec(jet)), 405224, 0.02 * 405224);
+  LoadedScene fig3 = load(dir + "/cloth_hammock.json");
+  EXPECT_EQ(cloth_nodes(spec(fig3)), 14641u);
+  soak_solver* solver = nullptr;
+  ASSERT_EQ(soak_solver_create(ctx_, fig3.scene, &solver), SOAK_OK) << soak_context_last_error(ctx_);
+  soak_solver_stats stats;
+  soak_solver_stats_init(&stats);
+  EXPECT_EQ(soak_solver_get_stats(solver, &stats), SOAK_OK);
+  EXPECT_EQ(stats.particles_initial, 74088u);  // 42^3, the paper's
+  soak_solver_destroy(solver);
+}
+
 TEST_F(SceneFileTest, ShippedExplicitClothsSubstepBelowTheirStabilityBound) {
   // an explicit cloth is only stable with dt / substeps below 2 / omega_max
   // (docs/scene-format.md); the shipped ones keep a margin
