@@ -56,7 +56,6 @@ class ClothPorous {
   const Buffer<cl_float>& psi_sorted() const { return psi_sorted_; }  // the porous set's sorted order
   const Buffer<cl_float4>& velocities_sorted() const { return v_sorted_; }
   const Buffer<cl_uint4>& corners() const { return corner_; }  // the face's three nodes, sampling order
-  const Buffer<cl_float4>& weights() const { return weight_; }  // their barycentric weights
   // The CSR, for tests: offsets (nodes + 1), particle indices, weights.
   const std::vector<uint32_t>& map_offsets() const { return off_; }
   const std::vector<uint32_t>& map_particles() const { return part_; }

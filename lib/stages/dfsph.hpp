@@ -107,8 +107,6 @@ class Dfsph {
   // (the coupling computes psi there, only where fluid is near).
   void set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buffer<cl_float>* psi_sorted,
                   std::function<void()> after_lists = {});
-  bool has_porous() const { return porous_v_ != nullptr; }
-  size_t porous_set() const { return porous_set_; }
   float dt() const { return dt_; }    // the current step's size
   Buffer<cl_float4>& scratch4() { return tmp4_; }  // capacity-sized, free between the stage's kernels
   float rest_density() const { return p_.rest_density; }
