@@ -665,7 +665,7 @@ TEST_F(SceneFileTest, ShippedClothScenesHaveTheirGeometry) {
     LoadedScene big = load(kScenes + "/cloth_sphere.json", {"cloths[0].grid.nodes=[121,121]"});
     EXPECT_EQ(spec(big).cloths.at(0).nu * spec(big).cloths.at(0).nv, 14641u);
     EXPECT_TRUE(contains(nlohmann::json::parse(s.text)["description"].get<std::string>(),
-                         "--set cloths[0].grid.nodes=[121,121]"));
+                         "bench/scenes/paper/cloth_sphere.json"));
   }
 }
 
