@@ -140,6 +140,18 @@ __kernel void cloth_xpbd_velocity(__global const float4* x, __global const float
   if (i < n) v[i] = (x[i] - x_prev[i]) / h;
 }
 
+/* Velocity filter of a contact with outward normal nrm (Bridson et al. 2002, 7.2): an
+ * approaching normal part dv_n goes, and with Coulomb friction up to mu |dv_n| of the
+ * tangential part. */
+inline float4 cloth_contact_filter(float4 vi, float4 nrm, float mu) {
+  float vn = dot(vi, nrm);
+  if (vn >= 0.0f) return vi;
+  float4 vt = vi - vn * nrm;
+  float t = length(vt.xyz);
+  float keep = t > 0.0f ? fmax(0.0f, 1.0f - mu * (-vn) / t) : 0.0f;
+  return keep * vt;
+}
+
 /* x, v, pinned, shapes -> nodes closer than `thickness` to a static shape (two float4
  * each: (a.xyz, kind), (b.xyz, 0); kind 1 box [a, b], 2 sphere centre a radius b.x,
  * 3 half-space through a with outward normal b, 4 the inside of box [a, b], a container)
@@ -188,13 +200,7 @@ __kernel void cloth_collide(__global float4* x, __global float4* v, __global con
     }
     if (depth <= 0.0f) continue;
     xi += depth * nrm;
-    float vn = dot(vi, nrm);
-    if (vn < 0.0f) {
-      float4 vt = vi - vn * nrm;
-      float t = length(vt.xyz);
-      float keep = t > 0.0f ? fmax(0.0f, 1.0f - mu * (-vn) / t) : 0.0f;
-      vi = keep * vt;
-    }
+    vi = cloth_contact_filter(vi, nrm, mu);
   }
   xi.w = 0.0f;
   vi.w = 0.0f;
@@ -290,13 +296,7 @@ __kernel void cloth_collide_mesh(__global float4* x, __global float4* v, __globa
       nrm /= nl;
     }
     xi = (float4)(q.xyz + thickness * nrm.xyz, 0.0f);
-    float vn = dot(vi, nrm);
-    if (vn < 0.0f) {
-      float4 vt = vi - vn * nrm;
-      float tl = length(vt.xyz);
-      float keep = tl > 0.0f ? fmax(0.0f, 1.0f - mu * (-vn) / tl) : 0.0f;
-      vi = keep * vt;
-    }
+    vi = cloth_contact_filter(vi, nrm, mu);
   }
   xi.w = 0.0f;
   vi.w = 0.0f;
