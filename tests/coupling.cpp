@@ -23,30 +23,42 @@ class CouplingTest : public soak_test::SoakTest {};
 // (docs/benchmarks.md, coupling stability).
 constexpr float kSheetDensity = 4.0f;
 
-// Water resting in a square sheet pinned on all four edges.
-SceneSpec hammock(float areal_density, uint32_t integrator) {
+// A fluid scene (r = 4 mm unless changed, CFL 0.4) with one block of water.
+SceneSpec water_scene(const Vec3f& lo, const Vec3f& hi, const Vec3f& velocity = {0, 0, 0}) {
   SceneSpec s;
   s.has_fluid = true;
   s.dt = 1e-3f;
   s.cfl = 0.4f;
   s.fluid.radius = 0.004f;
-  s.fluid.xsph = 0.1f;
   BlockSpec b;
-  b.min = {-0.06f, -0.06f, 0.215f};
-  b.max = {0.06f, 0.06f, 0.27f};
+  b.min = lo, b.max = hi, b.velocity = velocity;
   b.label = "fluid.blocks[0]";
   s.blocks.push_back(b);
+  return s;
+}
+
+// A horizontal square grid cloth of side 2 half centred on (0, 0, z).
+ClothSpec square_cloth(float half, float z, uint32_t nodes, float areal_density, uint32_t integrator,
+                       uint32_t pin_preset) {
   ClothSpec c;
   c.integrator = integrator;
-  c.origin = {-0.15f, -0.15f, 0.2f};
-  c.u = {0.3f, 0, 0};
-  c.v = {0, 0.3f, 0};
-  c.nu = c.nv = 31;
+  c.origin = {-half, -half, z};
+  c.u = {2 * half, 0, 0};
+  c.v = {0, 2 * half, 0};
+  c.nu = c.nv = nodes;
   c.areal_density = areal_density;
+  c.pin_preset = pin_preset;
+  c.label = "cloths[0]";
+  return c;
+}
+
+// Water resting in a square sheet pinned on all four edges.
+SceneSpec hammock(float areal_density, uint32_t integrator) {
+  SceneSpec s = water_scene({-0.06f, -0.06f, 0.215f}, {0.06f, 0.06f, 0.27f});
+  s.fluid.xsph = 0.1f;
+  ClothSpec c = square_cloth(0.15f, 0.2f, 31, areal_density, integrator, 4);  // pinned on all edges
   c.k_stretch = 1000, c.k_shear = 100, c.k_bend = 1;
   c.air_damping = 0.5f;
-  c.pin_preset = 4;  // all edges
-  c.label = "cloths[0]";
   s.cloths.push_back(c);
   return s;
 }
@@ -180,26 +192,9 @@ TEST_F(CouplingTest, ExchangeMatchesADoubleReferenceBothWays) {
 // step the total momentum of water and cloth changes by gravity alone, so
 // whatever one got from the other, the other lost.
 TEST_F(CouplingTest, MomentumIsExchangedEqualAndOppositeEveryStep) {
-  SceneSpec s;
-  s.has_fluid = true;
-  s.dt = 1e-3f;
-  s.cfl = 0.4f;
-  s.fluid.radius = 0.004f;
+  SceneSpec s = water_scene({-0.04f, -0.04f, 0.0095f}, {0.04f, 0.04f, 0.04f}, {0.2f, 0, -1.0f});
   s.fluid.xsph = 0;  // XSPH moves momentum between unequal densities
-  BlockSpec b;
-  b.min = {-0.04f, -0.04f, 0.0095f};
-  b.max = {0.04f, 0.04f, 0.04f};
-  b.velocity = {0.2f, 0, -1.0f};
-  b.label = "fluid.blocks[0]";
-  s.blocks.push_back(b);
-  ClothSpec c;
-  c.origin = {-0.1f, -0.1f, 0};
-  c.u = {0.2f, 0, 0};
-  c.v = {0, 0.2f, 0};
-  c.nu = c.nv = 21;
-  c.areal_density = 5.0f;
-  c.label = "cloths[0]";
-  s.cloths.push_back(c);
+  s.cloths.push_back(square_cloth(0.1f, 0, 21, 5.0f, 0, 0));  // free
   Pipeline p(ctx(), s);
   auto momentum = [&] {
     soak_test::Vec P = soak_test::Vec::Zero();
@@ -292,16 +287,8 @@ TEST_F(CouplingTest, JetsDoNotLeakThroughThePinnedSheet) {
     e.end = 0.04f;
     e.label = "fluid.emitters[0]";
     s.emitters.push_back(e);
-    ClothSpec c;
-    c.integrator = 1;
-    c.origin = {-0.1f, -0.1f, 0};
-    c.u = {0.2f, 0, 0};
-    c.v = {0, 0.2f, 0};
-    c.nu = c.nv = 21;
-    c.areal_density = kSheetDensity;
+    ClothSpec c = square_cloth(0.1f, 0, 21, kSheetDensity, 1, 4);  // pinned on all edges
     c.air_damping = 0.5f;
-    c.pin_preset = 4;
-    c.label = "cloths[0]";
     s.cloths.push_back(c);
     Pipeline p(ctx(), s);
     uint64_t crossed = 0;
@@ -430,31 +417,15 @@ TEST_F(CouplingTest, LightClothIsWarnedAndItsFailureNamed) {
 TEST_F(CouplingTest, CheckpointedCoupledRunContinuesBitwise) {
   // water at rest in a tank, a free cloth falling towards it: the cloth's
   // speed sets the CFL step
-  SceneSpec s;
-  s.has_fluid = true;
+  SceneSpec s = water_scene({-0.05f, -0.05f, 0}, {0.05f, 0.05f, 0.03f});
   s.dt = 5e-3f;
-  s.cfl = 0.4f;
-  s.fluid.radius = 0.004f;
-  BlockSpec water;
-  water.min = {-0.05f, -0.05f, 0};
-  water.max = {0.05f, 0.05f, 0.03f};
-  water.label = "fluid.blocks[0]";
-  s.blocks.push_back(water);
   BoundarySpec tank;
   tank.container = true;
   tank.min = {-0.05f, -0.05f, 0};
   tank.max = {0.05f, 0.05f, 0.2f};
   tank.label = "boundaries[0]";
   s.boundaries.push_back(tank);
-  ClothSpec c;
-  c.integrator = 1;
-  c.origin = {-0.03f, -0.03f, 0.15f};
-  c.u = {0.06f, 0, 0};
-  c.v = {0, 0.06f, 0};
-  c.nu = c.nv = 7;
-  c.areal_density = 8.0f;
-  c.label = "cloths[0]";
-  s.cloths.push_back(c);
+  s.cloths.push_back(square_cloth(0.03f, 0.15f, 7, 8.0f, 1, 0));  // free
   Pipeline a(ctx(), s);
   double cloth_speed = 0;
   for (int k = 0; k < 25; ++k) cloth_speed = a.step().cloth_max_speed;
