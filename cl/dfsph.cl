@@ -71,7 +71,9 @@ __kernel void dfsph_density_alpha(__global const float4* x, __global const float
 
 /* x, v, m, rho, alpha, lists -> the solver residual of i and its kappa.
  * mode 0 (divergence): e_i = max(Drho_i/Dt, 0) * dt, kappa_i = e_i alpha_i / dt^2;
- * mode 1 (density):    e_i = max(rho_i + dt Drho_i/Dt - rho0, 0), kappa_i = e_i alpha_i / dt^2;
+ * mode 1 (density):    e_i = max(beta (rho_i - rho0) + dt Drho_i/Dt, 0), kappa_i = e_i alpha_i / dt^2;
+ * (beta = min(1, dt / tau): the compression a step starts with is removed over tau at the
+ * shortest, so the velocity it costs stays bounded as dt -> 0; beta = 1 is Bender & Koschier 2017);
  * Drho_i/Dt = sum_j m_j (v_i - v_j) . gW_ij + sum_k psi_k (v_i - v_k) . gW_ik = ... + v_i . gb_i + gbv_i
  * (gb_i = sum_k psi_k gW_ik, gbv_i = -sum_k psi_k v_k . gW_ik: only a cloth's particles move).
  * Only compression is corrected (a free surface may expand). */
@@ -80,7 +82,7 @@ __kernel void dfsph_residual(__global const float4* x, __global const float4* v,
                              __global const uint* ff_off, __global const uint* ff_idx,
                              __global const float4* gb, __global const float* gbv,
                              __global const uint* fb_off, __global const uint* fp_off, float h, float dt,
-                             float rho0, uint mode, uint min_neighbours, __global float* kappa,
+                             float rho0, float beta, uint mode, uint min_neighbours, __global float* kappa,
                              __global float* err) {
   uint i = get_global_id(0);
   if (i >= n) return;
@@ -97,7 +99,7 @@ __kernel void dfsph_residual(__global const float4* x, __global const float4* v,
   }
   rate += dot(vi, gb[i]) + gbv[i];
   /* fmax(NaN, 0) would be 0: keep a NaN so the average error exposes it */
-  float raw = mode == 0u ? rate * dt : rho[i] + dt * rate - rho0;
+  float raw = mode == 0u ? rate * dt : beta * (rho[i] - rho0) + dt * rate;
   float e = isnan(raw) ? raw : fmax(raw, 0.0f);
   if (neighbours < min_neighbours) e = 0.0f;
   float k = e * alpha[i] / (dt * dt);
@@ -143,6 +145,25 @@ __kernel void dfsph_xsph(__global const float4* x, __global const float4* v, __g
     dv += (m[j] / rho[j]) * soak_cubic_w(r, h) * (v[j] - vi);
   }
   v_out[i] = vi + c * dv;
+}
+
+/* x, v, m, rho, lists -> v_out_i = v_i + dt 2 (d + 2) nu sum_j (m_j / rho_j) (v_ij . x_ij) /
+ * (|x_ij|^2 + 0.01 h^2) gradW_ij: the Laplacian viscosity of Morris et al. 1997 in the form of
+ * Monaghan 2005 eq. 6.11 (d = 3), a physical rate in m^2/s. */
+__kernel void dfsph_viscosity(__global const float4* x, __global const float4* v, __global const float* m,
+                              __global const float* rho, uint n, __global const uint* ff_off,
+                              __global const uint* ff_idx, float h, float nu, float dt, __global float4* v_out) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float4 xi = x[i], vi = v[i], a = (float4)(0.0f);
+  for (uint o = ff_off[i]; o < ff_off[i + 1u]; ++o) {
+    uint j = ff_idx[o];
+    float4 d = xi - x[j];
+    float r2 = d.x * d.x + d.y * d.y + d.z * d.z;
+    float r = sqrt(r2);
+    a += (m[j] / rho[j]) * dot(vi - v[j], d) / (r2 + 0.01f * h * h) * soak_cubic_grad(d, r, h);
+  }
+  v_out[i] = vi + (dt * 10.0f * nu) * a;
 }
 
 /* v -> v + dt g (gravity; the other non-pressure forces are stages/akinci_forces). */
@@ -219,7 +240,7 @@ __kernel void dfsph_residual_cached(__global const float4* v, __global const flo
                                     __global const uint* ff_idx, __global const float4* G,
                                     __global const float4* gb, __global const float* gbv,
                                     __global const uint* fb_off, __global const uint* fp_off, float dt, float rho0,
-                                    uint mode, uint min_neighbours, __global float* kappa, __global float* err) {
+                                    float beta, uint mode, uint min_neighbours, __global float* kappa, __global float* err) {
   uint i = get_global_id(0);
   if (i >= n) return;
   uint neighbours = ff_off[i + 1u] - ff_off[i] - 1u + fb_off[i + 1u] - fb_off[i] + fp_off[i + 1u] - fp_off[i];
@@ -227,7 +248,7 @@ __kernel void dfsph_residual_cached(__global const float4* v, __global const flo
   float rate = 0.0f;
   for (uint o = ff_off[i]; o < ff_off[i + 1u]; ++o) rate += dot(vi - v[ff_idx[o]], G[o]);
   rate += dot(vi, gb[i]) + gbv[i];
-  float raw = mode == 0u ? rate * dt : rho[i] + dt * rate - rho0;
+  float raw = mode == 0u ? rate * dt : beta * (rho[i] - rho0) + dt * rate;
   float e = isnan(raw) ? raw : fmax(raw, 0.0f);
   if (neighbours < min_neighbours) e = 0.0f;
   kappa[i] = e * alpha[i] / (dt * dt);

@@ -319,6 +319,9 @@ int run_scene(const RunOptions& o) {
       {"max_speed", st.max_speed},
       {"cloth_max_speed", st.cloth_max_speed},
       {"no_leak_corrections", st.no_leak_corrections},
+      {"retried_steps", st.retried_steps},
+      {"step_redos", st.step_redos},
+      {"dt_min", st.dt_min},
       {"device_bytes", st.device_bytes},
       {"stable", stable},
       {"status", status_name}};

@@ -112,3 +112,14 @@ target_link_libraries(test_coupling PRIVATE soak_internal Eigen3::Eigen)
 if(OCLGRIND)
   soak_oclgrind(coupling test_coupling "*ExchangeMatches*:*NoLeakCheck*")
 endif()
+
+# Every shipped scene (bench/scenes, not paper/) run to its own run.end:
+# stable, with an exact mass budget (label `scenes`; .ci/test runs it).
+file(GLOB SOAK_SHIPPED_SCENES ${PROJECT_SOURCE_DIR}/bench/scenes/*.json)
+foreach(scene ${SOAK_SHIPPED_SCENES})
+  get_filename_component(stem ${scene} NAME_WE)
+  add_test(NAME scene.${stem}
+           COMMAND ${CMAKE_COMMAND} -DCLI=$<TARGET_FILE:soak_cli> -DSCENE=${scene}
+                   -DOUT=${CMAKE_BINARY_DIR}/scene-runs/${stem} -P ${CMAKE_CURRENT_SOURCE_DIR}/scenes/run_scene.cmake)
+  set_tests_properties(scene.${stem} PROPERTIES LABELS scenes TIMEOUT 1200 ENVIRONMENT "${SOAK_TEST_ENV}")
+endforeach()

@@ -388,7 +388,32 @@ TEST_F(CouplingTest, StepsBeyondTheNoLeakReachAreRefused) {
   } catch (const Error& e) {
     EXPECT_EQ(e.status(), SOAK_ERROR_NUMERICAL);
     EXPECT_NE(std::string(e.what()).find("no-leak check"), std::string::npos) << e.what();
+    // a fixed step is not redone, but the failure names a dt that holds
+    EXPECT_NE(std::string(e.what()).find("would have held this step"), std::string::npos) << e.what();
+    EXPECT_EQ(p.totals().retried_steps, 0u);
   }
+}
+
+// With the CFL limit the same impact is redone with half the dt where the
+// no-leak check cannot see far enough (the cloth, hit, speeds up within the
+// step: the CFL step saw only its last speed), and the run goes on, no
+// particle below the sheet.
+TEST_F(CouplingTest, StepsBeyondTheNoLeakReachAreRedoneWithTheCflLimit) {
+  SceneSpec s = hammock(8.0f, 1);
+  s.cfl = 1.0f;  // the largest CFL factor: the reach, not the CFL limit, binds
+  s.dt = 2e-3f;
+  s.blocks[0].velocity = {0, 0, -6.0f};
+  Pipeline p(ctx(), s);
+  while (p.time() < 0.06) p.step();
+  const RunTotals& t = p.totals();
+  std::printf("%llu steps, %llu redone (%llu redos), smallest dt %.3g s\n", (unsigned long long)t.steps,
+              (unsigned long long)t.retried_steps, (unsigned long long)t.step_redos, t.dt_min);
+  EXPECT_GT(t.retried_steps, 0u);
+  EXPECT_GE(t.step_redos, t.retried_steps);
+  // nothing below the sheet (the nodes' lowest point less r)
+  double lowest = 1e9;
+  for (const Point& q : p.cloth(0).positions()) lowest = std::min<double>(lowest, q[2]);
+  for (const Point& q : p.fluid()->positions()) EXPECT_GT(q[2], lowest - 0.004);
 }
 
 // A cloth far lighter than a layer of the water (0.2 kg/m^2 against 8) is

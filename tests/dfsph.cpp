@@ -4,6 +4,7 @@
 
 #include "core/error.hpp"
 #include "fixture.hpp"
+#include "pipeline/pipeline.hpp"
 #include "sph_reference.hpp"
 
 #include <Eigen/Dense>
@@ -403,7 +404,9 @@ struct DamBreak {
   }
 };
 
-std::vector<std::pair<double, double>> dam_break_front(Context& ctx, float r, float dt) {
+// `tail`: the fraction of particles ahead of the front (1/1000 leaves out a
+// few splashed ones; 1/100 is less noisy at 1,320 particles)
+std::vector<std::pair<double, double>> dam_break_front(Context& ctx, float r, float dt, double tail = 1e-3) {
   DfsphParams p;
   p.dt = dt;
   DamBreak db(ctx, r, p);
@@ -418,7 +421,7 @@ std::vector<std::pair<double, double>> dam_break_front(Context& ctx, float r, fl
     std::vector<float> xs;
     for (const Point& q : f.positions()) xs.push_back(q[0]);
     std::sort(xs.begin(), xs.end());
-    front.push_back({(t + dt) * Tscale, xs[xs.size() - 1 - xs.size() / 1000] / a});
+    front.push_back({(t + dt) * Tscale, xs[xs.size() - 1 - size_t(double(xs.size()) * tail)] / a});
   }
   return front;
 }
@@ -539,5 +542,124 @@ TEST_F(DfsphTest, DensityFarBeyondRestIsAFailure) {
   } catch (const Error& e) {
     EXPECT_EQ(e.status(), SOAK_ERROR_NUMERICAL);
     EXPECT_NE(std::string(e.what()).find("x rest density, beyond the limit of 1.5"), std::string::npos) << e.what();
+  }
+}
+
+namespace {
+
+// The first mode of a slab tank sloshing (L = 0.2 m, depth ~7 cm, r = 4 mm,
+// XSPH 0.1 per ms), started from a stepped surface: the period and the
+// amplitude ratio of successive swings of the centre of mass, from its
+// crossings of the mean.
+struct Slosh {
+  double period = 0, decay = 0;
+  int crossings = 0;
+};
+
+Slosh slosh(Context& ctx, float dt, float xsph, double end) {
+  SceneSpec s;
+  s.has_fluid = true;
+  s.dt = dt;
+  s.cfl = 0.4f;
+  s.fluid.radius = 0.004f;
+  s.fluid.xsph = xsph;
+  BoundarySpec box;
+  box.container = true;
+  box.min = {0, 0, 0}, box.max = {0.2f, 0.024f, 0.2f};
+  box.label = "boundaries[0]";
+  s.boundaries.push_back(box);
+  BlockSpec hi, lo;
+  hi.min = {0, 0, 0}, hi.max = {0.1f, 0.024f, 0.085f}, hi.label = "fluid.blocks[0]";
+  lo.min = {0.1f, 0, 0}, lo.max = {0.2f, 0.024f, 0.055f}, lo.label = "fluid.blocks[1]";
+  s.blocks = {hi, lo};
+  Pipeline p(ctx, s);
+  std::vector<double> t, xc;
+  while (p.time() < end) {
+    p.step();
+    double sx = 0;
+    std::vector<Point> x = p.fluid()->positions();
+    for (const Point& q : x) sx += q[0];
+    t.push_back(p.time());
+    xc.push_back(sx / double(x.size()) - 0.1);
+  }
+  // upward and downward crossings of the tank's middle, interpolated, and
+  // the extreme between each pair
+  std::vector<double> cross, peak;
+  double extreme = 0;
+  for (size_t i = 1; i < xc.size(); ++i) {
+    extreme = std::max(extreme, std::fabs(xc[i]));
+    if ((xc[i - 1] < 0) != (xc[i] < 0)) {
+      cross.push_back(t[i - 1] + (t[i] - t[i - 1]) * xc[i - 1] / (xc[i - 1] - xc[i]));
+      peak.push_back(extreme);
+      extreme = 0;
+    }
+  }
+  Slosh out;
+  out.crossings = int(cross.size());
+  if (cross.size() >= 3) {
+    out.period = 2 * (cross.back() - cross.front()) / double(cross.size() - 1);
+    out.decay = peak.size() >= 3 ? peak[2] / peak[1] : 0;  // a half period apart
+  }
+  return out;
+}
+
+}  // namespace
+
+// XSPH is a rate (per ms), not a blend per step: the sloshing period and its
+// damping, and the dam-break front, agree between dt and dt / 2 (the CFL
+// limit 0.4 held fixed; with XSPH per step the period moved by several %).
+TEST_F(DfsphTest, SloshingAndDamBreakConvergeAsDtHalves) {
+  // three steps, each half the last: the finer pair within 1 %, and closer
+  // than the coarser pair (first-order convergence, not a plateau)
+  const Slosh a = slosh(ctx(), 1e-3f, 0.1f, 1.3), b = slosh(ctx(), 5e-4f, 0.1f, 1.3), c = slosh(ctx(), 2.5e-4f, 0.1f, 1.3);
+  // first mode: omega^2 = g k tanh(k H), k = pi / L (H = 7 cm mean depth)
+  const double k = M_PI / 0.2, T0 = 2 * M_PI / std::sqrt(9.81 * k * std::tanh(k * 0.07));
+  std::printf("slosh: period %.4f / %.4f / %.4f s at dt 1 / 0.5 / 0.25 ms (linear theory %.4f s); amplitude kept "
+              "per half period %.3f / %.3f / %.3f; %d / %d / %d crossings\n",
+              a.period, b.period, c.period, T0, a.decay, b.decay, c.decay, a.crossings, b.crossings, c.crossings);
+  ASSERT_GE(std::min({a.crossings, b.crossings, c.crossings}), 3);
+  EXPECT_LT(std::fabs(b.period - c.period) / c.period, 0.01);
+  EXPECT_LT(std::fabs(b.period - c.period), std::fabs(a.period - b.period));
+  EXPECT_NEAR(c.period / T0, 1.0, 0.1);  // the first mode, not some other motion
+  auto fa = dam_break_front(ctx(), 0.0025f, 5e-4f, 0.01), fb = dam_break_front(ctx(), 0.0025f, 2.5e-4f, 0.01),
+       fc = dam_break_front(ctx(), 0.0025f, 1.25e-4f, 0.01);
+  auto differ = [](const auto& f, const auto& g) {
+    double worst = 0;
+    for (double T = 0.5; T <= 3.0 + 1e-9; T += 0.05)
+      worst = std::max(worst, std::fabs(z_at(f, T) - z_at(g, T)) / z_at(g, T));
+    return worst;
+  };
+  const double ab = differ(fa, fb), bc = differ(fb, fc);
+  std::printf("dam break (99th percentile of x): fronts at dt 0.5 / 0.25 ms differ by at most %.2f %%, at 0.25 / 0.125 ms by %.2f %%\n",
+              100 * ab, 100 * bc);
+  // measured 1.07 % and 1.01 %: the front does not converge below ~1 % as
+  // dt halves (a per-step effect left, not XSPH: open, docs/architecture.md);
+  // held at 3x what is measured so a regression fails
+  EXPECT_LT(ab, 0.03);
+  EXPECT_LT(bc, 0.03);
+}
+
+// A tiny fixed step stays quiet: the compression a step starts with is
+// removed over max(dt, 1 ms), not turned into a velocity e / dt (before: a
+// 2.1e-5 m correction gave 210 m/s at dt = 1e-7 s).
+TEST_F(DfsphTest, TinyFixedStepsStayQuiet) {
+  for (float dt : {1e-7f, 1e-10f}) {
+    SceneSpec s;
+    s.has_fluid = true;
+    s.dt = dt;
+    s.fluid.radius = 0.005f;
+    BoundarySpec box;
+    box.container = true;
+    box.min = {0, 0, 0}, box.max = {0.08f, 0.08f, 0.2f};
+    box.label = "boundaries[0]";
+    s.boundaries.push_back(box);
+    BlockSpec b;
+    b.min = {0, 0, 0}, b.max = {0.08f, 0.08f, 0.1f}, b.label = "fluid.blocks[0]";
+    s.blocks.push_back(b);
+    Pipeline p(ctx(), s);
+    double vmax = 0;
+    for (int k = 0; k < 20; ++k) vmax = std::max(vmax, p.step().fluid.max_speed);
+    std::printf("dt = %.0e s: max speed over 20 steps %.3g m/s\n", double(dt), vmax);
+    EXPECT_LT(vmax, 0.05) << dt;
   }
 }

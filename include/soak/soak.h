@@ -249,6 +249,12 @@ typedef struct soak_scene_desc {
   float domain_max[3];
   float time_step;       /* s: the fixed step, or with cfl > 0 the largest one; _init(): 1e-3 */
   float cfl;             /* > 0: dt (v_max + |g| dt) <= cfl * 2r each step; 0: fixed step */
+  /* With cfl > 0, a step that goes beyond what one of its checks covers (the
+   * no-leak reach of a coupled cloth, a tunnelling bound, a blow-up, a capped
+   * density solve) is redone from its start with half the dt, down to this
+   * floor; only then does it fail.  0 (_init()): time_step / 1024.  A fixed
+   * step (cfl 0) is never redone: it fails, naming the dt that would hold. */
+  float min_time_step;
 } soak_scene_desc;
 
 static inline void soak_scene_desc_init(soak_scene_desc* d) {
@@ -274,7 +280,9 @@ typedef struct soak_fluid_desc {
   float divergence_tolerance;  /* average dt Drho/Dt / rho0; _init(): 1e-3 (0.1 %) */
   uint32_t min_iterations;     /* of the density solve (the divergence solve needs 1); _init(): 2 */
   uint32_t max_iterations;     /* _init(): 100 */
-  float xsph;                  /* XSPH viscosity coefficient (Schechter & Bridson 2012); _init(): 0.1 */
+  float xsph;                  /* XSPH smoothing (Schechter & Bridson 2012) per millisecond: each step blends
+                                  min(1, xsph dt / 1 ms) of the neighbours' velocity in, so its effect per
+                                  second does not depend on dt; _init(): 0.1 */
   float surface_tension;       /* Akinci 2013 cohesion gamma; 0: off */
   float adhesion;              /* Akinci 2013 fluid-boundary adhesion beta; 0: off */
   float boundary_viscosity;    /* Akinci 2012 boundary friction nu (m^2/s); 0: free slip */
@@ -282,6 +290,7 @@ typedef struct soak_fluid_desc {
   uint32_t capacity;           /* particles the device holds at most; 0: initial + all emitters can add */
   float max_speed;             /* m/s; a faster particle is a numerical failure; 0: 10 sqrt(2 |g| L) */
   uint32_t max_unconverged_steps; /* consecutive capped density solves that fail the run; _init(): 10 */
+  float viscosity;             /* kinematic viscosity nu, m^2/s (Morris et al. 1997 Laplacian; water: 1e-6); 0: off */
 } soak_fluid_desc;
 
 static inline void soak_fluid_desc_init(soak_fluid_desc* d) {
@@ -455,6 +464,9 @@ typedef struct soak_solver_stats {
   uint64_t device_bytes;
   double cloth_max_speed;           /* m/s, any cloth node over the run */
   uint64_t no_leak_corrections;     /* fluid particles put back on their side of a coupled cloth, over the run */
+  uint64_t retried_steps;           /* steps redone with a smaller dt (soak_scene_desc.min_time_step) */
+  uint64_t step_redos;              /* redos over those steps (each halves the dt) */
+  double dt_min;                    /* s: the smallest step taken */
 } soak_solver_stats;
 
 static inline void soak_solver_stats_init(soak_solver_stats* s) {

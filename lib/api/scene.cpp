@@ -57,6 +57,8 @@ soak_status soak_scene_create(soak_context* ctx, const soak_scene_desc* desc, so
     need_positive(w, "time_step", d.time_step);
     need_nonnegative(w, "cfl", d.cfl);
     if (d.cfl > 1.0f) bad(w, "cfl must be at most 1 (DFSPH needs a step that moves a particle less than its diameter)");
+    need_nonnegative(w, "min_time_step", d.min_time_step);
+    if (d.min_time_step > d.time_step) bad(w, "min_time_step must be at most time_step");
     auto s = std::make_unique<soak_scene>();
     s->ctx = ctx;
     s->spec.gravity = vec(d.gravity);
@@ -64,6 +66,7 @@ soak_status soak_scene_create(soak_context* ctx, const soak_scene_desc* desc, so
     s->spec.domain_max = vec(d.domain_max);
     s->spec.dt = d.time_step;
     s->spec.cfl = d.cfl;
+    s->spec.min_dt = d.min_time_step;
     *out = s.release();
     return soak_status(SOAK_OK);
   });
@@ -86,6 +89,7 @@ soak_status soak_scene_set_fluid(soak_scene* scene, const soak_fluid_desc* desc)
       bad(w, "need 1 <= max_iterations and min_iterations <= max_iterations");
     need_nonnegative(w, "xsph", d.xsph);
     if (d.xsph > 1.0f) bad(w, "xsph must be at most 1 (it blends a particle's velocity with its neighbours')");
+    need_nonnegative(w, "viscosity", d.viscosity);
     need_nonnegative(w, "surface_tension", d.surface_tension);
     need_nonnegative(w, "adhesion", d.adhesion);
     need_nonnegative(w, "boundary_viscosity", d.boundary_viscosity);
@@ -104,6 +108,7 @@ soak_status soak_scene_set_fluid(soak_scene* scene, const soak_fluid_desc* desc)
     f.min_iterations = d.min_iterations;
     f.max_iterations = d.max_iterations;
     f.xsph = d.xsph;
+    f.viscosity = d.viscosity;
     f.surface_tension = d.surface_tension;
     f.adhesion = d.adhesion;
     f.boundary_viscosity = d.boundary_viscosity;

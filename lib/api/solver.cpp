@@ -123,6 +123,9 @@ soak_status soak_solver_get_stats(soak_solver* solver, soak_solver_stats* stats)
     o.device_bytes = p.device_bytes();
     o.cloth_max_speed = t.cloth_max_speed;
     o.no_leak_corrections = t.crossed;
+    o.retried_steps = t.retried_steps;
+    o.step_redos = t.step_redos;
+    o.dt_min = t.dt_min;
     copy_out(stats, o, sizeof(uint32_t) * 2, "stats");
     return soak_status(SOAK_OK);
   });

@@ -23,6 +23,23 @@ class Error : public std::runtime_error {
   throw Error(status, message);
 }
 
+// A step that went beyond what one of its checks covers (the no-leak reach,
+// a tunnelling bound, a blow-up, a capped density solve): the pipeline may
+// redo it from its saved start with a smaller dt.  `check` names the check.
+class StepTooLarge : public Error {
+ public:
+  StepTooLarge(std::string check, const std::string& message)
+      : Error(SOAK_ERROR_NUMERICAL, message), check_(std::move(check)) {}
+  const std::string& check() const { return check_; }
+
+ private:
+  std::string check_;
+};
+
+[[noreturn]] inline void fail_step(const std::string& check, const std::string& message) {
+  throw StepTooLarge(check, message);
+}
+
 // "CL_INVALID_VALUE" for -30, "CL_ERROR_<n>" for codes it does not know.
 const char* cl_error_name(int code);
 

@@ -329,8 +329,9 @@ void Parser::parse_fluid(const json& f, double end_time) {
     });
   });
   get(f, P, "viscosity", [&](const json& v, const std::string& vp) {
-    object(v, vp, {"xsph", "boundary"});
+    object(v, vp, {"xsph", "kinematic", "boundary"});
     get_real(v, vp, "xsph", d.xsph);
+    get_real(v, vp, "kinematic", d.viscosity);
     get_real(v, vp, "boundary", d.boundary_viscosity);
   });
 
@@ -627,9 +628,10 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
     has_domain_ = true;
   });
   get(root, "", "time", [&](const json& j, const std::string& p) {
-    object(j, p, {"dt", "cfl"});
+    object(j, p, {"dt", "cfl", "min_dt"});
     get(j, p, "dt", [&](const json& v, const std::string& vp) { scene_.time_step = positive(v, vp); });
     get_real(j, p, "cfl", scene_.cfl);
+    get_real(j, p, "min_dt", scene_.min_time_step);
   });
   get(root, "", "run", [&](const json& j, const std::string& p) {
     object(j, p, {"end", "fps", "checkpoint_every"});
@@ -672,7 +674,7 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
 
   // Everything parsed: build it through the C API.
   check(soak_scene_create(ctx_, &scene_, &out.scene), "",
-        {{"gravity", "gravity"}, {"time_step", "time.dt"}, {"cfl", "time.cfl"}});
+        {{"gravity", "gravity"}, {"time_step", "time.dt"}, {"cfl", "time.cfl"}, {"min_time_step", "time.min_dt"}});
   if (has_fluid_)
     check(soak_scene_set_fluid(out.scene, &fluid_), "fluid",
           {{"particle_radius", "fluid.particle_radius"},
@@ -682,6 +684,7 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
            {"max_speed", "fluid.solver.max_speed"},
            {"max_unconverged_steps", "fluid.solver.max_unconverged_steps"},
            {"xsph", "fluid.viscosity.xsph"},
+           {"viscosity", "fluid.viscosity.kinematic"},
            {"boundary_viscosity", "fluid.viscosity.boundary"},
            {"surface_tension", "fluid.surface_tension"},
            {"adhesion", "fluid.adhesion"},

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstring>
 #include <stdexcept>
+#include <functional>
 #include <unordered_map>
 
 namespace soak {
@@ -146,7 +147,7 @@ uint64_t fingerprint(const SceneSpec& s) {
   const FluidSpec& x = s.fluid;
   f.pod(x.divergence_solve);
   f.pod(x.warm_start);
-  for (float v : {x.radius, x.rest_density, x.density_tolerance, x.divergence_tolerance, x.xsph, x.surface_tension,
+  for (float v : {x.radius, x.rest_density, x.density_tolerance, x.divergence_tolerance, x.xsph, x.viscosity, x.surface_tension,
                   x.adhesion, x.boundary_viscosity, x.boundary_spacing, x.max_speed})
     f.pod(v);
   for (uint32_t v : {x.min_iterations, x.max_iterations, x.capacity, x.max_unconverged_steps}) f.pod(v);
@@ -391,6 +392,7 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
   p.divergence_solve = fs.divergence_solve;
   p.warm_start = fs.warm_start;
   p.xsph = fs.xsph;
+  p.viscosity = fs.viscosity;
   p.max_speed = fs.max_speed;
   p.max_unconverged_steps = fs.max_unconverged_steps;
   if (container) {
@@ -427,31 +429,47 @@ uint64_t Pipeline::device_bytes() const { return ctx_.device_bytes(); }
 StepReport Pipeline::step() {
   if (failed_) fail(SOAK_ERROR_NUMERICAL, "the run failed at an earlier step; create a new solver");
   try {
+    // The step's start, kept on the device: a check the step goes beyond
+    // (StepTooLarge) redoes it from here with half the dt, down to the floor.
+    if (fluid_) fluid_->mark_start();
+    for (auto& c : cloths_) c->mark_start();
+    const double cloth_speed0 = cloth_speed_;
+    const bool adaptive = scene_.cfl > 0;
+    const double floor = min_dt();
+    auto restore = [&] {
+      if (fluid_) fluid_->restore_start();
+      for (auto& c : cloths_) c->restore_start();
+      if (porous_) porous_->interpolate(cloths_.front()->x(), cloths_.front()->v());
+      cloth_speed_ = cloth_speed0;
+    };
     StepReport rep;
-    clock_.start();
-    if (lifecycle_) fluid_->raise_speed(lifecycle_->speed_at(time_));
-    if (fluid_) fluid_->raise_speed(cloth_speed_);
-    double dt = scene_.dt;
-    if (coupling_) {
-      step_coupled(rep);
-      dt = rep.fluid.dt;
-    } else {
-      if (fluid_ && fluid_->count() > 0) {
-        rep.fluid = fluid_->step();
-        dt = rep.fluid.dt;
-      } else if (fluid_) {
-        dt = fluid_->step_size();
-        rep.fluid.dt = dt;
-      } else {
-        rep.fluid.dt = dt;
+    uint32_t redos = 0;
+    double cap = 0;
+    for (;;) {
+      // a capped density solve is redone twice at most (then accepted, as a fixed step is)
+      const bool refuse_capped = adaptive && redos < 2;
+      double tried = 0;
+      try {
+        rep = attempt(cap, refuse_capped, tried);
+        break;
+      } catch (const StepTooLarge& e) {
+        restore();
+        const double next = tried / 2;
+        if (!adaptive) fail(SOAK_ERROR_NUMERICAL, e.what() + would_hold(tried, floor, restore));
+        if (next < floor) {
+          char msg[240];
+          std::snprintf(msg, sizeof msg,
+                        "; the step was redone %u times down to dt = %.3g s, and half of it is below the floor of "
+                        "%.3g s (time.min_dt)",
+                        redos, tried, floor);
+          fail(SOAK_ERROR_NUMERICAL, e.what() + std::string(msg));
+        }
+        cap = next;
+        ++redos;
       }
-      for (auto& c : cloths_) {
-        ClothStepStats cs = c->step(float(dt));
-        rep.cloth_max_speed = std::max(rep.cloth_max_speed, cs.max_speed);
-        rep.cloth_max_strain = std::max(rep.cloth_max_strain, cs.max_strain);
-      }
-      if (!cloths_.empty()) clock_.lap(kCloth);
     }
+    if (fluid_) fluid_->cap_dt(0), fluid_->refuse_capped(false);
+    const double dt = rep.fluid.dt;
     cloth_speed_ = rep.cloth_max_speed;
     if (lifecycle_) {
       if (rep.fluid.leaving_domain > 0) rep.removed = lifecycle_->remove_outside(totals_.mass_left_domain);
@@ -460,10 +478,14 @@ StepReport Pipeline::step() {
     }
     time_ += dt;
     rep.time = time_;
+    rep.redos = redos;
     RunTotals& t = totals_;
     ++t.steps;
     t.emitted += rep.emitted;
     t.removed += rep.removed;
+    if (redos) ++t.retried_steps;
+    t.step_redos += redos;
+    t.dt_min = t.steps == 1 ? dt : std::min(t.dt_min, dt);
     if (lifecycle_) t.mass_emitted += double(lifecycle_->mass_per_particle()) * rep.emitted;
     const DfsphStepStats& f = rep.fluid;
     if (!f.density_converged) ++t.unconverged_steps;
@@ -483,6 +505,72 @@ StepReport Pipeline::step() {
   }
 }
 
+double Pipeline::min_dt() const {
+  // the scene's floor, else 1/1024 of its largest step (10 halvings)
+  return scene_.min_dt > 0 ? double(scene_.min_dt) : double(scene_.dt) / 1024.0;
+}
+
+std::string Pipeline::would_hold(double tried, double floor, const std::function<void()>& restore) {
+  // a fixed step fails, as it always did, but first finds the dt that would
+  // have held this step (halving from the one that failed); the state is
+  // the step's start again after each try
+  for (double dt = tried / 2; dt >= floor; dt /= 2) {
+    try {
+      double used = 0;
+      attempt(dt, false, used);
+      restore();
+      char msg[160];
+      std::snprintf(msg, sizeof msg, "; dt = %.3g s would have held this step (time.dt, or a CFL limit: time.cfl)",
+                    used);
+      return msg;
+    } catch (const StepTooLarge&) {
+      restore();
+    }
+  }
+  char msg[160];
+  std::snprintf(msg, sizeof msg, "; no dt down to %.3g s (time.min_dt) holds this step", floor);
+  return msg;
+}
+
+StepReport Pipeline::attempt(double cap, bool refuse_capped, double& tried) {
+  StepReport rep;
+  clock_.start();
+  if (lifecycle_) fluid_->raise_speed(lifecycle_->speed_at(time_));
+  if (fluid_) fluid_->raise_speed(cloth_speed_);
+  if (coupling_ && scene_.cfl > 0) {
+    // the CFL step also keeps within the no-leak reach at the last speeds
+    // (a redo catches a cloth that speeds up or stretches within the step;
+    // the rest margin keeps this a function of the checkpointed state)
+    const double reach = fluid_->support() - porous_->reach_margin();
+    const double v = fluid_->last_speed() + cloth_speed_;
+    if (v > 0) cap = cap > 0 ? std::min(cap, 0.9 * reach / v) : 0.9 * reach / v;
+  }
+  if (fluid_) fluid_->cap_dt(float(cap)), fluid_->refuse_capped(refuse_capped);
+  double dt = cap > 0 ? std::min<double>(scene_.dt, cap) : scene_.dt;
+  tried = fluid_ ? fluid_->step_size() : dt;
+  if (coupling_) {
+    step_coupled(rep);
+    dt = rep.fluid.dt;
+  } else {
+    if (fluid_ && fluid_->count() > 0) {
+      rep.fluid = fluid_->step();
+      dt = rep.fluid.dt;
+    } else if (fluid_) {
+      dt = fluid_->step_size();
+      rep.fluid.dt = dt;
+    } else {
+      rep.fluid.dt = dt;
+    }
+    for (auto& c : cloths_) {
+      ClothStepStats cs = c->step(float(dt));
+      rep.cloth_max_speed = std::max(rep.cloth_max_speed, cs.max_speed);
+      rep.cloth_max_strain = std::max(rep.cloth_max_strain, cs.max_strain);
+    }
+    if (!cloths_.empty()) clock_.lap(kCloth);
+  }
+  return rep;
+}
+
 void Pipeline::check_reach(double fluid_speed, double cloth_speed, double dt, double strain) const {
   // the no-leak check sees the faces with a porous particle within h of a
   // fluid particle's start: a step moving it (relative to the cloth) further
@@ -498,7 +586,7 @@ void Pipeline::check_reach(double fluid_speed, double cloth_speed, double dt, do
                 "dt = %.3g s), beyond the %.3g m the no-leak check covers: use the CFL limit (time.cfl) or a "
                 "smaller dt",
                 (unsigned long long)(totals_.steps + 1), moved, fluid_speed, cloth_speed, dt, reach);
-  fail(SOAK_ERROR_NUMERICAL, msg + light_cloth_hint());
+  fail_step("coupling: no-leak reach", msg + light_cloth_hint());
 }
 
 std::string Pipeline::light_cloth_hint() const {
@@ -530,9 +618,9 @@ void Pipeline::step_coupled(StepReport& rep) {
   ClothStepStats cs;
   try {
     cs = cloth.step(float(rep.fluid.dt));
-  } catch (const Error& e) {
-    if (e.status() != SOAK_ERROR_NUMERICAL || layer_ratio_ >= kStableLayerRatio) throw;
-    fail(SOAK_ERROR_NUMERICAL, e.what() + light_cloth_hint());
+  } catch (const StepTooLarge& e) {
+    if (layer_ratio_ >= kStableLayerRatio) throw;
+    fail_step(e.check(), e.what() + light_cloth_hint());
   }
   rep.cloth_max_speed = cs.max_speed;
   rep.cloth_max_strain = cs.max_strain;

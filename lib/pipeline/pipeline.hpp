@@ -17,6 +17,7 @@
 #include "stages/lifecycle.hpp"
 #include "stages/neighbor_search.hpp"
 
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -28,6 +29,7 @@ struct StepReport {
   uint32_t emitted = 0, removed = 0;
   double cloth_max_speed = 0, cloth_max_strain = 0;
   uint32_t crossed = 0;  // fluid particles the coupling's no-leak check put back
+  uint32_t redos = 0;    // times the step was redone with half the dt
 };
 
 struct ClothTopology {
@@ -44,6 +46,8 @@ struct RunTotals {
   double max_speed = 0;
   uint64_t crossed = 0;  // fluid particles the no-leak check put back, summed over steps
   double cloth_max_speed = 0;
+  uint64_t retried_steps = 0, step_redos = 0;  // steps redone with a smaller dt, and the redos
+  double dt_min = 0;                           // the smallest step taken
 };
 
 // Fluid lattice of one block: spacing 2r from min + r, inside [min, max].
@@ -79,6 +83,9 @@ class Pipeline {
   void load_unchecked(const uint8_t* data, size_t size);
   void build_fluid(const SceneSpec& scene);
   void build_cloth(const ClothSpec& c);
+  StepReport attempt(double cap, bool refuse_capped, double& tried);
+  double min_dt() const;
+  std::string would_hold(double tried, double floor, const std::function<void()>& restore);
   void step_coupled(StepReport& rep);
   void check_reach(double fluid_speed, double cloth_speed, double dt, double strain) const;
   std::string light_cloth_hint() const;  // "" unless the coupled cloth is below the stable layer ratio

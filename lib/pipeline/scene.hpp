@@ -17,7 +17,7 @@ struct FluidSpec {
   float radius = 0.005f, rest_density = 1000.0f;
   float density_tolerance = 1e-4f, divergence_tolerance = 1e-3f;
   uint32_t min_iterations = 2, max_iterations = 100;
-  float xsph = 0.1f, surface_tension = 0, adhesion = 0, boundary_viscosity = 0;
+  float xsph = 0.1f, viscosity = 0, surface_tension = 0, adhesion = 0, boundary_viscosity = 0;
   float boundary_spacing = 0;  // 0: r
   uint32_t capacity = 0;       // 0: initial + emitters
   float max_speed = 0;
@@ -68,6 +68,7 @@ struct SceneSpec {
   Vec3f gravity{0, 0, -9.81f};
   Vec3f domain_min{}, domain_max{};  // equal: fitted
   float dt = 1e-3f, cfl = 0;
+  float min_dt = 0;  // floor of the redo with a smaller dt (0: dt / 1024)
   bool has_fluid = false;
   FluidSpec fluid;
   std::vector<BlockSpec> blocks;

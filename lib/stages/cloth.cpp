@@ -445,7 +445,7 @@ ClothStepStats Cloth::step(float dt) {
                   : st.max_strain > p_.max_strain ? "a spring strained beyond max_strain"
                                                   : "a node beyond max_speed",
                   double(h), p_.xpbd_iterations);
-    fail(SOAK_ERROR_NUMERICAL, msg);
+    fail_step("cloth: XPBD health", msg);
   }
   if (bad > 0 || st.max_strain > p_.max_strain || st.max_speed > p_.max_speed) {
     char msg[400];
@@ -458,7 +458,7 @@ ClothStepStats Cloth::step(float dt) {
                   : st.max_strain > p_.max_strain ? "a spring strained beyond max_strain"
                                                   : "a node beyond max_speed",
                   double(h), stable_substep());
-    fail(SOAK_ERROR_NUMERICAL, msg);
+    fail_step("cloth: explicit stability", msg);
   }
   return st;
 }
@@ -494,6 +494,23 @@ void Cloth::set_liquid_mass(const std::vector<float>& m) {
   liquid_ = m;
   m_liquid_.write(liquid_);
   upload_inverse_masses();
+}
+
+void Cloth::mark_start() {
+  if (start_x_.size() != n_) {
+    start_x_ = Buffer<cl_float4>(ctx_, n_, "cloth.start_x");
+    start_v_ = Buffer<cl_float4>(ctx_, n_, "cloth.start_v");
+  }
+  start_x_.copy_from(x_, n_);
+  start_v_.copy_from(v_, n_);
+  start_steps_ = steps_;
+}
+
+void Cloth::restore_start() {
+  if (start_x_.size() != n_) fail(SOAK_ERROR_INTERNAL, "cloth: no step start to restore");
+  x_.copy_from(start_x_, n_);
+  v_.copy_from(start_v_, n_);
+  steps_ = start_steps_;
 }
 
 void Cloth::set_state(const std::vector<Point>& x, const std::vector<Point>& v) {

@@ -120,6 +120,10 @@ class Cloth {
   std::vector<float> masses() const;  // solid + liquid
   void set_liquid_mass(const std::vector<float>& m);
   void set_state(const std::vector<Point>& x, const std::vector<Point>& v);
+  // The start of a step, kept on the device, for a redo with a smaller dt
+  // (as Dfsph::mark_start).
+  void mark_start();
+  void restore_start();
   const std::vector<float>& liquid_mass() const { return liquid_; }
 
  private:
@@ -157,7 +161,8 @@ class Cloth {
   Buffer<cl_float4> x_, v_, x2_, v2_, partial_, f_ext_;
   Buffer<cl_float> m_solid_, m_liquid_, adj_rest_, adj_k_;
   Buffer<cl_uint> adj_off_, adj_node_, pinned_;
-  uint64_t steps_ = 0;
+  uint64_t steps_ = 0, start_steps_ = 0;
+  Buffer<cl_float4> start_x_, start_v_;
 };
 
 // Pin presets of a grid: "corners" (4), "top_corners" (the 2 of the last

@@ -26,6 +26,7 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
       warm_(ctx, "dfsph", "dfsph_warm_start"),
       xsph_(ctx, "dfsph", "dfsph_xsph"),
       health_(ctx, "dfsph", "dfsph_health"),
+      viscosity_(ctx, "dfsph", "dfsph_viscosity"),
       scan_(ctx) {
   if (!(p_.dt > 0.0f) || !std::isfinite(p_.dt)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: dt must be > 0");
   if (!(p_.cfl >= 0.0f) || !std::isfinite(p_.cfl)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: cfl must be >= 0");
@@ -44,6 +45,20 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
   }
   speed_limit_ = p_.max_speed;
   dt_ = p_.dt;
+  if (!(p_.viscosity >= 0.0f) || !std::isfinite(p_.viscosity))
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: viscosity must be finite and >= 0");
+  if (!(p_.xsph_reference_dt > 0.0f)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: xsph_reference_dt must be > 0");
+  if (p_.viscosity > 0.0f && !(p_.cfl > 0.0f)) {
+    const double bound = 0.125 * double(ns_.grid().cell) * ns_.grid().cell / p_.viscosity;
+    if (p_.dt > bound) {
+      char msg[200];
+      std::snprintf(msg, sizeof msg,
+                    "fluid: a fixed dt of %.3g s exceeds the explicit viscosity bound 0.125 h^2 / nu = %.3g s: lower "
+                    "the viscosity or dt, or use the CFL limit",
+                    double(p_.dt), bound);
+      fail(SOAK_ERROR_INVALID_ARGUMENT, msg);
+    }
+  }
   if (!(p_.rest_density > 0.0f)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: rest density must be > 0");
   if (p_.max_iterations < 1 || p_.min_iterations > p_.max_iterations)
     fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: need 1 <= max_iterations and min_iterations <= max_iterations");
@@ -223,16 +238,21 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
   bool& converged = mode == 0 ? st.divergence_converged : st.density_converged;
   converged = false;
   const cl_uint min_neighbours = mode == 0 ? p_.divergence_min_neighbours : 0u;
+  // the density solve removes the compression a step starts with over
+  // max(dt, tau): below tau a position error is not turned into a velocity
+  // error / dt (cl/dfsph.cl, dfsph_residual)
+  const float tau = p_.density_relaxation_time;
+  const float beta = mode == 1 && tau > 0.0f && dt < tau ? dt / tau : 1.0f;
   auto residual = [&] {
     if (p_.cache_gradients)
       residual_
           .args(v_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, pair_grad_, gb_, gbv_, *nb.fb_off,
-                *nb.fp_off, dt, p_.rest_density, mode, min_neighbours, kappa_, err_)
+                *nb.fp_off, dt, p_.rest_density, beta, mode, min_neighbours, kappa_, err_)
           .run(n_);
     else
       residual_
           .args(x_, v_, m_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, gb_, gbv_, *nb.fb_off,
-                *nb.fp_off, h, dt, p_.rest_density, mode, min_neighbours, kappa_, err_)
+                *nb.fp_off, h, dt, p_.rest_density, beta, mode, min_neighbours, kappa_, err_)
           .run(n_);
   };
   if (p_.warm_start) {
@@ -247,7 +267,7 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
     // the one readback of an iteration: the average error
     error = n_ ? scan_.sum(err_, n_) / double(n_) / p_.rest_density : 0.0;
     if (!std::isfinite(error))
-      fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": the " +
+      fail_step("fluid: non-finite solve", "fluid: step " + std::to_string(steps_) + ": the " +
                                      (mode == 0 ? "divergence" : "density") + " solve met a non-finite state (" +
                                      setting() + "); reduce dt or enable the CFL limit");
     // the divergence solve needs one iteration, the density solve min_iterations
@@ -275,9 +295,17 @@ void Dfsph::nonpressure() {
     forces_->apply({&x_, &v_, &m_, &rho_, n_, nb.ff, nb.xb, nb.psi, nb.fb_off, nb.fb_idx, ns_.grid().cell}, dt_, tmp4_);
     v_.swap(tmp4_);
   }
-  if (p_.xsph > 0.0f) {
+  if (p_.viscosity > 0.0f) {
     const NeighborLists& ff = ns_.lists(set_, set_);
-    xsph_.args(x_, v_, m_, rho_, cl_uint(n_), ff.offsets, ff.indices, ns_.grid().cell, p_.xsph, tmp4_).run(n_);
+    viscosity_.args(x_, v_, m_, rho_, cl_uint(n_), ff.offsets, ff.indices, ns_.grid().cell, p_.viscosity, dt_, tmp4_)
+        .run(n_);
+    v_.swap(tmp4_);
+  }
+  if (p_.xsph > 0.0f) {
+    // a rate: the blend per step grows with dt (at most all of it)
+    const float c = std::min(1.0f, p_.xsph * dt_ / p_.xsph_reference_dt);
+    const NeighborLists& ff = ns_.lists(set_, set_);
+    xsph_.args(x_, v_, m_, rho_, cl_uint(n_), ff.offsets, ff.indices, ns_.grid().cell, c, tmp4_).run(n_);
     v_.swap(tmp4_);
   }
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
@@ -288,13 +316,16 @@ float Dfsph::step_size() const {
   // CFL: dt (v + |g| dt) <= cfl * 2r (r = h / 4), v the last step's max speed,
   // so the speed gravity adds within the step counts too (and a fluid at rest
   // gets a bounded first step): dt = (-v + sqrt(v^2 + 4 |g| cfl 2r)) / (2 |g|).
-  if (!(p_.cfl > 0.0f)) return p_.dt;
+  if (!(p_.cfl > 0.0f)) return dt_cap_ > 0.0f ? std::min(p_.dt, dt_cap_) : p_.dt;
+  // explicit viscosity: dt <= 0.125 h^2 / nu (Morris et al. 1997)
+  const double visc = p_.viscosity > 0.0f ? 0.125 * double(ns_.grid().cell) * ns_.grid().cell / p_.viscosity : INFINITY;
   const float diameter = ns_.grid().cell / 2.0f;
   const double g = std::sqrt(double(p_.gravity[0]) * p_.gravity[0] + double(p_.gravity[1]) * p_.gravity[1] +
                              double(p_.gravity[2]) * p_.gravity[2]);
   const double v = last_max_speed_, c = double(p_.cfl) * diameter;
   double limit = g > 0 ? (-v + std::sqrt(v * v + 4 * g * c)) / (2 * g) : (v > 0 ? c / v : double(p_.dt));
-  return float(std::min<double>(p_.dt, limit));
+  const float dt = float(std::min<double>(std::min<double>(p_.dt, limit), visc));
+  return dt_cap_ > 0.0f ? std::min(dt, dt_cap_) : dt;
 }
 
 DfsphStepStats Dfsph::step() {
@@ -372,16 +403,16 @@ void Dfsph::pressure(DfsphStepStats& st) {
   st.leaving_domain = uint32_t(gone);
   st.cfl_number = vmax * dt_ / diameter;
   if (bad > 0)
-    fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(bad)) +
+    fail_step("fluid: non-finite state", "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(bad)) +
                                    " particles have a non-finite position or velocity (" + setting() +
                                    "); reduce dt or enable the CFL limit");
   if (vmax > speed_limit_)
-    fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": a particle reached " +
+    fail_step("fluid: speed limit", "fluid: step " + std::to_string(steps_) + ": a particle reached " +
                                    std::to_string(vmax) + " m/s, beyond the limit of " +
                                    std::to_string(speed_limit_) + " m/s (" + setting() + "); the solve blew up");
   st.max_density_ratio = rho_max / p_.rest_density;
   if (st.max_density_ratio > p_.max_density_ratio)
-    fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": a particle's density reached " +
+    fail_step("fluid: density limit", "fluid: step " + std::to_string(steps_) + ": a particle's density reached " +
                                    std::to_string(st.max_density_ratio) + " x rest density, beyond the limit of " +
                                    std::to_string(p_.max_density_ratio) + " (" + setting() +
                                    "); particles were compressed far past incompressibility: reduce dt");
@@ -420,7 +451,8 @@ void Dfsph::pressure(DfsphStepStats& st) {
   if (leaving > 0) {
     char cfl[64];
     std::snprintf(cfl, sizeof cfl, "%.2f", st.cfl_number);
-    fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(leaving)) +
+    fail_step(p_.has_container ? "fluid: tunnelling (container)" : "fluid: tunnelling (domain)",
+              "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(leaving)) +
                                    (p_.has_container ? " particles would leave the container: they tunnel through its walls ("
                                                       : " particles would leave the domain, through a boundary where it is closed (") +
                                    setting() + ", CFL number " + cfl + "; keep it below ~0.5" + culprit(false) + ")");
@@ -428,10 +460,15 @@ void Dfsph::pressure(DfsphStepStats& st) {
   if (inside > 0) {
     char cfl[64];
     std::snprintf(cfl, sizeof cfl, "%.2f", st.cfl_number);
-    fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(inside)) +
+    fail_step("fluid: tunnelling (obstacle)", "fluid: step " + std::to_string(steps_) + ": " + std::to_string(int64_t(inside)) +
                                    " particles would enter an obstacle: they tunnel through its boundary (" +
                                    setting() + ", CFL number " + cfl + "; keep it below ~0.5" + culprit(true) + ")");
   }
+  if (!st.density_converged && refuse_capped_)
+    fail_step("fluid: density solve at its cap", "fluid: step " + std::to_string(steps_) +
+                                                     ": the density solve hit its cap of " +
+                                                     std::to_string(p_.max_iterations) + " iterations (" + setting() +
+                                                     ", error " + std::to_string(st.density_error) + ")");
   if (unconverged_streak_ >= p_.max_unconverged_steps)
     fail(SOAK_ERROR_NUMERICAL, "fluid: step " + std::to_string(steps_) + ": the density solve hit its cap of " +
                                    std::to_string(p_.max_iterations) + " iterations " +
@@ -468,6 +505,49 @@ std::vector<uint32_t> Dfsph::ids() const {
 }
 
 std::vector<float> Dfsph::masses() const { return by_id(m_); }
+
+void Dfsph::mark_start() {
+  const size_t cap = capacity();
+  if (start_x_.size() != cap) {
+    start_x_ = Buffer<cl_float4>(ctx_, cap, "dfsph.start_x");
+    start_v_ = Buffer<cl_float4>(ctx_, cap, "dfsph.start_v");
+    start_m_ = Buffer<cl_float>(ctx_, cap, "dfsph.start_m");
+    start_ksum_div_ = Buffer<cl_float>(ctx_, cap, "dfsph.start_kappa_sum_div");
+    start_ksum_den_ = Buffer<cl_float>(ctx_, cap, "dfsph.start_kappa_sum_den");
+    start_rho_ = Buffer<cl_float>(ctx_, cap, "dfsph.start_rho");
+    start_id_ = Buffer<cl_uint>(ctx_, cap, "dfsph.start_id");
+  }
+  if (n_) {
+    start_x_.copy_from(x_, n_);
+    start_v_.copy_from(v_, n_);
+    start_m_.copy_from(m_, n_);
+    start_ksum_div_.copy_from(kappa_sum_div_, n_);
+    start_ksum_den_.copy_from(kappa_sum_den_, n_);
+    start_rho_.copy_from(rho_, n_);
+    start_id_.copy_from(id_, n_);
+  }
+  start_ = {n_, steps_, unconverged_streak_, next_id_, last_max_speed_, speed_limit_, dt_, true};
+}
+
+void Dfsph::restore_start() {
+  if (!start_.valid) fail(SOAK_ERROR_INTERNAL, "fluid: no step start to restore");
+  n_ = start_.n;
+  steps_ = start_.steps;
+  unconverged_streak_ = start_.unconverged_streak;
+  next_id_ = start_.next_id;
+  last_max_speed_ = start_.last_max_speed;
+  speed_limit_ = start_.speed_limit;
+  dt_ = start_.dt;
+  if (n_) {
+    x_.copy_from(start_x_, n_);
+    v_.copy_from(start_v_, n_);
+    m_.copy_from(start_m_, n_);
+    kappa_sum_div_.copy_from(start_ksum_div_, n_);
+    kappa_sum_den_.copy_from(start_ksum_den_, n_);
+    rho_.copy_from(start_rho_, n_);
+    id_.copy_from(start_id_, n_);
+  }
+}
 
 using namespace bytes;
 

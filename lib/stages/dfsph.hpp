@@ -26,10 +26,20 @@ struct DfsphParams {
   float dt = 1e-3f;          // fixed step, or the largest one with a CFL factor
   float cfl = 0.0f;          // > 0: dt = min(dt, cfl * 2r / max speed) each step (SPlisHSPlasH: 0.4 * 0.5)
   float density_tolerance = 1e-4f;     // average density error / rho0 (0.01 %)
+  // The compression a step starts with is removed over max(dt, this), in s
+  // (0: within the step, as Bender & Koschier 2017).  Without it a position
+  // error e becomes a velocity e / dt, unbounded as dt -> 0.
+  float density_relaxation_time = 1e-3f;
   float divergence_tolerance = 1e-3f;  // average dt Drho/Dt / rho0 (0.1 %)
   uint32_t min_iterations = 2, max_iterations = 100;  // min: of the density solve; the divergence solve needs 1
   bool divergence_solve = true;
-  float xsph = 0.0f;  // XSPH viscosity coefficient c (0: off)
+  // XSPH smoothing c per reference step: each step blends min(1, c dt / xsph_reference_dt)
+  // of the neighbours' velocity in, a rate, so dt -> 0 converges (0: off).
+  float xsph = 0.0f;
+  float xsph_reference_dt = 1e-3f;
+  // Kinematic viscosity nu, m^2/s (Morris et al. 1997 Laplacian, explicit:
+  // dt <= 0.125 h^2 / nu, which the step size keeps); 0: off.
+  float viscosity = 0.0f;
   // Warm start: each solve begins with last step's kappa sum times the scale,
   // for particles compressed at the start of the solve only (as SPlisHSPlasH,
   // whose scale is 0.5).
@@ -108,6 +118,7 @@ class Dfsph {
   void set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buffer<cl_float>* psi_sorted,
                   std::function<void()> after_lists = {});
   float dt() const { return dt_; }    // the current step's size
+  double last_speed() const { return last_max_speed_; }  // what the next CFL step sees
   Buffer<cl_float4>& scratch4() { return tmp4_; }  // capacity-sized, free between the stage's kernels
   float rest_density() const { return p_.rest_density; }
   float support() const { return ns_.grid().cell; }
@@ -138,6 +149,16 @@ class Dfsph {
   // checkpoints: a loaded solver continues bitwise as the saved one.
   void save(std::vector<uint8_t>& out) const;
   void load(const uint8_t*& p, const uint8_t* end);
+  // The start of a step, kept on the device (buffer copies, no readback) so
+  // that a step refused by one of its checks (StepTooLarge) can be redone
+  // from it with a smaller dt (Pipeline::step).
+  void mark_start();
+  void restore_start();
+  // The next steps' dt is at most `cap` (a redo); 0: no cap.
+  void cap_dt(float cap) { dt_cap_ = cap; }
+  // A density solve that ends at the iteration cap is refused (StepTooLarge)
+  // instead of accepted with a warning: the pipeline redoes it with a smaller dt.
+  void refuse_capped(bool on) { refuse_capped_ = on; }
   size_t set() const { return set_; }
   // Ascending id (the caller's order while nothing was emitted or removed).
   std::vector<uint32_t> ids() const;
@@ -184,7 +205,7 @@ class Dfsph {
   const Boundary* boundary_;
   DfsphParams p_;
   size_t set_, n_ = 0;
-  Kernel density_alpha_, residual_, correct_, accelerate_, advect_, warm_, xsph_, health_;
+  Kernel density_alpha_, residual_, correct_, accelerate_, advect_, warm_, xsph_, health_, viscosity_;
   std::unique_ptr<AkinciForces> forces_;  // built only when a coefficient is set
   StageClock<kStageCount>* clock_ = nullptr;
   void lap(Stage s) {
@@ -198,6 +219,19 @@ class Dfsph {
   double last_max_speed_ = 0;
   double speed_limit_ = 0;  // max_speed, raised to 10x the initial speeds
   float dt_ = 0;  // the current step
+  float dt_cap_ = 0;
+  bool refuse_capped_ = false;
+  struct Start {
+    size_t n = 0;
+    uint64_t steps = 0;
+    uint32_t unconverged_streak = 0, next_id = 0;
+    double last_max_speed = 0, speed_limit = 0;
+    float dt = 0;
+    bool valid = false;
+  } start_;
+  Buffer<cl_float4> start_x_, start_v_;
+  Buffer<cl_float> start_m_, start_ksum_div_, start_ksum_den_, start_rho_;
+  Buffer<cl_uint> start_id_;
   Scan scan_;
   Buffer<cl_float4> x_, v_, tmp4_, gb_, pair_grad_;  // gb: sum_k psi_k gradW_ik, fixed within a step
   size_t porous_set_ = 0;
