@@ -286,7 +286,7 @@ TEST_F(ClothTest, XpbdChainSettlesNearTheStaticSag) {
   const double stretch = -(c.positions()[n - 1][2] - (-0.1 * (n - 1)));
   const double expect = 0.01 * 9.81 * 55 / 100;
   std::printf("XPBD chain: stretch %.3f mm (static %.3f mm)\n", 1e3 * stretch, 1e3 * expect);
-  EXPECT_NEAR(stretch, expect, 0.05 * expect);
+  EXPECT_NEAR(stretch, expect, 0.02 * expect);  // measured 0.69 % (54.328 / 53.955 mm) on pocl; 3x that
 }
 
 TEST_F(ClothTest, SheetDrapesOverASphereWithoutEnteringIt) {

@@ -222,7 +222,8 @@ TEST_F(CouplingTest, MomentumIsExchangedEqualAndOppositeEveryStep) {
     const double residual = (P1 - P0 - mass * g * r.fluid.dt).norm();
     if (J > 0) worst = std::max(worst, residual / J);
     exchanged += J;
-    EXPECT_LT(residual, 1e-3 * J + 1e-7) << "step " << k << ": exchanged " << J << " N s";
+    // measured: at most 1.22e-5 of the exchange (pocl); 3x that
+    EXPECT_LT(residual, 4e-5 * J + 1e-7) << "step " << k << ": exchanged " << J << " N s";
     P0 = P1;
   }
   EXPECT_GT(exchanged, 0.01);  // the water was stopped: about its momentum, 0.5 kg m/s
@@ -257,10 +258,11 @@ TEST_F(CouplingTest, HammockPinsCarryClothAndWater) {
   std::printf("hammock: weight %.4f N (cloth %.4f kg, water %.4f kg), pins carry %.4f N (%.2f %%) over the last 0.2 s; "
               "%llu no-leak corrections\n",
               weight, mc, p.fluid()->total_mass(), support, 100 * (support / weight - 1), (unsigned long long)crossed);
-  EXPECT_NEAR(support / weight, 1.0, 0.05);
+  // measured: 0.50 % (all), 0.87 % (the water's share) on pocl; 3x that
+  EXPECT_NEAR(support / weight, 1.0, 0.015);
   // and the water's part alone: what the pins carry beyond the cloth's weight
   const double water = p.fluid()->total_mass() * 9.81;
-  EXPECT_NEAR((support - mc * 9.81) / water, 1.0, 0.05);
+  EXPECT_NEAR((support - mc * 9.81) / water, 1.0, 0.026);
   EXPECT_EQ(p.totals().removed, 0u);  // no water spilled
 }
 
