@@ -57,9 +57,17 @@ def run(soak, out, sets, end, fps=200, device=None):
     return res
 
 
+def res_index(out):
+    """The run's index: <scene name>.xdmf (the only .xdmf soak writes there)."""
+    names = [n for n in os.listdir(out) if n.endswith(".xdmf")]
+    if len(names) != 1:
+        sys.exit(f"expected one .xdmf index in {out}, found {names}")
+    return os.path.join(out, names[0])
+
+
 def front(out, r):
     """(T, Z) per frame from the HDF5 frames."""
-    with open(os.path.join(out, "fluid.xdmf")) as f:
+    with open(res_index(out)) as f:
         text = f.read()
     files = sorted(set(t.split(":")[0] for t in text.split(">") if t.startswith("frames/")))
     ts, zs = [], []

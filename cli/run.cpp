@@ -9,6 +9,8 @@
 
 #include <unistd.h>
 
+#include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -41,20 +43,36 @@ struct Frame {
   size_t count;
 };
 
-// Checkpoint file: "SOAKRUN1", u64 metadata length, metadata JSON, solver blob;
-// written to a temporary file and renamed, so it is always whole.
+// FNV-1a 64 over the checkpoint file: the metadata has no checksum of its own
+// (the solver's blob has its CRC-64 inside).
+uint64_t fnv1a(const char* p, size_t n) {
+  uint64_t h = 1469598103934665603ull;
+  for (size_t i = 0; i < n; ++i) h = (h ^ uint8_t(p[i])) * 1099511628211ull;
+  return h;
+}
+
+// Checkpoint file: "SOAKRUN2", u64 metadata length, metadata JSON, solver
+// blob, u64 FNV-1a of everything before it; written to a temporary file and
+// renamed, so it is always whole.
 void write_checkpoint(const std::string& dir, const json& meta, const std::vector<uint8_t>& blob) {
   const std::string path = (fs::path(dir) / "checkpoint.bin").string(), tmp = path + ".tmp";
-  const std::string m = meta.dump();
+  const std::string m = meta.dump(-1, ' ', false, json::error_handler_t::replace);
   const uint64_t len = m.size();
+  std::string all = "SOAKRUN2";
+  all.append(reinterpret_cast<const char*>(&len), sizeof len);
+  all += m;
+  all.append(reinterpret_cast<const char*>(blob.data()), blob.size());
+  const uint64_t sum = fnv1a(all.data(), all.size());
+  all.append(reinterpret_cast<const char*>(&sum), sizeof sum);
   {
     std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    f.write("SOAKRUN1", 8);
-    f.write(reinterpret_cast<const char*>(&len), sizeof len);
-    f.write(m.data(), std::streamsize(m.size()));
-    f.write(reinterpret_cast<const char*>(blob.data()), std::streamsize(blob.size()));
+    f.write(all.data(), std::streamsize(all.size()));
     f.close();
-    if (!f) throw std::runtime_error("cannot write " + tmp);
+    if (!f) {
+      std::error_code ec;
+      fs::remove(tmp, ec);
+      throw std::runtime_error("cannot write " + tmp + " (disk full?)");
+    }
   }
   fs::rename(tmp, path);
 }
@@ -64,17 +82,60 @@ bool read_checkpoint(const std::string& dir, json& meta, std::vector<uint8_t>& b
   std::ifstream f(path, std::ios::binary);
   if (!f) return err = "cannot open " + path, false;
   std::vector<char> all((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
-  uint64_t len = 0;
-  if (all.size() < 16 || std::memcmp(all.data(), "SOAKRUN1", 8) != 0) return err = path + " is not a soak checkpoint", false;
+  uint64_t len = 0, sum = 0;
+  if (all.size() < 24 || std::memcmp(all.data(), "SOAKRUN", 7) != 0)
+    return err = path + " is not a soak checkpoint", false;
+  if (all[7] != '2') return err = path + " is from another soak version (format " + all[7] + ", this one reads 2)", false;
   std::memcpy(&len, all.data() + 8, 8);
-  if (len > all.size() - 16) return err = path + " is truncated", false;
+  std::memcpy(&sum, all.data() + all.size() - 8, 8);
+  if (len > all.size() - 24) return err = path + " is truncated", false;
+  if (sum != fnv1a(all.data(), all.size() - 8)) return err = path + " is damaged or truncated (checksum mismatch)", false;
   try {
     meta = json::parse(all.begin() + 16, all.begin() + 16 + std::ptrdiff_t(len));
+    for (const json& fr : meta.at("frames")) (void)fr.at(0).get<double>(), (void)fr.at(1).get<size_t>();
   } catch (const std::exception& e) {
     return err = path + ": bad metadata: " + e.what(), false;
   }
-  blob.assign(all.begin() + 16 + std::ptrdiff_t(len), all.end());
+  blob.assign(all.begin() + 16 + std::ptrdiff_t(len), all.end() - 8);
   return true;
+}
+
+// Strings as valid UTF-8 for JSON: a byte that is not (from a scene file, an
+// override, a path) becomes the text \xNN.
+std::string escape_bytes(const std::string& s) {
+  std::string out;
+  for (size_t i = 0; i < s.size();) {
+    const uint8_t c = uint8_t(s[i]);
+    const size_t n = c < 0x80 ? 1 : (c >> 5) == 6 && c >= 0xC2 ? 2 : (c >> 4) == 14 ? 3 : (c >> 3) == 30 && c <= 0xF4 ? 4 : 0;
+    bool ok = n && i + n <= s.size();
+    for (size_t k = 1; ok && k < n; ++k) ok = (uint8_t(s[i + k]) & 0xC0) == 0x80;
+    if (ok) {
+      out.append(s, i, n), i += n;
+    } else {
+      char b[8];
+      std::snprintf(b, sizeof b, "\\x%02X", c);
+      out += b, ++i;
+    }
+  }
+  return out;
+}
+void escape_strings(json& j) {
+  if (j.is_string()) j = escape_bytes(j.get<std::string>());
+  else if (j.is_structured())
+    for (json& v : j) escape_strings(v);
+}
+// What --json prints; never throws on odd bytes (replace: the last resort for
+// sequences escape_bytes lets through, such as encoded surrogates).
+std::string dump(json j) {
+  escape_strings(j);
+  return j.dump(2, ' ', false, json::error_handler_t::replace);
+}
+
+// The index's file name: the scene's name with only [A-Za-z0-9._-] kept.
+std::string file_stem(const std::string& name) {
+  std::string out;
+  for (char c : name) out += std::isalnum(uint8_t(c)) || c == '.' || c == '_' || c == '-' ? c : '_';
+  return out.empty() || out[0] == '.' ? "scene" + out : out;
 }
 
 std::string fmt_time(double s) {
@@ -92,8 +153,8 @@ int run_scene(const RunOptions& o) {
   auto wall = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count(); };
   auto error_out = [&](int code, soak_status s, const std::string& msg) {
     std::fprintf(stderr, "soak run: %s: %s\n", soak_status_name(s), msg.c_str());
-    if (o.json) std::printf("%s\n", json{{"scene", o.scene}, {"status", soak_status_name(s)}, {"error", msg},
-                                         {"stable", false}}.dump(2).c_str());
+    if (o.json)
+      std::printf("%s\n", dump({{"scene", o.scene}, {"status", soak_status_name(s)}, {"error", msg}, {"stable", false}}).c_str());
     return code;
   };
 
@@ -118,7 +179,8 @@ int run_scene(const RunOptions& o) {
   if (o.end >= 0) end = o.end;
   if (o.frames >= 0) end = o.frames * frame_dt;
   const int ckpt_every = o.checkpoint_every >= 0 ? o.checkpoint_every : int(scene.run.checkpoint_every);
-  const int total_frames = int(std::llround(end / frame_dt));
+  // frame files: the initial state, then one per 1/fps (and one at a late end)
+  const size_t total_frames = size_t(std::max(0.0, std::ceil(end / frame_dt - 1e-9))) + 1;
   const std::string out = !o.resume.empty() ? o.resume : !o.out.empty() ? o.out : ("out/" + scene.name);
 
   Solver sv;
@@ -193,33 +255,45 @@ int run_scene(const RunOptions& o) {
     frames.push_back({st.time, n});
   };
 
+  // A resume reads and checks everything before it writes anything: a refused
+  // checkpoint leaves the earlier output as it was.
+  std::vector<std::pair<double, size_t>> kept;
+  if (!o.resume.empty()) {
+    json meta;
+    std::vector<uint8_t> blob;
+    std::string err;
+    if (!read_checkpoint(o.resume, meta, blob, err)) return error_out(kExitInput, SOAK_ERROR_IO, err);
+    s = soak_solver_load_checkpoint(sv.s, blob.data(), blob.size());
+    if (s < 0) return error_out(kExitInput, s, soak_context_last_error(c.ctx));
+    for (const json& f : meta.at("frames")) {
+      frames.push_back({f.at(0).get<double>(), f.at(1).get<size_t>()});
+      kept.emplace_back(frames.back().time, frames.back().count);
+    }
+    not_converged = meta.value("not_converged", uint64_t(0));
+  }
   try {
-    writer = std::make_unique<soak::io::XdmfWriter>(out, "fluid");
+    writer = std::make_unique<soak::io::XdmfWriter>(out, file_stem(scene.name));
     uint32_t nb = 0;
     soak_solver_get_boundary(sv.s, nullptr, 0, &nb);
     std::vector<soak::io::Vec3> b(nb);
     soak_solver_get_boundary(sv.s, nb ? b[0].data() : nullptr, nb, &nb);
     if (nb) writer->write_static("boundary", b);
+    if (!scene.shapes.indices.empty()) {
+      std::vector<soak::io::Vec3> sx(scene.shapes.vertex_count());
+      std::memcpy(sx.data(), scene.shapes.vertices.data(), sx.size() * sizeof sx[0]);
+      std::vector<std::array<uint32_t, 3>> st(scene.shapes.triangle_count());
+      std::memcpy(st.data(), scene.shapes.indices.data(), st.size() * sizeof st[0]);
+      writer->write_static_mesh("shapes", sx, st);
+    }
     for (uint32_t k = 0; k < n_cloth; ++k) {
       read_cloth(k, true);
       writer->add_mesh_series("cloth" + std::to_string(k), cloth[k].tris, cloth[k].x.size());
     }
-    if (!o.resume.empty()) {
-      json meta;
-      std::vector<uint8_t> blob;
-      std::string err;
-      if (!read_checkpoint(o.resume, meta, blob, err)) return error_out(kExitInput, SOAK_ERROR_IO, err);
-      s = soak_solver_load_checkpoint(sv.s, blob.data(), blob.size());
-      if (s < 0) return error_out(kExitInput, s, soak_context_last_error(c.ctx));
-      std::vector<std::pair<double, size_t>> kept;
-      for (const json& f : meta.at("frames")) {
-        frames.push_back({f.at(0).get<double>(), f.at(1).get<size_t>()});
-        kept.emplace_back(frames.back().time, frames.back().count);
-      }
-      not_converged = meta.value("not_converged", uint64_t(0));
-      writer->resume(kept);
-    } else {
-      write_frame();  // frame 0: the initial state
+    writer->resume(kept);  // a fresh run: removes an earlier run's frames in this folder
+    if (o.resume.empty()) {
+      std::error_code ec;
+      fs::remove(fs::path(out) / "checkpoint.bin", ec);  // an earlier run's, no longer matching the frames
+      write_frame();  // frame 1: the initial state
     }
   } catch (const std::exception& e) {
     return error_out(kExitInput, SOAK_ERROR_IO, e.what());
@@ -227,7 +301,7 @@ int run_scene(const RunOptions& o) {
 
   const bool tty = isatty(fileno(stderr)) && !o.quiet;
   double last_report = -1;
-  size_t last_frame_printed = frames.size() - 1;
+  size_t last_frame_printed = frames.size();
   uint64_t steps_at_start = stats().steps;
   double t = stats().time;
   const double eps = 1e-9 * std::max(1.0, end);
@@ -239,8 +313,9 @@ int run_scene(const RunOptions& o) {
       status_name = soak_status_name(s);
       error_msg = soak_context_last_error(c.ctx);
       std::fprintf(stderr, "%ssoak run: %s: %s\n", tty ? "\n" : "", status_name.c_str(), error_msg.c_str());
-      std::fprintf(stderr, "soak run: the last good frame is frame %zu at t = %.4f s in %s\n", frames.size() - 1,
-                   frames.back().time, writer->index_path().c_str());
+      std::fprintf(stderr, "soak run: the last good frame is frame %zu (%s) at t = %.4f s in %s\n", frames.size(),
+                   soak::io::XdmfWriter::frame_file(frames.size()).c_str(), frames.back().time,
+                   writer->index_path().c_str());
       code = s == SOAK_ERROR_NUMERICAL ? kExitFailed : kExitInput;
       break;
     }
@@ -268,7 +343,8 @@ int run_scene(const RunOptions& o) {
     }
     // progress: a bar on a terminal (4 updates a second), a line per frame otherwise
     const double w = wall();
-    const bool due = tty ? w - last_report > 0.25 : frames.size() - 1 > last_frame_printed;
+    const bool due = tty ? w - last_report > 0.25 : frames.size() > last_frame_printed;
+    const size_t of = std::max(total_frames, frames.size());  // a step longer than 1/fps shifts the frames
     if (!o.quiet && due) {
       const double done = std::min(1.0, t / end);
       const double sps = double(info.step - steps_at_start) / std::max(w, 1e-9);
@@ -278,13 +354,13 @@ int run_scene(const RunOptions& o) {
         int k = int(done * 30);
         for (int i = 0; i < 30; ++i) bar[i] = i < k ? '#' : '.';
         bar[30] = 0;
-        std::fprintf(stderr, "\r[%s] frame %zu/%d  t = %.3f s  %.1f steps/s  ETA %s   ", bar, frames.size() - 1,
-                     total_frames, t, sps, fmt_time(eta).c_str());
+        std::fprintf(stderr, "\r[%s] frame %zu/%zu  t = %.3f s  %.1f steps/s  ETA %s   ", bar, frames.size(), of, t,
+                     sps, fmt_time(eta).c_str());
         last_report = w;
       } else {
-        std::fprintf(stderr, "frame %zu/%d t = %.4f s, step %llu, %.1f steps/s, ETA %s\n", frames.size() - 1,
-                     total_frames, t, (unsigned long long)info.step, sps, fmt_time(eta).c_str());
-        last_frame_printed = frames.size() - 1;
+        std::fprintf(stderr, "frame %zu/%zu t = %.4f s, step %llu, %.1f steps/s, ETA %s\n", frames.size(), of, t,
+                     (unsigned long long)info.step, sps, fmt_time(eta).c_str());
+        last_frame_printed = frames.size();
       }
     }
   }
@@ -324,7 +400,7 @@ int run_scene(const RunOptions& o) {
       {"status", status_name}};
   if (!error_msg.empty()) r["error"] = error_msg;
   if (o.json) {
-    std::printf("%s\n", r.dump(2).c_str());
+    std::printf("%s\n", dump(r).c_str());
   } else if (!o.quiet) {
     std::printf("%s: %llu steps, %zu frames, %.3f s simulated in %.1f s on %s -> %s\n", scene.name.c_str(),
                 (unsigned long long)st.steps, frames.size(), st.time, wall(), dev.name, writer->index_path().c_str());

@@ -4,6 +4,8 @@
 #include <hdf5.h>
 #include <nlohmann/json.hpp>
 #include <signal.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -64,8 +66,8 @@ const std::string kTank = std::string(SOAK_TEST_DATA) + "/run_tank.json";
 // Every frame the index names opens and holds `position` with the count the
 // index says.  (Plain string search: std::regex trips GCC 12's
 // maybe-uninitialized warning in the sanitizer build.)
-size_t check_index(const fs::path& dir) {
-  const std::string x = bytes(dir / "fluid.xdmf");
+size_t check_index(const fs::path& dir, const std::string& index = "run_tank.xdmf") {
+  const std::string x = bytes(dir / index);
   const std::string count_key = "NumberOfElements=\"", file_key = ">frames/";
   size_t frames = 0, at = 0;
   while ((at = x.find(file_key, at)) != std::string::npos) {
@@ -196,7 +198,7 @@ TEST(CliRun, AClothSceneWritesItsTriangleSeries) {
   json j = json::parse(r.out);
   EXPECT_EQ(j["cloths"], 1);
   EXPECT_EQ(j["particles"]["initial"], 0);
-  const std::string x = bytes(out / "fluid.xdmf");
+  const std::string x = bytes(out / "cloth_only.xdmf");
   EXPECT_NE(x.find("<Grid Name=\"cloth0\" GridType=\"Collection\" CollectionType=\"Temporal\">"), std::string::npos);
   EXPECT_NE(x.find("TopologyType=\"Triangle\""), std::string::npos);
   // the triangles once, the nodes in every frame, with the counts the index names
@@ -220,4 +222,173 @@ TEST(CliRun, AClothSceneWritesItsTriangleSeries) {
     }
     H5Fclose(f);
   }
+}
+
+namespace {
+struct FileId {
+  ino_t ino;
+  long long mtime_ns;
+  bool operator==(const FileId& o) const { return ino == o.ino && mtime_ns == o.mtime_ns; }
+};
+FileId file_id(const fs::path& p) {
+  struct stat st {};
+  EXPECT_EQ(stat(p.c_str(), &st), 0) << p;
+  return {st.st_ino, (long long)st.st_mtim.tv_sec * 1000000000LL + st.st_mtim.tv_nsec};
+}
+}  // namespace
+
+TEST(CliRun, AFailedResumeLeavesTheOutputAsItWas) {
+  const fs::path out = fresh("failed_resume");
+  ASSERT_EQ(soak("run " + kTank + " --quiet --frames 3 --checkpoint-every 1 --out " + out.string()).code, 0)
+      << stderr_text();
+  const std::string index = bytes(out / "run_tank.xdmf"), ckpt = bytes(out / "checkpoint.bin");
+  ASSERT_EQ(check_index(out), 4u);
+  auto refused = [&](const std::string& extra, const char* why) {
+    Result r = soak("run " + kTank + " --quiet --frames 5 --checkpoint-every 1 --resume " + out.string() + extra);
+    EXPECT_EQ(r.code, 1) << why;
+    EXPECT_EQ(bytes(out / "run_tank.xdmf"), index) << why << ": the index changed";
+    EXPECT_EQ(check_index(out), 4u) << why;
+  };
+  refused(" --set fluid.viscosity.xsph=0.2", "other overrides");
+  EXPECT_NE(stderr_text().find("different scene"), std::string::npos) << stderr_text();
+  std::ofstream(out / "checkpoint.bin", std::ios::binary | std::ios::trunc) << ckpt.substr(0, ckpt.size() / 2);
+  refused("", "a truncated checkpoint");
+  fs::remove(out / "checkpoint.bin");
+  refused("", "no checkpoint");
+}
+
+TEST(CliRun, ADamagedCheckpointIsRefused) {
+  const fs::path out = fresh("damaged");
+  ASSERT_EQ(soak("run " + kTank + " --quiet --frames 2 --checkpoint-every 1 --out " + out.string()).code, 0)
+      << stderr_text();
+  const std::string ckpt = bytes(out / "checkpoint.bin");
+  // one byte changed in the metadata, in the solver blob's header and in its particle data
+  for (size_t at : {size_t(20), ckpt.size() / 2, ckpt.size() - 20}) {
+    std::string bad = ckpt;
+    bad[at] = char(bad[at] ^ 0x10);
+    std::ofstream(out / "checkpoint.bin", std::ios::binary | std::ios::trunc) << bad;
+    Result r = soak("run " + kTank + " --quiet --frames 4 --resume " + out.string());
+    EXPECT_EQ(r.code, 1) << "byte " << at << " of " << ckpt.size();
+    EXPECT_NE(stderr_text().find("damaged"), std::string::npos) << stderr_text();
+  }
+}
+
+TEST(CliRun, StaticFilesAreWrittenWholeAndNotRewrittenOnResume) {
+  const fs::path out = fresh("statics");
+  ASSERT_EQ(soak("run " + kTank + " --quiet --frames 2 --checkpoint-every 1 --out " + out.string()).code, 0)
+      << stderr_text();
+  const FileId boundary = file_id(out / "boundary.h5"), shapes = file_id(out / "shapes.h5");
+  const std::string before = bytes(out / "boundary.h5");
+  ASSERT_EQ(soak("run " + kTank + " --quiet --frames 4 --resume " + out.string()).code, 0) << stderr_text();
+  EXPECT_TRUE(file_id(out / "boundary.h5") == boundary) << "boundary.h5 was rewritten";
+  EXPECT_TRUE(file_id(out / "shapes.h5") == shapes) << "shapes.h5 was rewritten";
+  EXPECT_EQ(bytes(out / "boundary.h5"), before);
+  for (const auto& e : fs::recursive_directory_iterator(out)) EXPECT_NE(e.path().extension(), ".tmp") << e.path();
+}
+
+TEST(CliRun, AReusedFolderHoldsOnlyTheNewRun) {
+  const fs::path out = fresh("reused");
+  ASSERT_EQ(soak("run " + kTank + " --quiet --frames 5 --checkpoint-every 2 --out " + out.string()).code, 0)
+      << stderr_text();
+  std::ofstream(out / "frames" / "notes.txt") << "mine";  // not soak's: kept
+  ASSERT_EQ(soak("run " + kTank + " --quiet --frames 2 --checkpoint-every 0 --out " + out.string()).code, 0)
+      << stderr_text();
+  size_t frame_files = 0;
+  for (const auto& e : fs::directory_iterator(out / "frames")) frame_files += e.path().extension() == ".h5";
+  EXPECT_EQ(frame_files, 3u) << "stale frames of the earlier run are left";
+  EXPECT_EQ(check_index(out), 3u);
+  EXPECT_TRUE(fs::exists(out / "frames" / "notes.txt"));
+  EXPECT_FALSE(fs::exists(out / "checkpoint.bin")) << "the earlier run's checkpoint no longer matches the frames";
+}
+
+TEST(CliRun, AFullDiskIsAnErrorWithItsJson) {
+  const fs::path out = fresh("full");
+  const std::string json_path = out.string() + ".json", err_path = stderr_path().string();
+  const std::string cloth = std::string(SOAK_TEST_DATA) + "/cloth_only.json";
+  ASSERT_EQ(soak("run " + kTank + " --quiet --frames 1 --out " + out.string()).code, 0) << stderr_text();  // warm cache
+  // the tank fails at its first file (boundary.h5, 46 kB); the cloth (small
+  // frames of 6.5 kB) when its growing index passes 7 kB, mid-run
+  for (const auto& [scene, limit] : {std::pair{kTank, rlim_t(4096)}, std::pair{cloth, rlim_t(7000)}}) {
+    fs::remove_all(out);
+    const std::string cmd = std::string(SOAK_CLI) + " run " + scene + " --frames 10 --checkpoint-every 1 --json --out " +
+                            out.string() + " > " + json_path + " 2> " + err_path;
+    pid_t child = fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {  // no file may grow past `limit` bytes: writes fail with EFBIG, as on a full disk
+      signal(SIGXFSZ, SIG_IGN);
+      rlimit rl{limit, limit};
+      setrlimit(RLIMIT_FSIZE, &rl);
+      execl("/bin/sh", "sh", "-c", cmd.c_str(), (char*)nullptr);
+      _exit(127);
+    }
+    int status = 0;
+    waitpid(child, &status, 0);
+    ASSERT_TRUE(WIFEXITED(status)) << "killed by signal " << WTERMSIG(status) << ": " << stderr_text();
+    EXPECT_EQ(WEXITSTATUS(status), 1) << stderr_text();
+    const json j = json::parse(bytes(json_path));
+    EXPECT_EQ(j["status"], "SOAK_ERROR_IO");
+    EXPECT_FALSE(j["stable"].get<bool>());
+    EXPECT_NE(j["error"].get<std::string>().find(out.string()), std::string::npos) << j["error"];
+    if (scene == cloth) {
+      EXPECT_GT(std::distance(fs::directory_iterator(out / "frames"), fs::directory_iterator()), 2);
+    }
+    fs::remove(json_path);
+  }
+}
+
+TEST(CliRun, JsonSurvivesBytesThatAreNotUtf8) {
+  const fs::path out = fresh("utf8");
+  Result r = soak("run " + kTank + " --quiet --frames 1 --json --set 'fluid.particle_radius=\"\xff\"' --out " + out.string());
+  EXPECT_EQ(r.code, 1);
+  const json j = json::parse(r.out);
+  EXPECT_NE(j["error"].get<std::string>().find("\\xFF"), std::string::npos) << j["error"];
+  r = soak("run " + kTank + " --quiet --frames 1 --json --set 'name=a\xff' --out " + out.string());
+  EXPECT_EQ(r.code, 0) << stderr_text();
+  EXPECT_EQ(json::parse(r.out)["scene"], "a\\xFF");
+  EXPECT_TRUE(fs::exists(out / "a_.xdmf"));
+}
+
+TEST(CliRun, FrameNumbersAreTheFileNumbers) {
+  const fs::path out = fresh("numbers");
+  // run_tank at 50 fps: 0.03 s is the initial frame, 0.02, 0.03 (the end): frame 3 of 3
+  Result r = soak("run " + kTank + " --end 0.03 --out " + out.string());
+  ASSERT_EQ(r.code, 0) << stderr_text();
+  const std::string err = stderr_text();
+  EXPECT_NE(err.find("frame 3/3 "), std::string::npos) << err;
+  EXPECT_EQ(err.find("/2 "), std::string::npos) << err;
+  EXPECT_NE(r.out.find("3 frames"), std::string::npos) << r.out;
+  EXPECT_TRUE(fs::exists(out / "frames" / "frame_000003.h5"));
+  EXPECT_FALSE(fs::exists(out / "frames" / "frame_000004.h5"));
+  // a failure names the last frame on disk by its file
+  r = soak("run " + kTank + " --out " + out.string() + " --set time.cfl=0 --set time.dt=0.04 --set run.fps=50");
+  ASSERT_EQ(r.code, 2);
+  const std::string fail = stderr_text();
+  const size_t at = fail.find("last good frame is frame ");
+  ASSERT_NE(at, std::string::npos) << fail;
+  const int k = std::stoi(fail.substr(at + 25));
+  char name[32];
+  std::snprintf(name, sizeof name, "frame_%06d.h5", k);
+  EXPECT_NE(fail.find(name), std::string::npos) << fail;
+  EXPECT_TRUE(fs::exists(out / "frames" / name)) << fail;
+  std::snprintf(name, sizeof name, "frame_%06d.h5", k + 1);
+  EXPECT_FALSE(fs::exists(out / "frames" / name)) << fail;
+}
+
+TEST(CliRun, OutputHasNoEmptyGridsAndShowsTheShapes) {
+  const fs::path out = fresh("shapes");
+  Result r = soak("run " + std::string(SOAK_TEST_DATA) + "/cloth_sphere.json --frames 2 --quiet --out " + out.string());
+  ASSERT_EQ(r.code, 0) << stderr_text();
+  const std::string x = bytes(out / "cloth_sphere.xdmf");
+  EXPECT_EQ(x.find("Dimensions=\"0"), std::string::npos) << "an empty grid";
+  EXPECT_EQ(x.find("<Grid Name=\"fluid\""), std::string::npos) << "a fluid grid without fluid";
+  EXPECT_NE(x.find("<Grid Name=\"shapes\" GridType=\"Uniform\">\n<Topology TopologyType=\"Triangle\""), std::string::npos)
+      << x;
+  hid_t f = H5Fopen((out / "shapes.h5").string().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  hid_t set = H5Dopen2(f, "position", H5P_DEFAULT);
+  hid_t space = H5Dget_space(set);
+  hsize_t dims[2] = {0, 0};
+  H5Sget_simple_extent_dims(space, dims, nullptr);
+  EXPECT_EQ(dims[0], 13u * 24 + 4);  // a 24 x 12 sphere (13 rings of 24) and a plane (4)
+  H5Sclose(space), H5Dclose(set), H5Fclose(f);
 }

@@ -1,6 +1,7 @@
 #include "io/scene_file.hpp"
 
 #include "io/mesh.hpp"
+#include "io/shapes.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -21,7 +22,7 @@ using json = nlohmann::json;
 
 LoadedScene::LoadedScene(LoadedScene&& o) noexcept
     : scene(std::exchange(o.scene, nullptr)), name(std::move(o.name)), path(std::move(o.path)), run(o.run),
-      text(std::move(o.text)) {}
+      text(std::move(o.text)), shapes(std::move(o.shapes)) {}
 
 LoadedScene& LoadedScene::operator=(LoadedScene&& o) noexcept {
   if (this != &o) {
@@ -31,6 +32,7 @@ LoadedScene& LoadedScene::operator=(LoadedScene&& o) noexcept {
     path = std::move(o.path);
     run = o.run;
     text = std::move(o.text);
+    shapes = std::move(o.shapes);
   }
   return *this;
 }
@@ -695,6 +697,7 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
       b.desc.indices = b.mesh.indices.data();
     }
     check(soak_scene_add_boundary(out.scene, &b.desc), b.label);
+    append_surface(b.desc, out.shapes);
   }
   for (auto& b : blocks_) {
     b.desc.label = b.label.c_str();
@@ -716,7 +719,7 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
     c.desc.pin_indices = c.pins.empty() ? nullptr : c.pins.data();
     check(soak_scene_add_cloth(out.scene, &c.desc), c.label, c.fields);
   }
-  out.text = root.dump(2);
+  out.text = root.dump(2, ' ', false, json::error_handler_t::replace);  // overrides may hold any bytes
   return out;
 }
 

@@ -3,6 +3,8 @@
 // context.  Only <soak/soak.h> is used: the parser knows no library internals.
 #pragma once
 
+#include "io/mesh.hpp"
+
 #include <soak/soak.h>
 
 #include <cstdint>
@@ -37,6 +39,7 @@ struct LoadedScene {
   std::string path;             // the file as given
   RunSettings run;
   std::string text;             // the effective JSON (after overrides), for provenance in output
+  Mesh shapes;                  // every boundary's surface as triangles, for output (io/shapes.hpp)
 
   LoadedScene() = default;
   LoadedScene(const LoadedScene&) = delete;

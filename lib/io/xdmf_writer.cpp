@@ -4,6 +4,7 @@
 
 #include <hdf5.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -14,47 +15,93 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// RAII for an HDF5 file; every failure is SOAK_ERROR_IO naming the file.
-struct H5File {
+// Owns one HDF5 handle: closed on every path, errors included.
+struct Handle {
   hid_t id;
+  herr_t (*close)(hid_t);
+  Handle(hid_t i, herr_t (*c)(hid_t)) : id(i), close(c) {}
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+  ~Handle() {
+    if (id >= 0) close(id);
+  }
+};
+
+// An HDF5 file built in memory (core driver, no backing store): HDF5 never
+// touches the disk, so a full disk is our own write's error, not a half-closed
+// HDF5 file; the bytes then go to disk through publish().
+struct H5File {
+  Handle file{-1, H5Fclose};
   std::string path;
   explicit H5File(const std::string& p) : path(p) {
+    Handle fcpl(H5Pcreate(H5P_FILE_CREATE), H5Pclose), fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
     // no object timestamps: the same run writes byte-identical files
-    hid_t fcpl = H5Pcreate(H5P_FILE_CREATE);
-    H5Pset_obj_track_times(fcpl, 0);
-    id = H5Fcreate(p.c_str(), H5F_ACC_TRUNC, fcpl, H5P_DEFAULT);
-    H5Pclose(fcpl);
-    if (id < 0) fail(SOAK_ERROR_IO, "cannot create HDF5 file " + p);
+    if (fcpl.id < 0 || fapl.id < 0 || H5Pset_obj_track_times(fcpl.id, 0) < 0 ||
+        H5Pset_fapl_core(fapl.id, size_t(1) << 20, 0) < 0)
+      fail(SOAK_ERROR_IO, "cannot set up HDF5 file " + p);
+    file.id = H5Fcreate(p.c_str(), H5F_ACC_TRUNC, fcpl.id, fapl.id);
+    if (file.id < 0) fail(SOAK_ERROR_IO, "cannot create HDF5 file " + p);
   }
-  ~H5File() {
-    if (id >= 0) H5Fclose(id);
-  }
-  void close() {
-    herr_t e = H5Fclose(id);
-    id = -1;
-    if (e < 0) fail(SOAK_ERROR_IO, "cannot close HDF5 file " + path);
+  // The finished file's bytes.
+  std::vector<char> image() {
+    if (H5Fflush(file.id, H5F_SCOPE_GLOBAL) < 0) fail(SOAK_ERROR_IO, "cannot flush HDF5 file " + path);
+    const ssize_t n = H5Fget_file_image(file.id, nullptr, 0);
+    std::vector<char> out(n > 0 ? size_t(n) : 0);
+    if (n <= 0 || H5Fget_file_image(file.id, out.data(), out.size()) != n)
+      fail(SOAK_ERROR_IO, "cannot build HDF5 file " + path);
+    return out;
   }
   void dataset(const char* name, hid_t type, const void* data, hsize_t rows, hsize_t cols) {
     hsize_t dims[2] = {rows, cols};
-    hid_t space = H5Screate_simple(cols > 1 ? 2 : 1, dims, nullptr);
-    hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
-    H5Pset_obj_track_times(dcpl, 0);
-    hid_t set = H5Dcreate2(id, name, type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
-    H5Pclose(dcpl);
-    herr_t e = set < 0 ? -1 : (rows ? H5Dwrite(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) : 0);
-    if (set >= 0) H5Dclose(set);
-    H5Sclose(space);
+    Handle space(H5Screate_simple(cols > 1 ? 2 : 1, dims, nullptr), H5Sclose);
+    Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+    if (dcpl.id >= 0) H5Pset_obj_track_times(dcpl.id, 0);
+    Handle set(space.id < 0 || dcpl.id < 0 ? -1 : H5Dcreate2(file.id, name, type, space.id, H5P_DEFAULT, dcpl.id, H5P_DEFAULT),
+               H5Dclose);
+    const herr_t e = set.id < 0 ? -1 : (rows ? H5Dwrite(set.id, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) : 0);
     if (e < 0) fail(SOAK_ERROR_IO, std::string("cannot write dataset ") + name + " to " + path);
   }
   void attribute(const std::string& name, double value) {
-    hid_t space = H5Screate(H5S_SCALAR);
-    hid_t attr = H5Acreate2(id, name.c_str(), H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, H5P_DEFAULT);
-    herr_t e = attr < 0 ? -1 : H5Awrite(attr, H5T_NATIVE_DOUBLE, &value);
-    if (attr >= 0) H5Aclose(attr);
-    H5Sclose(space);
-    if (e < 0) fail(SOAK_ERROR_IO, "cannot write attribute " + name + " to " + path);
+    Handle space(H5Screate(H5S_SCALAR), H5Sclose);
+    Handle attr(space.id < 0 ? -1 : H5Acreate2(file.id, name.c_str(), H5T_NATIVE_DOUBLE, space.id, H5P_DEFAULT, H5P_DEFAULT),
+                H5Aclose);
+    if (attr.id < 0 || H5Awrite(attr.id, H5T_NATIVE_DOUBLE, &value) < 0)
+      fail(SOAK_ERROR_IO, "cannot write attribute " + name + " to " + path);
+  }
+  // Vertex connectivity 0..n-1 for the Polyvertex topology (the Xdmf3 readers
+  // make no cells without it).
+  void vertices(size_t n) {
+    std::vector<uint32_t> v(n);
+    for (size_t i = 0; i < n; ++i) v[i] = uint32_t(i);
+    dataset("vertices", H5T_NATIVE_UINT32, v.data(), n, 1);
   }
 };
+
+std::vector<char> read_bytes(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  if (!in) return {};
+  return std::vector<char>((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+// Puts `bytes` at `path` whole: written to <path>.tmp, then renamed (a reader
+// or a kill sees the old file or the new one).  An identical file is kept
+// untouched (a resume rewrites nothing).
+void publish(const fs::path& path, const std::vector<char>& bytes) {
+  std::error_code ec;
+  if (fs::is_regular_file(path, ec) && fs::file_size(path, ec) == bytes.size() && read_bytes(path) == bytes) return;
+  const fs::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    out.write(bytes.data(), std::streamsize(bytes.size()));
+    out.close();
+    if (!out) {
+      fs::remove(tmp, ec);
+      fail(SOAK_ERROR_IO, "cannot write " + tmp.string() + " (disk full?)");
+    }
+  }
+  fs::rename(tmp, path, ec);
+  if (ec) fail(SOAK_ERROR_IO, "cannot replace " + path.string() + ": " + ec.message());
+}
 
 std::string item(const std::string& file, const char* set, size_t n, int cols, const char* type, int precision) {
   std::ostringstream s;
@@ -76,18 +123,35 @@ XdmfWriter::XdmfWriter(const std::string& dir, const std::string& name) : dir_(d
 }
 
 void XdmfWriter::write_static(const std::string& name, const std::vector<Vec3>& position) {
-  H5File f((fs::path(dir_) / (name + ".h5")).string());
+  const fs::path path = fs::path(dir_) / (name + ".h5");
+  H5File f(path.string());
   f.dataset("position", H5T_NATIVE_FLOAT, position.data(), position.size(), 3);
-  f.close();
-  statics_.push_back({name, position.size()});
-  write_index();
+  f.vertices(position.size());
+  publish(path, f.image());
+  statics_.push_back({name, position.size(), 0});
+}
+
+void XdmfWriter::write_static_mesh(const std::string& name, const std::vector<Vec3>& position,
+                                   const std::vector<std::array<uint32_t, 3>>& triangles) {
+  for (const auto& t : triangles)
+    for (uint32_t k : t)
+      if (k >= position.size())
+        fail(SOAK_ERROR_INVALID_ARGUMENT, "output mesh '" + name + "': a triangle names vertex " + std::to_string(k) +
+                                              " of " + std::to_string(position.size()));
+  const fs::path path = fs::path(dir_) / (name + ".h5");
+  H5File f(path.string());
+  f.dataset("position", H5T_NATIVE_FLOAT, position.data(), position.size(), 3);
+  f.dataset("triangles", H5T_NATIVE_UINT32, triangles.data(), triangles.size(), 3);
+  publish(path, f.image());
+  statics_.push_back({name, position.size(), triangles.size()});
 }
 
 void XdmfWriter::add_mesh_series(const std::string& name, const std::vector<std::array<uint32_t, 3>>& triangles,
                                  size_t nodes) {
-  H5File f((fs::path(dir_) / (name + ".h5")).string());
+  const fs::path path = fs::path(dir_) / (name + ".h5");
+  H5File f(path.string());
   f.dataset("triangles", H5T_NATIVE_UINT32, triangles.data(), triangles.size(), 3);
-  f.close();
+  publish(path, f.image());
   meshes_.push_back({name, triangles.size(), nodes});
 }
 
@@ -112,13 +176,14 @@ std::string XdmfWriter::write_frame(const ParticleFrame& fr) {
         m.velocity->size() != meshes_[k].nodes || m.mass->size() != meshes_[k].nodes)
       fail(SOAK_ERROR_INVALID_ARGUMENT, "output frame: mesh '" + meshes_[k].name + "' is missing or has other lengths");
   }
-  char rel[64];
-  std::snprintf(rel, sizeof rel, "frames/frame_%06zu.h5", frames_.size() + 1);
-  H5File f((fs::path(dir_) / rel).string());
+  const std::string rel = frame_file(frames_.size() + 1);
+  const fs::path path = fs::path(dir_) / rel;
+  H5File f(path.string());
   auto optional = [&](const auto* v, const char* name, hid_t type, hsize_t cols) {
     if (v) f.dataset(name, type, v->data(), n, cols);
   };
   f.dataset("position", H5T_NATIVE_FLOAT, fr.position->data(), n, 3);
+  f.vertices(n);
   optional(fr.velocity, "velocity", H5T_NATIVE_FLOAT, 3);
   optional(fr.density, "density", H5T_NATIVE_FLOAT, 1);
   optional(fr.mass, "mass", H5T_NATIVE_FLOAT, 1);
@@ -130,31 +195,56 @@ std::string XdmfWriter::write_frame(const ParticleFrame& fr) {
   }
   f.attribute("time", fr.time);
   for (const auto& [k, v] : fr.attributes) f.attribute(k, v);
-  f.close();  // the frame is complete on disk before the index names it
+  publish(path, f.image());  // the frame is complete on disk before the index names it
   frames_.push_back({fr.time, rel, n, fr.velocity != nullptr, fr.density != nullptr, fr.mass != nullptr,
                      fr.id != nullptr});
   write_index();
-  return (fs::path(dir_) / rel).string();
+  return path.string();
+}
+
+std::string XdmfWriter::frame_file(size_t k) {
+  char rel[64];
+  std::snprintf(rel, sizeof rel, "frames/frame_%06zu.h5", k);
+  return rel;
 }
 
 void XdmfWriter::resume(const std::vector<std::pair<double, size_t>>& frames) {
-  frames_.clear();
+  std::vector<FrameEntry> kept;
   for (const auto& [t, n] : frames) {
-    char rel[64];
-    std::snprintf(rel, sizeof rel, "frames/frame_%06zu.h5", frames_.size() + 1);
-    if (!fs::exists(fs::path(dir_) / rel)) fail(SOAK_ERROR_IO, "resume: frame file " + (fs::path(dir_) / rel).string() + " is missing");
-    frames_.push_back({t, rel, n, true, true, true, true});
+    const std::string rel = frame_file(kept.size() + 1);
+    if (!fs::exists(fs::path(dir_) / rel))
+      fail(SOAK_ERROR_IO, "resume: frame file " + (fs::path(dir_) / rel).string() + " is missing");
+    kept.push_back({t, rel, n, true, true, true, true});
   }
+  frames_ = std::move(kept);
   write_index();
+  // frames past these, from an earlier run in this folder, are stale: only
+  // names this writer makes (frame_NNNNNN.h5) are removed
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(fs::path(dir_) / "frames", ec)) {
+    const std::string f = e.path().filename().string();
+    if (f.size() != 15 || f.rfind("frame_", 0) != 0 || f.compare(12, 3, ".h5") != 0 ||
+        f.find_first_not_of("0123456789", 6) != 12)
+      continue;
+    if (std::stoull(f.substr(6, 6)) > frames_.size()) fs::remove(e.path(), ec);
+  }
 }
 
 void XdmfWriter::write_index() const {
   std::ostringstream x;
   x << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"2.0\">\n<Domain>\n";
-  x << "<Grid Name=\"" << name_ << "\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+  auto polyvertex = [&](const std::string& file, size_t count) {
+    x << "<Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << count << "\" NodesPerElement=\"1\">"
+      << item(file, "vertices", count, 1, "UInt", 4) << "</Topology>\n";
+  };
+  // a grid of 0 points is an error to ParaView's readers: frames without
+  // fluid have no fluid grid (and a run without fluid no fluid collection)
+  const bool fluid = std::any_of(frames_.begin(), frames_.end(), [](const FrameEntry& e) { return e.count > 0; });
+  if (fluid) x << "<Grid Name=\"fluid\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
   for (const FrameEntry& e : frames_) {
-    x << "<Grid Name=\"" << name_ << "\" GridType=\"Uniform\">\n<Time Value=\"" << e.time << "\"/>\n";
-    x << "<Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << e.count << "\"/>\n";
+    if (e.count == 0) continue;
+    x << "<Grid Name=\"fluid\" GridType=\"Uniform\">\n<Time Value=\"" << e.time << "\"/>\n";
+    polyvertex(e.file, e.count);
     x << "<Geometry GeometryType=\"XYZ\">" << item(e.file, "position", e.count, 3, "Float", 4) << "</Geometry>\n";
     auto attr = [&](bool has, const char* name, const char* kind, int cols, const char* type) {
       if (has)
@@ -167,7 +257,7 @@ void XdmfWriter::write_index() const {
     attr(e.id, "id", "Scalar", 1, "UInt");
     x << "</Grid>\n";
   }
-  x << "</Grid>\n";
+  if (fluid) x << "</Grid>\n";
   for (const MeshSeries& m : meshes_) {
     x << "<Grid Name=\"" << m.name << "\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
     for (const FrameEntry& e : frames_) {
@@ -184,10 +274,16 @@ void XdmfWriter::write_index() const {
     }
     x << "</Grid>\n";
   }
-  for (const auto& [name, count] : statics_) {
-    x << "<Grid Name=\"" << name << "\" GridType=\"Uniform\">\n";
-    x << "<Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << count << "\"/>\n";
-    x << "<Geometry GeometryType=\"XYZ\">" << item(name + ".h5", "position", count, 3, "Float", 4) << "</Geometry>\n";
+  for (const Static& st : statics_) {
+    if (st.count == 0) continue;
+    const std::string file = st.name + ".h5";
+    x << "<Grid Name=\"" << st.name << "\" GridType=\"Uniform\">\n";
+    if (st.triangles)
+      x << "<Topology TopologyType=\"Triangle\" NumberOfElements=\"" << st.triangles << "\">"
+        << item(file, "triangles", st.triangles, 3, "UInt", 4) << "</Topology>\n";
+    else
+      polyvertex(file, st.count);
+    x << "<Geometry GeometryType=\"XYZ\">" << item(file, "position", st.count, 3, "Float", 4) << "</Geometry>\n";
     x << "</Grid>\n";
   }
   x << "</Domain>\n</Xdmf>\n";

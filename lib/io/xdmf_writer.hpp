@@ -1,9 +1,9 @@
 // Output of particle time series as HDF5 + XDMF that ParaView opens directly
 // (the second library, soak_io: the CLI links it, an embedding engine need not).
 //
-// One HDF5 file per frame, closed before the XDMF index is rewritten (to a
-// temporary file, then renamed), so an interrupted run still opens and holds
-// every finished frame.
+// One HDF5 file per frame, built in memory and written whole (a temporary
+// file, renamed) before the XDMF index is rewritten (the same way), so an
+// interrupted run still opens and holds every finished frame.
 #pragma once
 
 #include <array>
@@ -39,8 +39,12 @@ class XdmfWriter {
  public:
   // Creates `dir` (and `dir/frames`); SOAK_ERROR_IO with the path if it cannot.
   explicit XdmfWriter(const std::string& dir, const std::string& name = "fluid");
-  // A point set written once (boundary particles), shown in every frame.
+  // A point set (boundary particles), shown in every frame.  Static files are
+  // written whole (a temporary file, renamed) and an identical one is kept.
   void write_static(const std::string& name, const std::vector<Vec3>& position);
+  // A static triangle surface (the collision shapes), shown in every frame.
+  void write_static_mesh(const std::string& name, const std::vector<Vec3>& position,
+                         const std::vector<std::array<uint32_t, 3>>& triangles);
   // A triangle mesh whose nodes move (a cloth): the triangles are written once
   // (<name>.h5), the nodes with every frame (<name>_position, _velocity,
   // _mass in the frame file); the index shows it as its own time series.
@@ -50,8 +54,12 @@ class XdmfWriter {
   std::string write_frame(const ParticleFrame& frame);
 
   // Continues a run: the index names these earlier frames (time, particle
-  // count; written with every field) and the next frame follows them.
+  // count; written with every field), the next frame follows them, and frame
+  // files past them (an earlier run's) are removed.  resume({}) starts afresh.
+  // Throws before writing anything if a named frame file is missing.
   void resume(const std::vector<std::pair<double, size_t>>& frames);
+  // "frames/frame_000001.h5" for frame 1 (the first).
+  static std::string frame_file(size_t k);
 
   const std::string& index_path() const { return index_; }
   size_t frames() const { return frames_.size(); }
@@ -67,7 +75,11 @@ class XdmfWriter {
 
   std::string dir_, name_, index_;
   std::vector<FrameEntry> frames_;
-  std::vector<std::pair<std::string, size_t>> statics_;  // name, count (file = <name>.h5)
+  struct Static {
+    std::string name;  // file <name>.h5
+    size_t count, triangles;  // triangles 0: a point set
+  };
+  std::vector<Static> statics_;
   struct MeshSeries {
     std::string name;
     size_t triangles, nodes;

@@ -131,7 +131,10 @@ std::vector<Point> porous_points(const ClothSpec& c, float spacing) {
 }
 
 constexpr char kMagic[8] = {'S', 'O', 'A', 'K', 'C', 'K', 'P', 'T'};
-constexpr uint32_t kCheckpointVersion = 2;  // 2: stage slots, coupling totals, the cloth's last speed
+// 2: stage slots, coupling totals, the cloth's last speed; 3: total size, sections
+// with their own version and CRC-64, a CRC-64 over the whole blob
+constexpr uint32_t kCheckpointVersion = 3;
+constexpr size_t kHeader = 8 + 4 + 8 + 8;  // magic, version, total size, scene fingerprint
 
 }  // namespace
 
@@ -549,17 +552,33 @@ void Pipeline::step_coupled(StepReport& rep) {
 std::vector<uint8_t> Pipeline::save() const {
   std::vector<uint8_t> out(kMagic, kMagic + 8);
   put(out, kCheckpointVersion);
+  put(out, uint64_t(0));  // total size, filled in below
   put(out, fingerprint_);
+  size_t at = begin_section(out, tag("PIPE"), 1);
   put(out, time_);
   put(out, totals_);
   put(out, cloth_speed_);
   put(out, clock_.seconds());
-  if (fluid_) fluid_->save(out);
-  if (lifecycle_) lifecycle_->save(out);
+  end_section(out, at);
+  if (fluid_) {
+    at = begin_section(out, tag("DFSP"), 1);
+    fluid_->save(out);
+    end_section(out, at);
+  }
+  if (lifecycle_) {
+    at = begin_section(out, tag("LIFE"), 1);
+    lifecycle_->save(out);
+    end_section(out, at);
+  }
   for (const auto& c : cloths_) {
+    at = begin_section(out, tag("CLTH"), 1);
     for (const Point& q : c->positions()) put(out, q);
     for (const Point& q : c->velocities()) put(out, q);
+    end_section(out, at);
   }
+  const uint64_t total = out.size() + sizeof(uint64_t);
+  std::memcpy(out.data() + 12, &total, sizeof total);
+  put(out, crc64(out.data(), out.size()));
   return out;
 }
 
@@ -583,27 +602,53 @@ void Pipeline::load_unchecked(const uint8_t* data, size_t size) {
   if (size < 8 || std::memcmp(p, kMagic, 8) != 0) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: not a soak checkpoint");
   p += 8;
   uint32_t version = 0;
-  uint64_t fp = 0;
+  uint64_t total = 0, fp = 0, crc = 0;
   take(p, end, version);
   if (version != kCheckpointVersion)
     fail(SOAK_ERROR_VERSION_MISMATCH, "checkpoint: format " + std::to_string(version) + ", this library reads " +
                                           std::to_string(kCheckpointVersion));
+  take(p, end, total);
+  if (size < total || total < kHeader + sizeof crc) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: truncated");
+  if (size > total) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: trailing bytes");
+  end = data + size - sizeof crc;  // the whole blob's checksum follows the sections
+  std::memcpy(&crc, end, sizeof crc);
+  if (crc != crc64(data, size - sizeof crc)) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: damaged (checksum mismatch)");
   take(p, end, fp);
   if (fp != fingerprint_) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: made from a different scene");
+  const uint8_t* sec = open_section(p, end, tag("PIPE"), 1, "PIPE");
   double t = 0;
   RunTotals tot;
   std::array<double, kStageCount> secs{};
-  take(p, end, t);
-  take(p, end, tot);
+  take(p, sec, t);
+  take(p, sec, tot);
   double cloth_speed = 0;
-  take(p, end, cloth_speed);
-  take(p, end, secs);
-  if (fluid_) fluid_->load(p, end);
-  if (lifecycle_) lifecycle_->load(p, end);
+  take(p, sec, cloth_speed);
+  take(p, sec, secs);
+  close_section(p, sec, "PIPE");
+  check_value(finite(t) && t >= 0, "time");
+  check_value(finite(cloth_speed) && cloth_speed >= 0, "cloth speed");
+  check_value(finite(tot.mass_initial) && finite(tot.mass_emitted) && finite(tot.mass_left_domain) &&
+                  tot.mass_initial >= 0 && tot.mass_emitted >= 0 && tot.mass_left_domain >= 0,
+              "mass totals");
+  for (double v : secs) check_value(finite(v) && v >= 0, "stage time");
+  if (fluid_) {
+    sec = open_section(p, end, tag("DFSP"), 1, "DFSP");
+    fluid_->load(p, sec);
+    close_section(p, sec, "DFSP");
+  }
+  if (lifecycle_) {
+    sec = open_section(p, end, tag("LIFE"), 1, "LIFE");
+    lifecycle_->load(p, sec);
+    close_section(p, sec, "LIFE");
+  }
   for (auto& c : cloths_) {
+    sec = open_section(p, end, tag("CLTH"), 1, "CLTH");
     std::vector<Point> x(c->nodes()), v(c->nodes());
-    for (Point& q : x) take(p, end, q);
-    for (Point& q : v) take(p, end, q);
+    for (Point& q : x) take(p, sec, q);
+    for (Point& q : v) take(p, sec, q);
+    close_section(p, sec, "CLTH");
+    for (const auto* w : {&x, &v})
+      for (const Point& q : *w) check_value(finite(q[0]) && finite(q[1]) && finite(q[2]), "cloth node");
     c->set_state(x, v);
   }
   if (p != end) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: trailing bytes");

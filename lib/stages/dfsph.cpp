@@ -489,23 +489,41 @@ void Dfsph::save(std::vector<uint8_t>& out) const {
 }
 
 void Dfsph::load(const uint8_t*& p, const uint8_t* end) {
-  uint64_t n = 0;
+  uint64_t n = 0, steps = 0;
+  uint32_t streak = 0, next_id = 0;
+  double last_max_speed = 0, speed_limit = 0;
+  float dt = 0;
   take(p, end, n);
   if (n > capacity()) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: more particles than the solver holds");
-  take(p, end, steps_);
-  take(p, end, unconverged_streak_);
-  take(p, end, last_max_speed_);
-  take(p, end, speed_limit_);
-  take(p, end, dt_);
-  take(p, end, next_id_);
-  n_ = size_t(n);
-  take_buffer(p, end, x_, n_);
-  take_buffer(p, end, v_, n_);
-  take_buffer(p, end, m_, n_);
-  take_buffer(p, end, kappa_sum_div_, n_);
-  take_buffer(p, end, kappa_sum_den_, n_);
-  take_buffer(p, end, rho_, n_);
-  take_buffer(p, end, id_, n_);
+  take(p, end, steps);
+  take(p, end, streak);
+  take(p, end, last_max_speed);
+  take(p, end, speed_limit);
+  take(p, end, dt);
+  take(p, end, next_id);
+  const size_t k = size_t(n);
+  auto x = take_vector<cl_float4>(p, end, k), v = take_vector<cl_float4>(p, end, k);
+  auto m = take_vector<float>(p, end, k), kdiv = take_vector<float>(p, end, k), kden = take_vector<float>(p, end, k);
+  auto rho = take_vector<float>(p, end, k);
+  auto id = take_vector<uint32_t>(p, end, k);
+  // every value checked before any is used: a damaged blob changes nothing
+  check_value(finite(last_max_speed) && last_max_speed >= 0 && finite(speed_limit) && speed_limit >= 0, "speed");
+  check_value(finite(dt) && dt >= 0, "time step");
+  for (size_t i = 0; i < k; ++i) {
+    check_value(finite(x[i].s[0]) && finite(x[i].s[1]) && finite(x[i].s[2]), "particle position");
+    check_value(finite(v[i].s[0]) && finite(v[i].s[1]) && finite(v[i].s[2]), "particle velocity");
+    check_value(finite(m[i]) && m[i] > 0, "particle mass");
+    check_value(finite(rho[i]) && rho[i] >= 0 && finite(kdiv[i]) && finite(kden[i]), "particle density");
+    check_value(id[i] < next_id, "particle id");
+  }
+  std::vector<uint32_t> sorted(id);
+  std::sort(sorted.begin(), sorted.end());
+  check_value(std::adjacent_find(sorted.begin(), sorted.end()) == sorted.end(), "particle ids (not unique)");
+  steps_ = steps, unconverged_streak_ = streak, last_max_speed_ = last_max_speed, speed_limit_ = speed_limit;
+  dt_ = dt, next_id_ = next_id;
+  n_ = k;
+  x_.write(x), v_.write(v), m_.write(m), kappa_sum_div_.write(kdiv), kappa_sum_den_.write(kden), rho_.write(rho);
+  id_.write(id);
 }
 
 std::vector<Point> Dfsph::positions() const {

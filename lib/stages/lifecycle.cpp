@@ -161,6 +161,7 @@ void Lifecycle::load(const uint8_t*& p, const uint8_t* end) {
     uint8_t started = 0;
     bytes::take(p, end, z.travelled);
     bytes::take(p, end, started);
+    bytes::check_value(bytes::finite(z.travelled) && z.travelled >= 0 && started <= 1, "emitter state");
     z.started = started != 0;
   }
 }
