@@ -297,6 +297,121 @@ TEST_F(SolverTest, CheckpointContinuesBitwise) {
   EXPECT_EQ(soak_solver_load_checkpoint(other, junk.data(), junk.size()), SOAK_ERROR_INVALID_ARGUMENT);
 }
 
+namespace {
+// CRC-64/XZ, as the library seals each checkpoint section and the whole blob
+uint64_t crc64(const uint8_t* p, size_t n) {
+  uint64_t c = ~0ull;
+  for (size_t i = 0; i < n; ++i) {
+    c ^= p[i];
+    for (int k = 0; k < 8; ++k) c = c & 1 ? (c >> 1) ^ 0xC96C5795D7870F42ull : c >> 1;
+  }
+  return ~c;
+}
+// The payload offset of section `tag` (4 bytes tag, 4 version, 8 length, then the payload).
+size_t section(const std::vector<uint8_t>& b, const char* tag) {
+  for (size_t at = 28; at + 16 <= b.size();) {
+    uint64_t len = 0;
+    std::memcpy(&len, &b[at + 8], 8);
+    if (std::memcmp(&b[at], tag, 4) == 0) return at + 16;
+    at += 16 + len + 8;
+  }
+  ADD_FAILURE() << "no section " << tag;
+  return 0;
+}
+// Seals a section and the whole blob again after a test changed them.
+void reseal(std::vector<uint8_t>& b, size_t payload) {
+  uint64_t len = 0;
+  std::memcpy(&len, &b[payload - 8], 8);
+  const uint64_t c = crc64(&b[payload], len);
+  std::memcpy(&b[payload + len], &c, 8);
+  const uint64_t all = crc64(b.data(), b.size() - 8);
+  std::memcpy(&b[b.size() - 8], &all, 8);
+}
+}  // namespace
+
+TEST_F(SolverTest, DamagedCheckpointsAreRefused) {
+  soak_solver* a = solver(tank());
+  for (int i = 0; i < 10; ++i) ASSERT_EQ(soak_solver_step(a, nullptr), SOAK_OK) << err();
+  size_t size = 0;
+  ASSERT_EQ(soak_solver_checkpoint_size(a, &size), SOAK_OK) << err();
+  std::vector<uint8_t> blob(size);
+  ASSERT_EQ(soak_solver_save_checkpoint(a, blob.data(), size), SOAK_OK) << err();
+  soak_solver* b = solver(tank());
+  Expect e;
+  int loaded = 0;
+  for (size_t i = 0; i < 150; ++i) {  // one flipped bit each, spread over the blob
+    std::vector<uint8_t> bad(blob);
+    bad[(i * 7919) % size] ^= uint8_t(1u << (i % 8));
+    const soak_status r = soak_solver_load_checkpoint(b, bad.data(), bad.size());
+    loaded += r == SOAK_OK;
+    if (r != SOAK_OK && i % 8 == 7) {
+      EXPECT_TRUE(contains(err(), "checkpoint:")) << err();
+    }
+  }
+  EXPECT_EQ(loaded, 0) << "of 150 damaged blobs";
+  EXPECT_EQ(stats(b).steps, 0u) << "a refused blob left a trace";
+
+  // sealed again after the change, values that cannot be are refused by name
+  // (this part knows the fluid section's layout: lib/stages/dfsph.cpp save())
+  const size_t fluid = section(blob, "DFSP"), pipe = section(blob, "PIPE");
+  uint64_t n = 0;
+  std::memcpy(&n, &blob[fluid], 8);
+  ASSERT_EQ(n, 320u);
+  const size_t masses = fluid + 44 + 32 * n, ids = fluid + 44 + 48 * n;
+  auto refused = [&](size_t at, const void* value, size_t bytes, size_t payload, const char* what) {
+    std::vector<uint8_t> bad(blob);
+    std::memcpy(&bad[at], value, bytes);
+    reseal(bad, payload);
+    EXPECT_EQ(soak_solver_load_checkpoint(b, bad.data(), bad.size()), SOAK_ERROR_INVALID_ARGUMENT) << what;
+    EXPECT_TRUE(contains(err(), what)) << err();
+  };
+  const float minus = -1.0f, nan = std::nanf("");
+  const double inf = INFINITY;
+  refused(masses + 4 * 7, &minus, 4, fluid, "particle mass");
+  refused(masses, &nan, 4, fluid, "particle mass");
+  refused(fluid + 44 + 16 * 3, &nan, 4, fluid, "particle position");
+  refused(ids + 4, &blob[ids], 4, fluid, "not unique");
+  refused(pipe, &inf, 8, pipe, "time");
+  // an unchanged blob resealed still loads: the edits above were each the only fault
+  std::vector<uint8_t> same(blob);
+  reseal(same, fluid);
+  EXPECT_EQ(soak_solver_load_checkpoint(b, same.data(), same.size()), SOAK_OK) << err();
+}
+
+TEST_F(SolverTest, ACheckpointWithoutFluidParticlesContinues) {
+  // a jet that starts at 0.1 s: the checkpoint at 0.05 s holds 0 fluid particles
+  // (UBSan: memcpy from a null pointer in the loader, before the fix)
+  auto late_jet = [&] {
+    soak_scene* s = scene(2e-3f, 0.4f);
+    soak_fluid_desc f = fluid();
+    EXPECT_EQ(soak_scene_set_fluid(s, &f), SOAK_OK) << err();
+    soak_emitter_desc em;
+    soak_emitter_desc_init(&em);
+    em.position[2] = 0.3f, em.direction[2] = -1, em.radius = 0.02f, em.speed = 2, em.start_time = 0.1f, em.end_time = 0.3f;
+    EXPECT_EQ(soak_scene_add_emitter(s, &em), SOAK_OK) << err();
+    return s;
+  };
+  soak_solver* a = solver(late_jet());
+  soak_step_info info;
+  soak_step_info_init(&info);
+  while (info.time < 0.05) ASSERT_EQ(soak_solver_step(a, &info), SOAK_OK) << err();
+  ASSERT_EQ(stats(a).particles_active, 0u);
+  size_t size = 0;
+  ASSERT_EQ(soak_solver_checkpoint_size(a, &size), SOAK_OK) << err();
+  std::vector<uint8_t> blob(size);
+  ASSERT_EQ(soak_solver_save_checkpoint(a, blob.data(), size), SOAK_OK) << err();
+  soak_solver* b = solver(late_jet());
+  ASSERT_EQ(soak_solver_load_checkpoint(b, blob.data(), size), SOAK_OK) << err();
+  for (int i = 0; i < 40; ++i) {
+    ASSERT_EQ(soak_solver_step(a, nullptr), SOAK_OK) << err();
+    ASSERT_EQ(soak_solver_step(b, nullptr), SOAK_OK) << err();
+  }
+  State sa = state(a), sb = state(b);
+  ASSERT_GT(sa.id.size(), 0u) << "the jet has not started";
+  ASSERT_EQ(sa.x.size(), sb.x.size());
+  EXPECT_EQ(std::memcmp(sa.x.data(), sb.x.data(), sa.x.size() * sizeof(float)), 0);
+}
+
 TEST_F(SolverTest, CappedSolvesWarnThenFailNamingTheSetting) {
   soak_scene* s = scene(2e-3f, 0.0f);
   soak_fluid_desc f = fluid();

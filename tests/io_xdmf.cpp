@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -153,5 +154,94 @@ TEST(IoXdmf, BadOutputIsAClearError) {
   EXPECT_FALSE(fs::exists(dir / "frames" / "frame_000001.h5")) << "a rejected frame left a file";
   ParticleFrame none;
   EXPECT_THROW(w.write_frame(none), Error);
+  fs::remove_all(dir);
+}
+
+TEST(IoXdmf, EmptyFramesHaveNoGridAndPointsHaveCells) {
+  fs::path dir = fresh("empty");
+  XdmfWriter w(dir.string(), "scene");
+  std::vector<Vec3> none, three(3, Vec3{1, 2, 3});
+  ParticleFrame f;
+  f.position = &none;
+  w.write_frame(f);  // an emitter's first frame: no particles yet
+  f.time = 1, f.position = &three;
+  w.write_frame(f);
+  std::string xdmf = text(dir / "scene.xdmf");
+  EXPECT_EQ(xdmf.find("Dimensions=\"0"), std::string::npos) << xdmf;  // ParaView: "Error in Update() of Geometry"
+  EXPECT_EQ(count(xdmf, "<Time Value="), 1u);
+  // Xdmf3 readers make cells only from an explicit connectivity
+  EXPECT_NE(xdmf.find("<Topology TopologyType=\"Polyvertex\" NumberOfElements=\"3\" NodesPerElement=\"1\">"
+                      "<DataItem Dimensions=\"3\" NumberType=\"UInt\" Precision=\"4\" Format=\"HDF\">"
+                      "frames/frame_000002.h5:/vertices</DataItem></Topology>"),
+            std::string::npos)
+      << xdmf;
+  EXPECT_EQ(read<uint32_t>(dir / "frames" / "frame_000002.h5", "vertices", H5T_NATIVE_UINT32, 3),
+            (std::vector<uint32_t>{0, 1, 2}));
+  // only empty frames (a cloth-only run): no fluid collection at all
+  XdmfWriter cloth((dir / "cloth").string(), "cloth");
+  f.position = &none;
+  cloth.write_frame(f);
+  EXPECT_EQ(text(dir / "cloth" / "cloth.xdmf").find("Name=\"fluid\""), std::string::npos);
+  fs::remove_all(dir);
+}
+
+TEST(IoXdmf, StaticFilesAreWholeAndAnIdenticalOneIsKept) {
+  fs::path dir = fresh("static");
+  std::vector<Vec3> p = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}, q = {{0, 0, 0}, {2, 0, 0}, {0, 2, 0}};
+  const std::vector<std::array<uint32_t, 3>> tri = {{0, 1, 2}};
+  {
+    XdmfWriter w(dir.string());
+    w.write_static("boundary", p);
+    w.write_static_mesh("shapes", p, tri);
+    w.resume({});
+  }
+  auto stamp = [&](const char* f) {
+    struct stat st {};
+    stat((dir / f).c_str(), &st);
+    return std::make_pair(st.st_ino, st.st_mtim.tv_nsec + 1000000000LL * st.st_mtim.tv_sec);
+  };
+  const auto b0 = stamp("boundary.h5"), s0 = stamp("shapes.h5");
+  XdmfWriter w(dir.string());
+  w.write_static("boundary", p);  // as a resume does: the same content
+  w.write_static_mesh("shapes", q, tri);  // other content: replaced (renamed over)
+  EXPECT_EQ(stamp("boundary.h5"), b0) << "an identical static file was rewritten";
+  EXPECT_NE(stamp("shapes.h5").first, s0.first);
+  EXPECT_EQ(read<float>(dir / "shapes.h5", "position", H5T_NATIVE_FLOAT, 9)[3], 2.0f);
+  EXPECT_EQ(read<uint32_t>(dir / "shapes.h5", "triangles", H5T_NATIVE_UINT32, 3), (std::vector<uint32_t>{0, 1, 2}));
+  w.resume({});
+  const std::string xdmf = text(w.index_path());
+  EXPECT_NE(xdmf.find("<Grid Name=\"shapes\" GridType=\"Uniform\">\n<Topology TopologyType=\"Triangle\" "
+                      "NumberOfElements=\"1\">"),
+            std::string::npos)
+      << xdmf;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) EXPECT_NE(e.path().extension(), ".tmp") << e.path();
+  EXPECT_THROW(w.write_static_mesh("bad", p, {{0, 1, 3}}), Error);  // a triangle past the vertices
+  fs::remove_all(dir);
+}
+
+TEST(IoXdmf, ResumeRemovesOnlyStaleFramesItWrote) {
+  fs::path dir = fresh("stale");
+  std::vector<Vec3> x(2);
+  ParticleFrame f;
+  f.position = &x;
+  {
+    XdmfWriter w(dir.string());
+    for (int k = 0; k < 4; ++k) w.write_frame(f);
+  }
+  std::ofstream(dir / "frames" / "frame_000009.h5.keep") << "not ours";
+  std::ofstream(dir / "frames" / "frame_12.h5") << "not ours";
+  XdmfWriter w(dir.string());
+  w.resume({{0.0, 2}, {0.1, 2}});
+  EXPECT_TRUE(fs::exists(dir / "frames" / "frame_000002.h5"));
+  EXPECT_FALSE(fs::exists(dir / "frames" / "frame_000003.h5"));
+  EXPECT_FALSE(fs::exists(dir / "frames" / "frame_000004.h5"));
+  EXPECT_TRUE(fs::exists(dir / "frames" / "frame_000009.h5.keep"));
+  EXPECT_TRUE(fs::exists(dir / "frames" / "frame_12.h5"));
+  EXPECT_EQ(count(text(w.index_path()), "<Time Value="), 2u);
+  // a frame the index would name is missing: refused before the index changes
+  const std::string before = text(w.index_path());
+  XdmfWriter v(dir.string());
+  EXPECT_THROW(v.resume({{0.0, 2}, {0.1, 2}, {0.2, 2}}), Error);
+  EXPECT_EQ(text(v.index_path()), before);
   fs::remove_all(dir);
 }
