@@ -92,6 +92,18 @@ soak_gtest(test_cli_run cli_run.cpp)
 target_link_libraries(test_cli_run PRIVATE nlohmann_json::nlohmann_json hdf5::hdf5)
 target_compile_definitions(test_cli_run PRIVATE SOAK_CLI="$<TARGET_FILE:soak_cli>" SOAK_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
 add_dependencies(test_cli_run soak_cli)
+
+# ParaView's own readers on the default scene's output (0.1 s of it): every
+# time step, grid and array, no reader error.  Registered when pvpython is
+# installed (label paraview; .ci/test runs it then, and says when it cannot).
+find_program(PVPYTHON pvpython)
+if(PVPYTHON)
+  add_test(NAME paraview.default_scene
+           COMMAND sh -c "rm -rf paraview_out && \"$1\" run \"$2\" --end 0.1 --quiet --out paraview_out && \"$3\" \"$4\" paraview_out/dam_break_mm.xdmf"
+                   sh $<TARGET_FILE:soak_cli> ${PROJECT_SOURCE_DIR}/bench/scenes/dam_break_mm.json ${PVPYTHON}
+                   ${CMAKE_CURRENT_SOURCE_DIR}/paraview_check.py)
+  set_tests_properties(paraview.default_scene PROPERTIES LABELS paraview TIMEOUT 600 ENVIRONMENT "${SOAK_TEST_ENV}")
+endif()
 if(OCLGRIND)
   soak_oclgrind(akinci_forces test_akinci_forces "*")
   soak_oclgrind(lifecycle test_lifecycle "*")

@@ -199,7 +199,12 @@ TEST(CliRun, AClothSceneWritesItsTriangleSeries) {
   EXPECT_EQ(j["cloths"], 1);
   EXPECT_EQ(j["particles"]["initial"], 0);
   const std::string x = bytes(out / "cloth_only.xdmf");
-  EXPECT_NE(x.find("<Grid Name=\"cloth0\" GridType=\"Collection\" CollectionType=\"Temporal\">"), std::string::npos);
+  EXPECT_EQ(x.find("<Grid Name=\"fluid\""), std::string::npos) << "a fluid grid without fluid";
+  size_t cloth_grids = 0;
+  for (size_t at = x.find("<Grid Name=\"cloth0\" GridType=\"Uniform\">"); at != std::string::npos;
+       at = x.find("<Grid Name=\"cloth0\" GridType=\"Uniform\">", at + 1))
+    ++cloth_grids;
+  EXPECT_EQ(cloth_grids, 3u);  // one per frame
   EXPECT_NE(x.find("TopologyType=\"Triangle\""), std::string::npos);
   // the triangles once, the nodes in every frame, with the counts the index names
   hid_t tri = H5Fopen((out / "cloth0.h5").string().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);

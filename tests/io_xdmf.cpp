@@ -93,10 +93,11 @@ TEST(IoXdmf, FramesReadBackExactlyAndTheIndexNamesThem) {
   }
   std::string xdmf = text(w.index_path());
   EXPECT_EQ(count(xdmf, "<Time Value="), 3u);
-  EXPECT_EQ(count(xdmf, "TopologyType=\"Polyvertex\""), 4u);  // 3 frames + the boundary
+  EXPECT_EQ(count(xdmf, "TopologyType=\"Polyvertex\""), 6u);  // 3 frames, each with the boundary
   EXPECT_NE(xdmf.find("frames/frame_000003.h5:/velocity"), std::string::npos);
   EXPECT_NE(xdmf.find("boundary.h5:/position"), std::string::npos);
-  EXPECT_NE(xdmf.find("CollectionType=\"Temporal\""), std::string::npos);
+  EXPECT_EQ(count(xdmf, "CollectionType=\"Temporal\""), 1u);  // one top-level grid: the Xdmf3 readers read only that
+  EXPECT_EQ(count(xdmf, "CollectionType=\"Spatial\""), 3u);
   fs::remove_all(dir);
 }
 
@@ -168,7 +169,8 @@ TEST(IoXdmf, EmptyFramesHaveNoGridAndPointsHaveCells) {
   w.write_frame(f);
   std::string xdmf = text(dir / "scene.xdmf");
   EXPECT_EQ(xdmf.find("Dimensions=\"0"), std::string::npos) << xdmf;  // ParaView: "Error in Update() of Geometry"
-  EXPECT_EQ(count(xdmf, "<Time Value="), 1u);
+  EXPECT_EQ(count(xdmf, "<Time Value="), 2u);
+  EXPECT_EQ(count(xdmf, "<Grid Name=\"fluid\""), 1u);  // frame 1 has none
   // Xdmf3 readers make cells only from an explicit connectivity
   EXPECT_NE(xdmf.find("<Topology TopologyType=\"Polyvertex\" NumberOfElements=\"3\" NodesPerElement=\"1\">"
                       "<DataItem Dimensions=\"3\" NumberType=\"UInt\" Precision=\"4\" Format=\"HDF\">"
@@ -208,7 +210,10 @@ TEST(IoXdmf, StaticFilesAreWholeAndAnIdenticalOneIsKept) {
   EXPECT_NE(stamp("shapes.h5").first, s0.first);
   EXPECT_EQ(read<float>(dir / "shapes.h5", "position", H5T_NATIVE_FLOAT, 9)[3], 2.0f);
   EXPECT_EQ(read<uint32_t>(dir / "shapes.h5", "triangles", H5T_NATIVE_UINT32, 3), (std::vector<uint32_t>{0, 1, 2}));
-  w.resume({});
+  std::vector<Vec3> none;
+  ParticleFrame f;
+  f.position = &none;
+  w.write_frame(f);
   const std::string xdmf = text(w.index_path());
   EXPECT_NE(xdmf.find("<Grid Name=\"shapes\" GridType=\"Uniform\">\n<Topology TopologyType=\"Triangle\" "
                       "NumberOfElements=\"1\">"),

@@ -230,63 +230,63 @@ void XdmfWriter::resume(const std::vector<std::pair<double, size_t>>& frames) {
   }
 }
 
+// One temporal collection; each time step a spatial collection of every grid
+// (fluid, cloths, static sets): the Xdmf3 readers read only the first
+// top-level grid, so everything sits inside it.
 void XdmfWriter::write_index() const {
   std::ostringstream x;
+  x.precision(10);
   x << "<?xml version=\"1.0\" ?>\n<Xdmf Version=\"2.0\">\n<Domain>\n";
+  x << "<Grid Name=\"" << name_ << "\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
   auto polyvertex = [&](const std::string& file, size_t count) {
     x << "<Topology TopologyType=\"Polyvertex\" NumberOfElements=\"" << count << "\" NodesPerElement=\"1\">"
       << item(file, "vertices", count, 1, "UInt", 4) << "</Topology>\n";
   };
-  // a grid of 0 points is an error to ParaView's readers: frames without
-  // fluid have no fluid grid (and a run without fluid no fluid collection)
-  const bool fluid = std::any_of(frames_.begin(), frames_.end(), [](const FrameEntry& e) { return e.count > 0; });
-  if (fluid) x << "<Grid Name=\"fluid\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+  auto attr = [&](const std::string& file, const std::string& name, const std::string& set, size_t n, int cols,
+                  const char* type) {
+    x << "<Attribute Name=\"" << name << "\" AttributeType=\"" << (cols > 1 ? "Vector" : "Scalar")
+      << "\" Center=\"Node\">" << item(file, set.c_str(), n, cols, type, 4) << "</Attribute>\n";
+  };
   for (const FrameEntry& e : frames_) {
-    if (e.count == 0) continue;
-    x << "<Grid Name=\"fluid\" GridType=\"Uniform\">\n<Time Value=\"" << e.time << "\"/>\n";
-    polyvertex(e.file, e.count);
-    x << "<Geometry GeometryType=\"XYZ\">" << item(e.file, "position", e.count, 3, "Float", 4) << "</Geometry>\n";
-    auto attr = [&](bool has, const char* name, const char* kind, int cols, const char* type) {
-      if (has)
-        x << "<Attribute Name=\"" << name << "\" AttributeType=\"" << kind << "\" Center=\"Node\">"
-          << item(e.file, name, e.count, cols, type, 4) << "</Attribute>\n";
-    };
-    attr(e.velocity, "velocity", "Vector", 3, "Float");
-    attr(e.density, "density", "Scalar", 1, "Float");
-    attr(e.mass, "mass", "Scalar", 1, "Float");
-    attr(e.id, "id", "Scalar", 1, "UInt");
-    x << "</Grid>\n";
-  }
-  if (fluid) x << "</Grid>\n";
-  for (const MeshSeries& m : meshes_) {
-    x << "<Grid Name=\"" << m.name << "\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
-    for (const FrameEntry& e : frames_) {
-      x << "<Grid Name=\"" << m.name << "\" GridType=\"Uniform\">\n<Time Value=\"" << e.time << "\"/>\n";
+    x << "<Grid Name=\"frame\" GridType=\"Collection\" CollectionType=\"Spatial\">\n<Time Value=\"" << e.time
+      << "\"/>\n";
+    // a grid of 0 points is an error to ParaView's readers: a frame without
+    // fluid has no fluid grid
+    if (e.count > 0) {
+      x << "<Grid Name=\"fluid\" GridType=\"Uniform\">\n";
+      polyvertex(e.file, e.count);
+      x << "<Geometry GeometryType=\"XYZ\">" << item(e.file, "position", e.count, 3, "Float", 4) << "</Geometry>\n";
+      if (e.velocity) attr(e.file, "velocity", "velocity", e.count, 3, "Float");
+      if (e.density) attr(e.file, "density", "density", e.count, 1, "Float");
+      if (e.mass) attr(e.file, "mass", "mass", e.count, 1, "Float");
+      if (e.id) attr(e.file, "id", "id", e.count, 1, "UInt");
+      x << "</Grid>\n";
+    }
+    for (const MeshSeries& m : meshes_) {
+      x << "<Grid Name=\"" << m.name << "\" GridType=\"Uniform\">\n";
       x << "<Topology TopologyType=\"Triangle\" NumberOfElements=\"" << m.triangles << "\">"
         << item(m.name + ".h5", "triangles", m.triangles, 3, "UInt", 4) << "</Topology>\n";
       x << "<Geometry GeometryType=\"XYZ\">" << item(e.file, (m.name + "_position").c_str(), m.nodes, 3, "Float", 4)
         << "</Geometry>\n";
-      x << "<Attribute Name=\"velocity\" AttributeType=\"Vector\" Center=\"Node\">"
-        << item(e.file, (m.name + "_velocity").c_str(), m.nodes, 3, "Float", 4) << "</Attribute>\n";
-      x << "<Attribute Name=\"mass\" AttributeType=\"Scalar\" Center=\"Node\">"
-        << item(e.file, (m.name + "_mass").c_str(), m.nodes, 1, "Float", 4) << "</Attribute>\n";
+      attr(e.file, "velocity", m.name + "_velocity", m.nodes, 3, "Float");
+      attr(e.file, "mass", m.name + "_mass", m.nodes, 1, "Float");
+      x << "</Grid>\n";
+    }
+    for (const Static& st : statics_) {
+      if (st.count == 0) continue;
+      const std::string file = st.name + ".h5";
+      x << "<Grid Name=\"" << st.name << "\" GridType=\"Uniform\">\n";
+      if (st.triangles)
+        x << "<Topology TopologyType=\"Triangle\" NumberOfElements=\"" << st.triangles << "\">"
+          << item(file, "triangles", st.triangles, 3, "UInt", 4) << "</Topology>\n";
+      else
+        polyvertex(file, st.count);
+      x << "<Geometry GeometryType=\"XYZ\">" << item(file, "position", st.count, 3, "Float", 4) << "</Geometry>\n";
       x << "</Grid>\n";
     }
     x << "</Grid>\n";
   }
-  for (const Static& st : statics_) {
-    if (st.count == 0) continue;
-    const std::string file = st.name + ".h5";
-    x << "<Grid Name=\"" << st.name << "\" GridType=\"Uniform\">\n";
-    if (st.triangles)
-      x << "<Topology TopologyType=\"Triangle\" NumberOfElements=\"" << st.triangles << "\">"
-        << item(file, "triangles", st.triangles, 3, "UInt", 4) << "</Topology>\n";
-    else
-      polyvertex(file, st.count);
-    x << "<Geometry GeometryType=\"XYZ\">" << item(file, "position", st.count, 3, "Float", 4) << "</Geometry>\n";
-    x << "</Grid>\n";
-  }
-  x << "</Domain>\n</Xdmf>\n";
+  x << "</Grid>\n</Domain>\n</Xdmf>\n";
   const std::string tmp = index_ + ".tmp";
   {
     std::ofstream out(tmp, std::ios::trunc);
