@@ -7,8 +7,10 @@ step the index names, and at each one give every block points, cells (one
 per particle for a point set) and the arrays the index names, with no error
 or warning from VTK.  Exit 0 when all holds, 1 with the reasons otherwise.
 """
+import os
 import re
 import sys
+import tempfile
 
 from paraview import servermanager as sm
 from paraview import simple
@@ -76,9 +78,10 @@ def main():
         report.append(f"{reader}: {len(got)} time steps, grids {sorted(seen)}")
     vtkOutputWindow.SetInstance(console)
     errors = [l for l in log.GetOutput().splitlines() if re.search(r"ERROR|Error|Warning|WARNING", l)]
+    errors += [l for l in captured() if re.search(r"ERROR|Error|Warning|WARNING", l)]
     for line in report:
         print(line)
-    problems += [f"VTK: {l}" for l in errors]
+    problems += [f"reader message: {l}" for l in errors]
     for p in problems:
         print("paraview_check:", p)
     print(f"paraview_check: {index}: {len(times)} time steps, grids {sorted(expect)}: "
@@ -86,10 +89,38 @@ def main():
     return 1 if problems else 0
 
 
+# The xdmf2 library prints its errors ("XDMF Error in ... XdmfGrid.cxx") to
+# the process's own stdout/stderr, past VTK: both descriptors go to a file
+# while the readers run.
+_sink = tempfile.TemporaryFile(mode="w+")
+_saved = []
+
+
+def capture():
+    sys.stdout.flush(), sys.stderr.flush()
+    for fd in (1, 2):
+        _saved.append(os.dup(fd))
+        os.dup2(_sink.fileno(), fd)
+
+
+def captured():
+    """Restores stdout and stderr; the lines written to them meanwhile."""
+    sys.stdout.flush(), sys.stderr.flush()
+    for fd, saved in zip((1, 2), _saved):
+        os.dup2(saved, fd)
+        os.close(saved)
+    _saved.clear()
+    _sink.seek(0)
+    return _sink.read().splitlines()
+
+
 if __name__ == "__main__":
     console = vtkOutputWindow.GetInstance()
+    capture()
     try:
         code = main()
     finally:
         vtkOutputWindow.SetInstance(console)  # a traceback shows
+        if _saved:
+            sys.stderr.write("\n".join(captured()) + "\n")
     sys.exit(code)
