@@ -14,6 +14,7 @@
 #include <array>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -30,12 +31,19 @@ struct Result {
   std::string out;
 };
 
+// The CLI under test: the build's, or SOAK_CLI_UNDER_TEST (to show a test
+// fails on an older binary).
+std::string cli() {
+  const char* e = std::getenv("SOAK_CLI_UNDER_TEST");
+  return e && *e ? e : SOAK_CLI;
+}
+
 // stderr of the last run, one file per test process (ctest runs them in parallel)
 fs::path stderr_path() { return fs::temp_directory_path() / ("soak_cli_err_" + std::to_string(getpid()) + ".txt"); }
 
 // Runs the CLI with `args`, stdout captured, stderr to stderr_path().
 Result soak(const std::string& args) {
-  const std::string cmd = std::string(SOAK_CLI) + " " + args + " 2>" + stderr_path().string();
+  const std::string cmd = cli() + " " + args + " 2>" + stderr_path().string();
   FILE* p = popen(cmd.c_str(), "r");
   std::string out;
   std::array<char, 4096> buf;
@@ -178,7 +186,8 @@ TEST(CliRun, AKilledRunLeavesEveryFinishedFrameReadable) {
   ASSERT_GE(child, 0);
   if (child == 0) {
     const std::string o = out.string();
-    execl(SOAK_CLI, SOAK_CLI, "run", kTank.c_str(), "--quiet", "--end", "100", "--out", o.c_str(), (char*)nullptr);
+    const std::string c = cli();
+    execl(c.c_str(), c.c_str(), "run", kTank.c_str(), "--quiet", "--end", "100", "--out", o.c_str(), (char*)nullptr);
     _exit(127);
   }
   const auto t0 = std::chrono::steady_clock::now();
@@ -315,7 +324,7 @@ TEST(CliRun, AFullDiskIsAnErrorWithItsJson) {
   // frames of 6.5 kB) when its growing index passes 7 kB, mid-run
   for (const auto& [scene, limit] : {std::pair{kTank, rlim_t(4096)}, std::pair{cloth, rlim_t(7000)}}) {
     fs::remove_all(out);
-    const std::string cmd = std::string(SOAK_CLI) + " run " + scene + " --frames 10 --checkpoint-every 1 --json --out " +
+    const std::string cmd = cli() + " run " + scene + " --frames 10 --checkpoint-every 1 --json --out " +
                             out.string() + " > " + json_path + " 2> " + err_path;
     pid_t child = fork();
     ASSERT_GE(child, 0);
