@@ -235,6 +235,7 @@ TEST(IoXdmf, ResumeRemovesOnlyStaleFramesItWrote) {
   }
   std::ofstream(dir / "frames" / "frame_000009.h5.keep") << "not ours";
   std::ofstream(dir / "frames" / "frame_12.h5") << "not ours";
+  std::ofstream(dir / "frames" / "frame_000001.h5.tmp") << "cut short";
   XdmfWriter w(dir.string());
   w.resume({{0.0, 2}, {0.1, 2}});
   EXPECT_TRUE(fs::exists(dir / "frames" / "frame_000002.h5"));
@@ -242,6 +243,7 @@ TEST(IoXdmf, ResumeRemovesOnlyStaleFramesItWrote) {
   EXPECT_FALSE(fs::exists(dir / "frames" / "frame_000004.h5"));
   EXPECT_TRUE(fs::exists(dir / "frames" / "frame_000009.h5.keep"));
   EXPECT_TRUE(fs::exists(dir / "frames" / "frame_12.h5"));
+  EXPECT_FALSE(fs::exists(dir / "frames" / "frame_000001.h5.tmp"));
   EXPECT_EQ(count(text(w.index_path()), "<Time Value="), 2u);
   // a frame the index would name is missing: refused before the index changes
   const std::string before = text(w.index_path());

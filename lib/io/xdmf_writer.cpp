@@ -223,10 +223,11 @@ void XdmfWriter::resume(const std::vector<std::pair<double, size_t>>& frames) {
   std::error_code ec;
   for (const auto& e : fs::directory_iterator(fs::path(dir_) / "frames", ec)) {
     const std::string f = e.path().filename().string();
-    if (f.size() != 15 || f.rfind("frame_", 0) != 0 || f.compare(12, 3, ".h5") != 0 ||
+    const bool tmp = f.size() == 19 && f.compare(15, 4, ".tmp") == 0;  // a write cut short by a kill
+    if ((f.size() != 15 && !tmp) || f.rfind("frame_", 0) != 0 || f.compare(12, 3, ".h5") != 0 ||
         f.find_first_not_of("0123456789", 6) != 12)
       continue;
-    if (std::stoull(f.substr(6, 6)) > frames_.size()) fs::remove(e.path(), ec);
+    if (tmp || std::stoull(f.substr(6, 6)) > frames_.size()) fs::remove(e.path(), ec);
   }
 }
 

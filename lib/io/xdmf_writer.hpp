@@ -38,6 +38,7 @@ struct ParticleFrame {
 class XdmfWriter {
  public:
   // Creates `dir` (and `dir/frames`); SOAK_ERROR_IO with the path if it cannot.
+  // The index is <dir>/<name>.xdmf; the particles are the grid "fluid".
   explicit XdmfWriter(const std::string& dir, const std::string& name = "fluid");
   // A point set (boundary particles), shown in every frame.  Static files are
   // written whole (a temporary file, renamed) and an identical one is kept.
@@ -47,7 +48,7 @@ class XdmfWriter {
                          const std::vector<std::array<uint32_t, 3>>& triangles);
   // A triangle mesh whose nodes move (a cloth): the triangles are written once
   // (<name>.h5), the nodes with every frame (<name>_position, _velocity,
-  // _mass in the frame file); the index shows it as its own time series.
+  // _mass in the frame file); every frame of the index holds its grid.
   void add_mesh_series(const std::string& name, const std::vector<std::array<uint32_t, 3>>& triangles,
                        size_t nodes);
   // Appends a frame and rewrites the index; returns the frame's file.
