@@ -319,7 +319,9 @@ TEST(CliRun, AFullDiskIsAnErrorWithItsJson) {
   const fs::path out = fresh("full");
   const std::string json_path = out.string() + ".json", err_path = stderr_path().string();
   const std::string cloth = std::string(SOAK_TEST_DATA) + "/cloth_only.json";
-  ASSERT_EQ(soak("run " + kTank + " --quiet --frames 1 --out " + out.string()).code, 0) << stderr_text();  // warm cache
+  // warm the kernel caches (soak's and pocl's): under the limit only the output may fail
+  ASSERT_EQ(soak("run " + kTank + " --quiet --frames 10 --out " + out.string()).code, 0) << stderr_text();
+  ASSERT_EQ(soak("run " + cloth + " --quiet --frames 10 --out " + out.string()).code, 0) << stderr_text();
   // the tank fails at its first file (boundary.h5, 46 kB); the cloth (small
   // frames of 6.5 kB) when its growing index passes 7 kB, mid-run
   for (const auto& [scene, limit] : {std::pair{kTank, rlim_t(4096)}, std::pair{cloth, rlim_t(7000)}}) {
