@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstring>
 #include <limits>
+#include <type_traits>
 
 namespace soak {
 
@@ -506,26 +507,23 @@ std::vector<uint32_t> Dfsph::ids() const {
 
 std::vector<float> Dfsph::masses() const { return by_id(m_); }
 
+template <class F>
+void Dfsph::each_start(F&& f) {
+  // every per-particle buffer a step changes, with its copy at the step's start
+  f(start_x_, x_);
+  f(start_v_, v_);
+  f(start_m_, m_);
+  f(start_ksum_div_, kappa_sum_div_);
+  f(start_ksum_den_, kappa_sum_den_);
+  f(start_rho_, rho_);
+  f(start_id_, id_);
+}
+
 void Dfsph::mark_start() {
   const size_t cap = capacity();
-  if (start_x_.size() != cap) {
-    start_x_ = Buffer<cl_float4>(ctx_, cap, "dfsph.start_x");
-    start_v_ = Buffer<cl_float4>(ctx_, cap, "dfsph.start_v");
-    start_m_ = Buffer<cl_float>(ctx_, cap, "dfsph.start_m");
-    start_ksum_div_ = Buffer<cl_float>(ctx_, cap, "dfsph.start_kappa_sum_div");
-    start_ksum_den_ = Buffer<cl_float>(ctx_, cap, "dfsph.start_kappa_sum_den");
-    start_rho_ = Buffer<cl_float>(ctx_, cap, "dfsph.start_rho");
-    start_id_ = Buffer<cl_uint>(ctx_, cap, "dfsph.start_id");
-  }
-  if (n_) {
-    start_x_.copy_from(x_, n_);
-    start_v_.copy_from(v_, n_);
-    start_m_.copy_from(m_, n_);
-    start_ksum_div_.copy_from(kappa_sum_div_, n_);
-    start_ksum_den_.copy_from(kappa_sum_den_, n_);
-    start_rho_.copy_from(rho_, n_);
-    start_id_.copy_from(id_, n_);
-  }
+  if (start_x_.size() != cap)
+    each_start([&](auto& start, auto&) { start = std::decay_t<decltype(start)>(ctx_, cap, "dfsph.step_start"); });
+  if (n_) each_start([&](auto& start, auto& b) { start.copy_from(b, n_); });
   start_ = {n_, steps_, unconverged_streak_, next_id_, last_max_speed_, speed_limit_, dt_, true};
 }
 
@@ -538,15 +536,7 @@ void Dfsph::restore_start() {
   last_max_speed_ = start_.last_max_speed;
   speed_limit_ = start_.speed_limit;
   dt_ = start_.dt;
-  if (n_) {
-    x_.copy_from(start_x_, n_);
-    v_.copy_from(start_v_, n_);
-    m_.copy_from(start_m_, n_);
-    kappa_sum_div_.copy_from(start_ksum_div_, n_);
-    kappa_sum_den_.copy_from(start_ksum_den_, n_);
-    rho_.copy_from(start_rho_, n_);
-    id_.copy_from(start_id_, n_);
-  }
+  if (n_) each_start([&](auto& start, auto& b) { b.copy_from(start, n_); });
 }
 
 using namespace bytes;

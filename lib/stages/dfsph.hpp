@@ -232,6 +232,8 @@ class Dfsph {
   Buffer<cl_float4> start_x_, start_v_;
   Buffer<cl_float> start_m_, start_ksum_div_, start_ksum_den_, start_rho_;
   Buffer<cl_uint> start_id_;
+  template <class F>
+  void each_start(F&& f);
   Scan scan_;
   Buffer<cl_float4> x_, v_, tmp4_, gb_, pair_grad_;  // gb: sum_k psi_k gradW_ik, fixed within a step
   size_t porous_set_ = 0;
