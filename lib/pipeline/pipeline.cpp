@@ -126,8 +126,85 @@ std::vector<Point> porous_points(const ClothSpec& c, float spacing) {
     }
   } catch (const std::out_of_range&) {
     // a bad mesh: build_cloth names the triangle
+  } catch (const Error& e) {
+    fail(e.status(), c.label + ": " + e.what());
   }
   return out;
+}
+
+std::string count_text(double n, const char* format = nullptr) {
+  char b[32];
+  std::snprintf(b, sizeof b, format ? format : n < 1e15 ? "%.0f" : "%.3g", n);
+  return b;
+}
+
+// Every particle, sample and node a solver would hold, counted before anything
+// is sampled or allocated, so a scene beyond the limit is refused at once,
+// naming the element that crosses it and the keys that size it.
+void check_budget(const SceneSpec& s) {
+  const double limit = double(s.max_particles ? s.max_particles : kDefaultMaxParticles);
+  double total = 0;
+  auto add = [&](double n, const std::string& who, const char* what, const char* keys) {
+    total += n;
+    if (!(total <= limit))
+      fail(SOAK_ERROR_SCENE, who + ": " + count_text(n) + " " + what + " bring the scene to " + count_text(total) +
+                                 " particles, samples and nodes, above the limit of " + count_text(limit) +
+                                 " (max_particles): " + keys);
+  };
+  const FluidSpec& fs = s.fluid;
+  const double r = fs.radius, spacing = fs.boundary_spacing > 0 ? fs.boundary_spacing : r;
+  if (s.has_fluid) {
+    double blocks = 0;
+    for (const BlockSpec& b : s.blocks) {
+      double n = 1;
+      for (int a = 0; a < 3; ++a) n *= std::max(1.0, std::floor((double(b.max[a]) - b.min[a]) / (2 * r) * (1 + 1e-6)));
+      add(n, b.label, "particles", "raise fluid.particle_radius or shrink the block");
+      blocks += n;
+    }
+    if (fs.capacity > blocks)
+      add(fs.capacity - blocks, "fluid.capacity", "particles of room beyond the blocks'", "lower fluid.capacity");
+    for (const EmitterSpec& e : s.emitters)
+      add(Lifecycle::disc_count(e, fs.radius) * (fs.capacity ? 1 : Lifecycle::discs(e, fs.radius, s.dt)), e.label,
+          "particles emitted over its window",
+          "shrink its radius, shorten its window (start, end) or slow it (speed), raise fluid.particle_radius, or "
+          "give fluid.capacity");
+    const char* coarser = "coarsen fluid.boundary_spacing (0: fluid.particle_radius) or shrink the shape";
+    for (const BoundarySpec& b : s.boundaries) {
+      double n = 0;
+      if (b.shape == Shape::Box) {
+        float lo[3], hi[3];
+        const float g = b.container ? kWallOffset * fs.radius : 0.0f;
+        for (int a = 0; a < 3; ++a) lo[a] = b.min[a] - g, hi[a] = b.max[a] + g;
+        n = count_box(lo, hi, spacing);
+      } else if (b.shape == Shape::Sphere) {
+        n = count_sphere(b.radius, spacing);
+      } else if (b.shape == Shape::Plane) {
+        n = count_plane(b.u.data(), b.v.data(), spacing);
+      } else {
+        n = count_triangles(b.vertices, b.triangles, spacing);
+      }
+      add(n, b.label, "boundary samples", coarser);
+    }
+  }
+  for (const ClothSpec& c : s.cloths) {
+    add(c.grid ? double(c.nu) * c.nv : double(c.vertices.size()), c.label, "nodes",
+        "give the cloth fewer nodes (grid.nodes or a coarser mesh)");
+    if (!s.has_fluid) continue;
+    const double ps = kPorousSpacing * r;
+    double n = 0;
+    if (c.grid) {  // make_grid_mesh's faces: 2 per cell, all of one size
+      Point o{}, ou{}, ouv{};
+      for (int a = 0; a < 3; ++a)
+        ou[a] = c.u[a] / float(c.nu - 1), ouv[a] = ou[a] + c.v[a] / float(c.nv - 1);
+      n = 2.0 * (c.nu - 1) * (c.nv - 1) * porous_face_count(o, ou, ouv, ps);
+    } else {
+      for (const auto& t : c.triangles)
+        if (t[0] < c.vertices.size() && t[1] < c.vertices.size() && t[2] < c.vertices.size())
+          n += porous_face_count(c.vertices[t[0]], c.vertices[t[1]], c.vertices[t[2]], ps);
+    }
+    add(n, c.label, "porous particles (1.5 fluid.particle_radius apart)",
+        "raise fluid.particle_radius or make the cloth smaller");
+  }
 }
 
 constexpr char kMagic[8] = {'S', 'O', 'A', 'K', 'C', 'K', 'P', 'T'};
@@ -199,6 +276,7 @@ Pipeline::Pipeline(Context& ctx, const SceneSpec& scene)
     fail(SOAK_ERROR_SCENE, scene.cloths[1].label +
                                ": a scene with fluid couples one cloth (" + std::to_string(scene.cloths.size()) +
                                " given); more than one is not supported yet");
+  check_budget(scene);
   if (scene.has_fluid) build_fluid(scene);
   for (const ClothSpec& c : scene.cloths) build_cloth(c);
 }
@@ -290,6 +368,11 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
   const FluidSpec& fs = scene.fluid;
   const float r = fs.radius, h = 4.0f * r;
   const float spacing = fs.boundary_spacing > 0 ? fs.boundary_spacing : r;
+  const float m0 = fs.rest_density * 8.0f * r * r * r;  // every particle's mass
+  if (!(m0 > 0) || !std::isfinite(m0))
+    fail(SOAK_ERROR_SCENE, "fluid.particle_radius: a particle's mass, fluid.rest_density (2r)^3 = " +
+                               count_text(double(fs.rest_density) * 8.0 * r * r * r, "%.3g") +
+                               " kg, is not a positive float: raise fluid.particle_radius or fluid.rest_density");
 
   // boundaries, sampled on the host once
   const BoundarySpec* container = nullptr;
@@ -299,7 +382,12 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
       if (container) fail(SOAK_ERROR_SCENE, b.label + ": a scene has at most one container (" + container->label + ")");
       container = &b;
     }
-    std::vector<Point> pts = sample(b, r, spacing);
+    std::vector<Point> pts;
+    try {
+      pts = sample(b, r, spacing);
+    } catch (const Error& e) {
+      fail(e.status(), b.label + ": " + e.what());
+    }
     boundary_points_.insert(boundary_points_.end(), pts.begin(), pts.end());
     if (b.shape == Shape::Box && !b.container) {
       obstacles.push_back(cl_float4{{b.min[0], b.min[1], b.min[2], 1.0f}});
@@ -414,7 +502,6 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
     fail(SOAK_ERROR_SCENE, "fluid.capacity (" + std::to_string(cap) + ") is below the " + std::to_string(x.size()) +
                                " particles the blocks hold");
   if (cap > 0xFFFFFFF0ull) fail(SOAK_ERROR_SCENE, "more than 2^32 fluid particles");
-  const float m0 = fs.rest_density * 8.0f * r * r * r;
   fluid_->set_particles(x, v, std::vector<float>(x.size(), m0), size_t(cap));
   fluid_->set_clock(&clock_);
   if (open) lifecycle_ = std::make_unique<Lifecycle>(ctx, *fluid_, scene.emitters, r, m0, lo, hi);

@@ -64,7 +64,12 @@ struct ClothSpec {
   std::string label;
 };
 
+// The most particles, boundary samples and cloth nodes a solver holds when
+// soak_scene_desc.max_particles is 0.
+constexpr uint64_t kDefaultMaxParticles = 30000000;
+
 struct SceneSpec {
+  uint64_t max_particles = 0;  // 0: kDefaultMaxParticles
   Vec3f gravity{0, 0, -9.81f};
   Vec3f domain_min{}, domain_max{};  // equal: fitted
   float dt = 1e-3f, cfl = 0;

@@ -23,7 +23,47 @@ int intervals(double length, double spacing) {
   return std::max(1, int(n));
 }
 
+// intervals() without its limit, for counting
+double spans(double length, double spacing) { return std::max(1.0, std::ceil(length / spacing * (1.0 - 1e-6))); }
+double length3(const double* d) { return std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]); }
+
 }  // namespace
+
+double count_box(const float lo[3], const float hi[3], double spacing) {
+  double n[3];
+  for (int a = 0; a < 3; ++a) n[a] = spans(double(hi[a]) - lo[a], spacing);
+  return (n[0] + 1) * (n[1] + 1) * (n[2] + 1) - std::max(0.0, n[0] - 1) * std::max(0.0, n[1] - 1) * std::max(0.0, n[2] - 1);
+}
+
+double count_sphere(float radius, double spacing) {
+  return std::max(1.0, std::round(4 * 3.14159265358979323846 * double(radius) * radius / (spacing * spacing)));
+}
+
+double count_plane(const float u[3], const float v[3], double spacing) {
+  const double du[3] = {u[0], u[1], u[2]}, dv[3] = {v[0], v[1], v[2]};
+  return (spans(length3(du), spacing) + 1) * (spans(length3(dv), spacing) + 1);
+}
+
+double count_triangles(const std::vector<Point>& vertices, const std::vector<std::array<uint32_t, 3>>& triangles,
+                       double spacing) {
+  // edges, plus rows of interior points: about area / spacing^2 and one per row more
+  double total = 0;
+  for (const auto& t : triangles) {
+    double e[3][3], len[3];
+    for (int k = 0; k < 3; ++k) {
+      const Point &p = vertices.at(t[k]), &q = vertices.at(t[(k + 1) % 3]);
+      for (int a = 0; a < 3; ++a) e[k][a] = double(q[a]) - p[a];
+      len[k] = length3(e[k]);
+    }
+    const double c[3] = {e[0][1] * e[2][2] - e[0][2] * e[2][1], e[0][2] * e[2][0] - e[0][0] * e[2][2],
+                         e[0][0] * e[2][1] - e[0][1] * e[2][0]};
+    const double area = 0.5 * length3(c), longest = std::max({len[0], len[1], len[2]});
+    const double rows = longest > 0 ? spans(2 * area / longest, spacing) : 1;
+    total += spans(len[0], spacing) + spans(len[1], spacing) + spans(len[2], spacing) + 3 +
+             area / (spacing * spacing) + rows;
+  }
+  return total;
+}
 
 std::vector<Point> sample_plane(const float o[3], const float u[3], const float v[3], float spacing) {
   check_spacing(spacing, "plane");

@@ -27,6 +27,15 @@ std::vector<Point> sample_plane(const float origin[3], const float u[3], const f
 std::vector<Point> sample_triangles(const std::vector<Point>& vertices,
                                     const std::vector<std::array<uint32_t, 3>>& triangles, float spacing);
 
+// How many points the samplers above make (meshes: an upper bound before the
+// welding), computed without sampling, so a solver can refuse a scene that
+// would not fit before it allocates.  Doubles: the counts can pass 2^64.
+double count_box(const float lo[3], const float hi[3], double spacing);
+double count_sphere(float radius, double spacing);
+double count_plane(const float u[3], const float v[3], double spacing);
+double count_triangles(const std::vector<Point>& vertices, const std::vector<std::array<uint32_t, 3>>& triangles,
+                       double spacing);
+
 class Boundary {
  public:
   // Adds a point set named "boundary" to `ns` and links it to itself.

@@ -7,6 +7,31 @@
 
 namespace soak {
 
+namespace {
+// sample_porous's subdivisions of a face: about one sample per spacing^2 of
+// area (n^2 = area / spacing^2), and no fewer than one per two spacings along
+// the longest edge (slivers)
+double subdivisions(const Point& a, const Point& b, const Point& c, double spacing) {
+  double longest = 0;
+  const Point* v[3] = {&a, &b, &c};
+  for (int k = 0; k < 3; ++k) {
+    const Point &p = *v[k], &q = *v[(k + 1) % 3];
+    longest = std::max(longest, std::sqrt(double(p[0] - q[0]) * (p[0] - q[0]) + double(p[1] - q[1]) * (p[1] - q[1]) +
+                                          double(p[2] - q[2]) * (p[2] - q[2])));
+  }
+  const double e1[3] = {double(b[0]) - a[0], double(b[1]) - a[1], double(b[2]) - a[2]};
+  const double e2[3] = {double(c[0]) - a[0], double(c[1]) - a[1], double(c[2]) - a[2]};
+  const double cr[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
+  const double area = 0.5 * std::sqrt(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]);
+  return std::ceil(std::max(std::sqrt(area), 0.5 * longest) / spacing * (1 - 1e-9));
+}
+}  // namespace
+
+double porous_face_count(const Point& a, const Point& b, const Point& c, double spacing) {
+  const double n = std::max(1.0, subdivisions(a, b, c, spacing));
+  return n * n;
+}
+
 std::vector<PorousSample> sample_porous(const ClothMesh& mesh, float spacing, double* margin) {
   if (margin) *margin = 0;
   if (!(spacing > 0.0f) || !std::isfinite(spacing))
@@ -14,21 +39,11 @@ std::vector<PorousSample> sample_porous(const ClothMesh& mesh, float spacing, do
   std::vector<PorousSample> out;
   for (uint32_t f = 0; f < mesh.triangles.size(); ++f) {
     const auto& t = mesh.triangles[f];
-    double longest = 0;
-    for (int k = 0; k < 3; ++k) {
-      const Point &a = mesh.vertices.at(t[k]), &b = mesh.vertices.at(t[(k + 1) % 3]);
-      longest = std::max(longest, std::sqrt(double(a[0] - b[0]) * (a[0] - b[0]) + double(a[1] - b[1]) * (a[1] - b[1]) +
-                                            double(a[2] - b[2]) * (a[2] - b[2])));
-    }
     const Point &a = mesh.vertices.at(t[0]), &b = mesh.vertices.at(t[1]), &c = mesh.vertices.at(t[2]);
-    const double e1[3] = {double(b[0]) - a[0], double(b[1]) - a[1], double(b[2]) - a[2]};
-    const double e2[3] = {double(c[0]) - a[0], double(c[1]) - a[1], double(c[2]) - a[2]};
-    const double cr[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
-    const double area = 0.5 * std::sqrt(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]);
-    // about one sample per spacing^2 of area (n^2 = area / spacing^2), and no
-    // fewer than one per two spacings along the longest edge (slivers)
-    const double nd = std::ceil(std::max(std::sqrt(area), 0.5 * longest) / spacing * (1 - 1e-9));
-    if (nd > 4096) fail(SOAK_ERROR_INVALID_ARGUMENT, "porous particles: more than 4096 subdivisions of face " + std::to_string(f));
+    const double nd = subdivisions(a, b, c, spacing);
+    if (nd > 4096)
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "porous particles: more than 4096 subdivisions of face " + std::to_string(f) +
+                                            " (it is over 4096 porous spacings, 1.5 fluid.particle_radius, across)");
     const int n = std::max(1, int(nd));
     if (margin) {  // a sub-triangle is the face scaled by 1/n: its vertices lie 2/3 of a median from the centroid
       double med = 0;

@@ -25,6 +25,8 @@ struct PorousSample {
 // inside the face, none shared between faces, every point of a regular
 // sheet within one spacing of one.
 std::vector<PorousSample> sample_porous(const ClothMesh& mesh, float spacing, double* margin = nullptr);
+// sample_porous's count for the face (a, b, c), without sampling: n^2.
+double porous_face_count(const Point& a, const Point& b, const Point& c, double spacing);
 // margin (if given): the farthest any point of a face lies from the porous
 // particle of its own sub-triangle (2/3 of the longest median of the face,
 // over n), over the faces at rest.

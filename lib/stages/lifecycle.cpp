@@ -46,6 +46,10 @@ std::vector<Point> Lifecycle::disc(const EmitterSpec& e, float r) {
   const double b[3] = {d[1] * a[2] - d[2] * a[1], d[2] * a[0] - d[0] * a[2], d[0] * a[1] - d[1] * a[0]};
   // lattice sites of spacing 2r whose particle lies within the nozzle
   const double dx = 2.0 * r, reach = std::max(0.0, double(e.radius) - r);
+  // the int lattice index below stays far from overflow (solvers check disc_count first)
+  if (!(reach / dx < 1e5))
+    fail(SOAK_ERROR_INVALID_ARGUMENT, e.label + ": the nozzle radius " + std::to_string(e.radius) +
+                                          " m is more than 1e5 particle diameters (2 fluid.particle_radius)");
   const int k = int(std::floor(reach / dx)) + 1;
   std::vector<Point> out;
   for (int j = -k; j <= k; ++j)
@@ -57,13 +61,19 @@ std::vector<Point> Lifecycle::disc(const EmitterSpec& e, float r) {
   return out;
 }
 
-uint64_t Lifecycle::max_emitted(const std::vector<EmitterSpec>& emitters, float r, double dt_max) {
+double Lifecycle::disc_count(const EmitterSpec& e, float r) {
+  const double k = std::max(0.0, double(e.radius) - r) / (2.0 * r) + 1;  // lattice sites within the disc, and its rim
+  return 3.14159265358979323846 * k * k;
+}
+
+double Lifecycle::discs(const EmitterSpec& e, float r, double dt_max) {
   // the jet can run one step past its window: (end - start + dt) speed / 2r discs, plus the first
+  return std::floor((double(e.end) - e.start + dt_max) * e.speed / (2.0 * r)) + 2;
+}
+
+uint64_t Lifecycle::max_emitted(const std::vector<EmitterSpec>& emitters, float r, double dt_max) {
   double total = 0;
-  for (const EmitterSpec& e : emitters) {
-    const double discs = std::floor((double(e.end) - e.start + dt_max) * e.speed / (2.0 * r)) + 2;
-    total += discs * double(disc(e, r).size());
-  }
+  for (const EmitterSpec& e : emitters) total += discs(e, r, dt_max) * double(disc(e, r).size());
   if (!(total < 4.0e9))
     fail(SOAK_ERROR_SCENE, "the emitters would add more than 4e9 particles over their lifetime (" +
                                std::to_string(total) + "); shorten them or give fluid.capacity");

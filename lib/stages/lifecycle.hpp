@@ -21,6 +21,10 @@ class Lifecycle {
 
   // Disc of one nozzle: offsets from its centre, square lattice 2r, within radius.
   static std::vector<Point> disc(const EmitterSpec& e, float r);
+  // disc()'s size, an upper bound computed without making it
+  static double disc_count(const EmitterSpec& e, float r);
+  // Discs a nozzle emits at most over its window with steps up to dt_max.
+  static double discs(const EmitterSpec& e, float r, double dt_max);
   // Particles the emitters add over their lifetime with steps up to dt_max
   // (an upper bound: capacity).  More than 4e9 is SOAK_ERROR_SCENE.
   static uint64_t max_emitted(const std::vector<EmitterSpec>& emitters, float r, double dt_max);
