@@ -8,6 +8,7 @@
 
 #include <soak/soak.h>
 
+#include <cstddef>
 #include <cstring>
 #include <memory>
 #include <new>
@@ -22,6 +23,7 @@ struct soak_context {
   soak_log_fn log_callback = nullptr;
   void* log_user = nullptr;
   soak_log_level log_level = SOAK_LOG_WARNING;
+  uint64_t live_scenes = 0, live_solvers = 0;  // soak_context_destroy refuses while any lives
 
   const char* error_text() const {
     return message_lost ? "out of host memory while recording the error message" : last_error.c_str();
@@ -49,28 +51,60 @@ struct soak_context {
 
 namespace soak::api {
 
-// Copies a caller's input struct: struct_size must cover at least `min_size`
-// bytes (the first published layout) and at most what this library knows.
+// The first published layout of each ABI struct ends with this field: a
+// caller compiled against it passes at least this struct_size (frozen: never
+// change a line here; add a struct's fields at its end).
 template <class T>
-T copy_in(const T* src, size_t min_size, const char* what) {
+struct Layout;
+#define SOAK_FIRST_LAYOUT(T, last)                                            \
+  template <>                                                                 \
+  struct Layout<T> {                                                          \
+    static constexpr size_t first = offsetof(T, last) + sizeof(T::last);      \
+  }
+SOAK_FIRST_LAYOUT(soak_device_info, driver_version);
+SOAK_FIRST_LAYOUT(soak_context_desc, cache_dir);
+SOAK_FIRST_LAYOUT(soak_context_stats, device_bytes_peak);
+SOAK_FIRST_LAYOUT(soak_neighbor_bench_desc, density_out);
+SOAK_FIRST_LAYOUT(soak_neighbor_bench_result, device_bytes);
+SOAK_FIRST_LAYOUT(soak_scene_desc, cfl);  // max_particles came later
+SOAK_FIRST_LAYOUT(soak_fluid_desc, max_unconverged_steps);
+SOAK_FIRST_LAYOUT(soak_fluid_block_desc, label);
+SOAK_FIRST_LAYOUT(soak_boundary_desc, label);
+SOAK_FIRST_LAYOUT(soak_emitter_desc, label);
+SOAK_FIRST_LAYOUT(soak_cloth_desc, label);
+SOAK_FIRST_LAYOUT(soak_step_info, particles);
+SOAK_FIRST_LAYOUT(soak_solver_stats, reserved0);
+SOAK_FIRST_LAYOUT(soak_particles, ids);
+SOAK_FIRST_LAYOUT(soak_cloth_state, triangles);
+#undef SOAK_FIRST_LAYOUT
+
+// Copies a caller's input struct: struct_size from the first published layout
+// up to this library's; fields past the caller's struct_size take the values
+// `init` (the struct's _init()) gives them.
+template <class T>
+T copy_in(const T* src, void (*init)(T*), const char* what) {
   if (!src) fail(SOAK_ERROR_INVALID_ARGUMENT, std::string(what) + " is NULL");
-  uint32_t n = src->struct_size;
-  if (n < min_size || n > sizeof(T))
+  const uint32_t n = src->struct_size;
+  if (n < Layout<T>::first || n > sizeof(T))
     fail(SOAK_ERROR_INVALID_ARGUMENT, std::string(what) + "->struct_size is " + std::to_string(n) + ", expected " +
-                                          std::to_string(sizeof(T)) + " (use its _init() function)");
-  T out{};
+                                          std::to_string(Layout<T>::first) + " to " + std::to_string(sizeof(T)) +
+                                          " (use its _init() function)");
+  T out;
+  init(&out);
   std::memcpy(&out, src, n);
   return out;
 }
 
-// Writes an output struct up to the caller's struct_size (kept as theirs).
+// Writes an output struct up to the caller's struct_size (kept as theirs),
+// which must cover the first published layout.
 template <class T>
-void copy_out(T* dst, const T& value, size_t min_size, const char* what) {
+void copy_out(T* dst, const T& value, const char* what) {
   if (!dst) fail(SOAK_ERROR_INVALID_ARGUMENT, std::string(what) + " is NULL");
-  uint32_t n = dst->struct_size;
-  if (n < min_size)
+  const uint32_t n = dst->struct_size;
+  if (n < Layout<T>::first)
     fail(SOAK_ERROR_INVALID_ARGUMENT, std::string(what) + "->struct_size is " + std::to_string(n) +
-                                          ", too small (use its _init() function)");
+                                          ", too small (at least " + std::to_string(Layout<T>::first) +
+                                          "; use its _init() function)");
   size_t bytes = n < sizeof(T) ? n : sizeof(T);
   std::memcpy(dst, &value, bytes);
   dst->struct_size = n;
