@@ -350,7 +350,7 @@ TEST_F(SolverTest, JetOutflowBudgetClosesAndTunnellingIsCaught) {
   EXPECT_GT(st.particles_removed, 10u);  // the splash leaves the open domain
   EXPECT_EQ(st.particles_active, st.particles_emitted - st.particles_removed);
   // equal masses summed in double: the budget closes exactly
-  EXPECT_EQ(st.mass_active + st.mass_left_domain, st.mass_initial + st.mass_emitted);
+  EXPECT_EQ(st.mass_active + st.mass_left_domain, st.mass_initial + st.mass_from_nozzles);
   State s = state(v);
   for (size_t i = 1; i < s.id.size(); ++i) ASSERT_LT(s.id[i - 1], s.id[i]);
 
@@ -485,4 +485,110 @@ TEST_F(SolverTest, ClothOnlySceneHangsFromItsPinsAndCheckpoints) {
   soak_solver* none = nullptr;
   EXPECT_EQ(soak_solver_create(ctx_, s, &none), SOAK_ERROR_INVALID_ARGUMENT);
   EXPECT_TRUE(contains(err(), "cloths[0]") && contains(err(), "node 500 does not exist")) << err();
+}
+
+// A caller compiled against the first published soak_scene_desc (0.1, before
+// max_particles) keeps working: its smaller struct_size is accepted and the
+// later field takes its default (30 000 000, which then refuses a block of
+// 3.2e7 particles at once, before sampling it).  Smaller still is refused.
+TEST_F(SolverTest, ACallerOfTheFirstSceneLayoutGetsTheDefaultsOfLaterFields) {
+  struct scene_desc_0_1 {  // include/soak/soak.h of 0.1.0
+    uint32_t struct_size;
+    float gravity[3], domain_min[3], domain_max[3];
+    float time_step, cfl;
+  };
+  static_assert(sizeof(scene_desc_0_1) == 48, "0.1's layout");
+  static_assert(sizeof(soak_scene_desc) > sizeof(scene_desc_0_1), "this header's is larger");
+  Expect e;
+  scene_desc_0_1 old;
+  std::memset(&old, 0, sizeof old);
+  old.struct_size = sizeof old;
+  old.gravity[2] = -9.81f;
+  old.time_step = 1e-3f;
+  soak_scene* s = nullptr;
+  ASSERT_EQ(soak_scene_create(ctx_, reinterpret_cast<const soak_scene_desc*>(&old), &s), SOAK_OK) << err();
+  scenes_.push_back(s);
+  soak_fluid_desc f = fluid();
+  ASSERT_EQ(soak_scene_set_fluid(s, &f), SOAK_OK) << err();
+  const float lo[3] = {0, 0, 0}, hi[3] = {4, 4, 2};  // 400 x 400 x 200 particles
+  block(s, lo, hi);
+  soak_solver* v = nullptr;
+  EXPECT_EQ(soak_solver_create(ctx_, s, &v), SOAK_ERROR_SCENE);
+  EXPECT_EQ(v, nullptr);
+  EXPECT_TRUE(contains(err(), "fluid block 0: 32000000 particles bring the scene to 32000000 particles, samples and "
+                              "nodes, above the limit of 30000000 (max_particles)"))
+      << err();
+
+  old.struct_size = sizeof old - 4;
+  soak_scene* t = nullptr;
+  EXPECT_EQ(soak_scene_create(ctx_, reinterpret_cast<const soak_scene_desc*>(&old), &t), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "desc->struct_size is 44, expected 48 to " + std::to_string(sizeof(soak_scene_desc))))
+      << err();
+}
+
+// max_particles bounds the cloth's nodes and the porous particles too.
+TEST_F(SolverTest, MaxParticlesBoundsClothNodes) {
+  Expect e;
+  soak_scene_desc d;
+  soak_scene_desc_init(&d);
+  d.max_particles = 99;
+  soak_scene* s = nullptr;
+  ASSERT_EQ(soak_scene_create(ctx_, &d, &s), SOAK_OK) << err();
+  scenes_.push_back(s);
+  soak_cloth_desc c;
+  soak_cloth_desc_init(&c);
+  c.u[0] = 1, c.v[1] = 1;
+  c.grid_nu = c.grid_nv = 10;
+  c.label = "sheet";
+  ASSERT_EQ(soak_scene_add_cloth(s, &c), SOAK_OK) << err();
+  soak_solver* v = nullptr;
+  EXPECT_EQ(soak_solver_create(ctx_, s, &v), SOAK_ERROR_SCENE);
+  EXPECT_TRUE(contains(err(), "sheet: 100 nodes bring the scene to 100")) << err();
+}
+
+// As sqlite3_close returns SQLITE_BUSY: a context refuses to be destroyed
+// while a scene or solver made with it lives, and stays usable.
+TEST_F(SolverTest, AContextWithLiveScenesOrSolversRefusesToBeDestroyed) {
+  soak_context_desc d;
+  soak_context_desc_init(&d);
+  soak_context* mine = nullptr;
+  ASSERT_EQ(soak_context_create(&d, &mine), SOAK_OK);
+  soak_scene_desc sd;
+  soak_scene_desc_init(&sd);
+  soak_scene* s = nullptr;
+  ASSERT_EQ(soak_scene_create(mine, &sd, &s), SOAK_OK) << soak_context_last_error(mine);
+  soak_cloth_desc c;
+  soak_cloth_desc_init(&c);
+  c.u[0] = 0.1f, c.v[1] = 0.1f;
+  c.grid_nu = c.grid_nv = 3;
+  ASSERT_EQ(soak_scene_add_cloth(s, &c), SOAK_OK) << soak_context_last_error(mine);
+  soak_solver* v = nullptr;
+  ASSERT_EQ(soak_solver_create(mine, s, &v), SOAK_OK) << soak_context_last_error(mine);
+
+  EXPECT_EQ(soak_context_destroy(mine), SOAK_ERROR_BUSY);
+  EXPECT_TRUE(contains(soak_context_last_error(mine), "1 scenes and 1 solvers of this context still live"))
+      << soak_context_last_error(mine);
+  EXPECT_STREQ(soak_status_name(SOAK_ERROR_BUSY), "SOAK_ERROR_BUSY");
+  soak_scene_destroy(s);  // a solver does not need its scene
+  EXPECT_EQ(soak_solver_step(v, nullptr), SOAK_OK) << soak_context_last_error(mine);
+  EXPECT_EQ(soak_context_destroy(mine), SOAK_ERROR_BUSY);
+  EXPECT_TRUE(contains(soak_context_last_error(mine), "0 scenes and 1 solvers")) << soak_context_last_error(mine);
+  soak_solver_destroy(v);
+  EXPECT_EQ(soak_context_destroy(mine), SOAK_OK);
+}
+
+// Getters take const handles; the stage count is a call, not an enum value.
+TEST_F(SolverTest, GettersTakeConstHandlesAndTheStageCountIsAGetter) {
+  const soak_solver* v = solver(tank());
+  soak_solver_stats st = stats(const_cast<soak_solver*>(v));
+  EXPECT_EQ(soak_solver_get_stats(v, &st), SOAK_OK) << err();
+  uint32_t n = 0;
+  EXPECT_EQ(soak_solver_cloth_count(v, &n), SOAK_OK);
+  size_t bytes = 0;
+  EXPECT_EQ(soak_solver_checkpoint_size(v, &bytes), SOAK_OK);
+  EXPECT_GT(bytes, 0u);
+  EXPECT_EQ(soak_stage_count(), 9u);
+  EXPECT_LE(soak_stage_count(), uint32_t(SOAK_STAGE_SLOTS));
+  EXPECT_STREQ(soak_stage_name(soak_stage_count() - 1), "coupling");
+  EXPECT_EQ(soak_stage_name(soak_stage_count()), nullptr);
 }

@@ -9,7 +9,18 @@
  *  - enums are 32-bit with explicit values that are never reused;
  *  - inputs are copied before a call returns; arrays are in the caller's order;
  *  - the library keeps no global state, never exits, aborts or prints;
- *  - a context is used by one thread at a time.
+ *  - lifetimes: a context outlives its scenes and solvers (soak_context_destroy
+ *    refuses while any lives, as sqlite3_close returns SQLITE_BUSY); a solver
+ *    copies what it needs, so its scene may be destroyed first;
+ *  - threads: a context, its scenes and its solvers are used by one thread at
+ *    a time (no two calls on them may overlap); different contexts are
+ *    independent; soak_status_name, soak_version_*, soak_stage_* and
+ *    soak_devices_list may be called from any thread at any time;
+ *  - getters take const handles: they change no simulation state (only the
+ *    context's last error);
+ *  - counts: what a solver holds (particles, boundary samples, nodes) and
+ *    array capacities are uint32_t in descs, arrays and soak_step_info;
+ *    soak_solver_stats reports counts, and run totals, as uint64_t.
  */
 #ifndef SOAK_SOAK_H
 #define SOAK_SOAK_H
@@ -58,7 +69,8 @@ enum {
   SOAK_ERROR_NUMERICAL = -9,
   SOAK_ERROR_VERSION_MISMATCH = -10,
   SOAK_ERROR_INTERNAL = -11,
-  SOAK_ERROR_CONTEXT_FAILED = -12 /* the context failed to initialise; see last error */
+  SOAK_ERROR_CONTEXT_FAILED = -12, /* the context failed to initialise; see last error */
+  SOAK_ERROR_BUSY = -13            /* the context still has scenes or solvers (soak_context_destroy) */
 };
 
 /* Stable upper-case name of a status ("SOAK_ERROR_NO_DEVICE"); "SOAK_UNKNOWN_STATUS" otherwise. */
@@ -162,7 +174,10 @@ static inline void soak_context_desc_init(soak_context_desc* desc) {
  * read soak_context_last_error() from it, then destroy it.  Every other call on
  * a failed context returns SOAK_ERROR_CONTEXT_FAILED. */
 SOAK_API soak_status soak_context_create(const soak_context_desc* desc, soak_context** out);
-SOAK_API void soak_context_destroy(soak_context* ctx); /* NULL is a no-op */
+/* Destroys the context: SOAK_OK (NULL is a no-op).  SOAK_ERROR_BUSY, and the
+ * context stays valid, while a scene or solver made with it lives: destroy
+ * them first. */
+SOAK_API soak_status soak_context_destroy(soak_context* ctx);
 
 /* Message of the last error or warning on this context ("" if none): what
  * failed, in which call, and the detail (OpenCL error name, build log, bad
@@ -244,11 +259,18 @@ typedef struct soak_scene_desc {
   /* Search domain.  A fluid particle whose position leaves it is removed and
    * its mass booked as "left the domain" (outflow).  min == max on every axis
    * (the _init() default): the bounding box of the scene's fluid, boundaries
-   * and emitter paths, grown by 4 support radii. */
+   * and nozzle positions, and each cloth with its size on every side (room
+   * to sag), grown by 4 support radii. */
   float domain_min[3];
   float domain_max[3];
   float time_step;       /* s: the fixed step, or with cfl > 0 the largest one; _init(): 1e-3 */
   float cfl;             /* > 0: dt (v_max + |g| dt) <= cfl * 2r each step; 0: fixed step */
+  /* Added after the first layout (0.1).  The most fluid particles (the
+   * capacity), boundary samples, porous particles and cloth nodes a solver
+   * may hold, counted before anything is sampled: soak_solver_create refuses
+   * a larger scene with SOAK_ERROR_SCENE, naming the element that crosses
+   * it.  0: 30 000 000. */
+  uint32_t max_particles;
 } soak_scene_desc;
 
 static inline void soak_scene_desc_init(soak_scene_desc* d) {
@@ -398,11 +420,13 @@ enum {
   SOAK_STAGE_INTEGRATE = 5,   /* health checks, advection */
   SOAK_STAGE_LIFECYCLE = 6,   /* emission and removal */
   SOAK_STAGE_CLOTH = 7,       /* cloth substeps and collisions */
-  SOAK_STAGE_COUPLING = 8,    /* fluid-cloth forces through the porous particles, the no-leak check */
-  SOAK_STAGE_COUNT = 9
+  SOAK_STAGE_COUPLING = 8     /* fluid-cloth forces through the porous particles, the no-leak check */
 };
 /* Room for later stages in soak_solver_stats, so adding one keeps the ABI. */
 #define SOAK_STAGE_SLOTS 16
+/* The stages this library times (stages 0 to count - 1), at most
+ * SOAK_STAGE_SLOTS; a later library may have more than this header names. */
+SOAK_API uint32_t soak_stage_count(void);
 SOAK_API const char* soak_stage_name(soak_stage stage); /* "neighbors", ...; NULL if unknown */
 
 /* Builds the stages the scene needs (a fluid-only scene builds no cloth or
@@ -433,8 +457,10 @@ static inline void soak_step_info_init(soak_step_info* s) {
  * iteration cap; SOAK_ERROR_NUMERICAL, naming the step and the setting, when
  * the step failed (non-finite or runaway state, particles tunnelling through
  * a boundary, the density solve capped max_unconverged_steps times in a row):
- * the state then keeps the last good positions and the solver refuses to step
- * again.  `info` may be NULL. */
+ * the solver then refuses to step again.  The fluid's positions are then the
+ * last good ones when a fluid check failed (its velocities are the failed
+ * step's); a failed cloth step leaves the cloth, and a fluid coupled to it,
+ * mid-step.  Save a checkpoint to roll back.  `info` may be NULL. */
 SOAK_API soak_status soak_solver_step(soak_solver* solver, soak_step_info* info);
 
 typedef struct soak_solver_stats {
@@ -445,13 +471,13 @@ typedef struct soak_solver_stats {
   uint64_t particles_initial, particles_active, particles_emitted, particles_removed;
   uint64_t capacity;
   uint64_t boundary_particles;
-  double mass_initial, mass_active, mass_emitted, mass_left_domain; /* kg, summed in double */
+  double mass_initial, mass_active, mass_from_nozzles, mass_left_domain; /* kg, summed in double */
   double density_error_avg, density_error_max;  /* over the run's steps, at each solve's exit */
   double density_iterations_avg, divergence_iterations_avg;
   uint32_t density_iterations_max, divergence_iterations_max;
   uint64_t unconverged_steps;       /* steps whose density solve hit its cap */
   double max_speed;                 /* over the run */
-  double stage_seconds[SOAK_STAGE_SLOTS]; /* by soak_stage; slots from SOAK_STAGE_COUNT on are 0 */
+  double stage_seconds[SOAK_STAGE_SLOTS]; /* by soak_stage; slots from soak_stage_count() on are 0 */
   uint64_t device_bytes;
   double cloth_max_speed;           /* m/s, any cloth node over the run */
   uint64_t no_leak_corrections;     /* fluid particles put back on their side of a coupled cloth, over the run */
@@ -462,7 +488,7 @@ static inline void soak_solver_stats_init(soak_solver_stats* s) {
   s->struct_size = (uint32_t)sizeof(*s);
 }
 
-SOAK_API soak_status soak_solver_get_stats(soak_solver* solver, soak_solver_stats* stats);
+SOAK_API soak_status soak_solver_get_stats(const soak_solver* solver, soak_solver_stats* stats);
 
 /* Fluid particles in ascending id order (ids are stable: initial particles
  * 0..n-1 in the order they were sampled, emitted ones after).  Any pointer may
@@ -485,18 +511,19 @@ static inline void soak_particles_init(soak_particles* p) {
   p->struct_size = (uint32_t)sizeof(*p);
 }
 
-SOAK_API soak_status soak_solver_get_particles(soak_solver* solver, soak_particles* particles);
+SOAK_API soak_status soak_solver_get_particles(const soak_solver* solver, soak_particles* particles);
 /* Boundary particles (static), positions only, in sampling order. */
-SOAK_API soak_status soak_solver_get_boundary(soak_solver* solver, float* positions, uint32_t capacity,
+SOAK_API soak_status soak_solver_get_boundary(const soak_solver* solver, float* positions, uint32_t capacity,
                                               uint32_t* count);
 
 /* Checkpoints: an opaque blob of the whole solver state (internal order kept,
  * so a restored solver continues bitwise as the uninterrupted one on the same
- * device).  Loading checks the scene and library version it was made with;
+ * device).  Loading checks the checkpoint format's version and that the blob
+ * was made from the same scene (a fingerprint of it);
  * pass exactly the size soak_solver_checkpoint_size gave.  A failed load
  * leaves the solver as it was. */
-SOAK_API soak_status soak_solver_checkpoint_size(soak_solver* solver, size_t* size);
-SOAK_API soak_status soak_solver_save_checkpoint(soak_solver* solver, void* data, size_t size);
+SOAK_API soak_status soak_solver_checkpoint_size(const soak_solver* solver, size_t* size);
+SOAK_API soak_status soak_solver_save_checkpoint(const soak_solver* solver, void* data, size_t size);
 SOAK_API soak_status soak_solver_load_checkpoint(soak_solver* solver, const void* data, size_t size);
 
 /* ---- cloth ------------------------------------------------------------- */
@@ -520,7 +547,8 @@ enum {
  * grid_nv nodes spanning origin + a u + b v, or a triangle mesh (copied).
  * Pins combine: a preset, a list of node indices, and every node inside
  * [pin_box_min, pin_box_max] when that box is non-empty.  Collisions: with
- * the scene's box and sphere boundaries (containers from the inside). */
+ * every boundary of the scene: boxes (containers from the inside), spheres,
+ * planes and meshes. */
 typedef struct soak_cloth_desc {
   uint32_t struct_size;
   soak_cloth_integrator integrator;
@@ -580,8 +608,8 @@ static inline void soak_cloth_state_init(soak_cloth_state* s) {
   s->struct_size = (uint32_t)sizeof(*s);
 }
 
-SOAK_API soak_status soak_solver_cloth_count(soak_solver* solver, uint32_t* count);
-SOAK_API soak_status soak_solver_get_cloth(soak_solver* solver, uint32_t index, soak_cloth_state* state);
+SOAK_API soak_status soak_solver_cloth_count(const soak_solver* solver, uint32_t* count);
+SOAK_API soak_status soak_solver_get_cloth(const soak_solver* solver, uint32_t index, soak_cloth_state* state);
 
 #ifdef __cplusplus
 }

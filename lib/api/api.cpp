@@ -40,6 +40,7 @@ const char* soak_status_name(soak_status s) {
     case SOAK_ERROR_VERSION_MISMATCH: return "SOAK_ERROR_VERSION_MISMATCH";
     case SOAK_ERROR_INTERNAL: return "SOAK_ERROR_INTERNAL";
     case SOAK_ERROR_CONTEXT_FAILED: return "SOAK_ERROR_CONTEXT_FAILED";
+    case SOAK_ERROR_BUSY: return "SOAK_ERROR_BUSY";
     default: return "SOAK_UNKNOWN_STATUS";
   }
 }
@@ -67,7 +68,7 @@ soak_status soak_devices_list(soak_device_info* infos, uint32_t capacity, uint32
     std::vector<DeviceEntry> devs = enumerate_devices();
     *count = static_cast<uint32_t>(devs.size());
     for (uint32_t i = 0; i < capacity && i < devs.size(); ++i)
-      copy_out(&infos[i], devs[i].info, sizeof(soak_device_info), "infos[i]");
+      copy_out(&infos[i], devs[i].info, "infos[i]");
     return capacity < devs.size() ? SOAK_TRUNCATED : SOAK_OK;
   } catch (const Error& e) {
     write_error(error, error_size, "soak_devices_list: ", e.what());
@@ -117,7 +118,7 @@ soak_status soak_context_create(const soak_context_desc* desc, soak_context** ou
                        ("desc->struct_size is " + std::to_string(desc->struct_size) + ", expected " +
                         std::to_string(sizeof(soak_context_desc)) + " (use soak_context_desc_init())")
                            .c_str());
-    soak_context_desc d = copy_in(desc, sizeof(soak_context_desc), "desc");
+    soak_context_desc d = copy_in(desc, soak_context_desc_init, "desc");
     ctx->log_callback = d.log_callback;
     ctx->log_user = d.log_user;
     ctx->log_level = d.log_level;
@@ -148,13 +149,18 @@ soak_status soak_context_create(const soak_context_desc* desc, soak_context** ou
   }
 }
 
-void soak_context_destroy(soak_context* ctx) {
-  if (!ctx) return;
+soak_status soak_context_destroy(soak_context* ctx) {
+  if (!ctx) return SOAK_OK;
+  if (ctx->live_scenes || ctx->live_solvers)
+    return ctx->record("soak_context_destroy", SOAK_ERROR_BUSY,
+                       std::to_string(ctx->live_scenes) + " scenes and " + std::to_string(ctx->live_solvers) +
+                           " solvers of this context still live: destroy them first (the context stays valid)");
   try {
     ctx->impl.reset();
   } catch (...) {  // a destructor that throws must not cross the ABI
   }
   delete ctx;
+  return SOAK_OK;
 }
 
 const char* soak_context_last_error(const soak_context* ctx) {
@@ -168,7 +174,7 @@ soak_status soak_context_last_status(const soak_context* ctx) {
 
 soak_status soak_context_device(soak_context* ctx, soak_device_info* info) {
   return guard(ctx, "soak_context_device", [&] {
-    copy_out(info, ctx->impl->info(), sizeof(soak_device_info), "info");
+    copy_out(info, ctx->impl->info(), "info");
     return SOAK_OK;
   });
 }
@@ -182,7 +188,7 @@ soak_status soak_context_get_stats(soak_context* ctx, soak_context_stats* stats)
     s.cache_rejected = ctx->impl->cache_rejected();
     s.device_bytes = ctx->impl->device_bytes();
     s.device_bytes_peak = ctx->impl->device_bytes_peak();
-    copy_out(stats, s, sizeof(soak_context_stats), "stats");
+    copy_out(stats, s, "stats");
     return SOAK_OK;
   });
 }

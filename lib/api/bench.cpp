@@ -35,7 +35,7 @@ extern "C" soak_status soak_bench_neighbors(soak_context* ctx, const soak_neighb
                                             soak_neighbor_bench_result* result) {
   return guard(ctx, "soak_bench_neighbors", [&] {
     // Everything is validated before any work or any write to caller memory.
-    soak_neighbor_bench_desc d = copy_in(desc, sizeof(soak_neighbor_bench_desc), "desc");
+    soak_neighbor_bench_desc d = copy_in(desc, soak_neighbor_bench_desc_init, "desc");
     if (!result) fail(SOAK_ERROR_INVALID_ARGUMENT, "result is NULL");
     if (result->struct_size < sizeof(soak_neighbor_bench_result))
       fail(SOAK_ERROR_INVALID_ARGUMENT, "result->struct_size is " + std::to_string(result->struct_size) +
@@ -93,7 +93,7 @@ extern "C" soak_status soak_bench_neighbors(soak_context* ctx, const soak_neighb
       ns.to_user(s, out, user_out);
       user_out.read(d.density_out, n);
     }
-    copy_out(result, res, sizeof(soak_neighbor_bench_result), "result");
+    copy_out(result, res, "result");
     return SOAK_OK;
   });
 }

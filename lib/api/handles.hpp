@@ -12,9 +12,13 @@ namespace soak {
 class Pipeline;
 }
 
+// Each handle counts itself on its context (soak_context_destroy refuses
+// while any lives); the count is the context's, so it is made live only once
+// the handle is complete.
 struct soak_scene {
   soak_context* ctx = nullptr;
   soak::SceneSpec spec;
+  ~soak_scene();
 };
 
 struct soak_solver {

@@ -40,13 +40,17 @@ void need_fluid(soak_scene* s, const std::string& where) {
 
 }  // namespace
 
+soak_scene::~soak_scene() {
+  if (ctx) --ctx->live_scenes;
+}
+
 extern "C" {
 
 soak_status soak_scene_create(soak_context* ctx, const soak_scene_desc* desc, soak_scene** out) {
   return guard(ctx, "soak_scene_create", [&] {
     if (!out) fail(SOAK_ERROR_INVALID_ARGUMENT, "out is NULL");
     *out = nullptr;
-    soak_scene_desc d = copy_in(desc, sizeof(soak_scene_desc), "desc");
+    soak_scene_desc d = copy_in(desc, soak_scene_desc_init, "desc");
     const std::string w = "scene";
     need_finite3(w, "gravity", d.gravity);
     need_finite3(w, "domain_min", d.domain_min);
@@ -58,13 +62,15 @@ soak_status soak_scene_create(soak_context* ctx, const soak_scene_desc* desc, so
     need_nonnegative(w, "cfl", d.cfl);
     if (d.cfl > 1.0f) bad(w, "cfl must be at most 1 (DFSPH needs a step that moves a particle less than its diameter)");
     auto s = std::make_unique<soak_scene>();
-    s->ctx = ctx;
     s->spec.gravity = vec(d.gravity);
     s->spec.domain_min = vec(d.domain_min);
     s->spec.domain_max = vec(d.domain_max);
     s->spec.dt = d.time_step;
     s->spec.cfl = d.cfl;
+    s->spec.max_particles = d.max_particles;
     *out = s.release();
+    ++ctx->live_scenes;
+    (*out)->ctx = ctx;
     return soak_status(SOAK_OK);
   });
 }
@@ -73,7 +79,7 @@ void soak_scene_destroy(soak_scene* scene) { delete scene; }
 
 soak_status soak_scene_set_fluid(soak_scene* scene, const soak_fluid_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_set_fluid", [&] {
-    soak_fluid_desc d = copy_in(desc, sizeof(soak_fluid_desc), "desc");
+    soak_fluid_desc d = copy_in(desc, soak_fluid_desc_init, "desc");
     const std::string w = "fluid";
     if (scene->spec.has_fluid) bad(w, "the scene has a fluid already");
     if (d.flags & ~uint32_t(SOAK_FLUID_NO_DIVERGENCE_SOLVE | SOAK_FLUID_NO_WARM_START))
@@ -118,7 +124,7 @@ soak_status soak_scene_set_fluid(soak_scene* scene, const soak_fluid_desc* desc)
 
 soak_status soak_scene_add_fluid_block(soak_scene* scene, const soak_fluid_block_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_add_fluid_block", [&] {
-    soak_fluid_block_desc d = copy_in(desc, sizeof(soak_fluid_block_desc), "desc");
+    soak_fluid_block_desc d = copy_in(desc, soak_fluid_block_desc_init, "desc");
     const std::string w = label_or(d.label, "fluid block " + std::to_string(scene->spec.blocks.size()));
     need_fluid(scene, w);
     need_box(w, d.min, d.max);
@@ -134,7 +140,7 @@ soak_status soak_scene_add_fluid_block(soak_scene* scene, const soak_fluid_block
 
 soak_status soak_scene_add_boundary(soak_scene* scene, const soak_boundary_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_add_boundary", [&] {
-    soak_boundary_desc d = copy_in(desc, sizeof(soak_boundary_desc), "desc");
+    soak_boundary_desc d = copy_in(desc, soak_boundary_desc_init, "desc");
     const std::string w = label_or(d.label, "boundary " + std::to_string(scene->spec.boundaries.size()));
     BoundarySpec b;
     b.label = w;
@@ -203,7 +209,7 @@ soak_status soak_scene_add_boundary(soak_scene* scene, const soak_boundary_desc*
 
 soak_status soak_scene_add_emitter(soak_scene* scene, const soak_emitter_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_add_emitter", [&] {
-    soak_emitter_desc d = copy_in(desc, sizeof(soak_emitter_desc), "desc");
+    soak_emitter_desc d = copy_in(desc, soak_emitter_desc_init, "desc");
     const std::string w = label_or(d.label, "emitter " + std::to_string(scene->spec.emitters.size()));
     need_fluid(scene, w);
     need_finite3(w, "position", d.position);
@@ -231,7 +237,7 @@ soak_status soak_scene_add_emitter(soak_scene* scene, const soak_emitter_desc* d
 
 soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_add_cloth", [&] {
-    soak_cloth_desc d = copy_in(desc, sizeof(soak_cloth_desc), "desc");
+    soak_cloth_desc d = copy_in(desc, soak_cloth_desc_init, "desc");
     const std::string w = label_or(d.label, "cloth " + std::to_string(scene->spec.cloths.size()));
     ClothSpec c;
     c.label = w;

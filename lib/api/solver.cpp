@@ -15,17 +15,21 @@ static_assert(size_t(SOAK_STAGE_NEIGHBORS) == size_t(kNeighbors) && size_t(SOAK_
                   size_t(SOAK_STAGE_DIVERGENCE) == size_t(kDivergence) && size_t(SOAK_STAGE_FORCES) == size_t(kForces) &&
                   size_t(SOAK_STAGE_PRESSURE) == size_t(kPressure) && size_t(SOAK_STAGE_INTEGRATE) == size_t(kIntegrate) &&
                   size_t(SOAK_STAGE_LIFECYCLE) == size_t(kLifecycle) && size_t(SOAK_STAGE_CLOTH) == size_t(kCloth) &&
-                  size_t(SOAK_STAGE_COUPLING) == size_t(kCoupling) && size_t(SOAK_STAGE_COUNT) == size_t(kStageCount) &&
-                  SOAK_STAGE_COUNT <= SOAK_STAGE_SLOTS,
+                  size_t(SOAK_STAGE_COUPLING) == size_t(kCoupling) && size_t(kStageCount) <= SOAK_STAGE_SLOTS,
               "soak_stage and soak::Stage must agree");
 
-soak_solver::~soak_solver() = default;
+soak_solver::~soak_solver() {
+  impl.reset();  // the pipeline's buffers go back to the context first
+  if (ctx) --ctx->live_solvers;
+}
 
 namespace {
-soak_context* ctx_of(soak_solver* s) { return s ? s->ctx : nullptr; }
+soak_context* ctx_of(const soak_solver* s) { return s ? s->ctx : nullptr; }
 }  // namespace
 
 extern "C" {
+
+uint32_t soak_stage_count(void) { return uint32_t(kStageCount); }
 
 const char* soak_stage_name(soak_stage stage) {
   switch (stage) {
@@ -49,9 +53,10 @@ soak_status soak_solver_create(soak_context* ctx, const soak_scene* scene, soak_
     if (!scene) fail(SOAK_ERROR_INVALID_ARGUMENT, "scene is NULL");
     if (scene->ctx != ctx) fail(SOAK_ERROR_INVALID_ARGUMENT, "the scene belongs to another context");
     auto s = std::make_unique<soak_solver>();
-    s->ctx = ctx;
     s->impl = std::make_unique<Pipeline>(*ctx->impl, scene->spec);
     s->impl->clock().enable(true);
+    s->ctx = ctx;  // complete: it counts
+    ++ctx->live_solvers;
     *out = s.release();
     return soak_status(SOAK_OK);
   });
@@ -78,7 +83,7 @@ soak_status soak_solver_step(soak_solver* solver, soak_step_info* info) {
       o.divergence_error = f.divergence_error;
       o.max_speed = f.max_speed;
       o.cfl_number = f.cfl_number;
-      copy_out(info, o, sizeof(uint32_t) * 4, "info");
+      copy_out(info, o, "info");
     }
     if (!f.density_converged || !f.divergence_converged) {
       char msg[256];
@@ -92,7 +97,7 @@ soak_status soak_solver_step(soak_solver* solver, soak_step_info* info) {
   });
 }
 
-soak_status soak_solver_get_stats(soak_solver* solver, soak_solver_stats* stats) {
+soak_status soak_solver_get_stats(const soak_solver* solver, soak_solver_stats* stats) {
   return guard(ctx_of(solver), "soak_solver_get_stats", [&] {
     const Pipeline& p = *solver->impl;
     const RunTotals& t = p.totals();
@@ -108,7 +113,7 @@ soak_status soak_solver_get_stats(soak_solver* solver, soak_solver_stats* stats)
     o.boundary_particles = p.boundary_points().size();
     o.mass_initial = t.mass_initial;
     o.mass_active = p.fluid() ? p.fluid()->total_mass() : 0.0;
-    o.mass_emitted = t.mass_emitted;
+    o.mass_from_nozzles = t.mass_emitted;
     o.mass_left_domain = t.mass_left_domain;
     const double n = t.steps ? double(t.steps) : 1.0;
     o.density_error_avg = t.density_error_sum / n;
@@ -123,14 +128,14 @@ soak_status soak_solver_get_stats(soak_solver* solver, soak_solver_stats* stats)
     o.device_bytes = p.device_bytes();
     o.cloth_max_speed = t.cloth_max_speed;
     o.no_leak_corrections = t.crossed;
-    copy_out(stats, o, sizeof(uint32_t) * 2, "stats");
+    copy_out(stats, o, "stats");
     return soak_status(SOAK_OK);
   });
 }
 
-soak_status soak_solver_get_particles(soak_solver* solver, soak_particles* out) {
+soak_status soak_solver_get_particles(const soak_solver* solver, soak_particles* out) {
   return guard(ctx_of(solver), "soak_solver_get_particles", [&] {
-    soak_particles d = copy_in(out, sizeof(soak_particles), "particles");
+    soak_particles d = copy_in(out, soak_particles_init, "particles");
     if (!solver->impl->fluid()) {
       out->count = 0;
       return soak_status(SOAK_OK);
@@ -154,7 +159,7 @@ soak_status soak_solver_get_particles(soak_solver* solver, soak_particles* out) 
   });
 }
 
-soak_status soak_solver_get_boundary(soak_solver* solver, float* positions, uint32_t capacity, uint32_t* count) {
+soak_status soak_solver_get_boundary(const soak_solver* solver, float* positions, uint32_t capacity, uint32_t* count) {
   return guard(ctx_of(solver), "soak_solver_get_boundary", [&] {
     if (!count) fail(SOAK_ERROR_INVALID_ARGUMENT, "count is NULL");
     if (capacity > 0 && !positions) fail(SOAK_ERROR_INVALID_ARGUMENT, "positions is NULL with capacity > 0");
@@ -169,7 +174,7 @@ soak_status soak_solver_get_boundary(soak_solver* solver, float* positions, uint
   });
 }
 
-soak_status soak_solver_checkpoint_size(soak_solver* solver, size_t* size) {
+soak_status soak_solver_checkpoint_size(const soak_solver* solver, size_t* size) {
   return guard(ctx_of(solver), "soak_solver_checkpoint_size", [&] {
     if (!size) fail(SOAK_ERROR_INVALID_ARGUMENT, "size is NULL");
     *size = solver->impl->save().size();
@@ -177,7 +182,7 @@ soak_status soak_solver_checkpoint_size(soak_solver* solver, size_t* size) {
   });
 }
 
-soak_status soak_solver_save_checkpoint(soak_solver* solver, void* data, size_t size) {
+soak_status soak_solver_save_checkpoint(const soak_solver* solver, void* data, size_t size) {
   return guard(ctx_of(solver), "soak_solver_save_checkpoint", [&] {
     if (!data) fail(SOAK_ERROR_INVALID_ARGUMENT, "data is NULL");
     std::vector<uint8_t> blob = solver->impl->save();
@@ -197,7 +202,7 @@ soak_status soak_solver_load_checkpoint(soak_solver* solver, const void* data, s
   });
 }
 
-soak_status soak_solver_cloth_count(soak_solver* solver, uint32_t* count) {
+soak_status soak_solver_cloth_count(const soak_solver* solver, uint32_t* count) {
   return guard(ctx_of(solver), "soak_solver_cloth_count", [&] {
     if (!count) fail(SOAK_ERROR_INVALID_ARGUMENT, "count is NULL");
     *count = uint32_t(solver->impl->cloth_count());
@@ -205,9 +210,9 @@ soak_status soak_solver_cloth_count(soak_solver* solver, uint32_t* count) {
   });
 }
 
-soak_status soak_solver_get_cloth(soak_solver* solver, uint32_t index, soak_cloth_state* state) {
+soak_status soak_solver_get_cloth(const soak_solver* solver, uint32_t index, soak_cloth_state* state) {
   return guard(ctx_of(solver), "soak_solver_get_cloth", [&] {
-    soak_cloth_state d = copy_in(state, sizeof(soak_cloth_state), "state");
+    soak_cloth_state d = copy_in(state, soak_cloth_state_init, "state");
     if (index >= solver->impl->cloth_count())
       fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth " + std::to_string(index) + " does not exist (the scene has " +
                                             std::to_string(solver->impl->cloth_count()) + ")");
