@@ -110,6 +110,11 @@ __kernel void cloth_xpbd_springs(__global const float4* x, __global const uint2*
     return;
   }
   float at = compliance[s] / (h * h);
+  /* k = 0 (compliance inf), or 1/k over h^2 beyond a float: no constraint (inf * 0 would be NaN) */
+  if (isinf(at)) {
+    corr[s] = (float4)(0.0f);
+    return;
+  }
   float dl = beta[s] * (-(len - rest[s]) - at * lambda[s]) / (wsum + at);
   lambda[s] += dl;
   corr[s] = dl * d / len;

@@ -515,3 +515,32 @@ TEST_F(ClothTest, BadMeshesAndPinsAreClearErrors) {
   EXPECT_EQ(count[1], 18u);
   EXPECT_EQ(count[2], 16u);
 }
+
+// A zero stiffness is no constraint.  (It was compliance 1e30: below a
+// substep of ~54 us, 1e30 / h^2 overflowed to inf and inf * 0 made the chain
+// NaN, blamed on the collision shapes or the pins.)  A horizontal chain at
+// z = 0 (where float resolves the tiny moves of 50 us substeps), held at one
+// end, falls freely for 20 ms: its springs, soft at such substeps, barely act.
+TEST_F(ClothTest, XpbdZeroStiffnessIsNoConstraintAtTinySubsteps) {
+  const int n = 11;
+  ClothParams p;
+  p.k_stretch = 100;
+  p.k_bend = 0;
+  p.substeps = 20;  // h = 50 us: 1e30 / h^2 = 4e38 is beyond a float
+  p.xpbd_iterations = 10;
+  p.integrator = ClothIntegrator::Xpbd;
+  ClothMesh m;
+  for (int i = 0; i < n; ++i) m.vertices.push_back({0.1f * i, 0.0f, 0.0f});
+  std::vector<Spring> springs;
+  for (int i = 0; i + 1 < n; ++i) springs.push_back({uint32_t(i), uint32_t(i + 1), 0.1f, SpringKind::Stretch});
+  for (int i = 0; i + 2 < n; ++i) springs.push_back({uint32_t(i), uint32_t(i + 2), 0.2f, SpringKind::Bend});
+  Cloth c(ctx(), m, p, {0}, std::vector<float>(n, 0.01f), springs);
+  for (int s = 0; s < 20; ++s) ASSERT_NO_THROW(c.step(1e-3f)) << "step " << s;
+  for (const Point& q : c.positions())
+    for (float v : q) ASSERT_TRUE(std::isfinite(v));
+  const double free_fall = 0.5 * 9.81 * 0.02 * 0.02;  // 1.96 mm
+  const double drop = -c.positions()[n - 1][2];
+  std::printf("zero bend stiffness, h = 50 us: the free end fell %.3f mm (free fall %.3f mm)\n", 1e3 * drop,
+              1e3 * free_fall);
+  EXPECT_NEAR(drop, free_fall, 0.01 * free_fall);  // measured 0.25 %
+}

@@ -281,7 +281,7 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
       ends[k] = {{sp.a, sp.b}};
       srest[k] = sp.rest;
       const float ks = stiffness(p, sp.kind);
-      comp[k] = ks > 0 ? 1.0f / ks : 1e30f;
+      comp[k] = ks > 0 ? 1.0f / ks : INFINITY;  // k = 0: no constraint (cloth_xpbd_springs)
       beta[k] = 1.0f / float(std::max(adj[sp.a].size(), adj[sp.b].size()));
     }
     ends_ = Buffer<cl_uint2>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_ends");
