@@ -14,8 +14,12 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <set>
 #include <string>
@@ -784,8 +788,9 @@ TEST_F(SceneFileTest, NumbersBeyondAFloatAreRefused) {
   EXPECT_EQ(e.key, "fluid.particle_radius");
   EXPECT_TRUE(contains(e.what(), "out of the range of a float")) << e.what();
   const SceneError j = error_of(kData + "/minimal.json", {"fluid.blocks[0].max=[1, 1, 1e400]"});
-  EXPECT_EQ(j.key, "fluid.blocks[0].max") << "1e400 is no JSON number: the value is a string";
-  EXPECT_TRUE(contains(j.what(), "expected an array of 3 numbers, found the string")) << j.what();
+  EXPECT_EQ(j.key, "fluid.blocks[0].max");
+  EXPECT_EQ(j.status, SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(j.what(), "the number 1e400 is beyond the range of a double")) << j.what();
 }
 
 TEST_F(SceneFileTest, BadOverridesAreRefused) {
@@ -956,4 +961,166 @@ TEST_F(SceneFileTest, TopLevelMustBeAnObject) {
   const SceneError e = error_of(file);
   fs::remove(file);
   EXPECT_TRUE(contains(e.what(), "expected a JSON object at the top level, found an array of 3")) << e.what();
+}
+
+// ---- bounded work for every input (issue 9, section 4) ----------------------
+
+namespace {
+
+// Writes `text` to a file of the temp folder; its path.
+std::string temp_file(const std::string& name, const std::string& text) {
+  const fs::path p = fs::temp_directory_path() / ("soak_io_scene_" + std::to_string(::getpid()) + "_" + name);
+  std::FILE* f = std::fopen(p.string().c_str(), "wb");
+  if (f) {
+    std::fwrite(text.data(), 1, text.size(), f);
+    std::fclose(f);
+  }
+  return p.string();
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace
+
+TEST_F(SceneFileTest, DuplicateKeysAreRefusedWithTheirKeyPath) {
+  const std::string f = temp_file("dup.json",
+                                  "{\"fluid\": {\"particle_radius\": 0.005,\n"
+                                  "  \"blocks\": [{\"min\": [0, 0, 0], \"max\": [0.1, 0.1, 0.1], \"max\": [1, 1, 1]}],\n"
+                                  "  \"particle_radius\": 0.004}}");
+  const SceneError e = error_of(f);
+  fs::remove(f);
+  EXPECT_EQ(e.status, SOAK_ERROR_SCENE);
+  EXPECT_EQ(e.key, "fluid.blocks[0].max");
+  EXPECT_TRUE(contains(e.what(), "dup.json: fluid.blocks[0].max: duplicate key")) << e.what();
+  const SceneError o = error_of(kData + "/minimal.json", {"fluid.blocks[0]={\"min\": [0,0,0], \"min\": [1,1,1]}"});
+  EXPECT_TRUE(contains(o.what(), "the value: min: duplicate key")) << o.what();
+}
+
+TEST_F(SceneFileTest, DeepNestingAndLongOverridePathsAreRefusedAtOnce) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::string deep = "time=" + std::string(50000, '[') + std::string(50000, ']');
+  const SceneError v = error_of(kData + "/minimal.json", {deep});
+  EXPECT_EQ(v.status, SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(v.what(), "nested deeper than 64 arrays and objects")) << v.what();
+  EXPECT_LT(std::string(v.what()).size(), 600u) << "the override is clipped in the message";
+
+  std::string segs = "a";
+  for (int i = 1; i < 50000; ++i) segs += ".a";
+  const SceneError p = error_of(kData + "/minimal.json", {segs + "=1"});
+  EXPECT_TRUE(contains(p.what(), "the key path has 99999 characters, more than 256")) << p.what();
+  std::string many = "a";
+  for (int i = 1; i < 40; ++i) many += ".a";
+  const SceneError m = error_of(kData + "/minimal.json", {many + "=1"});
+  EXPECT_TRUE(contains(m.what(), "more than 32 keys and indices")) << m.what();
+
+  const std::string f = temp_file("deep.json", "{\"name\": " + std::string(100, '[') + std::string(100, ']') + "}");
+  const SceneError d = error_of(f);
+  fs::remove(f);
+  EXPECT_EQ(d.status, SOAK_ERROR_SCENE);
+  EXPECT_TRUE(contains(d.what(), "nested deeper than 64")) << d.what();
+  EXPECT_LT(seconds_since(t0), 2.0);
+}
+
+TEST_F(SceneFileTest, ANumberBeyondADoubleHasItsLineAndColumn) {
+  const std::string f = temp_file("e400.json", "{\"fluid\": {\n  \"particle_radius\": 1e400,\n  \"blocks\": []}}");
+  const SceneError e = error_of(f);
+  EXPECT_EQ(e.status, SOAK_ERROR_SCENE);
+  EXPECT_TRUE(contains(e.what(), "e400.json: line 2, column 22: the number 1e400 is beyond the range of a double"))
+      << e.what();
+  const std::string g = temp_file("long.json", "{\"gravity\": [0, 0, -1" + std::string(400, '0') + "]}");
+  const SceneError l = error_of(g);
+  fs::remove(f), fs::remove(g);
+  EXPECT_TRUE(contains(l.what(), "line 1, column 20: the number -10000")) << l.what();
+  EXPECT_LT(std::string(l.what()).size(), 300u) << "the literal is clipped";
+}
+
+TEST_F(SceneFileTest, AnEndlessOrHugeSceneFileIsRefusedUnread) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const SceneError z = error_of("/dev/zero");
+  EXPECT_EQ(z.status, SOAK_ERROR_SCENE);
+  EXPECT_TRUE(contains(z.what(), "/dev/zero: larger than 16 MiB")) << z.what();
+  EXPECT_LT(seconds_since(t0), 5.0);
+}
+
+// Each scene that issue 9 found eating all memory is refused before anything
+// is sampled, naming the element, the count, the limit and the key.
+TEST_F(SceneFileTest, ScenesBeyondTheParticleLimitAreRefusedBeforeSampling) {
+  const std::string dir = fs::temp_directory_path().string();
+  const std::string obj = temp_file("big_triangle.obj", "v -500 -500 0\nv 500 -500 0\nv 0 500 0\nf 1 2 3\n");
+  const std::string B = "\"fluid\": {\"particle_radius\": 0.005, \"blocks\": [{\"min\": [0,0,0], \"max\": [0.05,0.05,0.05]}]}";
+  struct Case {
+    std::string name, text, key, says;
+  };
+  const std::vector<Case> cases = {
+      {"box_60m.json",
+       "{" + B + ", \"boundaries\": [{\"type\": \"box\", \"min\": [-30,-30,-30], \"max\": [30,30,30], \"container\": true}]}",
+       "boundaries[0]", "boundary samples bring the scene to"},
+      {"sphere_r50.json", "{" + B + ", \"boundaries\": [{\"type\": \"sphere\", \"center\": [0,0,-100], \"radius\": 50}]}",
+       "boundaries[0]", "fluid.boundary_spacing"},
+      {"mesh_1000m.json",
+       "{" + B + ", \"boundaries\": [{\"type\": \"mesh\", \"file\": \"" + obj + "\", \"translate\": [0,0,-1]}]}",
+       "boundaries[0]", "boundary samples"},
+      {"emitter_r100.json",
+       "{\"fluid\": {\"particle_radius\": 0.005, \"emitters\": [{\"position\": [0,0,0.3], \"direction\": [0,0,-1], "
+       "\"radius\": 100, \"speed\": 2}]}}",
+       "fluid.emitters[0]", "particles emitted over its window"},
+      {"emitter_r1e9.json",
+       "{\"fluid\": {\"particle_radius\": 0.005, \"emitters\": [{\"position\": [0,0,0.3], \"direction\": [0,0,-1], "
+       "\"radius\": 1e9, \"speed\": 2}]}}",
+       "fluid.emitters[0]", "shrink its radius"},
+      {"cloth_8192.json",
+       "{\"cloths\": [{\"grid\": {\"origin\": [0,0,1], \"u\": [1,0,0], \"v\": [0,1,0], \"nodes\": [8192, 8192]}}]}",
+       "cloths[0]", "67108864 nodes bring the scene to 67108864 particles, samples and nodes, above the limit of "
+                    "30000000 (max_particles)"},
+      {"small_cap.json", "{\"max_particles\": 100, " + B + "}", "fluid.blocks[0]",
+       "125 particles bring the scene to 125 particles, samples and nodes, above the limit of 100 (max_particles)"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    const std::string f = temp_file(c.name, c.text);
+    const auto t0 = std::chrono::steady_clock::now();
+    LoadedScene s = load(f);
+    try {
+      soak_solver_destroy(soak::io::create_solver(ctx_, s));
+      ADD_FAILURE() << "the solver was built";
+    } catch (const SceneError& e) {
+      EXPECT_EQ(e.status, SOAK_ERROR_SCENE);
+      EXPECT_EQ(e.key, c.key);
+      EXPECT_TRUE(contains(e.what(), f + ": " + c.key + ": ")) << e.what();
+      EXPECT_TRUE(contains(e.what(), c.says)) << e.what();
+      EXPECT_TRUE(contains(e.what(), "(max_particles)")) << e.what();
+    }
+    EXPECT_LT(seconds_since(t0), 2.0);
+    fs::remove(f);
+  }
+  // dam_break_ko at fluid.boundary_spacing 1e-6
+  {
+    LoadedScene s = load(kScenes + "/dam_break_ko.json", {"fluid.boundary_spacing=1e-6"});
+    EXPECT_THROW(soak_solver_destroy(soak::io::create_solver(ctx_, s)), SceneError);
+  }
+  // the limit is what refuses: raised, a scene a little past the default builds
+  {
+    LoadedScene s = load(kData + "/minimal.json", {"max_particles=125"});
+    soak_solver* v = soak::io::create_solver(ctx_, s);
+    EXPECT_NE(v, nullptr);
+    soak_solver_destroy(v);
+  }
+  fs::remove(obj);
+  expected_errors_ = log_.errors.size();
+}
+
+TEST_F(SceneFileTest, SolverCreationErrorsNameTheFileAndTheKey) {
+  // a mass that underflows a float: the key, not "fluid particle 0"
+  LoadedScene s = load(kData + "/minimal.json", {"fluid.rest_density=1e-40"});
+  try {
+    soak_solver_destroy(soak::io::create_solver(ctx_, s));
+    ADD_FAILURE() << "the solver was built";
+  } catch (const SceneError& e) {
+    EXPECT_EQ(e.key, "fluid.particle_radius");
+    EXPECT_TRUE(contains(e.what(), "minimal.json: fluid.particle_radius: a particle's mass")) << e.what();
+    EXPECT_TRUE(contains(e.what(), "fluid.rest_density")) << e.what();
+  }
+  expected_errors_ = log_.errors.size();
 }

@@ -4,6 +4,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cctype>
 #include <cfloat>
 #include <cmath>
@@ -11,7 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <initializer_list>
-#include <sstream>
+#include <set>
 #include <utility>
 
 namespace soak::io {
@@ -63,6 +64,90 @@ std::string found(const json& j) {
   }
 }
 
+// A caller's text in a message: at most 80 characters of it.
+std::string clip(const std::string& t) { return t.size() <= 80 ? t : t.substr(0, 77) + "..."; }
+
+constexpr size_t kMaxDepth = 64;             // arrays and objects nested in a scene or an override value
+constexpr size_t kMaxSceneBytes = 16 << 20;  // a scene file (meshes are files of their own)
+constexpr size_t kMaxPathChars = 256, kMaxPathSegments = 32;  // an override's key path
+
+// JSON text into a DOM as nlohmann's own parser builds it, refusing duplicate
+// keys and nesting deeper than kMaxDepth, and keeping the key path and the
+// position of an error (nlohmann's message for 1e400 has no position).
+class Reader {
+ public:
+  explicit Reader(json& root) : dom_(root, false) {}
+  bool null() { return value() && dom_.null(); }
+  bool boolean(bool v) { return value() && dom_.boolean(v); }
+  bool number_integer(json::number_integer_t v) { return value() && dom_.number_integer(v); }
+  bool number_unsigned(json::number_unsigned_t v) { return value() && dom_.number_unsigned(v); }
+  bool number_float(json::number_float_t v, const std::string& t) { return value() && dom_.number_float(v, t); }
+  bool string(std::string& v) { return value() && dom_.string(v); }
+  bool binary(json::binary_t& v) { return value() && dom_.binary(v); }
+  bool start_object(size_t n) { return open(false) && dom_.start_object(n); }
+  bool start_array(size_t n) { return open(true) && dom_.start_array(n); }
+  bool end_object() { return frames_.pop_back(), dom_.end_object(); }
+  bool end_array() { return frames_.pop_back(), dom_.end_array(); }
+  bool key(std::string& k) {
+    frames_.back().key = k;
+    if (!frames_.back().keys.insert(k).second) return stop("duplicate key (a later value would replace the first)");
+    return dom_.key(k);
+  }
+  template <class E>
+  bool parse_error(size_t pos, const std::string& t, const E& e) {
+    syntax = e.what(), token = t, position = pos;
+    return false;
+  }
+
+  // After a failed parse: the key path and what the reader refused ("" for
+  // a syntax error), else nlohmann's message, the token and where it ended.
+  std::string at, refused, syntax, token;
+  size_t position = 0;
+
+ private:
+  struct Frame {
+    bool array;
+    size_t next = 0;  // arrays: elements so far
+    std::string key;  // objects: the current key
+    std::set<std::string> keys;
+  };
+  bool value() {
+    if (!frames_.empty() && frames_.back().array) ++frames_.back().next;
+    return true;
+  }
+  bool open(bool array) {
+    value();
+    if (frames_.size() >= kMaxDepth)
+      return stop("nested deeper than " + std::to_string(kMaxDepth) + " arrays and objects");
+    frames_.push_back({array, 0, {}, {}});
+    return true;
+  }
+  bool stop(const std::string& why) {
+    for (const Frame& f : frames_) {
+      if (at.size() > 200) break;
+      at = f.array ? item(at, f.next - 1) : sub(at, f.key);
+    }
+    refused = why;
+    return false;
+  }
+  nlohmann::detail::json_sax_dom_parser<json> dom_;
+  std::vector<Frame> frames_;
+};
+
+// Parses `text` (comments allowed in files); false with `r` telling why.
+bool read_json(const std::string& text, Reader& r, bool comments) {
+  return json::sax_parse(text, &r, json::input_format_t::json, true, comments);
+}
+
+// "line L, column C" of byte `pos` of `text`.
+std::string line_column(const std::string& text, size_t pos) {
+  pos = std::min(pos, text.size());
+  const size_t line = 1 + size_t(std::count(text.begin(), text.begin() + std::ptrdiff_t(pos), '\n'));
+  const size_t nl = text.rfind('\n', pos == 0 ? 0 : pos - 1);
+  const size_t col = nl == std::string::npos || pos == 0 ? pos + 1 : pos - nl;
+  return "line " + std::to_string(line) + ", column " + std::to_string(col);
+}
+
 // One "key.path=value" command-line override.
 struct Override {
   std::string text, path;
@@ -75,9 +160,9 @@ class Parser {
   [[noreturn]] void fail(const std::string& key, const std::string& what, soak_status status = SOAK_ERROR_SCENE) const {
     std::string msg = file_ + ": " + (key.empty() ? "" : key + ": ") + what;
     for (const Override& o : overrides_)
-      if (what.find("'" + o.text + "'") == std::string::npos &&
+      if (what.find("'" + clip(o.text) + "'") == std::string::npos &&
           (key == o.path || key.rfind(o.path + ".", 0) == 0 || key.rfind(o.path + "[", 0) == 0)) {
-        msg += " (set by the override '" + o.text + "')";
+        msg += " (set by the override '" + clip(o.text) + "')";
         break;
       }
     throw SceneError(status, file_, key, msg);
@@ -229,10 +314,12 @@ void Parser::apply_override(json& root, const std::string& text) {
   const std::string path = text.substr(0, eq == std::string::npos ? 0 : eq);
   auto bad = [&](const std::string& why) {
     throw SceneError(SOAK_ERROR_INVALID_ARGUMENT, file_, path,
-                     file_ + ": override '" + text + "': " + why + " (expected key.path=value, e.g. fluid.blocks[0].max=[1,1,1])");
+                     file_ + ": override '" + clip(text) + "': " + why + " (expected key.path=value, e.g. fluid.blocks[0].max=[1,1,1])");
   };
   if (eq == std::string::npos) bad("no '='");
   if (path.empty()) bad("no key path before '='");
+  if (path.size() > kMaxPathChars)
+    bad("the key path has " + std::to_string(path.size()) + " characters, more than " + std::to_string(kMaxPathChars));
 
   // key.path[index]... -> segments
   struct Seg {
@@ -244,6 +331,8 @@ void Parser::apply_override(json& root, const std::string& text) {
   size_t p = 0;
   auto name_char = [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-'; };
   while (p < path.size()) {
+    if (segs.size() == kMaxPathSegments)
+      bad("the key path has more than " + std::to_string(kMaxPathSegments) + " keys and indices");
     if (path[p] == '[') {
       const size_t close = path.find(']', p);
       const std::string digits = path.substr(p + 1, close == std::string::npos ? 0 : close - p - 1);
@@ -266,10 +355,12 @@ void Parser::apply_override(json& root, const std::string& text) {
 
   const std::string raw = text.substr(eq + 1);
   json value;
-  try {
-    value = json::parse(raw);
-  } catch (const json::exception&) {  // parse_error, or out_of_range for 1e400
-    value = raw;                        // not JSON: a string
+  Reader reader(value);
+  if (!read_json(raw, reader, false)) {
+    if (!reader.refused.empty()) bad("the value: " + (reader.at.empty() ? "" : reader.at + ": ") + reader.refused);
+    if (reader.syntax.find("out_of_range") != std::string::npos)
+      bad("the number " + clip(reader.token) + " is beyond the range of a double");
+    value = raw;  // not JSON: a string
   }
 
   overrides_.push_back({text, path});
@@ -278,7 +369,7 @@ void Parser::apply_override(json& root, const std::string& text) {
   for (size_t s = 0; s < segs.size(); ++s) {
     const bool last = s + 1 == segs.size();
     const Seg& g = segs[s];
-    const std::string ov = "the override '" + text + "' ";
+    const std::string ov = "the override '" + clip(text) + "' ";
     if (g.index) {
       if (!node->is_array()) fail(at, ov + "indexes " + found(*node) + ", not an array");
       at = item(at, g.i);
@@ -604,7 +695,8 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
 
 LoadedScene Parser::build(const json& root, const std::string& path) {
   dir_ = fs::path(path).parent_path();
-  object(root, "", {"name", "description", "gravity", "domain", "time", "run", "fluid", "boundaries", "cloths"});
+  object(root, "", {"name", "description", "gravity", "domain", "time", "run", "max_particles", "fluid", "boundaries",
+                    "cloths"});
   LoadedScene out;
   out.path = path;
   out.name = fs::path(path).stem().string();
@@ -616,6 +708,11 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
 
   soak_scene_desc_init(&scene_);
   get_vec3(root, "", "gravity", scene_.gravity);
+  get(root, "", "max_particles", [&](const json& j, const std::string& p) {
+    const uint32_t n = count(j, p);
+    if (n == 0) fail(p, "must be >= 1, found 0 (leave it out for the default, 30000000)");
+    scene_.max_particles = n;
+  });
   get(root, "", "domain", [&](const json& j, const std::string& p) {
     object(j, p, {"min", "max"});
     vec3(req(j, p, "min", "an array of 3 numbers, m"), sub(p, "min"), scene_.domain_min);
@@ -727,14 +824,29 @@ LoadedScene load_scene(soak_context* ctx, const std::string& path, const std::ve
   std::error_code ec;
   if (!in || fs::is_directory(path, ec))
     throw SceneError(SOAK_ERROR_IO, path, "", path + ": cannot read the scene file (missing or not a regular file)");
-  std::stringstream ss;
-  ss << in.rdbuf();
+  // at most kMaxSceneBytes + 1: /dev/zero or a huge file is refused, not read to the end
+  std::string text;
+  char chunk[1 << 16];
+  while (text.size() <= kMaxSceneBytes && in.read(chunk, sizeof chunk).gcount() > 0)
+    text.append(chunk, size_t(in.gcount()));
+  if (text.size() > kMaxSceneBytes)
+    throw SceneError(SOAK_ERROR_SCENE, path, "",
+                     path + ": larger than " + std::to_string(kMaxSceneBytes >> 20) +
+                         " MiB: not a scene file (meshes go in files of their own, see \"file\")");
   json root;
-  try {
-    root = json::parse(ss.str(), nullptr, true, /*ignore_comments=*/true);
-  } catch (const json::parse_error& e) {
+  Reader reader(root);
+  if (!read_json(text, reader, /*comments=*/true)) {
+    if (!reader.refused.empty())
+      throw SceneError(SOAK_ERROR_SCENE, path, reader.at, path + ": " + (reader.at.empty() ? "" : reader.at + ": ") +
+                                                            reader.refused);
     // "[json.exception.parse_error.101] parse error at line 2, column 5: syntax error ..."
-    std::string what = e.what();
+    std::string what = reader.syntax;
+    if (what.find("out_of_range") != std::string::npos) {  // 1e400: no position in nlohmann's message
+      const size_t start = reader.position >= reader.token.size() ? reader.position - reader.token.size() : 0;
+      throw SceneError(SOAK_ERROR_SCENE, path, "",
+                       path + ": " + line_column(text, start) + ": the number " + clip(reader.token) +
+                           " is beyond the range of a double");
+    }
     const std::string at = "parse error at ";
     const size_t p = what.find(at);
     if (p != std::string::npos) what = what.substr(p + at.size());
@@ -744,13 +856,25 @@ LoadedScene load_scene(soak_context* ctx, const std::string& path, const std::ve
     else
       what = "not valid JSON: " + what;
     throw SceneError(SOAK_ERROR_SCENE, path, "", path + ": " + what);
-  } catch (const json::exception& e) {  // a number out of range ("1e400")
-    throw SceneError(SOAK_ERROR_SCENE, path, "", path + ": not valid JSON: " + e.what());
   }
   Parser parser(path, ctx);
   if (!root.is_object()) parser.fail("", "expected a JSON object at the top level, found " + found(root));
   for (const std::string& o : overrides) parser.apply_override(root, o);
   return parser.build(root, path);
+}
+
+soak_solver* create_solver(soak_context* ctx, const LoadedScene& scene) {
+  soak_solver* solver = nullptr;
+  const soak_status s = soak_solver_create(ctx, scene.scene, &solver);
+  if (s >= 0) return solver;
+  std::string msg = soak_context_last_error(ctx);
+  const std::string fn = "soak_solver_create: ";
+  if (msg.rfind(fn, 0) == 0) msg = msg.substr(fn.size());
+  // "boundaries[0]: ...", "fluid.particle_radius: ...": a key path, else none
+  const size_t colon = msg.find(": ");
+  std::string key = colon == std::string::npos ? "" : msg.substr(0, colon);
+  if (key.find_first_not_of("abcdefghijklmnopqrstuvwxyz_.[]0123456789") != std::string::npos) key.clear();
+  throw SceneError(s, scene.path, key, scene.path + ": " + msg);
 }
 
 }  // namespace soak::io

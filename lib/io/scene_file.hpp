@@ -51,4 +51,9 @@ struct LoadedScene {
 // result and builds the scene on `ctx`.  Throws SceneError.
 LoadedScene load_scene(soak_context* ctx, const std::string& path, const std::vector<std::string>& overrides = {});
 
+// soak_solver_create on the loaded scene.  Throws a SceneError naming the
+// file, and the key path of the element the library's message starts with
+// (the parser labels every element with its key path).
+soak_solver* create_solver(soak_context* ctx, const LoadedScene& scene);
+
 }  // namespace soak::io
