@@ -9,8 +9,10 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <random>
 #include <string>
 #include <vector>
@@ -204,6 +206,33 @@ int cmd_bench_neighbors(uint32_t n, const std::string& device, uint32_t reps, bo
   return max_rel < 1e-4 ? 0 : fail(SOAK_ERROR_NUMERICAL, "device and CPU densities disagree");
 }
 
+// Option checks with the messages of this tool (CLI11's print the bounds in
+// full and call a word that is no number "not in range"); they see the text
+// before it is converted.
+CLI::Validator number_at_least(double lo, const char* what) {
+  return CLI::Validator(
+      [lo, what](std::string& t) -> std::string {
+        char* end = nullptr;
+        const double x = std::strtod(t.c_str(), &end);
+        if (t.empty() || *end || !std::isfinite(x) || x < lo)
+          return std::string("expected ") + what + ", found '" + t + "'";
+        return "";
+      },
+      what);
+}
+CLI::Validator whole_number(long long lo, long long hi) {
+  const std::string what = "a whole number from " + std::to_string(lo) + " to " + std::to_string(hi);
+  return CLI::Validator(
+      [lo, hi, what](std::string& t) -> std::string {
+        char* end = nullptr;
+        errno = 0;
+        const long long x = std::strtoll(t.c_str(), &end, 10);
+        if (t.empty() || *end || errno || x < lo || x > hi) return "expected " + what + ", found '" + t + "'";
+        return "";
+      },
+      what);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -220,9 +249,9 @@ int main(int argc, char** argv) {
   auto* neighbors = bench->add_subcommand("neighbors", "Neighbour search: rebuild and density-like pass, device vs CPU");
   uint32_t n = 100000, reps = 5;
   std::string device;
-  neighbors->add_option("--n", n, "Particles")->check(CLI::Range(0u, 50000000u));
+  neighbors->add_option("--n", n, "Particles")->check(whole_number(0, 50000000));
   neighbors->add_option("--device", device, "Device: index, gpu, cpu or a name substring (default: SOAK_DEVICE)");
-  neighbors->add_option("--reps", reps, "Timed repetitions (median)")->check(CLI::Range(1u, 1000u));
+  neighbors->add_option("--reps", reps, "Timed repetitions (median)")->check(whole_number(1, 1000));
   neighbors->add_flag("--json", json, "Print one JSON object");
 
   soak_cli::RunOptions ro;
@@ -232,17 +261,29 @@ int main(int argc, char** argv) {
   run->add_option("--device", ro.device, "Device: index, gpu, cpu or a name substring (default: SOAK_DEVICE)");
   run->add_option("--set", ro.sets, "Override a scene value: key.path=value (repeatable)");
   auto* end_opt = run->add_option("--end", ro.end, "Simulated end time, s (default: the scene's run.end)")
-                      ->check(CLI::NonNegativeNumber);
+                      ->check(number_at_least(0, "a finite number of seconds >= 0"));
   run->add_option("--frames", ro.frames, "Output frames to simulate (end = frames / fps)")
-      ->check(CLI::NonNegativeNumber)
+      ->check(whole_number(0, 1000000000))
       ->excludes(end_opt);
   run->add_option("--checkpoint-every", ro.checkpoint_every, "Write a checkpoint every K frames (0: none)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(whole_number(0, 1000000000));
   run->add_option("--resume", ro.resume, "Continue the run whose output (and checkpoint) is in this directory");
   run->add_flag("--json", ro.json, "Print one JSON object with the run's numbers at the end");
   run->add_flag("--quiet", ro.quiet, "No progress output");
 
-  CLI11_PARSE(app, argc, argv);
+  // Every command-line error exits with 1 (docs/testing.md), not CLI11's own codes.
+  const std::string first = argc > 1 ? argv[1] : "";
+  if (!first.empty() && first[0] != '-' && first != "run" && first != "devices" && first != "bench") {
+    std::fprintf(stderr, "soak: unknown command '%s' (commands: run, devices, bench; see soak --help)\n", argv[1]);
+    return 1;
+  }
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version
+    std::fprintf(stderr, "soak: %s (see soak --help)\n", e.what());
+    return 1;
+  }
   try {
     if (run->parsed()) return soak_cli::run_scene(ro);
     if (devices->parsed()) return cmd_devices(json);

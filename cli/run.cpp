@@ -122,8 +122,11 @@ int run_scene(const RunOptions& o) {
   const std::string out = !o.resume.empty() ? o.resume : !o.out.empty() ? o.out : ("out/" + scene.name);
 
   Solver sv;
-  s = soak_solver_create(c.ctx, scene.scene, &sv.s);
-  if (s < 0) return error_out(kExitInput, s, soak_context_last_error(c.ctx));
+  try {
+    sv.s = soak::io::create_solver(c.ctx, scene);  // errors name the file and the key
+  } catch (const soak::io::SceneError& e) {
+    return error_out(kExitInput, e.status, e.what());
+  }
 
   std::unique_ptr<soak::io::XdmfWriter> writer;
   std::vector<Frame> frames;
@@ -187,7 +190,7 @@ int run_scene(const RunOptions& o) {
     f.attributes = {{"step", double(st.steps)},
                     {"mass_initial", st.mass_initial},
                     {"mass_active", st.mass_active},
-                    {"mass_emitted", st.mass_emitted},
+                    {"mass_from_nozzles", st.mass_from_nozzles},
                     {"mass_left_domain", st.mass_left_domain}};
     writer->write_frame(f);
     frames.push_back({st.time, n});
@@ -291,11 +294,11 @@ int run_scene(const RunOptions& o) {
   if (tty) std::fprintf(stderr, "\n");
 
   soak_solver_stats st = stats();
-  const double expected = st.mass_initial + st.mass_emitted - st.mass_left_domain;
+  const double expected = st.mass_initial + st.mass_from_nozzles - st.mass_left_domain;
   const double drift = expected > 0 ? (st.mass_active - expected) / expected : 0.0;
   const bool stable = code == 0;
   json stage = json::object();
-  for (uint32_t i = 0; i < SOAK_STAGE_COUNT; ++i) stage[soak_stage_name(i)] = st.stage_seconds[i];
+  for (uint32_t i = 0; i < soak_stage_count(); ++i) stage[soak_stage_name(i)] = st.stage_seconds[i];
   json r = {
       {"scene", scene.name},
       {"scene_file", scene.path},
@@ -309,7 +312,7 @@ int run_scene(const RunOptions& o) {
       {"cloths", n_cloth},
       {"particles", {{"initial", st.particles_initial}, {"final", st.particles_active}, {"emitted", st.particles_emitted},
                      {"removed", st.particles_removed}, {"boundary", st.boundary_particles}}},
-      {"mass", {{"initial", st.mass_initial}, {"final", st.mass_active}, {"emitted", st.mass_emitted},
+      {"mass", {{"initial", st.mass_initial}, {"final", st.mass_active}, {"from_nozzles", st.mass_from_nozzles},
                 {"left_domain", st.mass_left_domain}, {"relative_drift", drift}}},
       {"density_error", {{"avg", st.density_error_avg}, {"max", st.density_error_max}}},
       {"iterations", {{"density_avg", st.density_iterations_avg}, {"density_max", st.density_iterations_max},

@@ -221,3 +221,48 @@ TEST(CliRun, AClothSceneWritesItsTriangleSeries) {
     H5Fclose(f);
   }
 }
+
+// Every command-line error exits with 1 (not CLI11's 104-114) and says what
+// was expected; --end nan is refused, not ignored.
+TEST(CliRun, CommandLineErrorsExitWithOneAndSayWhatWasExpected) {
+  struct Case {
+    const char* args;
+    const char* says;
+  };
+  const std::string run = "run " + kTank + " --out " + fresh("args").string() + " --json ";
+  for (const Case& c : std::vector<Case>{
+           {"--end -1", "--end: expected a finite number of seconds >= 0, found '-1'"},
+           {"--end abc", "found 'abc'"},
+           {"--end nan", "found 'nan'"},
+           {"--end inf", "found 'inf'"},
+           {"--frames 1.5", "--frames: expected a whole number from 0 to 1000000000, found '1.5'"},
+           {"--frames 2147483648", "found '2147483648'"},
+           {"--checkpoint-every -2", "found '-2'"},
+           {"--frames 3 --end 1", "excludes"},
+           {"--bogus", "--bogus"},
+       }) {
+    SCOPED_TRACE(c.args);
+    Result r = soak(run + c.args);
+    EXPECT_EQ(r.code, 1);
+    EXPECT_NE(stderr_text().find(c.says), std::string::npos) << stderr_text();
+    EXPECT_EQ(stderr_text().find("1797693"), std::string::npos) << "no 300-digit bound";
+  }
+  Result r = soak("bench neighbors --n abc");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(stderr_text().find("--n: expected a whole number from 0 to 50000000, found 'abc'"), std::string::npos)
+      << stderr_text();
+  r = soak("frobnicate");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(stderr_text().find("unknown command 'frobnicate'"), std::string::npos) << stderr_text();
+  r = soak("");
+  EXPECT_EQ(r.code, 1);
+  r = soak("--help");
+  EXPECT_EQ(r.code, 0);
+}
+
+TEST(CliRun, SolverErrorsNameTheSceneFileAndTheKey) {
+  Result r = soak("run " + kTank + " --set max_particles=10 --out " + fresh("cap").string());
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(stderr_text().find("run_tank.json: fluid.blocks[0]: "), std::string::npos) << stderr_text();
+  EXPECT_NE(stderr_text().find("above the limit of 10 (max_particles)"), std::string::npos) << stderr_text();
+}
