@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <random>
 #include <set>
 
 using namespace soak;
@@ -199,4 +200,40 @@ TEST_F(BoundaryTest, TriangleSamplingIsEvenOnSliversAndCoversTheSurface) {
   size_t on_diagonal = 0;
   for (const Point& p : s) on_diagonal += std::fabs(p[2] - 25.0f * p[0]) < 1e-6f;
   EXPECT_EQ(on_diagonal, 22u);  // 0.10008 m at most 5 mm apart: 21 intervals
+}
+
+// The counts a solver checks max_particles with, before sampling, are the
+// samplers' own (box, sphere, plane, porous: exactly; meshes, nozzle discs:
+// upper bounds, and not loose ones).
+TEST_F(BoundaryTest, CountsBeforeSamplingMatchTheSamplers) {
+  struct Box {
+    float lo[3], hi[3], sp;
+  };
+  for (const Box& b : std::vector<Box>{{{0, 0, 0}, {0.1f, 0.04f, 0.15f}, 0.005f},
+                                       {{-0.3f, 0.1f, 0}, {0.31f, 0.1001f, 0.07f}, 0.004f},
+                                       {{0, 0, 0}, {1, 1, 1}, 0.3f}}) {
+    EXPECT_EQ(count_box(b.lo, b.hi, b.sp), double(sample_box(b.lo, b.hi, b.sp).size()));
+    const float u[3] = {b.hi[0] - b.lo[0], 0, 0}, v[3] = {0, b.hi[1] - b.lo[1], b.hi[2] - b.lo[2]};
+    EXPECT_EQ(count_plane(u, v, b.sp), double(sample_plane(b.lo, u, v, b.sp).size()));
+  }
+  const float c[3] = {0, 0, 0};
+  for (float radius : {0.001f, 0.05f, 0.3f})
+    EXPECT_EQ(count_sphere(radius, 0.005), double(sample_sphere(c, radius, 0.005f).size()));
+
+  // meshes: an upper bound, within 1.5x (measured ratios in the output)
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> coord(-0.1f, 0.1f);
+  std::vector<Point> v = {{0, 0, 0}, {0.004f, 0, 0}, {0.004f, 0, 0.1f}, {0, 0, 0.1f}};  // slivers
+  std::vector<std::array<uint32_t, 3>> t = {{0, 1, 2}, {0, 2, 3}};
+  for (int k = 0; k < 20; ++k) {
+    const uint32_t base = uint32_t(v.size());
+    for (int j = 0; j < 3; ++j) v.push_back({coord(rng), coord(rng), coord(rng)});
+    t.push_back({base, base + 1, base + 2});
+  }
+  for (float sp : {0.002f, 0.005f, 0.02f}) {
+    const double bound = count_triangles(v, t, sp), n = double(sample_triangles(v, t, sp).size());
+    std::printf("mesh at spacing %g: %.0f samples, counted %.0f (%.2fx)\n", sp, n, bound, bound / n);
+    EXPECT_GE(bound, n);
+    EXPECT_LE(bound, 1.5 * n);
+  }
 }

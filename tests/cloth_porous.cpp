@@ -152,3 +152,13 @@ TEST_F(ClothPorousTest, NodesGatherWhatTheirParticlesCarry) {
   soak_test::ExpectErrors e;
   EXPECT_THROW(sample_porous(m, 0.0f), Error);
 }
+
+// The count a solver checks max_particles with, before sampling, is exact.
+TEST_F(ClothPorousTest, FaceCountsBeforeSamplingAreTheSamplersOwn) {
+  for (float sp : {0.002f, 0.0075f, 0.03f}) {
+    const ClothMesh m = sheet();
+    double n = 0;
+    for (const auto& t : m.triangles) n += porous_face_count(m.vertices[t[0]], m.vertices[t[1]], m.vertices[t[2]], sp);
+    EXPECT_EQ(n, double(sample_porous(m, sp).size())) << sp;
+  }
+}

@@ -7,6 +7,8 @@
 #include "fixture.hpp"
 
 #include <cmath>
+#include <cstdio>
+#include <string>
 
 using namespace soak;
 
@@ -154,5 +156,32 @@ TEST_F(LifecycleTest, NozzleEmitsDiscsEvery2rOfJet) {
     FAIL() << "capacity was not enforced";
   } catch (const Error& err) {
     EXPECT_NE(std::string(err.what()).find("nozzle: the fluid's capacity of 10"), std::string::npos) << err.what();
+  }
+}
+
+// A nozzle's disc is counted before it is made (an upper bound, within 1.5x
+// of the lattice beyond a few particles), and a radius past 1e5 particle
+// diameters is refused instead of overflowing the lattice index.
+TEST_F(LifecycleTest, DiscsAreCountedBeforeTheyAreMadeAndHugeOnesRefused) {
+  const float r = 0.005f;
+  EmitterSpec e;
+  e.direction = {0, 0, 1};
+  e.label = "nozzle";
+  for (float radius : {0.005f, 0.021f, 0.1f, 0.5f}) {
+    e.radius = radius;
+    const double n = double(Lifecycle::disc(e, r).size()), bound = Lifecycle::disc_count(e, r);
+    EXPECT_GE(bound, n) << radius;
+    if (n > 50) {
+      EXPECT_LE(bound, 1.5 * n) << radius;
+    }
+    std::printf("nozzle radius %g: disc of %.0f, counted %.0f\n", radius, n, bound);
+  }
+  e.radius = 1e9f;
+  try {
+    Lifecycle::disc(e, r);
+    ADD_FAILURE() << "a 1e9 m nozzle was made";
+  } catch (const Error& x) {
+    EXPECT_EQ(x.status(), SOAK_ERROR_INVALID_ARGUMENT);
+    EXPECT_NE(std::string(x.what()).find("nozzle: the nozzle radius"), std::string::npos) << x.what();
   }
 }
