@@ -1124,3 +1124,16 @@ TEST_F(SceneFileTest, SolverCreationErrorsNameTheFileAndTheKey) {
   }
   expected_errors_ = log_.errors.size();
 }
+
+// A file that is not UTF-8 (a UTF-16 scene, flipped bytes): the message
+// shows the bytes as \xNN, so it stays valid UTF-8 (soak run --json prints it).
+TEST_F(SceneFileTest, TheMessageOfANonUtf8FileIsValidUtf8) {
+  const std::string f = temp_file("utf16.json", std::string("\xff\xfe{\0\"\0", 6));
+  const SceneError e = error_of(f);
+  fs::remove(f);
+  EXPECT_TRUE(contains(e.what(), "line 1, column 1: not valid JSON")) << e.what();
+  EXPECT_TRUE(contains(e.what(), "\\xff")) << e.what();
+  for (unsigned char c : std::string(e.what())) EXPECT_LT(c, 0x80) << e.what();
+  const SceneError o = error_of(kData + "/minimal.json", {std::string("name\xff=1")});
+  for (unsigned char c : std::string(o.what())) EXPECT_LT(c, 0x80) << o.what();
+}

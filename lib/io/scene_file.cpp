@@ -64,8 +64,24 @@ std::string found(const json& j) {
   }
 }
 
+// Bytes of unchecked text (a command line, what the JSON lexer last read) in
+// a message: control and non-ASCII bytes as \xNN, so the message stays valid
+// UTF-8 (soak run --json prints it).
+std::string printable(const std::string& t) {
+  std::string out;
+  for (unsigned char c : t) {
+    if (c >= 0x20 && c < 0x7f) {
+      out += char(c);
+    } else {
+      char b[8];
+      std::snprintf(b, sizeof b, "\\x%02x", c);
+      out += b;
+    }
+  }
+  return out;
+}
 // A caller's text in a message: at most 80 characters of it.
-std::string clip(const std::string& t) { return t.size() <= 80 ? t : t.substr(0, 77) + "..."; }
+std::string clip(const std::string& t) { return printable(t.size() <= 80 ? t : t.substr(0, 77) + "..."); }
 
 constexpr size_t kMaxDepth = 64;             // arrays and objects nested in a scene or an override value
 constexpr size_t kMaxSceneBytes = 16 << 20;  // a scene file (meshes are files of their own)
@@ -855,7 +871,7 @@ LoadedScene load_scene(soak_context* ctx, const std::string& path, const std::ve
       what = what.substr(0, colon) + ": not valid JSON: " + what.substr(colon + 2);
     else
       what = "not valid JSON: " + what;
-    throw SceneError(SOAK_ERROR_SCENE, path, "", path + ": " + what);
+    throw SceneError(SOAK_ERROR_SCENE, path, "", path + ": " + printable(what));
   }
   Parser parser(path, ctx);
   if (!root.is_object()) parser.fail("", "expected a JSON object at the top level, found " + found(root));
