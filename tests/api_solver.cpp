@@ -489,8 +489,8 @@ TEST_F(SolverTest, ClothOnlySceneHangsFromItsPinsAndCheckpoints) {
 
 // A caller compiled against the first published soak_scene_desc (0.1, before
 // max_particles) keeps working: its smaller struct_size is accepted and the
-// later field takes its default (30 000 000, which then refuses a block of
-// 3.2e7 particles at once, before sampling it).  Smaller still is refused.
+// later field takes its default (10 000 000, which then refuses a block of
+// 1.6e7 particles at once, before sampling it).  Smaller still is refused.
 TEST_F(SolverTest, ACallerOfTheFirstSceneLayoutGetsTheDefaultsOfLaterFields) {
   struct scene_desc_0_1 {  // include/soak/soak.h of 0.1.0
     uint32_t struct_size;
@@ -510,13 +510,13 @@ TEST_F(SolverTest, ACallerOfTheFirstSceneLayoutGetsTheDefaultsOfLaterFields) {
   scenes_.push_back(s);
   soak_fluid_desc f = fluid();
   ASSERT_EQ(soak_scene_set_fluid(s, &f), SOAK_OK) << err();
-  const float lo[3] = {0, 0, 0}, hi[3] = {4, 4, 2};  // 400 x 400 x 200 particles
+  const float lo[3] = {0, 0, 0}, hi[3] = {4, 2, 2};  // 400 x 200 x 200 particles
   block(s, lo, hi);
   soak_solver* v = nullptr;
   EXPECT_EQ(soak_solver_create(ctx_, s, &v), SOAK_ERROR_SCENE);
   EXPECT_EQ(v, nullptr);
-  EXPECT_TRUE(contains(err(), "fluid block 0: 32000000 particles bring the scene to 32000000 particles, samples and "
-                              "nodes, above the limit of 30000000 (max_particles)"))
+  EXPECT_TRUE(contains(err(), "fluid block 0: 16000000 particles bring the scene to 16000000 particles, samples and "
+                              "nodes, above the limit of 10000000 (max_particles)"))
       << err();
 
   old.struct_size = sizeof old - 4;
@@ -591,4 +591,24 @@ TEST_F(SolverTest, GettersTakeConstHandlesAndTheStageCountIsAGetter) {
   EXPECT_LE(soak_stage_count(), uint32_t(SOAK_STAGE_SLOTS));
   EXPECT_STREQ(soak_stage_name(soak_stage_count() - 1), "coupling");
   EXPECT_EQ(soak_stage_name(soak_stage_count()), nullptr);
+}
+
+// Within max_particles, a scene whose device memory (a lower bound from the
+// counts) exceeds the device's is refused before sampling too.
+TEST_F(SolverTest, ASceneBeyondTheDevicesMemoryIsRefusedBeforeSampling) {
+  Expect e;
+  soak_scene_desc d;
+  soak_scene_desc_init(&d);
+  d.max_particles = 4294967295u;
+  soak_scene* s = nullptr;
+  ASSERT_EQ(soak_scene_create(ctx_, &d, &s), SOAK_OK) << err();
+  scenes_.push_back(s);
+  soak_fluid_desc f = fluid();
+  ASSERT_EQ(soak_scene_set_fluid(s, &f), SOAK_OK) << err();
+  const float lo[3] = {0, 0, 0}, hi[3] = {16, 16, 15.6f};  // 1600 x 1600 x 1560 = 4e9 particles: > 1.6 TB
+  block(s, lo, hi);
+  soak_solver* v = nullptr;
+  EXPECT_EQ(soak_solver_create(ctx_, s, &v), SOAK_ERROR_OUT_OF_DEVICE_MEMORY);
+  EXPECT_TRUE(contains(err(), "the scene needs at least 1.56e+03 GiB of device memory (3993600000 fluid particles"))
+      << err();
 }

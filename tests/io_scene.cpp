@@ -1073,7 +1073,7 @@ TEST_F(SceneFileTest, ScenesBeyondTheParticleLimitAreRefusedBeforeSampling) {
       {"cloth_8192.json",
        "{\"cloths\": [{\"grid\": {\"origin\": [0,0,1], \"u\": [1,0,0], \"v\": [0,1,0], \"nodes\": [8192, 8192]}}]}",
        "cloths[0]", "67108864 nodes bring the scene to 67108864 particles, samples and nodes, above the limit of "
-                    "30000000 (max_particles)"},
+                    "10000000 (max_particles)"},
       {"small_cap.json", "{\"max_particles\": 100, " + B + "}", "fluid.blocks[0]",
        "125 particles bring the scene to 125 particles, samples and nodes, above the limit of 100 (max_particles)"},
   };

@@ -269,7 +269,8 @@ typedef struct soak_scene_desc {
    * capacity), boundary samples, porous particles and cloth nodes a solver
    * may hold, counted before anything is sampled: soak_solver_create refuses
    * a larger scene with SOAK_ERROR_SCENE, naming the element that crosses
-   * it.  0: 30 000 000. */
+   * it.  0: 10 000 000.  A scene whose estimated device memory exceeds the
+   * device's is refused too (SOAK_ERROR_OUT_OF_DEVICE_MEMORY). */
   uint32_t max_particles;
 } soak_scene_desc;
 

@@ -726,7 +726,7 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
   get_vec3(root, "", "gravity", scene_.gravity);
   get(root, "", "max_particles", [&](const json& j, const std::string& p) {
     const uint32_t n = count(j, p);
-    if (n == 0) fail(p, "must be >= 1, found 0 (leave it out for the default, 30000000)");
+    if (n == 0) fail(p, "must be >= 1, found 0 (leave it out for the default, 10000000)");
     scene_.max_particles = n;
   });
   get(root, "", "domain", [&](const json& j, const std::string& p) {

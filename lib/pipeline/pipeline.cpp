@@ -141,9 +141,14 @@ std::string count_text(double n, const char* format = nullptr) {
 // Every particle, sample and node a solver would hold, counted before anything
 // is sampled or allocated, so a scene beyond the limit is refused at once,
 // naming the element that crosses it and the keys that size it.
-void check_budget(const SceneSpec& s) {
+// Device bytes per element the solver surely needs: half of what was
+// measured (docs/dam_break_sizes.csv: 840 B a fluid particle, 120 B a
+// boundary sample, neighbour lists included), so only what cannot fit is refused.
+constexpr double kFluidBytes = 420, kSampleBytes = 60, kNodeBytes = 100;
+
+void check_budget(const SceneSpec& s, uint64_t device_bytes) {
   const double limit = double(s.max_particles ? s.max_particles : kDefaultMaxParticles);
-  double total = 0;
+  double total = 0, fluid = 0, samples = 0, nodes = 0;  // the last three: for the device memory
   auto add = [&](double n, const std::string& who, const char* what, const char* keys) {
     total += n;
     if (!(total <= limit))
@@ -159,15 +164,19 @@ void check_budget(const SceneSpec& s) {
       double n = 1;
       for (int a = 0; a < 3; ++a) n *= std::max(1.0, std::floor((double(b.max[a]) - b.min[a]) / (2 * r) * (1 + 1e-6)));
       add(n, b.label, "particles", "raise fluid.particle_radius or shrink the block");
-      blocks += n;
+      blocks += n, fluid += n;
     }
-    if (fs.capacity > blocks)
+    if (fs.capacity > blocks) {
       add(fs.capacity - blocks, "fluid.capacity", "particles of room beyond the blocks'", "lower fluid.capacity");
-    for (const EmitterSpec& e : s.emitters)
-      add(Lifecycle::disc_count(e, fs.radius) * (fs.capacity ? 1 : Lifecycle::discs(e, fs.radius, s.dt)), e.label,
-          "particles emitted over its window",
+      fluid += fs.capacity - blocks;
+    }
+    for (const EmitterSpec& e : s.emitters) {
+      const double n = Lifecycle::disc_count(e, fs.radius) * (fs.capacity ? 1 : Lifecycle::discs(e, fs.radius, s.dt));
+      fluid += fs.capacity ? 0 : n;
+      add(n, e.label, "particles emitted over its window",
           "shrink its radius, shorten its window (start, end) or slow it (speed), raise fluid.particle_radius, or "
           "give fluid.capacity");
+    }
     const char* coarser = "coarsen fluid.boundary_spacing (0: fluid.particle_radius) or shrink the shape";
     for (const BoundarySpec& b : s.boundaries) {
       double n = 0;
@@ -184,11 +193,13 @@ void check_budget(const SceneSpec& s) {
         n = count_triangles(b.vertices, b.triangles, spacing);
       }
       add(n, b.label, "boundary samples", coarser);
+      samples += n;
     }
   }
   for (const ClothSpec& c : s.cloths) {
-    add(c.grid ? double(c.nu) * c.nv : double(c.vertices.size()), c.label, "nodes",
-        "give the cloth fewer nodes (grid.nodes or a coarser mesh)");
+    const double cn = c.grid ? double(c.nu) * c.nv : double(c.vertices.size());
+    add(cn, c.label, "nodes", "give the cloth fewer nodes (grid.nodes or a coarser mesh)");
+    nodes += cn;
     if (!s.has_fluid) continue;
     const double ps = kPorousSpacing * r;
     double n = 0;
@@ -204,6 +215,17 @@ void check_budget(const SceneSpec& s) {
     }
     add(n, c.label, "porous particles (1.5 fluid.particle_radius apart)",
         "raise fluid.particle_radius or make the cloth smaller");
+    samples += n;
+  }
+  const double need = fluid * kFluidBytes + samples * kSampleBytes + nodes * kNodeBytes;
+  if (device_bytes && need > double(device_bytes)) {
+    char msg[400];
+    std::snprintf(msg, sizeof msg,
+                  "the scene needs at least %.3g GiB of device memory (%.0f fluid particles, %.0f boundary and porous "
+                  "samples, %.0f cloth nodes), more than the device's %.3g GiB: raise fluid.particle_radius, make the "
+                  "scene smaller or choose a larger device",
+                  need / 1073741824.0, fluid, samples, nodes, double(device_bytes) / 1073741824.0);
+    fail(SOAK_ERROR_OUT_OF_DEVICE_MEMORY, msg);
   }
 }
 
@@ -276,7 +298,7 @@ Pipeline::Pipeline(Context& ctx, const SceneSpec& scene)
     fail(SOAK_ERROR_SCENE, scene.cloths[1].label +
                                ": a scene with fluid couples one cloth (" + std::to_string(scene.cloths.size()) +
                                " given); more than one is not supported yet");
-  check_budget(scene);
+  check_budget(scene, ctx.info().global_memory_bytes);
   if (scene.has_fluid) build_fluid(scene);
   for (const ClothSpec& c : scene.cloths) build_cloth(c);
 }

@@ -66,7 +66,7 @@ struct ClothSpec {
 
 // The most particles, boundary samples and cloth nodes a solver holds when
 // soak_scene_desc.max_particles is 0.
-constexpr uint64_t kDefaultMaxParticles = 30000000;
+constexpr uint64_t kDefaultMaxParticles = 10000000;
 
 struct SceneSpec {
   uint64_t max_particles = 0;  // 0: kDefaultMaxParticles
