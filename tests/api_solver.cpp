@@ -612,3 +612,24 @@ TEST_F(SolverTest, ASceneBeyondTheDevicesMemoryIsRefusedBeforeSampling) {
   EXPECT_TRUE(contains(err(), "the scene needs at least 1.56e+03 GiB of device memory (3993600000 fluid particles"))
       << err();
 }
+
+// Overlapping blocks are refused: their particles would coincide (1000 copies
+// of one block made neighbour lists of 3e9 pairs and ate 4 GB).
+TEST_F(SolverTest, OverlappingBlocksAreRefused) {
+  Expect e;
+  soak_scene* s = scene();
+  soak_fluid_desc f = fluid();
+  ASSERT_EQ(soak_scene_set_fluid(s, &f), SOAK_OK) << err();
+  const float lo[3] = {0, 0, 0}, hi[3] = {0.05f, 0.05f, 0.05f}, lo2[3] = {0.04f, 0.04f, 0.04f},
+              hi2[3] = {0.1f, 0.1f, 0.1f}, lo3[3] = {0.05f, 0, 0}, hi3[3] = {0.1f, 0.05f, 0.05f};
+  block(s, lo, hi);
+  block(s, lo3, hi3);  // touching a face is no overlap
+  soak_fluid_block_desc b;
+  soak_fluid_block_desc_init(&b);
+  std::memcpy(b.min, lo2, sizeof b.min);
+  std::memcpy(b.max, hi2, sizeof b.max);
+  b.label = "third";
+  EXPECT_EQ(soak_scene_add_fluid_block(s, &b), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "third: overlaps fluid block 0: two blocks would put particles on top of each other"))
+      << err();
+}

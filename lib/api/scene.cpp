@@ -133,6 +133,13 @@ soak_status soak_scene_add_fluid_block(soak_scene* scene, const soak_fluid_block
     for (int a = 0; a < 3; ++a)
       if (d.max[a] - d.min[a] < dx)
         bad(w, "thinner than one particle (2r = " + std::to_string(dx) + " m) on axis " + std::to_string(a));
+    // overlapping blocks would put particles on top of each other: a density
+    // many times rho0, and neighbour lists that grow with the square of it
+    for (const BlockSpec& o : scene->spec.blocks) {
+      bool overlap = true;
+      for (int a = 0; a < 3; ++a) overlap = overlap && d.min[a] < o.max[a] && o.min[a] < d.max[a];
+      if (overlap) bad(w, "overlaps " + o.label + ": two blocks would put particles on top of each other");
+    }
     scene->spec.blocks.push_back({vec(d.min), vec(d.max), vec(d.velocity), w});
     return soak_status(SOAK_OK);
   });
