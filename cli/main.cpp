@@ -281,7 +281,16 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version
-    std::fprintf(stderr, "soak: %s (see soak --help)\n", e.what());
+    // soak run reports as it does for a bad scene: "soak run: STATUS: ...",
+    // and with --json one JSON object on stdout
+    const bool is_run = first == "run";
+    const std::string msg = std::string(e.what()) + " (see soak " + (is_run ? "run " : "") + "--help)";
+    std::fprintf(stderr, "soak%s: %s\n", is_run ? " run: SOAK_ERROR_INVALID_ARGUMENT" : "", msg.c_str());
+    if (is_run && std::find(argv + 1, argv + argc, std::string("--json")) != argv + argc)
+      std::printf("%s\n", nlohmann::json{{"scene", ro.scene}, {"status", "SOAK_ERROR_INVALID_ARGUMENT"}, {"error", msg},
+                                          {"stable", false}}
+                              .dump(2, ' ', false, nlohmann::json::error_handler_t::replace)
+                              .c_str());
     return 1;
   }
   try {

@@ -247,6 +247,13 @@ TEST(CliRun, CommandLineErrorsExitWithOneAndSayWhatWasExpected) {
     EXPECT_NE(stderr_text().find(c.says), std::string::npos) << stderr_text();
     EXPECT_EQ(stderr_text().find("1797693"), std::string::npos) << "no 300-digit bound";
   }
+  // with --json, one JSON object on stdout as for a bad scene
+  Result j = soak(run + "--end nan");
+  EXPECT_EQ(j.code, 1);
+  EXPECT_NE(stderr_text().find("soak run: SOAK_ERROR_INVALID_ARGUMENT: --end: "), std::string::npos) << stderr_text();
+  const json o = json::parse(j.out);
+  EXPECT_EQ(o["status"], "SOAK_ERROR_INVALID_ARGUMENT");
+  EXPECT_FALSE(o["stable"].get<bool>());
   Result r = soak("bench neighbors --n abc");
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(stderr_text().find("--n: expected a whole number from 0 to 50000000, found 'abc'"), std::string::npos)
