@@ -1137,3 +1137,27 @@ TEST_F(SceneFileTest, TheMessageOfANonUtf8FileIsValidUtf8) {
   const SceneError o = error_of(kData + "/minimal.json", {std::string("name\xff=1")});
   for (unsigned char c : std::string(o.what())) EXPECT_LT(c, 0x80) << o.what();
 }
+
+// A self-collision distance far beyond the node spacing makes the node pairs
+// quadratic (0.03 m on a 0.67 mm mesh ate 3 GB): refused, naming it.
+TEST_F(SceneFileTest, ASelfCollisionDistanceOfManyNodeSpacingsIsRefused) {
+  const std::string f = temp_file("self.json",
+                                  "{\"cloths\": [{\"grid\": {\"origin\": [0,0,1], \"u\": [1,0,0], \"v\": [0,1,0], "
+                                  "\"nodes\": [101, 101]}, \"self_collision\": 0.3}]}");
+  LoadedScene s = load(f);
+  try {
+    soak_solver_destroy(soak::io::create_solver(ctx_, s));
+    ADD_FAILURE() << "the solver was built";
+  } catch (const SceneError& e) {
+    EXPECT_EQ(e.key, "cloths[0]");
+    EXPECT_TRUE(contains(e.what(), "cloths[0]: self_collision 0.3 m is 30 node spacings (0.0099 m): each node would "
+                                   "test about 6490 others (at most 1000)"))
+        << e.what();
+  }
+  LoadedScene ok = load(f, {"cloths[0].self_collision=0.008"});
+  soak_solver* v = soak::io::create_solver(ctx_, ok);
+  EXPECT_NE(v, nullptr);
+  soak_solver_destroy(v);
+  fs::remove(f);
+  expected_errors_ = log_.errors.size();
+}

@@ -141,6 +141,41 @@ std::string count_text(double n, const char* format = nullptr) {
 // Every particle, sample and node a solver would hold, counted before anything
 // is sampled or allocated, so a scene beyond the limit is refused at once,
 // naming the element that crosses it and the keys that size it.
+// Self-collision tests each node against the nodes within 1.5 d: about
+// pi (1.5 d)^2 / (area per node) of them on a sheet.  d far beyond the node
+// spacing makes that quadratic (a 0.03 m distance on a 0.67 mm mesh: 9,500
+// each, 2 GB of lists), so more than kMaxSelfPairs each is refused.
+constexpr double kMaxSelfPairs = 1000;
+
+void check_self_pairs(const ClothSpec& c, double nodes) {
+  if (!(c.self_distance > 0)) return;
+  auto tri_area = [](const Vec3f& p, const Vec3f& q, const Vec3f& r) {
+    const double e1[3] = {double(q[0]) - p[0], double(q[1]) - p[1], double(q[2]) - p[2]};
+    const double e2[3] = {double(r[0]) - p[0], double(r[1]) - p[1], double(r[2]) - p[2]};
+    const double x = e1[1] * e2[2] - e1[2] * e2[1], y = e1[2] * e2[0] - e1[0] * e2[2], z = e1[0] * e2[1] - e1[1] * e2[0];
+    return 0.5 * std::sqrt(x * x + y * y + z * z);
+  };
+  double area = 0;
+  if (c.grid) {
+    area = 2 * tri_area({0, 0, 0}, c.u, {c.u[0] + c.v[0], c.u[1] + c.v[1], c.u[2] + c.v[2]});
+  } else {
+    for (const auto& t : c.triangles)
+      if (t[0] < c.vertices.size() && t[1] < c.vertices.size() && t[2] < c.vertices.size())
+        area += tri_area(c.vertices[t[0]], c.vertices[t[1]], c.vertices[t[2]]);
+  }
+  if (!(area > 0)) return;  // a degenerate mesh: build_cloth names the triangle
+  const double spacing = std::sqrt(area / nodes), reach = 1.5 * double(c.self_distance);
+  const double pairs = 3.14159265358979 * reach * reach / (spacing * spacing);
+  if (pairs > kMaxSelfPairs) {
+    char msg[400];
+    std::snprintf(msg, sizeof msg,
+                  ": self_collision %.3g m is %.0f node spacings (%.3g m): each node would test about %.0f others "
+                  "(at most %.0f); keep self_collision near the node spacing",
+                  double(c.self_distance), double(c.self_distance) / spacing, spacing, pairs, kMaxSelfPairs);
+    fail(SOAK_ERROR_SCENE, c.label + msg);
+  }
+}
+
 // Device bytes per element the solver surely needs: half of what was
 // measured (docs/dam_break_sizes.csv: 840 B a fluid particle, 120 B a
 // boundary sample, neighbour lists included), so only what cannot fit is refused.
@@ -200,6 +235,7 @@ void check_budget(const SceneSpec& s, uint64_t device_bytes) {
     const double cn = c.grid ? double(c.nu) * c.nv : double(c.vertices.size());
     add(cn, c.label, "nodes", "give the cloth fewer nodes (grid.nodes or a coarser mesh)");
     nodes += cn;
+    check_self_pairs(c, cn);
     if (!s.has_fluid) continue;
     const double ps = kPorousSpacing * r;
     double n = 0;
