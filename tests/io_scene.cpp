@@ -1112,6 +1112,20 @@ TEST_F(SceneFileTest, ScenesBeyondTheParticleLimitAreRefusedBeforeSampling) {
 }
 
 TEST_F(SceneFileTest, SolverCreationErrorsNameTheFileAndTheKey) {
+  // a boundary outside an explicit domain: which one
+  {
+    LoadedScene s = load(kData + "/minimal.json",
+                         {"domain={\"min\": [-1, -1, -1], \"max\": [1, 1, 1]}",
+                          "boundaries=[{\"type\": \"plane\", \"origin\": [0,0,-0.5], \"u\": [0.1,0,0], \"v\": [0,0.1,0]}, "
+                          "{\"type\": \"sphere\", \"center\": [0, 0, 5], \"radius\": 0.1}]"});
+    try {
+      soak_solver_destroy(soak::io::create_solver(ctx_, s));
+      ADD_FAILURE() << "the solver was built";
+    } catch (const SceneError& e) {
+      EXPECT_EQ(e.key, "boundaries[1]");
+      EXPECT_TRUE(contains(e.what(), "minimal.json: boundaries[1]: the boundary reaches outside the domain")) << e.what();
+    }
+  }
   // a mass that underflows a float: the key, not "fluid particle 0"
   LoadedScene s = load(kData + "/minimal.json", {"fluid.rest_density=1e-40"});
   try {

@@ -433,6 +433,7 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
                                " kg, is not a positive float: raise fluid.particle_radius or fluid.rest_density");
 
   // boundaries, sampled on the host once
+  std::vector<std::pair<size_t, const std::string*>> sampled_by;  // (end of its points, label) per boundary
   const BoundarySpec* container = nullptr;
   std::vector<cl_float4> obstacles;
   for (const BoundarySpec& b : scene.boundaries) {
@@ -447,6 +448,7 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
       fail(e.status(), b.label + ": " + e.what());
     }
     boundary_points_.insert(boundary_points_.end(), pts.begin(), pts.end());
+    sampled_by.push_back({boundary_points_.size(), &b.label});
     if (b.shape == Shape::Box && !b.container) {
       obstacles.push_back(cl_float4{{b.min[0], b.min[1], b.min[2], 1.0f}});
       obstacles.push_back(cl_float4{{b.max[0], b.max[1], b.max[2], 0.0f}});
@@ -514,8 +516,13 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
     for (const BlockSpec& b : scene.blocks)
       for (const Point& p : sample_block(b, r))
         if (outside(p)) fail(SOAK_ERROR_SCENE, b.label + ": the block reaches outside the domain");
-    for (const Point& p : boundary_points_)
-      if (outside(p)) fail(SOAK_ERROR_SCENE, "a boundary reaches outside the domain (a container's walls sit 1.2r outside its box)");
+    for (size_t i = 0, k = 0; i < boundary_points_.size(); ++i) {
+      while (i >= sampled_by[k].first) ++k;
+      if (outside(boundary_points_[i]))
+        fail(SOAK_ERROR_SCENE, *sampled_by[k].second +
+                                   ": the boundary reaches outside the domain (a container's walls sit 1.2r outside "
+                                   "its box)");
+    }
     for (const EmitterSpec& e : scene.emitters)
       if (outside(e.position)) fail(SOAK_ERROR_SCENE, e.label + ": the nozzle lies outside the domain");
     for (const ClothSpec& c : scene.cloths)
