@@ -1175,3 +1175,19 @@ TEST_F(SceneFileTest, ASelfCollisionDistanceOfManyNodeSpacingsIsRefused) {
   fs::remove(f);
   expected_errors_ = log_.errors.size();
 }
+
+// A PLY header that claims more elements than its file holds is refused
+// before assimp reserves memory for them (2e9 vertices in 251 bytes took 4 GB).
+TEST_F(SceneFileTest, APlyHeaderClaimingMoreThanItsFileHoldsIsRefused) {
+  const std::string ply = temp_file("huge.ply",
+                                    "ply\nformat binary_little_endian 1.0\nelement vertex 2000000000\n"
+                                    "property float x\nproperty float y\nproperty float z\nelement face 2000000000\n"
+                                    "property list uchar int vertex_indices\nend_header\n");
+  const std::string f = temp_file("huge_ply.json", "{\"cloths\": [{\"mesh\": {\"file\": \"" + ply + "\"}}]}");
+  const auto t0 = std::chrono::steady_clock::now();
+  const SceneError e = error_of(f);
+  EXPECT_LT(seconds_since(t0), 2.0);
+  fs::remove(f), fs::remove(ply);
+  EXPECT_EQ(e.key, "cloths[0].mesh.file");
+  EXPECT_TRUE(contains(e.what(), "its PLY header claims 4000000000 elements, more than its")) << e.what();
+}

@@ -5,8 +5,12 @@
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
 
+#include <cstdint>
 #include <filesystem>
+#include <fstream>
 #include <limits>
+#include <sstream>
+#include <string>
 #include <system_error>
 
 namespace soak::io {
@@ -33,10 +37,35 @@ void append_node(const aiScene& scene, const aiNode& node, const aiMatrix4x4& pa
 
 }  // namespace
 
+namespace {
+
+// A PLY header's element counts: assimp reserves memory for them before it
+// reads one (a 251-byte file claiming 2e9 vertices took 4 GB).  Each element
+// takes at least a byte, so counts beyond the file's size are refused.
+void check_ply_header(const std::string& path, uintmax_t file_bytes) {
+  std::ifstream f(path, std::ios::binary);
+  std::string line;
+  if (!std::getline(f, line) || line.rfind("ply", 0) != 0) return;  // not PLY
+  double elements = 0;
+  for (int n = 0; n < 1000 && std::getline(f, line) && line.rfind("end_header", 0) != 0; ++n) {
+    std::istringstream in(line);
+    std::string word, name;
+    double count = 0;
+    if (in >> word >> name >> count && word == "element") elements += count;
+  }
+  if (elements > double(file_bytes))
+    throw MeshError("mesh file " + path + ": its PLY header claims " + std::to_string(uint64_t(elements)) +
+                        " elements, more than its " + std::to_string(file_bytes) + " bytes can hold",
+                    false);
+}
+
+}  // namespace
+
 Mesh load_mesh(const std::string& path) {
   std::error_code ec;
   if (!std::filesystem::exists(path, ec)) throw MeshError("mesh file " + path + " not found", true);
   if (!std::filesystem::is_regular_file(path, ec)) throw MeshError("mesh file " + path + " is not a regular file", true);
+  check_ply_header(path, std::filesystem::file_size(path, ec));
 
   Assimp::Importer importer;
   // Only positions matter: dropping the other vertex components first lets
