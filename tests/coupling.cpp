@@ -222,7 +222,8 @@ TEST_F(CouplingTest, MomentumIsExchangedEqualAndOppositeEveryStep) {
     const double residual = (P1 - P0 - mass * g * r.fluid.dt).norm();
     if (J > 0) worst = std::max(worst, residual / J);
     exchanged += J;
-    EXPECT_LT(residual, 1e-3 * J + 1e-7) << "step " << k << ": exchanged " << J << " N s";
+    // measured: at most 1.22e-5 of the exchange (pocl); 3x that
+    EXPECT_LT(residual, 4e-5 * J + 1e-7) << "step " << k << ": exchanged " << J << " N s";
     P0 = P1;
   }
   EXPECT_GT(exchanged, 0.01);  // the water was stopped: about its momentum, 0.5 kg m/s
@@ -257,10 +258,11 @@ TEST_F(CouplingTest, HammockPinsCarryClothAndWater) {
   std::printf("hammock: weight %.4f N (cloth %.4f kg, water %.4f kg), pins carry %.4f N (%.2f %%) over the last 0.2 s; "
               "%llu no-leak corrections\n",
               weight, mc, p.fluid()->total_mass(), support, 100 * (support / weight - 1), (unsigned long long)crossed);
-  EXPECT_NEAR(support / weight, 1.0, 0.05);
+  // measured: 0.50 % (all), 0.87 % (the water's share) on pocl; 3x that
+  EXPECT_NEAR(support / weight, 1.0, 0.015);
   // and the water's part alone: what the pins carry beyond the cloth's weight
   const double water = p.fluid()->total_mass() * 9.81;
-  EXPECT_NEAR((support - mc * 9.81) / water, 1.0, 0.05);
+  EXPECT_NEAR((support - mc * 9.81) / water, 1.0, 0.026);
   EXPECT_EQ(p.totals().removed, 0u);  // no water spilled
 }
 
@@ -388,7 +390,32 @@ TEST_F(CouplingTest, StepsBeyondTheNoLeakReachAreRefused) {
   } catch (const Error& e) {
     EXPECT_EQ(e.status(), SOAK_ERROR_NUMERICAL);
     EXPECT_NE(std::string(e.what()).find("no-leak check"), std::string::npos) << e.what();
+    // a fixed step is not redone, but the failure names a dt that holds
+    EXPECT_NE(std::string(e.what()).find("would have held this step"), std::string::npos) << e.what();
+    EXPECT_EQ(p.totals().retried_steps, 0u);
   }
+}
+
+// With the CFL limit the same impact is redone with half the dt where the
+// no-leak check cannot see far enough (the cloth, hit, speeds up within the
+// step: the CFL step saw only its last speed), and the run goes on, no
+// particle below the sheet.
+TEST_F(CouplingTest, StepsBeyondTheNoLeakReachAreRedoneWithTheCflLimit) {
+  SceneSpec s = hammock(8.0f, 1);
+  s.cfl = 1.0f;  // the largest CFL factor: the reach, not the CFL limit, binds
+  s.dt = 2e-3f;
+  s.blocks[0].velocity = {0, 0, -6.0f};
+  Pipeline p(ctx(), s);
+  while (p.time() < 0.06) p.step();
+  const RunTotals& t = p.totals();
+  std::printf("%llu steps, %llu redone (%llu redos), smallest dt %.3g s\n", (unsigned long long)t.steps,
+              (unsigned long long)t.retried_steps, (unsigned long long)t.step_redos, t.dt_min);
+  EXPECT_GT(t.retried_steps, 0u);
+  EXPECT_GE(t.step_redos, t.retried_steps);
+  // nothing below the sheet (the nodes' lowest point less r)
+  double lowest = 1e9;
+  for (const Point& q : p.cloth(0).positions()) lowest = std::min<double>(lowest, q[2]);
+  for (const Point& q : p.fluid()->positions()) EXPECT_GT(q[2], lowest - 0.004);
 }
 
 // A cloth far lighter than a layer of the water (0.2 kg/m^2 against 8) is

@@ -1,6 +1,7 @@
 #include "io/scene_file.hpp"
 
 #include "io/mesh.hpp"
+#include "io/shapes.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -22,7 +23,7 @@ using json = nlohmann::json;
 
 LoadedScene::LoadedScene(LoadedScene&& o) noexcept
     : scene(std::exchange(o.scene, nullptr)), name(std::move(o.name)), path(std::move(o.path)), run(o.run),
-      text(std::move(o.text)) {}
+      text(std::move(o.text)), shapes(std::move(o.shapes)) {}
 
 LoadedScene& LoadedScene::operator=(LoadedScene&& o) noexcept {
   if (this != &o) {
@@ -32,6 +33,7 @@ LoadedScene& LoadedScene::operator=(LoadedScene&& o) noexcept {
     path = std::move(o.path);
     run = o.run;
     text = std::move(o.text);
+    shapes = std::move(o.shapes);
   }
   return *this;
 }
@@ -436,8 +438,9 @@ void Parser::parse_fluid(const json& f, double end_time) {
     });
   });
   get(f, P, "viscosity", [&](const json& v, const std::string& vp) {
-    object(v, vp, {"xsph", "boundary"});
+    object(v, vp, {"xsph", "kinematic", "boundary"});
     get_real(v, vp, "xsph", d.xsph);
+    get_real(v, vp, "kinematic", d.viscosity);
     get_real(v, vp, "boundary", d.boundary_viscosity);
   });
 
@@ -740,9 +743,10 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
     has_domain_ = true;
   });
   get(root, "", "time", [&](const json& j, const std::string& p) {
-    object(j, p, {"dt", "cfl"});
+    object(j, p, {"dt", "cfl", "min_dt"});
     get(j, p, "dt", [&](const json& v, const std::string& vp) { scene_.time_step = positive(v, vp); });
     get_real(j, p, "cfl", scene_.cfl);
+    get_real(j, p, "min_dt", scene_.min_time_step);
   });
   get(root, "", "run", [&](const json& j, const std::string& p) {
     object(j, p, {"end", "fps", "checkpoint_every"});
@@ -785,7 +789,7 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
 
   // Everything parsed: build it through the C API.
   check(soak_scene_create(ctx_, &scene_, &out.scene), "",
-        {{"gravity", "gravity"}, {"time_step", "time.dt"}, {"cfl", "time.cfl"}});
+        {{"gravity", "gravity"}, {"time_step", "time.dt"}, {"cfl", "time.cfl"}, {"min_time_step", "time.min_dt"}});
   if (has_fluid_)
     check(soak_scene_set_fluid(out.scene, &fluid_), "fluid",
           {{"particle_radius", "fluid.particle_radius"},
@@ -795,6 +799,7 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
            {"max_speed", "fluid.solver.max_speed"},
            {"max_unconverged_steps", "fluid.solver.max_unconverged_steps"},
            {"xsph", "fluid.viscosity.xsph"},
+           {"viscosity", "fluid.viscosity.kinematic"},
            {"boundary_viscosity", "fluid.viscosity.boundary"},
            {"surface_tension", "fluid.surface_tension"},
            {"adhesion", "fluid.adhesion"},
@@ -808,6 +813,7 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
       b.desc.indices = b.mesh.indices.data();
     }
     check(soak_scene_add_boundary(out.scene, &b.desc), b.label);
+    append_surface(b.desc, out.shapes);
   }
   for (auto& b : blocks_) {
     b.desc.label = b.label.c_str();
@@ -829,7 +835,7 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
     c.desc.pin_indices = c.pins.empty() ? nullptr : c.pins.data();
     check(soak_scene_add_cloth(out.scene, &c.desc), c.label, c.fields);
   }
-  out.text = root.dump(2);
+  out.text = root.dump(2, ' ', false, json::error_handler_t::replace);  // overrides may hold any bytes
   return out;
 }
 

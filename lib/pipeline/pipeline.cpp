@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstring>
 #include <stdexcept>
+#include <functional>
 #include <unordered_map>
 
 namespace soak {
@@ -266,7 +267,10 @@ void check_budget(const SceneSpec& s, uint64_t device_bytes) {
 }
 
 constexpr char kMagic[8] = {'S', 'O', 'A', 'K', 'C', 'K', 'P', 'T'};
-constexpr uint32_t kCheckpointVersion = 2;  // 2: stage slots, coupling totals, the cloth's last speed
+// 2: stage slots, coupling totals, the cloth's last speed; 3: total size, sections
+// with their own version and CRC-64, a CRC-64 over the whole blob
+constexpr uint32_t kCheckpointVersion = 3;
+constexpr size_t kHeader = 8 + 4 + 8 + 8;  // magic, version, total size, scene fingerprint
 
 }  // namespace
 
@@ -281,7 +285,7 @@ uint64_t fingerprint(const SceneSpec& s) {
   const FluidSpec& x = s.fluid;
   f.pod(x.divergence_solve);
   f.pod(x.warm_start);
-  for (float v : {x.radius, x.rest_density, x.density_tolerance, x.divergence_tolerance, x.xsph, x.surface_tension,
+  for (float v : {x.radius, x.rest_density, x.density_tolerance, x.divergence_tolerance, x.xsph, x.viscosity, x.surface_tension,
                   x.adhesion, x.boundary_viscosity, x.boundary_spacing, x.max_speed})
     f.pod(v);
   for (uint32_t v : {x.min_iterations, x.max_iterations, x.capacity, x.max_unconverged_steps}) f.pod(v);
@@ -544,6 +548,7 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
   p.divergence_solve = fs.divergence_solve;
   p.warm_start = fs.warm_start;
   p.xsph = fs.xsph;
+  p.viscosity = fs.viscosity;
   p.max_speed = fs.max_speed;
   p.max_unconverged_steps = fs.max_unconverged_steps;
   if (container) {
@@ -579,31 +584,47 @@ uint64_t Pipeline::device_bytes() const { return ctx_.device_bytes(); }
 StepReport Pipeline::step() {
   if (failed_) fail(SOAK_ERROR_NUMERICAL, "the run failed at an earlier step; create a new solver");
   try {
+    // The step's start, kept on the device: a check the step goes beyond
+    // (StepTooLarge) redoes it from here with half the dt, down to the floor.
+    if (fluid_) fluid_->mark_start();
+    for (auto& c : cloths_) c->mark_start();
+    const double cloth_speed0 = cloth_speed_;
+    const bool adaptive = scene_.cfl > 0;
+    const double floor = min_dt();
+    auto restore = [&] {
+      if (fluid_) fluid_->restore_start();
+      for (auto& c : cloths_) c->restore_start();
+      if (porous_) porous_->interpolate(cloths_.front()->x(), cloths_.front()->v());
+      cloth_speed_ = cloth_speed0;
+    };
     StepReport rep;
-    clock_.start();
-    if (lifecycle_) fluid_->raise_speed(lifecycle_->speed_at(time_));
-    if (fluid_) fluid_->raise_speed(cloth_speed_);
-    double dt = scene_.dt;
-    if (coupling_) {
-      step_coupled(rep);
-      dt = rep.fluid.dt;
-    } else {
-      if (fluid_ && fluid_->count() > 0) {
-        rep.fluid = fluid_->step();
-        dt = rep.fluid.dt;
-      } else if (fluid_) {
-        dt = fluid_->step_size();
-        rep.fluid.dt = dt;
-      } else {
-        rep.fluid.dt = dt;
+    uint32_t redos = 0;
+    double cap = 0;
+    for (;;) {
+      // a capped density solve is redone twice at most (then accepted, as a fixed step is)
+      const bool refuse_capped = adaptive && redos < 2;
+      double tried = 0;
+      try {
+        rep = attempt(cap, refuse_capped, tried);
+        break;
+      } catch (const StepTooLarge& e) {
+        restore();
+        const double next = tried / 2;
+        if (!adaptive) fail(SOAK_ERROR_NUMERICAL, e.what() + would_hold(tried, floor, restore));
+        if (next < floor) {
+          char msg[240];
+          std::snprintf(msg, sizeof msg,
+                        "; the step was redone %u times down to dt = %.3g s, and half of it is below the floor of "
+                        "%.3g s (time.min_dt)",
+                        redos, tried, floor);
+          fail(SOAK_ERROR_NUMERICAL, e.what() + std::string(msg));
+        }
+        cap = next;
+        ++redos;
       }
-      for (auto& c : cloths_) {
-        ClothStepStats cs = c->step(float(dt));
-        rep.cloth_max_speed = std::max(rep.cloth_max_speed, cs.max_speed);
-        rep.cloth_max_strain = std::max(rep.cloth_max_strain, cs.max_strain);
-      }
-      if (!cloths_.empty()) clock_.lap(kCloth);
     }
+    if (fluid_) fluid_->cap_dt(0), fluid_->refuse_capped(false);
+    const double dt = rep.fluid.dt;
     cloth_speed_ = rep.cloth_max_speed;
     if (lifecycle_) {
       if (rep.fluid.leaving_domain > 0) rep.removed = lifecycle_->remove_outside(totals_.mass_left_domain);
@@ -612,10 +633,14 @@ StepReport Pipeline::step() {
     }
     time_ += dt;
     rep.time = time_;
+    rep.redos = redos;
     RunTotals& t = totals_;
     ++t.steps;
     t.emitted += rep.emitted;
     t.removed += rep.removed;
+    if (redos) ++t.retried_steps;
+    t.step_redos += redos;
+    t.dt_min = t.steps == 1 ? dt : std::min(t.dt_min, dt);
     if (lifecycle_) t.mass_emitted += double(lifecycle_->mass_per_particle()) * rep.emitted;
     const DfsphStepStats& f = rep.fluid;
     if (!f.density_converged) ++t.unconverged_steps;
@@ -635,6 +660,72 @@ StepReport Pipeline::step() {
   }
 }
 
+double Pipeline::min_dt() const {
+  // the scene's floor, else 1/1024 of its largest step (10 halvings)
+  return scene_.min_dt > 0 ? double(scene_.min_dt) : double(scene_.dt) / 1024.0;
+}
+
+std::string Pipeline::would_hold(double tried, double floor, const std::function<void()>& restore) {
+  // a fixed step fails, as it always did, but first finds the dt that would
+  // have held this step (halving from the one that failed); the state is
+  // the step's start again after each try
+  for (double dt = tried / 2; dt >= floor; dt /= 2) {
+    try {
+      double used = 0;
+      attempt(dt, false, used);
+      restore();
+      char msg[160];
+      std::snprintf(msg, sizeof msg, "; dt = %.3g s would have held this step (time.dt, or a CFL limit: time.cfl)",
+                    used);
+      return msg;
+    } catch (const StepTooLarge&) {
+      restore();
+    }
+  }
+  char msg[160];
+  std::snprintf(msg, sizeof msg, "; no dt down to %.3g s (time.min_dt) holds this step", floor);
+  return msg;
+}
+
+StepReport Pipeline::attempt(double cap, bool refuse_capped, double& tried) {
+  StepReport rep;
+  clock_.start();
+  if (lifecycle_) fluid_->raise_speed(lifecycle_->speed_at(time_));
+  if (fluid_) fluid_->raise_speed(cloth_speed_);
+  if (coupling_ && scene_.cfl > 0) {
+    // the CFL step also keeps within the no-leak reach at the last speeds
+    // (a redo catches a cloth that speeds up or stretches within the step;
+    // the rest margin keeps this a function of the checkpointed state)
+    const double reach = fluid_->support() - porous_->reach_margin();
+    const double v = fluid_->last_speed() + cloth_speed_;
+    if (v > 0) cap = cap > 0 ? std::min(cap, 0.9 * reach / v) : 0.9 * reach / v;
+  }
+  if (fluid_) fluid_->cap_dt(float(cap)), fluid_->refuse_capped(refuse_capped);
+  double dt = cap > 0 ? std::min<double>(scene_.dt, cap) : scene_.dt;
+  tried = fluid_ ? fluid_->step_size() : dt;
+  if (coupling_) {
+    step_coupled(rep);
+    dt = rep.fluid.dt;
+  } else {
+    if (fluid_ && fluid_->count() > 0) {
+      rep.fluid = fluid_->step();
+      dt = rep.fluid.dt;
+    } else if (fluid_) {
+      dt = fluid_->step_size();
+      rep.fluid.dt = dt;
+    } else {
+      rep.fluid.dt = dt;
+    }
+    for (auto& c : cloths_) {
+      ClothStepStats cs = c->step(float(dt));
+      rep.cloth_max_speed = std::max(rep.cloth_max_speed, cs.max_speed);
+      rep.cloth_max_strain = std::max(rep.cloth_max_strain, cs.max_strain);
+    }
+    if (!cloths_.empty()) clock_.lap(kCloth);
+  }
+  return rep;
+}
+
 void Pipeline::check_reach(double fluid_speed, double cloth_speed, double dt, double strain) const {
   // the no-leak check sees the faces with a porous particle within h of a
   // fluid particle's start: a step moving it (relative to the cloth) further
@@ -650,7 +741,7 @@ void Pipeline::check_reach(double fluid_speed, double cloth_speed, double dt, do
                 "dt = %.3g s), beyond the %.3g m the no-leak check covers: use the CFL limit (time.cfl) or a "
                 "smaller dt",
                 (unsigned long long)(totals_.steps + 1), moved, fluid_speed, cloth_speed, dt, reach);
-  fail(SOAK_ERROR_NUMERICAL, msg + light_cloth_hint());
+  fail_step("coupling: no-leak reach", msg + light_cloth_hint());
 }
 
 std::string Pipeline::light_cloth_hint() const {
@@ -682,9 +773,9 @@ void Pipeline::step_coupled(StepReport& rep) {
   ClothStepStats cs;
   try {
     cs = cloth.step(float(rep.fluid.dt));
-  } catch (const Error& e) {
-    if (e.status() != SOAK_ERROR_NUMERICAL || layer_ratio_ >= kStableLayerRatio) throw;
-    fail(SOAK_ERROR_NUMERICAL, e.what() + light_cloth_hint());
+  } catch (const StepTooLarge& e) {
+    if (layer_ratio_ >= kStableLayerRatio) throw;
+    fail_step(e.check(), e.what() + light_cloth_hint());
   }
   rep.cloth_max_speed = cs.max_speed;
   rep.cloth_max_strain = cs.max_strain;
@@ -701,17 +792,33 @@ void Pipeline::step_coupled(StepReport& rep) {
 std::vector<uint8_t> Pipeline::save() const {
   std::vector<uint8_t> out(kMagic, kMagic + 8);
   put(out, kCheckpointVersion);
+  put(out, uint64_t(0));  // total size, filled in below
   put(out, fingerprint_);
+  size_t at = begin_section(out, tag("PIPE"), 1);
   put(out, time_);
   put(out, totals_);
   put(out, cloth_speed_);
   put(out, clock_.seconds());
-  if (fluid_) fluid_->save(out);
-  if (lifecycle_) lifecycle_->save(out);
+  end_section(out, at);
+  if (fluid_) {
+    at = begin_section(out, tag("DFSP"), 1);
+    fluid_->save(out);
+    end_section(out, at);
+  }
+  if (lifecycle_) {
+    at = begin_section(out, tag("LIFE"), 1);
+    lifecycle_->save(out);
+    end_section(out, at);
+  }
   for (const auto& c : cloths_) {
+    at = begin_section(out, tag("CLTH"), 1);
     for (const Point& q : c->positions()) put(out, q);
     for (const Point& q : c->velocities()) put(out, q);
+    end_section(out, at);
   }
+  const uint64_t total = out.size() + sizeof(uint64_t);
+  std::memcpy(out.data() + 12, &total, sizeof total);
+  put(out, crc64(out.data(), out.size()));
   return out;
 }
 
@@ -735,27 +842,53 @@ void Pipeline::load_unchecked(const uint8_t* data, size_t size) {
   if (size < 8 || std::memcmp(p, kMagic, 8) != 0) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: not a soak checkpoint");
   p += 8;
   uint32_t version = 0;
-  uint64_t fp = 0;
+  uint64_t total = 0, fp = 0, crc = 0;
   take(p, end, version);
   if (version != kCheckpointVersion)
     fail(SOAK_ERROR_VERSION_MISMATCH, "checkpoint: format " + std::to_string(version) + ", this library reads " +
                                           std::to_string(kCheckpointVersion));
+  take(p, end, total);
+  if (size < total || total < kHeader + sizeof crc) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: truncated");
+  if (size > total) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: trailing bytes");
+  end = data + size - sizeof crc;  // the whole blob's checksum follows the sections
+  std::memcpy(&crc, end, sizeof crc);
+  if (crc != crc64(data, size - sizeof crc)) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: damaged (checksum mismatch)");
   take(p, end, fp);
   if (fp != fingerprint_) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: made from a different scene");
+  const uint8_t* sec = open_section(p, end, tag("PIPE"), 1, "PIPE");
   double t = 0;
   RunTotals tot;
   std::array<double, kStageCount> secs{};
-  take(p, end, t);
-  take(p, end, tot);
+  take(p, sec, t);
+  take(p, sec, tot);
   double cloth_speed = 0;
-  take(p, end, cloth_speed);
-  take(p, end, secs);
-  if (fluid_) fluid_->load(p, end);
-  if (lifecycle_) lifecycle_->load(p, end);
+  take(p, sec, cloth_speed);
+  take(p, sec, secs);
+  close_section(p, sec, "PIPE");
+  check_value(finite(t) && t >= 0, "time");
+  check_value(finite(cloth_speed) && cloth_speed >= 0, "cloth speed");
+  check_value(finite(tot.mass_initial) && finite(tot.mass_emitted) && finite(tot.mass_left_domain) &&
+                  tot.mass_initial >= 0 && tot.mass_emitted >= 0 && tot.mass_left_domain >= 0,
+              "mass totals");
+  for (double v : secs) check_value(finite(v) && v >= 0, "stage time");
+  if (fluid_) {
+    sec = open_section(p, end, tag("DFSP"), 1, "DFSP");
+    fluid_->load(p, sec);
+    close_section(p, sec, "DFSP");
+  }
+  if (lifecycle_) {
+    sec = open_section(p, end, tag("LIFE"), 1, "LIFE");
+    lifecycle_->load(p, sec);
+    close_section(p, sec, "LIFE");
+  }
   for (auto& c : cloths_) {
+    sec = open_section(p, end, tag("CLTH"), 1, "CLTH");
     std::vector<Point> x(c->nodes()), v(c->nodes());
-    for (Point& q : x) take(p, end, q);
-    for (Point& q : v) take(p, end, q);
+    for (Point& q : x) take(p, sec, q);
+    for (Point& q : v) take(p, sec, q);
+    close_section(p, sec, "CLTH");
+    for (const auto* w : {&x, &v})
+      for (const Point& q : *w) check_value(finite(q[0]) && finite(q[1]) && finite(q[2]), "cloth node");
     c->set_state(x, v);
   }
   if (p != end) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: trailing bytes");
