@@ -40,13 +40,17 @@ void need_fluid(soak_scene* s, const std::string& where) {
 
 }  // namespace
 
+soak_scene::~soak_scene() {
+  if (ctx) --ctx->live_scenes;
+}
+
 extern "C" {
 
 soak_status soak_scene_create(soak_context* ctx, const soak_scene_desc* desc, soak_scene** out) {
   return guard(ctx, "soak_scene_create", [&] {
     if (!out) fail(SOAK_ERROR_INVALID_ARGUMENT, "out is NULL");
     *out = nullptr;
-    soak_scene_desc d = copy_in(desc, sizeof(soak_scene_desc), "desc");
+    soak_scene_desc d = copy_in(desc, soak_scene_desc_init, "desc");
     const std::string w = "scene";
     need_finite3(w, "gravity", d.gravity);
     need_finite3(w, "domain_min", d.domain_min);
@@ -60,14 +64,16 @@ soak_status soak_scene_create(soak_context* ctx, const soak_scene_desc* desc, so
     need_nonnegative(w, "min_time_step", d.min_time_step);
     if (d.min_time_step > d.time_step) bad(w, "min_time_step must be at most time_step");
     auto s = std::make_unique<soak_scene>();
-    s->ctx = ctx;
     s->spec.gravity = vec(d.gravity);
     s->spec.domain_min = vec(d.domain_min);
     s->spec.domain_max = vec(d.domain_max);
     s->spec.dt = d.time_step;
     s->spec.cfl = d.cfl;
     s->spec.min_dt = d.min_time_step;
+    s->spec.max_particles = d.max_particles;
     *out = s.release();
+    ++ctx->live_scenes;
+    (*out)->ctx = ctx;
     return soak_status(SOAK_OK);
   });
 }
@@ -76,7 +82,7 @@ void soak_scene_destroy(soak_scene* scene) { delete scene; }
 
 soak_status soak_scene_set_fluid(soak_scene* scene, const soak_fluid_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_set_fluid", [&] {
-    soak_fluid_desc d = copy_in(desc, sizeof(soak_fluid_desc), "desc");
+    soak_fluid_desc d = copy_in(desc, soak_fluid_desc_init, "desc");
     const std::string w = "fluid";
     if (scene->spec.has_fluid) bad(w, "the scene has a fluid already");
     if (d.flags & ~uint32_t(SOAK_FLUID_NO_DIVERGENCE_SOLVE | SOAK_FLUID_NO_WARM_START))
@@ -123,7 +129,7 @@ soak_status soak_scene_set_fluid(soak_scene* scene, const soak_fluid_desc* desc)
 
 soak_status soak_scene_add_fluid_block(soak_scene* scene, const soak_fluid_block_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_add_fluid_block", [&] {
-    soak_fluid_block_desc d = copy_in(desc, sizeof(soak_fluid_block_desc), "desc");
+    soak_fluid_block_desc d = copy_in(desc, soak_fluid_block_desc_init, "desc");
     const std::string w = label_or(d.label, "fluid block " + std::to_string(scene->spec.blocks.size()));
     need_fluid(scene, w);
     need_box(w, d.min, d.max);
@@ -132,6 +138,13 @@ soak_status soak_scene_add_fluid_block(soak_scene* scene, const soak_fluid_block
     for (int a = 0; a < 3; ++a)
       if (d.max[a] - d.min[a] < dx)
         bad(w, "thinner than one particle (2r = " + std::to_string(dx) + " m) on axis " + std::to_string(a));
+    // overlapping blocks would put particles on top of each other: a density
+    // many times rho0, and neighbour lists that grow with the square of it
+    for (const BlockSpec& o : scene->spec.blocks) {
+      bool overlap = true;
+      for (int a = 0; a < 3; ++a) overlap = overlap && d.min[a] < o.max[a] && o.min[a] < d.max[a];
+      if (overlap) bad(w, "overlaps " + o.label + ": two blocks would put particles on top of each other");
+    }
     scene->spec.blocks.push_back({vec(d.min), vec(d.max), vec(d.velocity), w});
     return soak_status(SOAK_OK);
   });
@@ -139,7 +152,7 @@ soak_status soak_scene_add_fluid_block(soak_scene* scene, const soak_fluid_block
 
 soak_status soak_scene_add_boundary(soak_scene* scene, const soak_boundary_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_add_boundary", [&] {
-    soak_boundary_desc d = copy_in(desc, sizeof(soak_boundary_desc), "desc");
+    soak_boundary_desc d = copy_in(desc, soak_boundary_desc_init, "desc");
     const std::string w = label_or(d.label, "boundary " + std::to_string(scene->spec.boundaries.size()));
     BoundarySpec b;
     b.label = w;
@@ -208,7 +221,7 @@ soak_status soak_scene_add_boundary(soak_scene* scene, const soak_boundary_desc*
 
 soak_status soak_scene_add_emitter(soak_scene* scene, const soak_emitter_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_add_emitter", [&] {
-    soak_emitter_desc d = copy_in(desc, sizeof(soak_emitter_desc), "desc");
+    soak_emitter_desc d = copy_in(desc, soak_emitter_desc_init, "desc");
     const std::string w = label_or(d.label, "emitter " + std::to_string(scene->spec.emitters.size()));
     need_fluid(scene, w);
     need_finite3(w, "position", d.position);
@@ -236,7 +249,7 @@ soak_status soak_scene_add_emitter(soak_scene* scene, const soak_emitter_desc* d
 
 soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_add_cloth", [&] {
-    soak_cloth_desc d = copy_in(desc, sizeof(soak_cloth_desc), "desc");
+    soak_cloth_desc d = copy_in(desc, soak_cloth_desc_init, "desc");
     const std::string w = label_or(d.label, "cloth " + std::to_string(scene->spec.cloths.size()));
     ClothSpec c;
     c.label = w;
