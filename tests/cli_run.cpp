@@ -71,6 +71,23 @@ std::string bytes(const fs::path& p) {
 }
 const std::string kTank = std::string(SOAK_TEST_DATA) + "/run_tank.json";
 
+// The dimensions of one dataset of an HDF5 file ({0, 0} when the file or
+// dataset does not open).
+std::array<hsize_t, 2> h5_dims(const fs::path& file, const char* dataset) {
+  std::array<hsize_t, 2> dims{0, 0};
+  hid_t f = H5Fopen(file.string().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  if (f < 0) return dims;
+  hid_t set = H5Dopen2(f, dataset, H5P_DEFAULT);
+  if (set >= 0) {
+    hid_t space = H5Dget_space(set);
+    H5Sget_simple_extent_dims(space, dims.data(), nullptr);
+    H5Sclose(space);
+    H5Dclose(set);
+  }
+  H5Fclose(f);
+  return dims;
+}
+
 // Every frame the index names opens and holds `position` with the count the
 // index says.  (Plain string search: std::regex trips GCC 12's
 // maybe-uninitialized warning in the sanitizer build.)
@@ -86,17 +103,7 @@ size_t check_index(const fs::path& dir, const std::string& index = "run_tank.xdm
     const size_t c = x.rfind(count_key, name_begin);
     const uint64_t count = std::stoull(x.substr(c + count_key.size()));
     const fs::path f = dir / name;
-    hid_t file = H5Fopen(f.string().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-    EXPECT_GE(file, 0) << f;
-    if (file < 0) continue;
-    hid_t set = H5Dopen2(file, "position", H5P_DEFAULT);
-    hid_t space = H5Dget_space(set);
-    hsize_t dims[2] = {0, 0};
-    H5Sget_simple_extent_dims(space, dims, nullptr);
-    EXPECT_EQ(dims[0], count) << f;
-    H5Sclose(space);
-    H5Dclose(set);
-    H5Fclose(file);
+    EXPECT_EQ(h5_dims(f, "position")[0], count) << f;
     ++frames;
   }
   return frames;
@@ -216,13 +223,7 @@ TEST(CliRun, AClothSceneWritesItsTriangleSeries) {
   EXPECT_EQ(cloth_grids, 3u);  // one per frame
   EXPECT_NE(x.find("TopologyType=\"Triangle\""), std::string::npos);
   // the triangles once, the nodes in every frame, with the counts the index names
-  hid_t tri = H5Fopen((out / "cloth0.h5").string().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-  ASSERT_GE(tri, 0);
-  hid_t set = H5Dopen2(tri, "triangles", H5P_DEFAULT);
-  hid_t space = H5Dget_space(set);
-  hsize_t tdims[2] = {0, 0};
-  H5Sget_simple_extent_dims(space, tdims, nullptr);
-  H5Sclose(space), H5Dclose(set), H5Fclose(tri);
+  const std::array<hsize_t, 2> tdims = h5_dims(out / "cloth0.h5", "triangles");
   EXPECT_GT(tdims[0], 0u);
   EXPECT_EQ(tdims[1], 3u);
   EXPECT_NE(x.find("NumberOfElements=\"" + std::to_string(tdims[0]) + "\""), std::string::npos);
@@ -451,12 +452,5 @@ TEST(CliRun, OutputHasNoEmptyGridsAndShowsTheShapes) {
   EXPECT_EQ(x.find("<Grid Name=\"fluid\""), std::string::npos) << "a fluid grid without fluid";
   EXPECT_NE(x.find("<Grid Name=\"shapes\" GridType=\"Uniform\">\n<Topology TopologyType=\"Triangle\""), std::string::npos)
       << x;
-  hid_t f = H5Fopen((out / "shapes.h5").string().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
-  ASSERT_GE(f, 0);
-  hid_t set = H5Dopen2(f, "position", H5P_DEFAULT);
-  hid_t space = H5Dget_space(set);
-  hsize_t dims[2] = {0, 0};
-  H5Sget_simple_extent_dims(space, dims, nullptr);
-  EXPECT_EQ(dims[0], 13u * 24 + 4);  // a 24 x 12 sphere (13 rings of 24) and a plane (4)
-  H5Sclose(space), H5Dclose(set), H5Fclose(f);
+  EXPECT_EQ(h5_dims(out / "shapes.h5", "position")[0], 13u * 24 + 4);  // a 24 x 12 sphere (13 rings of 24) and a plane (4)
 }
