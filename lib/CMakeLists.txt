@@ -12,7 +12,7 @@ add_custom_command(
 
 # Internal library: everything but the C entry points; tests link it directly.
 add_library(soak_internal STATIC
-  core/error.cpp core/device.cpp core/context.cpp core/kernel.cpp core/scan.cpp core/sort.cpp
+  core/error.cpp core/device.cpp core/context.cpp core/kernel.cpp core/scan.cpp core/sort.cpp core/attributes.cpp
   stages/neighbor_search.cpp stages/boundary.cpp stages/dfsph.cpp stages/akinci_forces.cpp
   stages/lifecycle.cpp stages/cloth.cpp stages/cloth_porous.cpp stages/coupling.cpp pipeline/pipeline.cpp
   ${SOAK_EMBEDDED})

@@ -11,7 +11,7 @@ function(soak_gtest name)
 endfunction()
 
 # Internal C++ tests (primitives and stages against CPU references).
-soak_gtest(test_core core_scan.cpp core_sort.cpp core_programs.cpp fixture.cpp)
+soak_gtest(test_core core_scan.cpp core_sort.cpp core_programs.cpp core_attributes.cpp fixture.cpp)
 target_link_libraries(test_core PRIVATE soak_api_static)
 soak_gtest(test_neighbor_search neighbor_search.cpp fixture.cpp)
 target_link_libraries(test_neighbor_search PRIVATE soak_internal)
@@ -49,6 +49,7 @@ if(OCLGRIND)
   endfunction()
   soak_oclgrind(scan test_core "ScanTest.*")
   soak_oclgrind(sort test_core "SortTest.*")
+  soak_oclgrind(attributes test_core "AttributesTest.*")
   # the 2^32-pair overflow needs ~4e9 distance checks: too slow for the simulator
   soak_oclgrind(neighbor_search test_neighbor_search "*:-*ListsBeyond32BitsAreRefused")
 else()

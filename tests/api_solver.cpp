@@ -367,9 +367,9 @@ TEST_F(SolverTest, DamagedCheckpointsAreRefused) {
   };
   const float minus = -1.0f, nan = std::nanf("");
   const double inf = INFINITY;
-  refused(masses + 4 * 7, &minus, 4, fluid, "particle mass");
-  refused(masses, &nan, 4, fluid, "particle mass");
-  refused(fluid + 44 + 16 * 3, &nan, 4, fluid, "particle position");
+  refused(masses + 4 * 7, &minus, 4, fluid, "fluid.mass of particle 7");
+  refused(masses, &nan, 4, fluid, "fluid.mass of particle 0");
+  refused(fluid + 44 + 16 * 3, &nan, 4, fluid, "fluid.position of particle 3");
   refused(ids + 4, &blob[ids], 4, fluid, "not unique");
   refused(pipe, &inf, 8, pipe, "time");
   // an unchanged blob resealed still loads: the edits above were each the only fault

@@ -15,6 +15,14 @@ namespace soak {
 
 Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const DfsphParams& params)
     : ctx_(ctx),
+      attrs_(ctx),
+      x_(attrs_.add_float4({"fluid.position", AttributeType::Float4})),
+      v_(attrs_.add_float4({"fluid.velocity", AttributeType::Float4})),
+      m_(attrs_.add_float({"fluid.mass", AttributeType::Float, true, true, AttributeCheck::Positive})),
+      kappa_sum_div_(attrs_.add_float({"fluid.kappa_sum_divergence", AttributeType::Float})),
+      kappa_sum_den_(attrs_.add_float({"fluid.kappa_sum_density", AttributeType::Float})),
+      rho_(attrs_.add_float({"fluid.density", AttributeType::Float, true, true, AttributeCheck::NonNegative})),
+      id_(attrs_.add_uint({"fluid.id", AttributeType::Uint, true, true, AttributeCheck::None})),
       ns_(ns),
       boundary_(boundary),
       p_(params),
@@ -108,21 +116,13 @@ void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>&
   next_id_ = cl_uint(n);
   auto alloc4 = [&](Buffer<cl_float4>& b, const char* name) { b = Buffer<cl_float4>(ctx_, cap, name); };
   auto alloc1 = [&](Buffer<cl_float>& b, const char* name) { b = Buffer<cl_float>(ctx_, cap, name); };
-  alloc4(x_, "dfsph.x");
-  alloc4(v_, "dfsph.v");
+  attrs_.allocate(cap);
   alloc4(tmp4_, "dfsph.tmp4");
   alloc4(gb_, "dfsph.boundary_gradient");
   alloc1(gbv_, "dfsph.boundary_velocity_term");
-  alloc1(m_, "dfsph.m");
-  alloc1(rho_, "dfsph.rho");
   alloc1(alpha_, "dfsph.alpha");
   alloc1(kappa_, "dfsph.kappa");
-  alloc1(kappa_sum_div_, "dfsph.kappa_sum_div");
-  alloc1(kappa_sum_den_, "dfsph.kappa_sum_den");
   alloc1(err_, "dfsph.err");
-  alloc1(tmp1_, "dfsph.tmp1");
-  id_ = Buffer<cl_uint>(ctx_, cap, "dfsph.id");
-  tmpu_ = Buffer<cl_uint>(ctx_, cap, "dfsph.tmpu");
   no_boundary_off_ = Buffer<cl_uint>(ctx_, cap + 1, "dfsph.no_boundary_off");
   no_boundary_off_.fill(0u, cap + 1);
   x_.write(hx.data(), n);
@@ -149,21 +149,11 @@ void Dfsph::set_count(size_t n) {
 void Dfsph::sort_and_list() {
   // The current order is the last step's sorted order; perm maps new -> old.
   ns_.update(set_, x_, n_);
-  x_.copy_from(ns_.set(set_).sorted_pos, n_);
-  auto regather4 = [&](Buffer<cl_float4>& b) {
-    ns_.to_sorted(set_, b, tmp4_);
-    b.swap(tmp4_);
-  };
-  auto regather1 = [&](Buffer<cl_float>& b) {
-    ns_.to_sorted(set_, b, tmp1_);
-    b.swap(tmp1_);
-  };
-  regather4(v_);
-  regather1(m_);
-  regather1(kappa_sum_div_);
-  regather1(kappa_sum_den_);
-  ns_.to_sorted(set_, id_, tmpu_);
-  id_.swap(tmpu_);
+  attrs_.resort([&](auto& b, auto& sorted) {
+    if constexpr (std::is_same_v<std::decay_t<decltype(b)>, Buffer<cl_float4>>)
+      if (&b == &x_) return sorted.copy_from(ns_.set(set_).sorted_pos, n_);  // the search sorted it
+    ns_.to_sorted(set_, b, sorted);
+  });
   ns_.build_lists(set_, set_);
   if (boundary_) ns_.build_lists(set_, boundary_->set());
   if (porous_v_) {
@@ -507,23 +497,8 @@ std::vector<uint32_t> Dfsph::ids() const {
 
 std::vector<float> Dfsph::masses() const { return by_id(m_); }
 
-template <class F>
-void Dfsph::each_start(F&& f) {
-  // every per-particle buffer a step changes, with its copy at the step's start
-  f(start_x_, x_);
-  f(start_v_, v_);
-  f(start_m_, m_);
-  f(start_ksum_div_, kappa_sum_div_);
-  f(start_ksum_den_, kappa_sum_den_);
-  f(start_rho_, rho_);
-  f(start_id_, id_);
-}
-
 void Dfsph::mark_start() {
-  const size_t cap = capacity();
-  if (start_x_.size() != cap)
-    each_start([&](auto& start, auto&) { start = std::decay_t<decltype(start)>(ctx_, cap, "dfsph.step_start"); });
-  if (n_) each_start([&](auto& start, auto& b) { start.copy_from(b, n_); });
+  attrs_.mark(n_);
   start_ = {n_, steps_, unconverged_streak_, next_id_, last_max_speed_, speed_limit_, dt_, true};
 }
 
@@ -536,7 +511,7 @@ void Dfsph::restore_start() {
   last_max_speed_ = start_.last_max_speed;
   speed_limit_ = start_.speed_limit;
   dt_ = start_.dt;
-  if (n_) each_start([&](auto& start, auto& b) { b.copy_from(start, n_); });
+  attrs_.restore(n_);
 }
 
 using namespace bytes;
@@ -549,13 +524,7 @@ void Dfsph::save(std::vector<uint8_t>& out) const {
   put(out, speed_limit_);
   put(out, dt_);
   put(out, next_id_);
-  put_buffer(out, x_, n_);
-  put_buffer(out, v_, n_);
-  put_buffer(out, m_, n_);
-  put_buffer(out, kappa_sum_div_, n_);
-  put_buffer(out, kappa_sum_den_, n_);
-  put_buffer(out, rho_, n_);
-  put_buffer(out, id_, n_);
+  attrs_.save(out, n_);
 }
 
 void Dfsph::load(const uint8_t*& p, const uint8_t* end) {
@@ -572,28 +541,18 @@ void Dfsph::load(const uint8_t*& p, const uint8_t* end) {
   take(p, end, dt);
   take(p, end, next_id);
   const size_t k = size_t(n);
-  auto x = take_vector<cl_float4>(p, end, k), v = take_vector<cl_float4>(p, end, k);
-  auto m = take_vector<float>(p, end, k), kdiv = take_vector<float>(p, end, k), kden = take_vector<float>(p, end, k);
-  auto rho = take_vector<float>(p, end, k);
-  auto id = take_vector<uint32_t>(p, end, k);
   // every value checked before any is used: a damaged blob changes nothing
+  const Attributes::Staged staged = attrs_.stage(p, end, k);
   check_value(finite(last_max_speed) && last_max_speed >= 0 && finite(speed_limit) && speed_limit >= 0, "speed");
   check_value(finite(dt) && dt >= 0, "time step");
-  for (size_t i = 0; i < k; ++i) {
-    check_value(finite(x[i].s[0]) && finite(x[i].s[1]) && finite(x[i].s[2]), "particle position");
-    check_value(finite(v[i].s[0]) && finite(v[i].s[1]) && finite(v[i].s[2]), "particle velocity");
-    check_value(finite(m[i]) && m[i] > 0, "particle mass");
-    check_value(finite(rho[i]) && rho[i] >= 0 && finite(kdiv[i]) && finite(kden[i]), "particle density");
-    check_value(id[i] < next_id, "particle id");
-  }
-  std::vector<uint32_t> sorted(id);
+  std::vector<cl_uint> sorted = staged.uints(attrs_, "fluid.id");
+  for (cl_uint id : sorted) check_value(id < next_id, "particle id");
   std::sort(sorted.begin(), sorted.end());
   check_value(std::adjacent_find(sorted.begin(), sorted.end()) == sorted.end(), "particle ids (not unique)");
   steps_ = steps, unconverged_streak_ = streak, last_max_speed_ = last_max_speed, speed_limit_ = speed_limit;
   dt_ = dt, next_id_ = next_id;
   n_ = k;
-  x_.write(x), v_.write(v), m_.write(m), kappa_sum_div_.write(kdiv), kappa_sum_den_.write(kden), rho_.write(rho);
-  id_.write(id);
+  attrs_.commit(staged);
 }
 
 std::vector<Point> Dfsph::positions() const {

@@ -5,6 +5,7 @@
 // caller's order visible.
 #pragma once
 
+#include "core/attributes.hpp"
 #include "core/scan.hpp"
 #include "core/stage_clock.hpp"
 #include "stages/akinci_forces.hpp"
@@ -127,12 +128,15 @@ class Dfsph {
   size_t capacity() const { return x_.size(); }
   // Per-particle state for the lifecycle stage (emission, removal), in the
   // current internal order, capacity-sized; set_count() after changing it.
+  // Every attribute is in `attributes` (compaction, append); the ones other
+  // stages' kernels read or write are named.
   struct State {
+    Attributes& attributes;
     Buffer<cl_float4>&x, &v;
     Buffer<cl_float>&m, &kappa_sum_div, &kappa_sum_den, &rho;
     Buffer<cl_uint>& id;
   };
-  State state() { return {x_, v_, m_, kappa_sum_div_, kappa_sum_den_, rho_, id_}; }
+  State state() { return {attrs_, x_, v_, m_, kappa_sum_div_, kappa_sum_den_, rho_, id_}; }
   void set_count(size_t n);
   uint32_t next_id() const { return next_id_; }
   void set_next_id(uint32_t id) { next_id_ = id; }
@@ -201,6 +205,16 @@ class Dfsph {
   void correct(const Neighbours& nb, Buffer<cl_float>& kappa_sum);
 
   Context& ctx_;
+  // Per-particle state, each registered once (core/attributes): the re-sort,
+  // compaction, append, checkpoint and a step's start iterate the list.
+  Attributes attrs_;
+  Buffer<cl_float4>& x_;
+  Buffer<cl_float4>& v_;
+  Buffer<cl_float>& m_;
+  Buffer<cl_float>& kappa_sum_div_;
+  Buffer<cl_float>& kappa_sum_den_;
+  Buffer<cl_float>& rho_;
+  Buffer<cl_uint>& id_;
   NeighborSearch& ns_;
   const Boundary* boundary_;
   DfsphParams p_;
@@ -229,21 +243,15 @@ class Dfsph {
     float dt = 0;
     bool valid = false;
   } start_;
-  Buffer<cl_float4> start_x_, start_v_;
-  Buffer<cl_float> start_m_, start_ksum_div_, start_ksum_den_, start_rho_;
-  Buffer<cl_uint> start_id_;
-  template <class F>
-  void each_start(F&& f);
   Scan scan_;
-  Buffer<cl_float4> x_, v_, tmp4_, gb_, pair_grad_;  // gb: sum_k psi_k gradW_ik, fixed within a step
+  Buffer<cl_float4> tmp4_, gb_, pair_grad_;  // gb: sum_k psi_k gradW_ik, fixed within a step
   size_t porous_set_ = 0;
   const Buffer<cl_float4>* porous_v_ = nullptr;
   const Buffer<cl_float>* porous_psi_ = nullptr;
   std::function<void()> porous_after_lists_;
 
   Buffer<cl_float> gbv_;  // -sum_k psi_k v_k . gradW_ik over the moving boundary (0 without one)
-  Buffer<cl_float> m_, rho_, alpha_, kappa_, kappa_sum_div_, kappa_sum_den_, err_, tmp1_;
-  Buffer<cl_uint> id_, tmpu_;
+  Buffer<cl_float> alpha_, kappa_, err_;
   Buffer<cl_float4> no_boundary_x_;
   Buffer<cl_float> no_boundary_psi_;
   Buffer<cl_uint> no_boundary_off_;

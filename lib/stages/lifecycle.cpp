@@ -19,7 +19,7 @@ Lifecycle::Lifecycle(Context& ctx, Dfsph& fluid, const std::vector<EmitterSpec>&
       hi_{{hi[0], hi[1], hi[2], 0.0f}},
       emit_(ctx, "lifecycle", "lifecycle_emit"),
       flag_(ctx, "lifecycle", "lifecycle_flag"),
-      compact_(ctx, "lifecycle", "lifecycle_compact"),
+      gone_(ctx, "lifecycle", "lifecycle_gone"),
       scan_(ctx) {
   for (const EmitterSpec& e : emitters) {
     Nozzle z;
@@ -107,9 +107,10 @@ uint32_t Lifecycle::emit(double t, double dt) {
                               float(e.position[2] + ahead * e.direction[2]), 0.0f}};
       const cl_float4 vel{{e.speed * e.direction[0], e.speed * e.direction[1], e.speed * e.direction[2], 0.0f}};
       Dfsph::State s = fluid_.state();
-      emit_.args(s.x, s.v, s.m, s.kappa_sum_div, s.kappa_sum_den, s.rho, s.id, cl_uint(n), z.disc, cl_uint(z.count),
-                 origin, vel, m0_, m0_ / (8.0f * r_ * r_ * r_), cl_uint(fluid_.next_id()))
+      emit_.args(s.x, s.v, s.m, s.rho, s.id, cl_uint(n), z.disc, cl_uint(z.count), origin, vel, m0_,
+                 m0_ / (8.0f * r_ * r_ * r_), cl_uint(fluid_.next_id()))
           .run(z.count);
+      s.attributes.append(n, z.count, {&s.x, &s.v, &s.m, &s.rho, &s.id});
       fluid_.set_next_id(fluid_.next_id() + z.count);
       fluid_.set_count(n + z.count);
       added += z.count;
@@ -125,36 +126,21 @@ uint32_t Lifecycle::remove_outside(double& mass_removed) {
   if (keep_.size() < cap) {
     keep_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.keep");
     dst_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.dst");
-    gone_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.gone");
+    gone_flag_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.gone");
     gdst_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.gone_dst");
     gone_mass_ = Buffer<cl_float>(ctx_, cap, "lifecycle.gone_mass");
-    x2_ = Buffer<cl_float4>(ctx_, cap, "lifecycle.x");
-    v2_ = Buffer<cl_float4>(ctx_, cap, "lifecycle.v");
-    m2_ = Buffer<cl_float>(ctx_, cap, "lifecycle.m");
-    kd2_ = Buffer<cl_float>(ctx_, cap, "lifecycle.kappa_sum_div");
-    kn2_ = Buffer<cl_float>(ctx_, cap, "lifecycle.kappa_sum_den");
-    rho2_ = Buffer<cl_float>(ctx_, cap, "lifecycle.rho");
-    id2_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.id");
   }
   Dfsph::State s = fluid_.state();
-  flag_.args(s.x, cl_uint(n), lo_, hi_, keep_, gone_).run(n);
+  flag_.args(s.x, cl_uint(n), lo_, hi_, keep_, gone_flag_).run(n);
   const uint64_t kept = scan_.sum64(keep_, n);
   if (kept == n) return 0;
   scan_.exclusive(keep_, dst_, n);
-  scan_.exclusive(gone_, gdst_, n);
-  compact_.args(keep_, dst_, gdst_, cl_uint(n), s.x, s.v, s.m, s.kappa_sum_div, s.kappa_sum_den, s.rho, s.id, x2_, v2_,
-                m2_, kd2_, kn2_, rho2_, id2_, gone_mass_)
-      .run(n);
+  scan_.exclusive(gone_flag_, gdst_, n);
+  gone_.args(keep_, gdst_, cl_uint(n), s.m, gone_mass_).run(n);
   // the removed masses, compacted (few), summed in double in a fixed order:
   // the budget closes to double round-off
   for (float gm : gone_mass_.to_vector(n - kept)) mass_removed += gm;
-  s.x.swap(x2_);
-  s.v.swap(v2_);
-  s.m.swap(m2_);
-  s.kappa_sum_div.swap(kd2_);
-  s.kappa_sum_den.swap(kn2_);
-  s.rho.swap(rho2_);
-  s.id.swap(id2_);
+  s.attributes.compact(keep_, dst_, n);
   fluid_.set_count(size_t(kept));
   return uint32_t(n - kept);
 }

@@ -56,13 +56,10 @@ class Lifecycle {
   float r_, m0_;
   cl_float4 lo_, hi_;
   std::vector<Nozzle> nozzles_;
-  Kernel emit_, flag_, compact_;
+  Kernel emit_, flag_, gone_;
   Scan scan_;
-  Buffer<cl_uint> keep_, dst_, gone_, gdst_;
+  Buffer<cl_uint> keep_, dst_, gone_flag_, gdst_;
   Buffer<cl_float> gone_mass_;
-  Buffer<cl_float4> x2_, v2_;
-  Buffer<cl_float> m2_, kd2_, kn2_, rho2_;
-  Buffer<cl_uint> id2_;
 };
 
 }  // namespace soak
