@@ -184,7 +184,16 @@ Attributes::Staged Attributes::stage(const uint8_t*& p, const uint8_t* end, size
     if (size_t(end - p) / size < n) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: truncated");
     s.bytes[a].resize(n * size);
     bytes::take_raw(p, end, s.bytes[a].data(), n * size);
-    if (spec.type == AttributeType::Uint || spec.check == AttributeCheck::None) continue;
+    if (spec.check == AttributeCheck::None) continue;
+    if (spec.type == AttributeType::Uint) {  // Positive: > 0; the others hold for every uint
+      if (spec.check != AttributeCheck::Positive) continue;
+      for (size_t i = 0; i < n; ++i) {
+        cl_uint v;
+        std::memcpy(&v, s.bytes[a].data() + i * sizeof v, sizeof v);
+        if (v == 0) bytes::check_value(false, (std::string(spec.name) + " of particle " + std::to_string(i)).c_str());
+      }
+      continue;
+    }
     const float* f = reinterpret_cast<const float*>(s.bytes[a].data());
     const size_t lanes = spec.type == AttributeType::Float4 ? 4 : 1;
     for (size_t i = 0; i < n; ++i)

@@ -181,7 +181,6 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
   for (size_t i = 0; i < n_; ++i)
     if (!(solid_[i] > 0.0f))
       fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: node " + std::to_string(i) + " has no mass (it is in no triangle)");
-  liquid_.assign(n_, 0.0f);
   // per-node CSR of springs, each listed at both ends in spring order
   std::vector<std::vector<std::pair<uint32_t, uint32_t>>> adj(n_);  // (other node, spring)
   for (uint32_t s = 0; s < springs_.size(); ++s) {
@@ -220,7 +219,10 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
   f_ext_ = Buffer<cl_float4>(ctx, n_, "cloth.external_force");
   f_ext_.fill(cl_float4{{0, 0, 0, 0}}, n_);
   up1(m_solid_, solid_, "cloth.m_solid");
-  up1(m_liquid_, liquid_, "cloth.m_liquid");
+  m_liquid_ = Buffer<cl_float>(ctx, n_, "cloth.m_liquid");
+  m_liquid_.fill(0.0f, n_);
+  liquid_quanta_ = Buffer<cl_uint>(ctx, n_, "cloth.liquid_quanta");
+  liquid_quanta_.fill(0u, n_);
   up1(adj_rest_, rest, "cloth.adj_rest");
   up1(adj_k_, adj_k_host_, "cloth.adj_k");
   upu(adj_off_, adj_off_host_, "cloth.adj_off");
@@ -293,16 +295,27 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
     corr_ = Buffer<cl_float4>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_corr");
     upu(adj_spring_, adj_spring, "cloth.adj_spring");
     inv_mass_ = Buffer<cl_float>(ctx, n_, "cloth.inv_mass");
-    upload_inverse_masses();
+  } else {
+    inv_mass_ = Buffer<cl_float>(ctx, 1, "cloth.inv_mass_unused");
   }
+  liquid_mass_ = Kernel(ctx, "cloth", "cloth_liquid_mass");
+  liquid_changed();
 }
 
-void Cloth::upload_inverse_masses() {
-  if (p_.integrator != ClothIntegrator::Xpbd) return;
-  std::vector<cl_float> w(n_);
-  for (size_t i = 0; i < n_; ++i) w[i] = pinned_host_[i] ? 0.0f : 1.0f / (solid_[i] + liquid_[i]);
-  inv_mass_.write(w);
+void Cloth::liquid_changed() {
+  liquid_mass_
+      .args(liquid_quanta_, m_solid_, pinned_, cl_uint(n_), float(quantum_),
+            cl_uint(p_.integrator == ClothIntegrator::Xpbd ? 1 : 0), m_liquid_, inv_mass_)
+      .run(n_);
 }
+
+void Cloth::set_quantum(double q) {
+  if (!(q > 0) || !std::isfinite(q)) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: the liquid quantum must be > 0");
+  if (total_liquid_quanta() != 0) fail(SOAK_ERROR_INTERNAL, "cloth: the quantum changes only while the cloth is dry");
+  quantum_ = q;
+}
+
+uint64_t Cloth::total_liquid_quanta() { return scan_.sum64(liquid_quanta_, n_); }
 
 void Cloth::collide() {
   if (!p_.shapes.empty())
@@ -384,11 +397,12 @@ void Cloth::self_collide() {
 
 double Cloth::stable_substep() const {
   // omega_max^2 <= max_i 2 sum_j k_ij / m_i (Gershgorin on M^-1 K; method.md section 5)
+  const std::vector<float> liquid = liquid_mass();  // a readback: tests and failure messages only
   double w2 = 0;
   for (size_t i = 0; i < n_; ++i) {
     double k = 0;
     for (uint32_t o = adj_off_host_[i]; o < adj_off_host_[i + 1]; ++o) k += adj_k_host_[o];
-    w2 = std::max(w2, 2.0 * k / (double(solid_[i]) + liquid_[i]));
+    w2 = std::max(w2, 2.0 * k / (double(solid_[i]) + liquid[i]));
   }
   return w2 > 0 ? 2.0 / std::sqrt(w2) : INFINITY;
 }
@@ -483,17 +497,25 @@ std::vector<Point> Cloth::external_forces() const {
 
 std::vector<float> Cloth::masses() const {
   std::vector<float> m(n_);
-  for (size_t i = 0; i < n_; ++i) m[i] = solid_[i] + liquid_[i];
+  const std::vector<float> liquid = liquid_mass();
+  for (size_t i = 0; i < n_; ++i) m[i] = solid_[i] + liquid[i];
   return m;
 }
 
+std::vector<float> Cloth::liquid_mass() const { return m_liquid_.to_vector(n_); }
+
 void Cloth::set_liquid_mass(const std::vector<float>& m) {
   if (m.size() != n_) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: liquid masses and nodes differ in count");
-  for (float x : m)
-    if (!(x >= 0.0f) || !std::isfinite(x)) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: liquid mass must be >= 0");
-  liquid_ = m;
-  m_liquid_.write(liquid_);
-  upload_inverse_masses();
+  std::vector<cl_uint> q(n_);
+  for (size_t i = 0; i < n_; ++i) {
+    const double k = std::round(double(m[i]) / quantum_);
+    if (!(k >= 0 && k <= 4294967295.0))
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: node " + std::to_string(i) + ": a liquid mass must be finite, >= 0 "
+                                        "and at most 2^32 quanta (" + std::to_string(4294967295.0 * quantum_) + " kg)");
+    q[i] = cl_uint(k);
+  }
+  liquid_quanta_.write(q);
+  liquid_changed();
 }
 
 void Cloth::mark_start() {
@@ -501,8 +523,10 @@ void Cloth::mark_start() {
     start_x_ = Buffer<cl_float4>(ctx_, n_, "cloth.start_x");
     start_v_ = Buffer<cl_float4>(ctx_, n_, "cloth.start_v");
   }
+  if (start_quanta_.size() != n_) start_quanta_ = Buffer<cl_uint>(ctx_, n_, "cloth.start_quanta");
   start_x_.copy_from(x_, n_);
   start_v_.copy_from(v_, n_);
+  start_quanta_.copy_from(liquid_quanta_, n_);
   start_steps_ = steps_;
 }
 
@@ -510,6 +534,8 @@ void Cloth::restore_start() {
   if (start_x_.size() != n_) fail(SOAK_ERROR_INTERNAL, "cloth: no step start to restore");
   x_.copy_from(start_x_, n_);
   v_.copy_from(start_v_, n_);
+  liquid_quanta_.copy_from(start_quanta_, n_);
+  liquid_changed();
   steps_ = start_steps_;
 }
 

@@ -117,24 +117,42 @@ class Cloth {
   const std::vector<Spring>& springs() const { return springs_; }
   std::vector<Point> positions() const;
   std::vector<Point> velocities() const;
-  std::vector<float> masses() const;  // solid + liquid
+  std::vector<float> masses() const;  // solid + liquid (a readback)
+  // Liquid held by each node, in whole quanta of the liquid ledger (on the
+  // device: porous stages move quanta there); m_liquid = quanta * quantum()
+  // and every kernel's node mass is m_solid + m_liquid.  After changing the
+  // quanta on the device, liquid_changed() recomputes the masses (and XPBD's
+  // inverse masses) in a kernel, with no readback.
+  Buffer<cl_uint>& liquid_quanta() { return liquid_quanta_; }
+  void liquid_changed();
+  // The fluid's quantum (Dfsph::quantum), set before any liquid is held;
+  // a cloth without fluid keeps kDefaultQuantum.
+  static constexpr double kDefaultQuantum = 1.0 / (1u << 30);  // kg
+  void set_quantum(double q);
+  double quantum() const { return quantum_; }
+  uint64_t total_liquid_quanta();  // one device sum
+  // Host masses converted to whole quanta (rounded): tests, initial saturation.
   void set_liquid_mass(const std::vector<float>& m);
+  std::vector<float> liquid_mass() const;  // a readback
   void set_state(const std::vector<Point>& x, const std::vector<Point>& v);
   // The start of a step, kept on the device, for a redo with a smaller dt
   // (as Dfsph::mark_start).
   void mark_start();
   void restore_start();
-  const std::vector<float>& liquid_mass() const { return liquid_; }
+  // Checkpoint section format (positions, velocities and liquid quanta).
+  static constexpr uint32_t kSectionVersion = 2;
 
  private:
   Context& ctx_;
   ClothParams p_;
   size_t n_;
   std::vector<Spring> springs_;
-  std::vector<float> solid_, liquid_;
+  std::vector<float> solid_;
+  double quantum_ = kDefaultQuantum;
+  Buffer<cl_uint> liquid_quanta_, start_quanta_;
+  Kernel liquid_mass_;
   std::vector<uint32_t> adj_off_host_;
   std::vector<float> adj_k_host_;
-  void upload_inverse_masses();
   Kernel substep_, health_;
   Kernel predict_, xpbd_springs_, xpbd_gather_, xpbd_velocity_;  // XPBD only
   Kernel collide_;                                               // with shapes only

@@ -23,6 +23,7 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
       kappa_sum_den_(attrs_.add_float({"fluid.kappa_sum_density", AttributeType::Float})),
       rho_(attrs_.add_float({"fluid.density", AttributeType::Float, true, true, AttributeCheck::NonNegative})),
       id_(attrs_.add_uint({"fluid.id", AttributeType::Uint, true, true, AttributeCheck::None})),
+      quanta_(attrs_.add_uint({"fluid.quanta", AttributeType::Uint, true, true, AttributeCheck::Positive})),
       ns_(ns),
       boundary_(boundary),
       p_(params),
@@ -91,9 +92,10 @@ void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>&
   if (!m.empty() && m.size() != n) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: masses and positions differ in count");
   const float dx = 2.0f * ns_.grid().cell / 4.0f;  // h = 4r, spacing 2r
   const float m0 = p_.rest_density * dx * dx * dx;
+  const double q = quantum();
   std::vector<cl_float4> hx(n), hv(n);
   std::vector<cl_float> hm(n);
-  std::vector<cl_uint> id(n);
+  std::vector<cl_uint> id(n), quanta(n);
   const Grid& grid = ns_.grid();
   double vmax0 = 0;
   for (size_t i = 0; i < n; ++i) {
@@ -110,6 +112,13 @@ void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>&
     hm[i] = m.empty() ? m0 : m[i];
     if (!(hm[i] > 0.0f) || !std::isfinite(hm[i]))
       fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid particle " + std::to_string(i) + " has a mass that is not > 0");
+    // whole quanta (the ledger's unit): m0 / 2^24 each, up to 256 m0
+    const double k = std::round(double(hm[i]) / q);
+    if (!(k >= 1 && k <= 4294967295.0))
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid particle " + std::to_string(i) + " has a mass outside [" +
+                                            std::to_string(q) + ", 256 rho0 (2r)^3] kg");
+    quanta[i] = cl_uint(k);
+    hm[i] = m.empty() ? m0 : float(k * q);
     id[i] = cl_uint(i);
   }
   n_ = n;
@@ -129,6 +138,7 @@ void Dfsph::set_particles(const std::vector<Point>& x, const std::vector<Point>&
   v_.write(hv.data(), n);
   m_.write(hm.data(), n);
   id_.write(id.data(), n);
+  quanta_.write(quanta.data(), n);
   kappa_sum_div_.fill(0.0f, n);
   kappa_sum_den_.fill(0.0f, n);
   rho_.fill(0.0f, n);
@@ -576,6 +586,13 @@ std::vector<float> Dfsph::pressures() const {
   for (size_t i = 0; i < n_; ++i) r[i] *= k[i] + kv[i];
   return r;
 }
+
+double Dfsph::quantum() const {
+  const float dx = 2.0f * ns_.grid().cell / 4.0f;
+  return double(p_.rest_density * dx * dx * dx) / double(kRestQuanta);
+}
+
+uint64_t Dfsph::total_quanta() { return n_ ? scan_.sum64(quanta_, n_) : 0; }
 
 double Dfsph::total_mass() const {
   double s = 0;

@@ -135,8 +135,18 @@ class Dfsph {
     Buffer<cl_float4>&x, &v;
     Buffer<cl_float>&m, &kappa_sum_div, &kappa_sum_den, &rho;
     Buffer<cl_uint>& id;
+    Buffer<cl_uint>& quanta;
   };
-  State state() { return {attrs_, x_, v_, m_, kappa_sum_div_, kappa_sum_den_, rho_, id_}; }
+  State state() { return {attrs_, x_, v_, m_, kappa_sum_div_, kappa_sum_den_, rho_, id_, quanta_}; }
+  // The liquid ledger's unit: a particle's mass is a whole number of quanta,
+  // kRestQuanta of them at rest mass rho0 (2r)^3, and m = quanta * quantum()
+  // (rounded to float for the kernels).  Every transfer of liquid moves whole
+  // quanta, so the totals are exact integers (pipeline/ledger).
+  static constexpr cl_uint kRestQuanta = 1u << 24;
+  double quantum() const;           // kg
+  uint64_t total_quanta();          // of the active particles (one device sum)
+  // Checkpoint section format of save()/load().
+  static constexpr uint32_t kSectionVersion = 2;
   void set_count(size_t n);
   uint32_t next_id() const { return next_id_; }
   void set_next_id(uint32_t id) { next_id_ = id; }
@@ -215,6 +225,7 @@ class Dfsph {
   Buffer<cl_float>& kappa_sum_den_;
   Buffer<cl_float>& rho_;
   Buffer<cl_uint>& id_;
+  Buffer<cl_uint>& quanta_;
   NeighborSearch& ns_;
   const Boundary* boundary_;
   DfsphParams p_;

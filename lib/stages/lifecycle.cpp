@@ -107,10 +107,11 @@ uint32_t Lifecycle::emit(double t, double dt) {
                               float(e.position[2] + ahead * e.direction[2]), 0.0f}};
       const cl_float4 vel{{e.speed * e.direction[0], e.speed * e.direction[1], e.speed * e.direction[2], 0.0f}};
       Dfsph::State s = fluid_.state();
-      emit_.args(s.x, s.v, s.m, s.rho, s.id, cl_uint(n), z.disc, cl_uint(z.count), origin, vel, m0_,
+      emit_.args(s.x, s.v, s.m, s.rho, s.id, s.quanta, Dfsph::kRestQuanta, cl_uint(n), z.disc, cl_uint(z.count), origin, vel, m0_,
                  m0_ / (8.0f * r_ * r_ * r_), cl_uint(fluid_.next_id()))
           .run(z.count);
-      s.attributes.append(n, z.count, {&s.x, &s.v, &s.m, &s.rho, &s.id});
+      s.attributes.append(n, z.count, {&s.x, &s.v, &s.m, &s.rho, &s.id, &s.quanta});
+      quanta_added_ += uint64_t(z.count) * Dfsph::kRestQuanta;
       fluid_.set_next_id(fluid_.next_id() + z.count);
       fluid_.set_count(n + z.count);
       added += z.count;
@@ -129,6 +130,7 @@ uint32_t Lifecycle::remove_outside(double& mass_removed) {
     gone_flag_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.gone");
     gdst_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.gone_dst");
     gone_mass_ = Buffer<cl_float>(ctx_, cap, "lifecycle.gone_mass");
+    gone_quanta_ = Buffer<cl_uint>(ctx_, cap, "lifecycle.gone_quanta");
   }
   Dfsph::State s = fluid_.state();
   flag_.args(s.x, cl_uint(n), lo_, hi_, keep_, gone_flag_).run(n);
@@ -136,10 +138,11 @@ uint32_t Lifecycle::remove_outside(double& mass_removed) {
   if (kept == n) return 0;
   scan_.exclusive(keep_, dst_, n);
   scan_.exclusive(gone_flag_, gdst_, n);
-  gone_.args(keep_, gdst_, cl_uint(n), s.m, gone_mass_).run(n);
+  gone_.args(keep_, gdst_, cl_uint(n), s.m, s.quanta, gone_mass_, gone_quanta_).run(n);
   // the removed masses, compacted (few), summed in double in a fixed order:
   // the budget closes to double round-off
   for (float gm : gone_mass_.to_vector(n - kept)) mass_removed += gm;
+  for (cl_uint gq : gone_quanta_.to_vector(n - kept)) quanta_removed_ += gq;  // exact, for the ledger
   s.attributes.compact(keep_, dst_, n);
   fluid_.set_count(size_t(kept));
   return uint32_t(n - kept);

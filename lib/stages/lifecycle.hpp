@@ -9,6 +9,7 @@
 #include "pipeline/scene.hpp"
 #include "stages/dfsph.hpp"
 
+#include <utility>
 #include <vector>
 
 namespace soak {
@@ -40,6 +41,10 @@ class Lifecycle {
   uint32_t remove_outside(double& mass_removed);
 
   double mass_per_particle() const { return m0_; }
+  // Quanta (Dfsph::quantum) the nozzles added and the outflow removed since
+  // the last call, exactly, for the liquid ledger; each call zeroes its count.
+  uint64_t take_quanta_added() { return std::exchange(quanta_added_, 0); }
+  uint64_t take_quanta_removed() { return std::exchange(quanta_removed_, 0); }
   void save(std::vector<uint8_t>& out) const;
   void load(const uint8_t*& p, const uint8_t* end);
 
@@ -60,6 +65,8 @@ class Lifecycle {
   Scan scan_;
   Buffer<cl_uint> keep_, dst_, gone_flag_, gdst_;
   Buffer<cl_float> gone_mass_;
+  Buffer<cl_uint> gone_quanta_;
+  uint64_t quanta_added_ = 0, quanta_removed_ = 0;
 };
 
 }  // namespace soak
