@@ -289,6 +289,34 @@ TEST_F(ClothTest, XpbdChainSettlesNearTheStaticSag) {
   EXPECT_NEAR(stretch, expect, 0.02 * expect);  // measured 0.69 % (54.328 / 53.955 mm) on pocl; 3x that
 }
 
+TEST_F(ClothTest, LiquidQuantaOnTheDeviceMakeBothIntegratorsHeavier) {
+  // the liquid a node holds is device quanta (written here as a porous stage
+  // would, then liquid_changed()); both integrators' node mass is dry + liquid:
+  // the chain holding its own dry mass again sags twice (107.91 mm)
+  const int n = 11;
+  for (ClothIntegrator integ : {ClothIntegrator::Explicit, ClothIntegrator::Xpbd}) {
+    ClothParams p;
+    p.k_stretch = 100;
+    p.air_damping = 4.0f;
+    p.substeps = integ == ClothIntegrator::Xpbd ? 10 : 20;
+    p.xpbd_iterations = 60;
+    p.integrator = integ;
+    Cloth c(ctx(), chain_mesh(n), p, {0}, std::vector<float>(n, 0.01f), chain_springs(n));
+    c.set_quantum(0.01 / (1u << 20));
+    c.liquid_quanta().fill(cl_uint(1u << 20), n);
+    c.liquid_changed();
+    EXPECT_EQ(c.total_liquid_quanta(), uint64_t(n) << 20);
+    EXPECT_NEAR(c.masses()[3], 0.02f, 1e-7f);
+    for (int s = 0; s < 600; ++s) c.step(0.01f);
+    const double stretch = -(c.positions()[n - 1][2] - (-0.1 * (n - 1)));
+    const double expect = 0.02 * 9.81 * 55 / 100;
+    std::printf("%s chain holding its dry mass: stretch %.3f mm (static %.3f mm)\n",
+                integ == ClothIntegrator::Xpbd ? "XPBD" : "explicit", 1e3 * stretch, 1e3 * expect);
+    // measured on pocl: explicit 107.908 mm (2e-5), XPBD 108.190 mm (0.26 %); about 3x those
+    EXPECT_NEAR(stretch, expect, (integ == ClothIntegrator::Xpbd ? 0.008 : 1e-4) * expect);
+  }
+}
+
 TEST_F(ClothTest, SheetDrapesOverASphereWithoutEnteringIt) {
   // the seed paper's Fig. 4 set-up, reduced: a 1 m sheet (21 x 21 nodes)
   // dropped from 0.2 m above a sphere of radius 0.3 m onto a floor; both
