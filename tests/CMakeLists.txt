@@ -116,6 +116,12 @@ endif()
 soak_gtest(test_cloth cloth.cpp fixture.cpp)
 target_link_libraries(test_cloth PRIVATE soak_internal Eigen3::Eigen)
 
+soak_gtest(test_diffusion diffusion.cpp fixture.cpp)
+target_link_libraries(test_diffusion PRIVATE soak_internal)
+if(OCLGRIND)
+  soak_oclgrind(diffusion test_diffusion "*MatchesTheDoubleReference*:*BadParameters*")
+endif()
+
 soak_gtest(test_cloth_porous cloth_porous.cpp fixture.cpp)
 target_link_libraries(test_cloth_porous PRIVATE soak_internal Eigen3::Eigen)
 if(OCLGRIND)

@@ -1,0 +1,257 @@
+// Liquid diffusion inside a cloth (stages/diffusion): the device against a
+// double-precision reference of the same scheme, the ledger exact (not one
+// quantum created or lost) with and without gravity, a Gaussian pulse that
+// spreads as sigma^2 = sigma0^2 + 2 D_eff t with D_eff computed from the
+// lattice, the maximum principle and how one substep beyond the bound
+// breaks it, and liquid that moves down a hanging sheet, not up.
+#include "stages/diffusion.hpp"
+
+#include "core/error.hpp"
+#include "fixture.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <numeric>
+#include <random>
+
+using namespace soak;
+
+namespace {
+
+class DiffusionTest : public soak_test::SoakTest {
+ protected:
+  // a flat sheet of side L with n x n nodes, in the xy plane (or hanging in xz)
+  struct Sheet {
+    ClothMesh mesh;
+    std::unique_ptr<Cloth> cloth;
+    std::vector<float> capacity;  // c * lumped area
+  };
+  Sheet sheet(uint32_t n, float L, float c, bool hanging = false) {
+    Sheet s;
+    const float o[3] = {0, 0, 0}, u[3] = {L, 0, 0}, vf[3] = {0, L, 0}, vh[3] = {0, 0, -L};
+    s.mesh = make_grid_mesh(o, u, hanging ? vh : vf, n, n);
+    ClothParams p;
+    p.areal_density = 0.2f;
+    std::vector<uint32_t> pins(s.mesh.vertices.size());
+    std::iota(pins.begin(), pins.end(), 0u);  // held: only the liquid moves here
+    s.cloth = std::make_unique<Cloth>(ctx(), s.mesh, p, pins);
+    std::vector<double> area(s.mesh.vertices.size(), 0.0);
+    for (const auto& t : s.mesh.triangles) {
+      const Point &a = s.mesh.vertices[t[0]], &b = s.mesh.vertices[t[1]], &d = s.mesh.vertices[t[2]];
+      const double e1[3] = {double(b[0]) - a[0], double(b[1]) - a[1], double(b[2]) - a[2]};
+      const double e2[3] = {double(d[0]) - a[0], double(d[1]) - a[1], double(d[2]) - a[2]};
+      const double cr[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
+      for (uint32_t k : t) area[k] += std::sqrt(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]) / 6.0;
+    }
+    for (double A : area) s.capacity.push_back(float(c * A));
+    // a quantum fine enough that rounding a flux is far below what is measured
+    s.cloth->set_quantum(*std::min_element(s.capacity.begin(), s.capacity.end()) / double(1u << 22));
+    return s;
+  }
+  static void set_saturation(Sheet& s, const std::vector<double>& sat) {
+    std::vector<cl_uint> q(sat.size());
+    for (size_t i = 0; i < sat.size(); ++i) q[i] = cl_uint(std::llround(sat[i] * s.capacity[i] / s.cloth->quantum()));
+    s.cloth->liquid_quanta().write(q);
+    s.cloth->liquid_changed();
+  }
+  static std::vector<double> saturation(Sheet& s) {
+    std::vector<cl_uint> q = s.cloth->liquid_quanta().to_vector(s.capacity.size());
+    std::vector<double> out(q.size());
+    for (size_t i = 0; i < q.size(); ++i) out[i] = double(q[i]) * s.cloth->quantum() / s.capacity[i];
+    return out;
+  }
+  static uint64_t total(Sheet& s) { return s.cloth->total_liquid_quanta(); }
+};
+
+// The same scheme in double, without quanta: the edges' fluxes from s, no limiter
+// needed below the bound.
+std::vector<double> reference(const Diffusion& d, const std::vector<Point>& x, std::vector<double> s,
+                              const DiffusionParams& p, double dt, uint32_t substeps) {
+  const std::vector<float>& C = d.capacity();
+  const double g = std::sqrt(double(p.gravity[0]) * p.gravity[0] + double(p.gravity[1]) * p.gravity[1] +
+                             double(p.gravity[2]) * p.gravity[2]);
+  const double h = dt / substeps;
+  for (uint32_t k = 0; k < substeps; ++k) {
+    std::vector<double> m(s.size());
+    for (size_t i = 0; i < s.size(); ++i) m[i] = s[i] * C[i];
+    for (const Diffusion::Edge& e : d.edges()) {
+      double dx[3], len = 0, c = 0;
+      for (int a = 0; a < 3; ++a) dx[a] = double(x[e.b][a]) - x[e.a][a], len += dx[a] * dx[a];
+      len = std::sqrt(len);
+      for (int a = 0; a < 3; ++a) c += g > 0 ? dx[a] * p.gravity[a] / g / len : 0;
+      const double up = c > 0 ? s[e.a] : s[e.b];
+      const double f = h * p.k_d * e.w * ((s[e.a] - s[e.b]) + p.eta_d * up * c);
+      m[e.a] -= f, m[e.b] += f;
+    }
+    for (size_t i = 0; i < s.size(); ++i) s[i] = m[i] / C[i];
+  }
+  return s;
+}
+
+TEST_F(DiffusionTest, MatchesTheDoubleReferenceAndKeepsTheLedgerExact) {
+  for (float eta : {0.0f, 0.5f}) {
+    Sheet sh = sheet(9, 0.04f, 0.3f, /*hanging=*/eta > 0);
+    DiffusionParams p;
+    p.k_d = 1e-4f, p.eta_d = eta;
+    Diffusion d(ctx(), *sh.cloth, sh.mesh, sh.capacity, p);
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<double> U(0.1, 0.9);
+    std::vector<double> s0(sh.capacity.size());
+    for (double& v : s0) v = U(rng);
+    set_saturation(sh, s0);
+    s0 = saturation(sh);  // as rounded to quanta
+    const uint64_t before = total(sh);
+    const float dt = float(3.3 * d.stable_substep());
+    const uint32_t n = d.step(dt);
+    EXPECT_EQ(n, 4u);
+    EXPECT_EQ(total(sh), before) << "a quantum was created or lost";
+    const std::vector<double> got = saturation(sh), want = reference(d, sh.cloth->positions(), s0, p, dt, n);
+    double worst = 0;
+    for (size_t i = 0; i < got.size(); ++i) worst = std::max(worst, std::fabs(got[i] - want[i]));
+    std::printf("eta_d %.1f: max |s - s_ref| %.2e after %u substeps\n", eta, worst, n);
+    EXPECT_LT(worst, 1e-6);  // float saturations and rounded fluxes against double: measured 2.8e-7
+    for (int k = 0; k < 200; ++k) d.step(dt);
+    EXPECT_EQ(total(sh), before) << "after 200 more steps";
+  }
+}
+
+TEST_F(DiffusionTest, AGaussianPulseSpreadsAsTheLatticeDiffusivitySays) {
+  const uint32_t n = 61;
+  const float L = 0.3f;  // 5 mm spacing
+  Sheet sh = sheet(n, L, 0.3f);
+  DiffusionParams p;
+  p.k_d = 1.8e-5f;  // woven cotton
+  p.gravity[2] = 0;
+  Diffusion d(ctx(), *sh.cloth, sh.mesh, sh.capacity, p);
+  const double a = L / (n - 1), sigma0 = 4 * a, c = L / 2;
+  std::vector<double> s0(sh.capacity.size());
+  for (size_t i = 0; i < s0.size(); ++i) {
+    const double dx = sh.mesh.vertices[i][0] - c, dy = sh.mesh.vertices[i][1] - c;
+    s0[i] = 0.9 * std::exp(-(dx * dx + dy * dy) / (2 * sigma0 * sigma0));
+  }
+  set_saturation(sh, s0);
+  // D_eff from the lattice: an interior node's second moment rate, k_d sum_j W_ij dx_ij^2 / (2 C_i)
+  const size_t mid = (n / 2) * n + n / 2;
+  double m2 = 0;
+  for (const Diffusion::Edge& e : d.edges())
+    if (e.a == mid || e.b == mid) {
+      const double dx = double(sh.mesh.vertices[e.b][0]) - sh.mesh.vertices[e.a][0];
+      m2 += e.w * dx * dx;
+    }
+  const double D = p.k_d * m2 / (2 * sh.capacity[mid]);
+  auto moments = [&](double& var, double& peak) {
+    const std::vector<double> s = saturation(sh);
+    double w = 0, mx = 0, mxx = 0;
+    peak = 0;
+    for (size_t i = 0; i < s.size(); ++i) {
+      const double m = s[i] * sh.capacity[i], x = sh.mesh.vertices[i][0];
+      w += m, mx += m * x, mxx += m * x * x;
+      peak = std::max(peak, s[i]);
+    }
+    var = mxx / w - (mx / w) * (mx / w);
+  };
+  double var0, peak0;
+  moments(var0, peak0);
+  const uint64_t before = total(sh);
+  const float dt = 0.05f;
+  const double t_end = var0 / (2 * D);  // the variance doubles
+  double t = 0, max_seen = 0;
+  while (t < t_end) {
+    d.step(dt);
+    t += dt;
+    const std::vector<double> s = saturation(sh);
+    max_seen = std::max(max_seen, *std::max_element(s.begin(), s.end()));
+  }
+  double var, peak;
+  moments(var, peak);
+  const double want = var0 + 2 * D * t, peak_want = peak0 * var0 / (var0 + 2 * D * t);
+  std::printf("pulse: D_eff %.4g m^2/s (k_d %.4g); sigma^2 %.4g -> %.4g m^2 (want %.4g, %.4f %%); peak %.4f (want "
+              "%.4f, %.2f %%)\n",
+              D, double(p.k_d), var0, var, want, 100 * (var - want) / want, peak, peak_want,
+              100 * (peak - peak_want) / peak_want);
+  EXPECT_NEAR(D, p.k_d, 1e-3 * p.k_d) << "a regular grid's cotangent stencil has D = k_d";
+  // measured on pocl: sigma^2 within 0.001 %, the peak 0.28 % above the continuum's (the
+  // lattice's own Gaussian decays a little slower); the issue asks 3 %, held at ~3x measured
+  EXPECT_NEAR(var, want, 1e-3 * want);
+  EXPECT_NEAR(peak, peak_want, 0.01 * peak_want);
+  EXPECT_LE(max_seen, peak0 * (1 + 1e-6)) << "the maximum principle";
+  EXPECT_EQ(total(sh), before);
+}
+
+TEST_F(DiffusionTest, OneSubstepBeyondTheBoundBreaksTheMaximumPrincipleAndSubstepsDoNot) {
+  // the node that sets the bound (largest sum_j W_ij / C_i: a corner of the
+  // grid) starts wetter than the rest; forward Euler at 1.05x the bound drains
+  // it below the driest neighbour (s = 1 - 1.05 (1 - 0.5) = 0.475 < 0.5)
+  for (int substeps : {0, 1}) {
+    Sheet sh = sheet(16, 0.08f, 0.3f);
+    DiffusionParams p;
+    p.k_d = 1e-4f;
+    p.gravity[2] = 0;
+    Diffusion d(ctx(), *sh.cloth, sh.mesh, sh.capacity, p);
+    std::vector<double> rate(sh.capacity.size(), 0.0);
+    for (const Diffusion::Edge& e : d.edges()) rate[e.a] += e.w / sh.capacity[e.a], rate[e.b] += e.w / sh.capacity[e.b];
+    const size_t k = size_t(std::max_element(rate.begin(), rate.end()) - rate.begin());
+    EXPECT_NEAR(1.0 / (p.k_d * rate[k]), d.stable_substep(), 1e-6 * d.stable_substep());
+    std::vector<double> s0(sh.capacity.size(), 0.5);
+    s0[k] = 1.0;
+    set_saturation(sh, s0);
+    const float dt = float(1.05 * d.stable_substep());
+    if (substeps)
+      EXPECT_EQ(d.step(dt), 2u);
+    else
+      d.step_substeps(dt, 1);
+    const std::vector<double> s = saturation(sh);
+    const double low = *std::min_element(s.begin(), s.end());
+    std::printf("%s at 1.05x the bound: node %zu from 1.0 to %.4f, lowest saturation %.4f (started at 0.5)\n",
+                substeps ? "two substeps" : "one substep", k, s[k], low);
+    if (substeps)
+      EXPECT_GE(low, 0.5 - 1e-6);
+    else
+      EXPECT_LT(low, 0.49) << "forward Euler beyond the bound overshoots";
+  }
+}
+
+TEST_F(DiffusionTest, LiquidMovesDownAHangingSheetNotUp) {
+  Sheet sh = sheet(21, 0.1f, 0.3f, /*hanging=*/true);
+  DiffusionParams p;
+  p.k_d = 1e-4f, p.eta_d = 0.5f;
+  Diffusion d(ctx(), *sh.cloth, sh.mesh, sh.capacity, p);
+  std::vector<double> s0(sh.capacity.size(), 0.0);
+  for (uint32_t i = 0; i < 21; ++i) s0[10 * 21 + i] = 0.8;  // a wet band across the middle row
+  set_saturation(sh, s0);
+  for (int k = 0; k < 100; ++k) d.step(0.05f);
+  const std::vector<double> s = saturation(sh);
+  double above = 0, below = 0;
+  for (uint32_t j = 0; j < 21; ++j)
+    for (uint32_t i = 0; i < 21; ++i) (j < 10 ? above : j > 10 ? below : above) += j == 10 ? 0 : s[j * 21 + i];
+  std::printf("hanging: liquid above the band %.4f, below %.4f (saturation sums)\n", above, below);
+  EXPECT_GT(below, 5 * above);  // measured 15.6x
+  // dry cloth stays dry where gravity alone would draw: no drift without liquid upwind
+  Sheet dry = sheet(5, 0.02f, 0.3f, true);
+  Diffusion dd(ctx(), *dry.cloth, dry.mesh, dry.capacity, p);
+  dd.step(0.05f);
+  EXPECT_EQ(total(dry), 0u);
+}
+
+TEST_F(DiffusionTest, BadParametersAreRefusedByName) {
+  soak_test::ExpectErrors quiet;
+  Sheet sh = sheet(4, 0.02f, 0.3f);
+  DiffusionParams p;
+  p.k_d = -1;
+  try {
+    Diffusion d(ctx(), *sh.cloth, sh.mesh, sh.capacity, p);
+    ADD_FAILURE();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("porous.k_d"), std::string::npos) << e.what();
+  }
+  p.k_d = 1e-4f;
+  std::vector<float> cap(sh.capacity);
+  cap[2] = 0;
+  EXPECT_THROW(Diffusion(ctx(), *sh.cloth, sh.mesh, cap, p), Error);
+  p.max_substeps = 2;
+  Diffusion d(ctx(), *sh.cloth, sh.mesh, sh.capacity, p);
+  EXPECT_THROW(d.step(float(10 * d.stable_substep())), StepTooLarge);
+}
+
+}  // namespace
