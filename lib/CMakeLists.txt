@@ -14,7 +14,9 @@ add_custom_command(
 add_library(soak_internal STATIC
   core/error.cpp core/device.cpp core/context.cpp core/kernel.cpp core/scan.cpp core/sort.cpp
   stages/neighbor_search.cpp stages/boundary.cpp stages/dfsph.cpp stages/akinci_forces.cpp
-  stages/lifecycle.cpp stages/cloth.cpp stages/cloth_porous.cpp stages/coupling.cpp pipeline/pipeline.cpp
+  stages/lifecycle.cpp stages/cloth.cpp stages/cloth_porous.cpp stages/coupling.cpp
+  pipeline/plan.cpp pipeline/seeding.cpp pipeline/translate.cpp pipeline/budget.cpp pipeline/checkpoint.cpp
+  pipeline/pipeline.cpp
   ${SOAK_EMBEDDED})
 target_include_directories(soak_internal PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/include)
 target_link_libraries(soak_internal PUBLIC OpenCL::OpenCL)

@@ -135,3 +135,7 @@ foreach(scene ${SOAK_SHIPPED_SCENES})
                    -DOUT=${CMAKE_BINARY_DIR}/scene-runs/${stem} -P ${CMAKE_CURRENT_SOURCE_DIR}/scenes/run_scene.cmake)
   set_tests_properties(scene.${stem} PROPERTIES LABELS scenes TIMEOUT 1200 ENVIRONMENT "${SOAK_TEST_ENV}")
 endforeach()
+
+# Which stages a scene builds (plan), and the pipeline building exactly those.
+soak_gtest(test_pipeline_plan pipeline_plan.cpp fixture.cpp)
+target_link_libraries(test_pipeline_plan PRIVATE soak_internal)

@@ -1,13 +1,14 @@
-// Orders the stages of a scene's step and owns them: neighbour search ->
-// boundary (static, once) -> DFSPH fluid (density, divergence, forces,
-// pressure, integration) -> cloth -> lifecycle (emission, outflow).  With
-// fluid and a cloth, the coupling stage runs inside the fluid step (see
-// stages/coupling.hpp for the order).  Only the stages a scene needs are
-// built: no emitter, no emission buffers; no fluid, no solver; no cloth, no
-// porous particles.
+// The orchestrator: plan (pipeline/plan.hpp: which stages the scene needs)
+// -> build them, from the host sampling (seeding.hpp) and the specs'
+// translation (translate.hpp) -> step, redone with a smaller dt when a check
+// refuses it -> save / load (checkpoint.hpp).  Step order: neighbour search
+// -> boundary (static, once) -> DFSPH fluid -> cloth -> lifecycle; with fluid
+// and a cloth, the coupling stage runs inside the fluid step (see
+// stages/coupling.hpp for the order).
 #pragma once
 
 #include "core/stage_clock.hpp"
+#include "pipeline/plan.hpp"
 #include "pipeline/scene.hpp"
 #include "stages/boundary.hpp"
 #include "stages/cloth.hpp"
@@ -50,9 +51,6 @@ struct RunTotals {
   double dt_min = 0;                           // the smallest step taken
 };
 
-// Fluid lattice of one block: spacing 2r from min + r, inside [min, max].
-std::vector<Point> sample_block(const BlockSpec& b, float r);
-
 class Pipeline {
  public:
   Pipeline(Context& ctx, const SceneSpec& scene);
@@ -61,6 +59,7 @@ class Pipeline {
   // after which the pipeline refuses to step again.
   StepReport step();
 
+  const Plan& plan() const { return plan_; }
   double time() const { return time_; }
   const RunTotals& totals() const { return totals_; }
   size_t capacity() const { return fluid_ ? fluid_->capacity() : 0; }
@@ -82,17 +81,16 @@ class Pipeline {
  private:
   void load_unchecked(const uint8_t* data, size_t size);
   void build_fluid(const SceneSpec& scene);
-  void build_cloth(const ClothSpec& c);
+  void build_cloth(uint32_t i);
   StepReport attempt(double cap, bool refuse_capped, double& tried);
   double min_dt() const;
   std::string would_hold(double tried, double floor, const std::function<void()>& restore);
   void step_coupled(StepReport& rep);
-  void check_reach(double fluid_speed, double cloth_speed, double dt, double strain) const;
-  std::string light_cloth_hint() const;  // "" unless the coupled cloth is below the stable layer ratio
 
   Context& ctx_;
   SceneSpec scene_;
   uint64_t fingerprint_;
+  Plan plan_;
   std::unique_ptr<NeighborSearch> ns_;
   std::unique_ptr<Boundary> boundary_;
   std::unique_ptr<Dfsph> fluid_;
@@ -103,7 +101,6 @@ class Pipeline {
   std::unique_ptr<ClothPorous> porous_;  // of cloth 0, with fluid
   std::unique_ptr<Coupling> coupling_;
   double cloth_speed_ = 0;  // the last step's, for the fluid's CFL step
-  float layer_ratio_ = 1;   // coupled cloth: areal density / (rho0 2r)
   StageClock<kStageCount> clock_;
   double time_ = 0;
   RunTotals totals_;

@@ -82,8 +82,6 @@ struct SceneSpec {
   std::vector<ClothSpec> cloths;
 };
 
-// A 64-bit FNV-1a fingerprint of everything that shapes the state, so a
-// checkpoint is only loaded into the scene it was made from.
-uint64_t fingerprint(const SceneSpec& s);
+// Its fingerprint, for checkpoints: pipeline/checkpoint.hpp.
 
 }  // namespace soak

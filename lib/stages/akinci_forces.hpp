@@ -42,6 +42,11 @@ class AkinciForces {
   // Every parameter finite, the rest density > 0 and the coefficients >= 0,
   // else SOAK_ERROR_INVALID_ARGUMENT.
   AkinciForces(Context& ctx, const AkinciForceParams& p);
+  // Whether a fluid with these parameters needs the stage (a coefficient is
+  // not 0); Dfsph and the plan (pipeline/plan.hpp) both ask this.
+  static bool needed(const AkinciForceParams& p) {
+    return p.surface_tension != 0.0f || p.adhesion != 0.0f || p.boundary_viscosity != 0.0f;
+  }
   bool active() const;  // any of the three on
   // v_out = v + dt * a_nonpressure (sorted order, n entries; v_out sized >= n;
   // v_out != v).  Inactive, v_out = v.  A view that does not fit (null,

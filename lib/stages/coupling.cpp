@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 namespace soak {
 
@@ -99,6 +100,54 @@ std::vector<Point> Coupling::particle_forces() const {
   std::vector<Point> out;
   for (const cl_float4& q : f_.to_vector(porous_.count())) out.push_back({q.s[0], q.s[1], q.s[2]});
   return out;
+}
+
+std::string light_cloth_warning(const std::string& label, float areal_density, float rest_density, float r) {
+  const float ratio = layer_ratio(areal_density, rest_density, r);
+  if (!(ratio < kStableLayerRatio)) return "";
+  char msg[400];
+  std::snprintf(msg, sizeof msg,
+                "%s: areal density %.3g kg/m^2 is %.2f of one fluid layer (rest density x 2r = %.3g kg/m^2); below "
+                "%.1f the explicit exchange of forces with the water can shake the cloth apart: raise areal_density "
+                "or refine the fluid",
+                label.c_str(), double(areal_density), double(ratio), double(rest_density * 2.0f * r),
+                double(kStableLayerRatio));
+  return msg;
+}
+
+double Coupling::dt_cap(double speed) const {
+  // the rest margin keeps this a function of the checkpointed state; a redo
+  // catches a cloth that speeds up or stretches within the step
+  const double reach = fluid_.support() - porous_.reach_margin();
+  return 0.9 * reach / speed;
+}
+
+void Coupling::check_reach(double fluid_speed, double cloth_speed, double dt, double strain, uint64_t step) const {
+  // the no-leak check sees the faces with a porous particle within h of a
+  // fluid particle's start: a step moving it (relative to the cloth) further
+  // than h less the farthest a face point lies from its own porous particle
+  // could cross a face it does not see (the margin is the rest shape's,
+  // grown with the largest spring strain once the cloth has stepped)
+  const double reach = fluid_.support() - porous_.reach_margin() * (1.0 + strain);
+  const double moved = (fluid_speed + cloth_speed) * dt;
+  if (moved <= reach) return;
+  char msg[300];
+  std::snprintf(msg, sizeof msg,
+                "coupling: step %llu moves fluid up to %.3g m against the cloth (%.3g m/s fluid, %.3g m/s cloth, "
+                "dt = %.3g s), beyond the %.3g m the no-leak check covers: use the CFL limit (time.cfl) or a "
+                "smaller dt",
+                (unsigned long long)step, moved, fluid_speed, cloth_speed, dt, reach);
+  fail_step("coupling: no-leak reach", msg + light_cloth_hint());
+}
+
+std::string Coupling::light_cloth_hint() const {
+  if (!light()) return "";
+  char msg[200];
+  std::snprintf(msg, sizeof msg,
+                " (the cloth is coupled to water it weighs %.2f of a fluid layer against, below the %.1f the force "
+                "exchange needs: raise areal_density)",
+                double(p_.layer_ratio), double(kStableLayerRatio));
+  return msg;
 }
 
 }  // namespace soak

@@ -21,6 +21,8 @@
 #include "stages/cloth_porous.hpp"
 #include "stages/dfsph.hpp"
 
+#include <string>
+
 namespace soak {
 
 struct CouplingParams {
@@ -29,7 +31,26 @@ struct CouplingParams {
   // of the sheet (continuous collision, in the face's moving frame) is put
   // back on its side at `gap` from it.
   float gap = 0.0f;  // m; 0: r
+  // The cloth's areal density / (rho0 2r): below kStableLayerRatio a step
+  // refused for the reach or the cloth says why (light_cloth_hint).
+  float layer_ratio = 1.0f;
 };
+
+// Coupling policy.  Porous particles sit this many r apart on a coupled
+// cloth: denser than the fluid's 2r lattice (every point of the sheet within
+// 1.5 r of one), half the count of spacing r; the no-leak check holds what
+// slips (tests/coupling.cpp).
+constexpr float kPorousSpacing = 1.5f;
+// The force exchange is explicit (weak coupling): stable only for a cloth
+// heavy against one layer of fluid particles, rho0 2r per area (measured,
+// docs/benchmarks.md: a ratio of 1/8 blows up, 1/4 shakes, 1/2 holds at
+// r = 3, 4 and 6 mm).
+constexpr float kStableLayerRatio = 0.5f;
+inline float layer_ratio(float areal_density, float rest_density, float r) {
+  return areal_density / (rest_density * 2.0f * r);
+}
+// The warning a solver logs when it couples a cloth below the stable ratio; "" otherwise.
+std::string light_cloth_warning(const std::string& label, float areal_density, float rest_density, float r);
 
 struct CouplingStepStats {
   uint32_t crossed = 0;  // fluid particles the no-leak check put back this step
@@ -46,6 +67,16 @@ class Coupling {
   void begin();                  // after Dfsph::begin
   void exchange();               // after Dfsph::pressure, before Cloth::step
   CouplingStepStats resolve();   // after Dfsph::advect (one readback: the count)
+
+  // The largest dt the CFL step allows at these speeds (fluid + cloth; > 0),
+  // within 0.9 of the no-leak reach at the cloth's rest shape.
+  double dt_cap(double speed) const;
+  // A step moving the fluid (relative to the cloth) beyond the reach of the
+  // no-leak check is StepTooLarge ("coupling: no-leak reach"); `strain` is
+  // the cloth's largest once it has stepped, `step` the step's number.
+  void check_reach(double fluid_speed, double cloth_speed, double dt, double strain, uint64_t step) const;
+  bool light() const { return !(p_.layer_ratio >= kStableLayerRatio); }
+  std::string light_cloth_hint() const;  // "" unless light()
 
   // The force of the fluid on each porous particle this step (sampling
   // order) and its total, for tests (readbacks).

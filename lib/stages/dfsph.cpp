@@ -65,9 +65,7 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
     fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: need 1 <= max_iterations and min_iterations <= max_iterations");
   ns_.link(set_, set_);
   if (boundary_) ns_.link(set_, boundary_->set());
-  const AkinciForceParams& f = p_.forces;
-  if (f.surface_tension != 0.0f || f.adhesion != 0.0f || f.boundary_viscosity != 0.0f)
-    forces_ = std::make_unique<AkinciForces>(ctx, f);
+  if (AkinciForces::needed(p_.forces)) forces_ = std::make_unique<AkinciForces>(ctx, p_.forces);
   if (p_.obstacles.size() % 2) fail(SOAK_ERROR_INTERNAL, "fluid: obstacles come in pairs of float4");
   obstacles_ = Buffer<cl_float4>(ctx, std::max<size_t>(p_.obstacles.size(), 1), "dfsph.obstacles");
   obstacles_.write(p_.obstacles.data(), p_.obstacles.size());

@@ -1,0 +1,132 @@
+#include "pipeline/checkpoint.hpp"
+
+#include "core/bytes.hpp"
+#include "core/error.hpp"
+
+#include <cstring>
+#include <string>
+
+namespace soak {
+namespace {
+
+struct Fnv {
+  uint64_t h = 1469598103934665603ull;
+  void bytes(const void* p, size_t n) {
+    const uint8_t* b = static_cast<const uint8_t*>(p);
+    for (size_t i = 0; i < n; ++i) h = (h ^ b[i]) * 1099511628211ull;
+  }
+  template <class T>
+  void pod(const T& v) {
+    bytes(&v, sizeof(T));
+  }
+  void str(const std::string& s) {
+    pod(s.size());
+    bytes(s.data(), s.size());
+  }
+};
+
+constexpr char kMagic[8] = {'S', 'O', 'A', 'K', 'C', 'K', 'P', 'T'};
+// 2: stage slots, coupling totals, the cloth's last speed; 3: total size, sections
+// with their own version and CRC-64, a CRC-64 over the whole blob
+constexpr uint32_t kCheckpointVersion = 3;
+constexpr size_t kHeader = 8 + 4 + 8 + 8;  // magic, version, total size, scene fingerprint
+
+}  // namespace
+
+uint64_t fingerprint(const SceneSpec& s) {
+  Fnv f;
+  f.pod(s.gravity);
+  f.pod(s.domain_min);
+  f.pod(s.domain_max);
+  f.pod(s.dt);
+  f.pod(s.cfl);
+  f.pod(s.has_fluid);
+  const FluidSpec& x = s.fluid;
+  f.pod(x.divergence_solve);
+  f.pod(x.warm_start);
+  for (float v : {x.radius, x.rest_density, x.density_tolerance, x.divergence_tolerance, x.xsph, x.viscosity, x.surface_tension,
+                  x.adhesion, x.boundary_viscosity, x.boundary_spacing, x.max_speed})
+    f.pod(v);
+  for (uint32_t v : {x.min_iterations, x.max_iterations, x.capacity, x.max_unconverged_steps}) f.pod(v);
+  for (const BlockSpec& b : s.blocks) f.pod(b.min), f.pod(b.max), f.pod(b.velocity);
+  for (const BoundarySpec& b : s.boundaries) {
+    f.pod(b.shape), f.pod(b.container), f.pod(b.min), f.pod(b.max), f.pod(b.center), f.pod(b.radius);
+    f.pod(b.origin), f.pod(b.u), f.pod(b.v);
+    f.bytes(b.vertices.data(), b.vertices.size() * sizeof(Vec3f));
+    f.bytes(b.triangles.data(), b.triangles.size() * sizeof(b.triangles[0]));
+  }
+  for (const EmitterSpec& e : s.emitters)
+    f.pod(e.position), f.pod(e.direction), f.pod(e.radius), f.pod(e.speed), f.pod(e.start), f.pod(e.end);
+  for (const ClothSpec& c : s.cloths) {
+    f.pod(c.integrator), f.pod(c.grid), f.pod(c.origin), f.pod(c.u), f.pod(c.v), f.pod(c.nu), f.pod(c.nv);
+    f.bytes(c.vertices.data(), c.vertices.size() * sizeof(Vec3f));
+    f.bytes(c.triangles.data(), c.triangles.size() * sizeof(c.triangles[0]));
+    for (float v : {c.areal_density, c.k_stretch, c.k_shear, c.k_bend, c.spring_damping, c.air_damping, c.thickness,
+                    c.friction, c.self_distance})
+      f.pod(v);
+    f.pod(c.substeps), f.pod(c.xpbd_iterations), f.pod(c.pin_preset), f.pod(c.pin_box), f.pod(c.pin_box_min),
+        f.pod(c.pin_box_max);
+    f.bytes(c.pins.data(), c.pins.size() * sizeof(uint32_t));
+  }
+  return f.h;
+}
+
+namespace checkpoint {
+using namespace bytes;
+
+std::vector<uint8_t> begin(uint64_t fingerprint) {
+  std::vector<uint8_t> out(kMagic, kMagic + 8);
+  put(out, kCheckpointVersion);
+  put(out, uint64_t(0));  // total size, filled in by finish
+  put(out, fingerprint);
+  return out;
+}
+
+void finish(std::vector<uint8_t>& out) {
+  const uint64_t total = out.size() + sizeof(uint64_t);
+  std::memcpy(out.data() + 12, &total, sizeof total);
+  put(out, crc64(out.data(), out.size()));
+}
+
+const uint8_t* open(const uint8_t* data, size_t size, uint64_t fingerprint, const uint8_t*& p) {
+  p = data;
+  const uint8_t* end = data + size;
+  if (size < 8 || std::memcmp(p, kMagic, 8) != 0) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: not a soak checkpoint");
+  p += 8;
+  uint32_t version = 0;
+  uint64_t total = 0, fp = 0, crc = 0;
+  take(p, end, version);
+  if (version != kCheckpointVersion)
+    fail(SOAK_ERROR_VERSION_MISMATCH, "checkpoint: format " + std::to_string(version) + ", this library reads " +
+                                          std::to_string(kCheckpointVersion));
+  take(p, end, total);
+  if (size < total || total < kHeader + sizeof crc) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: truncated");
+  if (size > total) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: trailing bytes");
+  end = data + size - sizeof crc;  // the whole blob's checksum follows the sections
+  std::memcpy(&crc, end, sizeof crc);
+  if (crc != crc64(data, size - sizeof crc)) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: damaged (checksum mismatch)");
+  take(p, end, fp);
+  if (fp != fingerprint) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: made from a different scene");
+  return end;
+}
+
+void put_cloth(std::vector<uint8_t>& out, const Cloth& c) {
+  const size_t at = begin_section(out, tag("CLTH"), 1);
+  for (const Point& q : c.positions()) put(out, q);
+  for (const Point& q : c.velocities()) put(out, q);
+  end_section(out, at);
+}
+
+void take_cloth(const uint8_t*& p, const uint8_t* end, Cloth& c) {
+  const uint8_t* sec = open_section(p, end, tag("CLTH"), 1, "CLTH");
+  std::vector<Point> x(c.nodes()), v(c.nodes());
+  for (Point& q : x) take(p, sec, q);
+  for (Point& q : v) take(p, sec, q);
+  close_section(p, sec, "CLTH");
+  for (const auto* w : {&x, &v})
+    for (const Point& q : *w) check_value(finite(q[0]) && finite(q[1]) && finite(q[2]), "cloth node");
+  c.set_state(x, v);
+}
+
+}  // namespace checkpoint
+}  // namespace soak

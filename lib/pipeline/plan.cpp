@@ -1,0 +1,74 @@
+#include "pipeline/plan.hpp"
+
+#include "core/error.hpp"
+#include "pipeline/seeding.hpp"
+#include "pipeline/translate.hpp"
+#include "stages/akinci_forces.hpp"
+
+#include <algorithm>
+
+namespace soak {
+
+const char* stage_name(StageId id) {
+  switch (id) {
+    case StageId::NeighborSearch: return "neighbor_search";
+    case StageId::Boundary: return "boundary";
+    case StageId::Fluid: return "fluid";
+    case StageId::AkinciForces: return "akinci_forces";
+    case StageId::Cloth: return "cloth";
+    case StageId::ClothPorous: return "cloth_porous";
+    case StageId::Coupling: return "coupling";
+    case StageId::Lifecycle: return "lifecycle";
+  }
+  return "?";
+}
+
+bool Plan::has(StageId id) const {
+  return std::any_of(stages.begin(), stages.end(), [&](const PlannedStage& s) { return s.id == id; });
+}
+
+bool Plan::has(StageId id, uint32_t cloth) const {
+  return std::any_of(stages.begin(), stages.end(),
+                     [&](const PlannedStage& s) { return s.id == id && s.cloth == cloth; });
+}
+
+std::string Plan::describe() const {
+  std::string out;
+  for (const PlannedStage& s : stages) {
+    if (!out.empty()) out += ", ";
+    out += stage_name(s.id);
+    if (s.id == StageId::Cloth || s.id == StageId::ClothPorous || s.id == StageId::Coupling)
+      out += "[" + std::to_string(s.cloth) + "]";
+  }
+  return out;
+}
+
+Plan plan(const SceneSpec& scene) {
+  if (!scene.has_fluid && scene.cloths.empty())
+    fail(SOAK_ERROR_SCENE, "the scene has neither fluid nor cloth: nothing to simulate");
+  if (scene.has_fluid && scene.cloths.size() > 1)
+    fail(SOAK_ERROR_SCENE, scene.cloths[1].label +
+                               ": a scene with fluid couples one cloth (" + std::to_string(scene.cloths.size()) +
+                               " given); more than one is not supported yet");
+  Plan p;
+  auto add = [&](StageId id, uint32_t cloth = 0) { p.stages.push_back({id, cloth}); };
+  const bool fluid = scene.has_fluid;
+  if (fluid) {
+    add(StageId::NeighborSearch);
+    if (std::any_of(scene.boundaries.begin(), scene.boundaries.end(), samples_points)) add(StageId::Boundary);
+    add(StageId::Fluid);
+    if (AkinciForces::needed(akinci_params(scene.fluid))) add(StageId::AkinciForces);
+  }
+  for (uint32_t i = 0; i < scene.cloths.size(); ++i) add(StageId::Cloth, i);
+  if (fluid && !scene.cloths.empty()) {  // two-way coupling of cloth 0 through its porous particles
+    add(StageId::ClothPorous, 0);
+    add(StageId::Coupling, 0);
+  }
+  // an open domain (no container walls) lets fluid out; nozzles let it in
+  const bool container = std::any_of(scene.boundaries.begin(), scene.boundaries.end(),
+                                     [](const BoundarySpec& b) { return b.container; });
+  if (fluid && (!container || !scene.emitters.empty())) add(StageId::Lifecycle);
+  return p;
+}
+
+}  // namespace soak

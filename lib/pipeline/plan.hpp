@@ -1,0 +1,47 @@
+// Which stages a scene builds, decided from the scene alone (no device, no
+// sampling), in the order a step runs them: neighbour search, boundary,
+// fluid, Akinci forces, each cloth, the coupled cloth's porous particles and
+// the coupling, lifecycle.  With a coupled cloth the fluid, coupling and
+// cloth interleave within the step (stages/coupling.hpp); the list keeps
+// this order.  The Pipeline builds what the plan names and nothing else.
+#pragma once
+
+#include "pipeline/scene.hpp"
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace soak {
+
+enum class StageId : uint8_t {
+  NeighborSearch,  // with fluid: the grid every point set shares
+  Boundary,        // with fluid and a boundary that gives samples
+  Fluid,           // DFSPH, with fluid
+  AkinciForces,    // surface tension, adhesion, boundary friction: any coefficient set
+  Cloth,           // one per cloth
+  ClothPorous,     // the coupled cloth's porous particles: fluid and a cloth
+  Coupling,        // the fluid-cloth exchange, with them
+  Lifecycle,       // outflow and nozzles: fluid with emitters or an open domain (no container)
+};
+
+const char* stage_name(StageId id);  // "neighbor_search", "boundary", ...
+
+struct PlannedStage {
+  StageId id;
+  uint32_t cloth = 0;  // Cloth, ClothPorous, Coupling: the cloth's index in the scene
+};
+
+struct Plan {
+  std::vector<PlannedStage> stages;  // in step order
+  bool has(StageId id) const;
+  bool has(StageId id, uint32_t cloth) const;
+  // "neighbor_search, boundary, fluid, cloth[0], cloth_porous[0], coupling[0]"
+  std::string describe() const;
+};
+
+// A scene with neither fluid nor cloth, or fluid with more than one cloth,
+// is SOAK_ERROR_SCENE.
+Plan plan(const SceneSpec& scene);
+
+}  // namespace soak
