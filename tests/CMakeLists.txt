@@ -56,7 +56,7 @@ else()
   message(WARNING "oclgrind not found: the kernel checks under the simulator are not registered")
 endif()
 
-soak_gtest(test_pipeline_ledger pipeline_ledger.cpp)
+soak_gtest(test_pipeline_ledger pipeline_ledger.cpp fixture.cpp)
 target_link_libraries(test_pipeline_ledger PRIVATE soak_internal)
 
 soak_gtest(test_boundary boundary.cpp fixture.cpp)

@@ -494,6 +494,14 @@ typedef struct soak_solver_stats {
   uint64_t retried_steps;           /* steps redone with a smaller dt (soak_scene_desc.min_time_step) */
   uint64_t step_redos;              /* redos over those steps (each halves the dt) */
   double dt_min;                    /* s: the smallest step taken */
+  /* The liquid ledger (docs/porous.md): every owner holds whole quanta of
+   * ledger_quantum kg, and fluid + in_cloth + left_domain = initial +
+   * from_nozzles holds exactly; the library checks it after every step. */
+  double ledger_quantum;            /* kg */
+  uint64_t ledger_fluid, ledger_in_cloth, ledger_left_domain, ledger_from_nozzles, ledger_initial; /* quanta */
+  double mass_in_cloth;             /* kg: the liquid the cloths hold */
+  uint32_t ledger_exact;            /* 1: the books closed at the last step */
+  uint32_t reserved1;
 } soak_solver_stats;
 
 static inline void soak_solver_stats_init(soak_solver_stats* s) {

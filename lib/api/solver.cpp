@@ -131,6 +131,12 @@ soak_status soak_solver_get_stats(const soak_solver* solver, soak_solver_stats* 
     o.retried_steps = t.retried_steps;
     o.step_redos = t.step_redos;
     o.dt_min = t.dt_min;
+    const Ledger::Report l = p.ledger().report();
+    o.ledger_quantum = l.quantum;
+    o.ledger_fluid = l.fluid_quanta, o.ledger_in_cloth = l.in_cloth_quanta, o.ledger_left_domain = l.left_quanta;
+    o.ledger_from_nozzles = l.nozzle_quanta, o.ledger_initial = l.initial_quanta;
+    o.mass_in_cloth = l.in_cloth;
+    o.ledger_exact = l.exact ? 1u : 0u;
     copy_out(stats, o, "stats");
     return soak_status(SOAK_OK);
   });

@@ -111,21 +111,25 @@ const uint8_t* open(const uint8_t* data, size_t size, uint64_t fingerprint, cons
 }
 
 void put_cloth(std::vector<uint8_t>& out, const Cloth& c) {
-  const size_t at = begin_section(out, tag("CLTH"), 1);
+  const size_t at = begin_section(out, tag("CLTH"), Cloth::kSectionVersion);
   for (const Point& q : c.positions()) put(out, q);
   for (const Point& q : c.velocities()) put(out, q);
+  put_buffer(out, c.liquid_quanta(), c.nodes());
   end_section(out, at);
 }
 
 void take_cloth(const uint8_t*& p, const uint8_t* end, Cloth& c) {
-  const uint8_t* sec = open_section(p, end, tag("CLTH"), 1, "CLTH");
+  const uint8_t* sec = open_section(p, end, tag("CLTH"), Cloth::kSectionVersion, "CLTH");
   std::vector<Point> x(c.nodes()), v(c.nodes());
   for (Point& q : x) take(p, sec, q);
   for (Point& q : v) take(p, sec, q);
+  const std::vector<cl_uint> quanta = take_vector<cl_uint>(p, sec, c.nodes());
   close_section(p, sec, "CLTH");
   for (const auto* w : {&x, &v})
     for (const Point& q : *w) check_value(finite(q[0]) && finite(q[1]) && finite(q[2]), "cloth node");
   c.set_state(x, v);
+  c.liquid_quanta().write(quanta);
+  c.liquid_changed();
 }
 
 }  // namespace checkpoint

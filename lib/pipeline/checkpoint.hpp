@@ -26,7 +26,7 @@ void finish(std::vector<uint8_t>& out);
 // Returns the sections' end; p points at the first.
 const uint8_t* open(const uint8_t* data, size_t size, uint64_t fingerprint, const uint8_t*& p);
 
-// A cloth's section (CLTH 1): node positions, then velocities.  take_cloth
+// A cloth's section (CLTH, Cloth::kSectionVersion): node positions, velocities, liquid quanta.  take_cloth
 // checks every value before it sets the state.
 void put_cloth(std::vector<uint8_t>& out, const Cloth& c);
 void take_cloth(const uint8_t*& p, const uint8_t* end, Cloth& c);

@@ -21,6 +21,15 @@ Pipeline::Pipeline(Context& ctx, const SceneSpec& scene)
   if (plan_.has(StageId::Fluid)) build_fluid(scene);
   for (const PlannedStage& s : plan_.stages)
     if (s.id == StageId::Cloth) build_cloth(s.cloth);
+  // the books open with what the solver holds (docs/porous.md)
+  ledger_.open(fluid_ ? fluid_->quantum() : Cloth::kDefaultQuantum, fluid_ ? fluid_->total_quanta() : 0,
+               cloth_quanta());
+}
+
+uint64_t Pipeline::cloth_quanta() {
+  uint64_t q = 0;
+  for (auto& c : cloths_) q += c->total_liquid_quanta();
+  return q;
 }
 
 void Pipeline::build_cloth(uint32_t i) {
@@ -36,6 +45,7 @@ void Pipeline::build_cloth(uint32_t i) {
   topo.triangles = mesh.triangles;
   cloth_meshes_.push_back(topo);
   cloths_.push_back(named(c.label, [&] { return std::make_unique<Cloth>(ctx_, mesh, p, pins); }));
+  if (fluid_) cloths_.back()->set_quantum(fluid_->quantum());  // one ledger unit for every owner
   if (!plan_.has(StageId::ClothPorous, i)) return;
   // two-way coupling through the porous particles (stages/coupling.hpp)
   const FluidSpec& fs = scene_.fluid;
@@ -129,8 +139,12 @@ StepReport Pipeline::step() {
     if (lifecycle_) {
       if (rep.fluid.leaving_domain > 0) rep.removed = lifecycle_->remove_outside(totals_.mass_left_domain);
       rep.emitted = lifecycle_->emit(time_, dt);
+      ledger_.add_from_nozzles(lifecycle_->take_quanta_added());
+      ledger_.add_left_domain(lifecycle_->take_quanta_removed());
       clock_.lap(kLifecycle);
     }
+    // the books close every step, as integers (one device sum per owner)
+    ledger_.check(fluid_ ? fluid_->total_quanta() : 0, cloth_quanta(), totals_.steps + 1);
     time_ += dt;
     rep.time = time_;
     rep.redos = redos;
@@ -267,8 +281,11 @@ std::vector<uint8_t> Pipeline::save() const {
   put(out, cloth_speed_);
   put(out, clock_.seconds());
   end_section(out, at);
+  at = begin_section(out, tag("LEDG"), Ledger::kSectionVersion);
+  ledger_.save(out);
+  end_section(out, at);
   if (fluid_) {
-    at = begin_section(out, tag("DFSP"), 1);
+    at = begin_section(out, tag("DFSP"), Dfsph::kSectionVersion);
     fluid_->save(out);
     end_section(out, at);
   }
@@ -316,8 +333,12 @@ void Pipeline::load_unchecked(const uint8_t* data, size_t size) {
                   tot.mass_initial >= 0 && tot.mass_emitted >= 0 && tot.mass_left_domain >= 0,
               "mass totals");
   for (double v : secs) check_value(finite(v) && v >= 0, "stage time");
+  Ledger ledger;
+  sec = open_section(p, end, tag("LEDG"), Ledger::kSectionVersion, "LEDG");
+  ledger.load(p, sec);
+  close_section(p, sec, "LEDG");
   if (fluid_) {
-    sec = open_section(p, end, tag("DFSP"), 1, "DFSP");
+    sec = open_section(p, end, tag("DFSP"), Dfsph::kSectionVersion, "DFSP");
     fluid_->load(p, sec);
     close_section(p, sec, "DFSP");
   }
@@ -328,6 +349,12 @@ void Pipeline::load_unchecked(const uint8_t* data, size_t size) {
   }
   for (auto& c : cloths_) checkpoint::take_cloth(p, end, *c);
   if (p != end) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: trailing bytes");
+  // the loaded books must hold what the loaded owners hold
+  const Ledger::Report lr = ledger.report();
+  check_value(lr.fluid_quanta == (fluid_ ? fluid_->total_quanta() : 0) && lr.in_cloth_quanta == cloth_quanta() &&
+                  lr.quantum == ledger_.report().quantum,
+              "ledger (it does not match the particles and nodes)");
+  ledger_ = ledger;
   if (porous_) porous_->interpolate(cloths_.front()->x(), cloths_.front()->v());
   time_ = t;
   totals_ = tot;

@@ -8,6 +8,7 @@
 #pragma once
 
 #include "core/stage_clock.hpp"
+#include "pipeline/ledger.hpp"
 #include "pipeline/plan.hpp"
 #include "pipeline/scene.hpp"
 #include "stages/boundary.hpp"
@@ -62,6 +63,8 @@ class Pipeline {
   const Plan& plan() const { return plan_; }
   double time() const { return time_; }
   const RunTotals& totals() const { return totals_; }
+  // The liquid ledger (whole quanta), checked after every step.
+  const Ledger& ledger() const { return ledger_; }
   size_t capacity() const { return fluid_ ? fluid_->capacity() : 0; }
   const Dfsph* fluid() const { return fluid_.get(); }  // null in a cloth-only scene
   size_t cloth_count() const { return cloths_.size(); }
@@ -104,6 +107,8 @@ class Pipeline {
   StageClock<kStageCount> clock_;
   double time_ = 0;
   RunTotals totals_;
+  Ledger ledger_;
+  uint64_t cloth_quanta();  // the liquid all cloths hold
   bool failed_ = false;
 };
 

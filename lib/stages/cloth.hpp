@@ -124,6 +124,7 @@ class Cloth {
   // quanta on the device, liquid_changed() recomputes the masses (and XPBD's
   // inverse masses) in a kernel, with no readback.
   Buffer<cl_uint>& liquid_quanta() { return liquid_quanta_; }
+  const Buffer<cl_uint>& liquid_quanta() const { return liquid_quanta_; }
   void liquid_changed();
   // The fluid's quantum (Dfsph::quantum), set before any liquid is held;
   // a cloth without fluid keeps kDefaultQuantum.

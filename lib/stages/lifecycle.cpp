@@ -21,6 +21,11 @@ Lifecycle::Lifecycle(Context& ctx, Dfsph& fluid, const std::vector<EmitterSpec>&
       flag_(ctx, "lifecycle", "lifecycle_flag"),
       gone_(ctx, "lifecycle", "lifecycle_gone"),
       scan_(ctx) {
+  // an emitted particle's mass in whole quanta of the ledger (2^24 at the fluid's rest mass)
+  const double k = std::round(double(m0) / fluid.quantum());
+  if (!(k >= 1 && k <= 4294967295.0)) fail(SOAK_ERROR_INVALID_ARGUMENT, "emitters: the particle mass is out of range");
+  quanta_each_ = cl_uint(k);
+  m0_ = float(k * fluid.quantum());
   for (const EmitterSpec& e : emitters) {
     Nozzle z;
     z.spec = e;
@@ -107,11 +112,11 @@ uint32_t Lifecycle::emit(double t, double dt) {
                               float(e.position[2] + ahead * e.direction[2]), 0.0f}};
       const cl_float4 vel{{e.speed * e.direction[0], e.speed * e.direction[1], e.speed * e.direction[2], 0.0f}};
       Dfsph::State s = fluid_.state();
-      emit_.args(s.x, s.v, s.m, s.rho, s.id, s.quanta, Dfsph::kRestQuanta, cl_uint(n), z.disc, cl_uint(z.count), origin, vel, m0_,
+      emit_.args(s.x, s.v, s.m, s.rho, s.id, s.quanta, quanta_each_, cl_uint(n), z.disc, cl_uint(z.count), origin, vel, m0_,
                  m0_ / (8.0f * r_ * r_ * r_), cl_uint(fluid_.next_id()))
           .run(z.count);
       s.attributes.append(n, z.count, {&s.x, &s.v, &s.m, &s.rho, &s.id, &s.quanta});
-      quanta_added_ += uint64_t(z.count) * Dfsph::kRestQuanta;
+      quanta_added_ += uint64_t(z.count) * quanta_each_;
       fluid_.set_next_id(fluid_.next_id() + z.count);
       fluid_.set_count(n + z.count);
       added += z.count;

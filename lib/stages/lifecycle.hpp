@@ -16,7 +16,8 @@ namespace soak {
 
 class Lifecycle {
  public:
-  // r: particle radius; m0: mass of an emitted particle; [lo, hi]: the domain.
+  // r: particle radius; m0: mass of an emitted particle (rounded to whole
+  // quanta of the fluid's ledger); [lo, hi]: the domain.
   Lifecycle(Context& ctx, Dfsph& fluid, const std::vector<EmitterSpec>& emitters, float r, float m0,
             const float lo[3], const float hi[3]);
 
@@ -67,6 +68,7 @@ class Lifecycle {
   Buffer<cl_float> gone_mass_;
   Buffer<cl_uint> gone_quanta_;
   uint64_t quanta_added_ = 0, quanta_removed_ = 0;
+  cl_uint quanta_each_ = 0;  // an emitted particle's
 };
 
 }  // namespace soak

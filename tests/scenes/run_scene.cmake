@@ -1,5 +1,5 @@
 # Runs one shipped scene to its own run.end and requires `stable: true` and
-# an exact mass budget (soak run --json).  -DCLI= -DSCENE= -DOUT=
+# an exact mass budget and liquid ledger (soak run --json).  -DCLI= -DSCENE= -DOUT=
 execute_process(COMMAND ${CLI} run ${SCENE} --out ${OUT} --json
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
 if(NOT rc EQUAL 0)
@@ -12,11 +12,15 @@ string(JSON redos GET "${out}" step_redos)
 string(JSON sim GET "${out}" sim_time)
 string(JSON drift GET "${out}" mass relative_drift)
 string(JSON capped GET "${out}" not_converged_steps)
+string(JSON exact GET "${out}" mass ledger_exact)
 message(STATUS "${SCENE}: stable ${stable}, ${steps} steps to t = ${sim} s, ${retried} steps redone (${redos} redos), "
-               "${capped} capped density solves, mass drift ${drift}")
+               "${capped} capped density solves, mass drift ${drift}, ledger exact ${exact}")
 if(NOT stable)
   message(FATAL_ERROR "not stable:\n${out}")
 endif()
 if(drift GREATER 1e-9 OR drift LESS -1e-9)
   message(FATAL_ERROR "the mass budget does not close: relative drift ${drift}")
+endif()
+if(NOT exact)
+  message(FATAL_ERROR "the liquid ledger does not close:\n${out}")
 endif()
