@@ -3,12 +3,13 @@
  * edge, gathered by both ends: whole quanta, no atomics, the ledger exact. */
 #include "common.h"
 
-/* ends, weight W_e (kg/m^2), quanta, capacity, x (current), quantum, dt, k_d, eta_d, g_hat ->
+/* ends, weight W_e (kg/m^2), quanta, capacity, x (current), quantum, dt, k_d, U, g_hat ->
  * flux_e: quanta from end a to end b this substep (signed, rounded, at most the donor's content):
- * F = dt k_d W_e [(s_a - s_b) + eta_d s_up cos(x_b - x_a, g)], s = quanta q / C, s_up the upper end's. */
+ * F = dt W_e [k_d (s_a - s_b) + U |x_b - x_a| s_up cos(x_b - x_a, g)], s = quanta q / C, s_up the
+ * upper end's: a drift at speed U whatever the edge's length. */
 __kernel void diffusion_flux(__global const uint2* ends, __global const float* weight, __global const uint* quanta,
                              __global const float* cap, __global const float4* x, uint edges, float quantum,
-                             float dt, float k_d, float eta_d, float4 g_hat, __global long* flux) {
+                             float dt, float k_d, float drift, float4 g_hat, __global long* flux) {
   uint e = get_global_id(0);
   if (e >= edges) return;
   uint a = ends[e].x, b = ends[e].y;
@@ -17,7 +18,7 @@ __kernel void diffusion_flux(__global const uint2* ends, __global const float* w
   float len = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
   float c = len > 0.0f ? (d.x * g_hat.x + d.y * g_hat.y + d.z * g_hat.z) / len : 0.0f;  /* > 0: b is below a */
   float s_up = c > 0.0f ? sa : sb;
-  float f = dt * k_d * weight[e] * ((sa - sb) + eta_d * s_up * c) / quantum;  /* quanta, a -> b */
+  float f = dt * weight[e] * (k_d * (sa - sb) + drift * len * s_up * c) / quantum;  /* quanta, a -> b */
   long k = (long)rint(f);
   /* an edge never moves more than its donor holds (keeps the limiter's products in range) */
   if (k > 0) k = min(k, (long)quanta[a]);

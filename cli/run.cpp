@@ -211,7 +211,7 @@ int run_scene(const RunOptions& o) {
   soak_solver_cloth_count(sv.s, &n_cloth);
   struct ClothBuf {
     std::vector<soak::io::Vec3> x, v;
-    std::vector<float> m;
+    std::vector<float> m, liquid, saturation;
     std::vector<std::array<uint32_t, 3>> tris;
   };
   std::vector<ClothBuf> cloth(n_cloth);
@@ -221,8 +221,10 @@ int run_scene(const RunOptions& o) {
     soak_solver_get_cloth(sv.s, k, &cs);  // counts
     ClothBuf& b = cloth[k];
     b.x.resize(cs.node_count), b.v.resize(cs.node_count), b.m.resize(cs.node_count);
+    b.liquid.resize(cs.node_count), b.saturation.resize(cs.node_count);
     cs.capacity = cs.node_count;
     cs.positions = b.x[0].data(), cs.velocities = b.v[0].data(), cs.masses = b.m.data();
+    cs.liquid_masses = b.liquid.data(), cs.saturations = b.saturation.data();
     if (topology) {
       b.tris.resize(cs.triangle_count);
       cs.triangle_capacity = cs.triangle_count;
@@ -247,7 +249,8 @@ int run_scene(const RunOptions& o) {
     f.position = &x, f.velocity = &v, f.density = &rho, f.mass = &m, f.id = &id;
     for (uint32_t k = 0; k < n_cloth; ++k) {
       read_cloth(k, false);
-      f.meshes.push_back({"cloth" + std::to_string(k), &cloth[k].x, &cloth[k].v, &cloth[k].m});
+      f.meshes.push_back(
+          {"cloth" + std::to_string(k), &cloth[k].x, &cloth[k].v, &cloth[k].m, &cloth[k].liquid, &cloth[k].saturation});
     }
     f.attributes = {{"step", double(st.steps)},
                     {"mass_initial", st.mass_initial},

@@ -642,6 +642,57 @@ TEST_F(SolverTest, ACallerOfTheFirstSceneLayoutGetsTheDefaultsOfLaterFields) {
 }
 
 // max_particles bounds the cloth's nodes and the porous particles too.
+TEST_F(SolverTest, APorousClothHoldsItsLiquidAndLetsItDrift) {
+  // a hanging porous sheet (0.3 m, 11 x 11 nodes, capacity 1000 x 0.6 x 1 mm
+  // = 0.6 kg/m^2) starts half saturated; liquid drifts down, the books close,
+  // and the nodes are as heavy as dry + liquid
+  soak_scene* s = scene(1e-3f, 0.0f);
+  soak_cloth_desc c;
+  soak_cloth_desc_init(&c);
+  c.origin[0] = -0.15f, c.origin[2] = 0.3f;
+  c.u[0] = 0.3f, c.v[2] = -0.3f;
+  c.grid_nu = 11, c.grid_nv = 11;
+  c.k_stretch = 500, c.k_shear = 50, c.k_bend = 5;
+  c.air_damping = 1.0f;
+  c.substeps = 20;
+  c.pin_preset = SOAK_CLOTH_PIN_TOP_CORNERS;
+  c.label = "cloths[0]";
+  ASSERT_EQ(soak_scene_add_cloth(s, &c), SOAK_OK) << err();
+  soak_porous_desc p;
+  soak_porous_desc_init(&p);
+  p.thickness = 1e-3f, p.pore_fraction = 0.6f, p.diffusivity = 1e-4f, p.drift_speed = 5e-3f, p.initial_saturation = 0.5f;
+  {
+    Expect e;
+    soak_porous_desc bad = p;
+    bad.pore_fraction = 1.5f;
+    EXPECT_EQ(soak_scene_set_cloth_porous(s, 0, &bad), SOAK_ERROR_INVALID_ARGUMENT);
+    EXPECT_TRUE(contains(err(), "cloths[0].porous") && contains(err(), "pore_fraction")) << err();
+    EXPECT_EQ(soak_scene_set_cloth_porous(s, 3, &p), SOAK_ERROR_INVALID_ARGUMENT);
+  }
+  ASSERT_EQ(soak_scene_set_cloth_porous(s, 0, &p), SOAK_OK) << err();
+  soak_solver* v = solver(s);
+  const double liquid = 1000.0 * 0.6 * 1e-3 * 0.3 * 0.3 * 0.5;  // kg: half of the sheet's capacity
+  soak_solver_stats st = stats(v);
+  EXPECT_NEAR(st.mass_in_cloth, liquid, 1e-6 * liquid);
+  const uint64_t held = st.ledger_in_cloth;
+  for (int k = 0; k < 500; ++k) ASSERT_EQ(soak_solver_step(v, nullptr), SOAK_OK) << err();
+  st = stats(v);
+  EXPECT_EQ(st.ledger_exact, 1u);
+  EXPECT_EQ(st.ledger_in_cloth, held) << "the liquid stays in the cloth, to the quantum";
+  std::vector<float> m(121), liq(121), sat(121);
+  soak_cloth_state cs;
+  soak_cloth_state_init(&cs);
+  cs.capacity = 121, cs.masses = m.data(), cs.liquid_masses = liq.data(), cs.saturations = sat.data();
+  ASSERT_EQ(soak_solver_get_cloth(v, 0, &cs), SOAK_OK) << err();
+  double top = 0, bottom = 0;
+  for (int i = 0; i < 11; ++i) top += sat[11 + i], bottom += sat[9 * 11 + i];
+  std::printf("porous sheet after 0.5 s: saturation row 1 %.4f, row 9 %.4f (mean)\n", top / 11, bottom / 11);
+  EXPECT_GT(bottom, top) << "liquid drifts down";
+  const float dry = 0.2f * 0.03f * 0.03f;  // an interior node: areal density x its area
+  EXPECT_NEAR(m[60], dry + liq[60], 1e-6f);
+  EXPECT_GT(liq[60], 0.0f);
+}
+
 TEST_F(SolverTest, MaxParticlesBoundsClothNodes) {
   Expect e;
   soak_scene_desc d;

@@ -376,8 +376,9 @@ TEST(CliRun, AFullDiskIsAnErrorWithItsJson) {
   ASSERT_EQ(soak("run " + kTank + " --quiet --frames 10 --out " + out.string()).code, 0) << stderr_text();
   ASSERT_EQ(soak("run " + cloth + " --quiet --frames 10 --out " + out.string()).code, 0) << stderr_text();
   // the tank fails at its first file (boundary.h5, 46 kB); the cloth (small
-  // frames of 6.5 kB) when its growing index passes 7 kB, mid-run
-  for (const auto& [scene, limit] : {std::pair{kTank, rlim_t(4096)}, std::pair{cloth, rlim_t(7000)}}) {
+  // frames of 7.1 kB, with its saturation and liquid mass) when its growing
+  // index (1.3 kB a frame) passes 10 kB, mid-run
+  for (const auto& [scene, limit] : {std::pair{kTank, rlim_t(4096)}, std::pair{cloth, rlim_t(10000)}}) {
     fs::remove_all(out);
     const std::string cmd = cli() + " run " + scene + " --frames 10 --checkpoint-every 1 --json --out " +
                             out.string() + " > " + json_path + " 2> " + err_path;

@@ -81,7 +81,7 @@ std::vector<double> reference(const Diffusion& d, const std::vector<Point>& x, s
       len = std::sqrt(len);
       for (int a = 0; a < 3; ++a) c += g > 0 ? dx[a] * p.gravity[a] / g / len : 0;
       const double up = c > 0 ? s[e.a] : s[e.b];
-      const double f = h * p.k_d * e.w * ((s[e.a] - s[e.b]) + p.eta_d * up * c);
+      const double f = h * e.w * (p.k_d * (s[e.a] - s[e.b]) + p.drift_speed * len * up * c);
       m[e.a] -= f, m[e.b] += f;
     }
     for (size_t i = 0; i < s.size(); ++i) s[i] = m[i] / C[i];
@@ -90,10 +90,10 @@ std::vector<double> reference(const Diffusion& d, const std::vector<Point>& x, s
 }
 
 TEST_F(DiffusionTest, MatchesTheDoubleReferenceAndKeepsTheLedgerExact) {
-  for (float eta : {0.0f, 0.5f}) {
-    Sheet sh = sheet(9, 0.04f, 0.3f, /*hanging=*/eta > 0);
+  for (float drift : {0.0f, 5e-3f}) {
+    Sheet sh = sheet(9, 0.04f, 0.3f, /*hanging=*/drift > 0);
     DiffusionParams p;
-    p.k_d = 1e-4f, p.eta_d = eta;
+    p.k_d = 1e-4f, p.drift_speed = drift;
     Diffusion d(ctx(), *sh.cloth, sh.mesh, sh.capacity, p);
     std::mt19937 rng(3);
     std::uniform_real_distribution<double> U(0.1, 0.9);
@@ -109,7 +109,7 @@ TEST_F(DiffusionTest, MatchesTheDoubleReferenceAndKeepsTheLedgerExact) {
     const std::vector<double> got = saturation(sh), want = reference(d, sh.cloth->positions(), s0, p, dt, n);
     double worst = 0;
     for (size_t i = 0; i < got.size(); ++i) worst = std::max(worst, std::fabs(got[i] - want[i]));
-    std::printf("eta_d %.1f: max |s - s_ref| %.2e after %u substeps\n", eta, worst, n);
+    std::printf("drift %.0e m/s: max |s - s_ref| %.2e after %u substeps\n", drift, worst, n);
     EXPECT_LT(worst, 1e-6);  // float saturations and rounded fluxes against double: measured 2.8e-7
     for (int k = 0; k < 200; ++k) d.step(dt);
     EXPECT_EQ(total(sh), before) << "after 200 more steps";
@@ -215,7 +215,7 @@ TEST_F(DiffusionTest, OneSubstepBeyondTheBoundBreaksTheMaximumPrincipleAndSubste
 TEST_F(DiffusionTest, LiquidMovesDownAHangingSheetNotUp) {
   Sheet sh = sheet(21, 0.1f, 0.3f, /*hanging=*/true);
   DiffusionParams p;
-  p.k_d = 1e-4f, p.eta_d = 0.5f;
+  p.k_d = 1e-4f, p.drift_speed = 1e-2f;
   Diffusion d(ctx(), *sh.cloth, sh.mesh, sh.capacity, p);
   std::vector<double> s0(sh.capacity.size(), 0.0);
   for (uint32_t i = 0; i < 21; ++i) s0[10 * 21 + i] = 0.8;  // a wet band across the middle row
@@ -232,6 +232,45 @@ TEST_F(DiffusionTest, LiquidMovesDownAHangingSheetNotUp) {
   Diffusion dd(ctx(), *dry.cloth, dry.mesh, dry.capacity, p);
   dd.step(0.05f);
   EXPECT_EQ(total(dry), 0u);
+}
+
+TEST_F(DiffusionTest, AClosedVerticalStripSettlesToTheExponentialProfile) {
+  // diffusion up against a drift down: steady state s(z) ~ exp(-U z / D) below
+  // the top, decay length D / U = 0.25 m (k_d 1e-4, U 4e-4 m/s) on a 0.2 m strip
+  // of 5 mm nodes; first-order upwind drift: a / ln(1 + U a / D) = 0.2525 m
+  const uint32_t rows = 41;
+  const float L = 0.2f;
+  Sheet sh;
+  {
+    const float o[3] = {0, 0, 0}, u[3] = {0.01f, 0, 0}, v[3] = {0, 0, -L};
+    sh.mesh = make_grid_mesh(o, u, v, 3, rows);
+    ClothParams cp;
+    std::vector<uint32_t> pins(sh.mesh.vertices.size());
+    std::iota(pins.begin(), pins.end(), 0u);
+    sh.cloth = std::make_unique<Cloth>(ctx(), sh.mesh, cp, pins);
+    sh.capacity = physical_capacity(sh.mesh, 0.3);
+    sh.cloth->set_quantum(*std::min_element(sh.capacity.begin(), sh.capacity.end()) / double(1u << 22));
+  }
+  DiffusionParams p;
+  p.k_d = 1e-4f, p.drift_speed = 4e-4f;
+  Diffusion d(ctx(), *sh.cloth, sh.mesh, sh.capacity, p);
+  set_saturation(sh, std::vector<double>(sh.capacity.size(), 0.3));
+  const uint64_t before = total(sh);
+  for (int k = 0; k < 3000; ++k) d.step(1.0f);  // 3000 s: 7.5 L^2 / D
+  const std::vector<double> s = saturation(sh);
+  // ln s against depth along the middle column, a least-squares line
+  double n = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+  for (uint32_t j = 2; j + 2 < rows; ++j) {
+    const double z = double(j) * L / (rows - 1), y = std::log(s[j * 3 + 1]);
+    n += 1, sx += z, sy += y, sxx += z * z, sxy += z * y;
+  }
+  const double slope = (n * sxy - sx * sy) / (n * sxx - sx * sx), length = 1.0 / slope;
+  const double a = L / (rows - 1), want = p.k_d / p.drift_speed, lattice = a / std::log1p(p.drift_speed * a / p.k_d);
+  std::printf("strip: decay length %.4f m (D / U %.4f m, %.2f %%; upwind lattice %.4f m); bottom s %.3f, top s %.3f\n",
+              length, want, 100 * (length - want) / want, lattice, s[(rows - 1) * 3 + 1], s[1]);
+  EXPECT_NEAR(length, lattice, 0.002 * lattice);  // the scheme's own steady state
+  EXPECT_NEAR(length, want, 0.03 * want);         // the continuum's: measured 1.0 %
+  EXPECT_EQ(total(sh), before);
 }
 
 TEST_F(DiffusionTest, BadParametersAreRefusedByName) {

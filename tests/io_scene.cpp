@@ -710,6 +710,10 @@ TEST_F(SceneFileTest, BadClothValuesNameTheirKey) {
            {"cloths[0].pins.nodes=3", "cloths[0].pins.nodes", "expected an array, found the number 3"},
            {"cloths={}", "cloths", "expected an array, found an object"},
            {"cloths=[]", "fluid", "the scene has neither fluid nor cloth"},
+           {"cloths[0].porous={\"thickness\": 0}", "cloths[0].porous.thickness", "must be > 0, found 0"},
+           {"cloths[0].porous={\"drift_speed\": -1}", "cloths[0].porous.drift_speed", "must be >= 0, found -1"},
+           {"cloths[0].porous={\"wick\": 1}", "cloths[0].porous.wick",
+            "unknown key (cloths[0].porous takes thickness, pore_fraction, diffusivity, drift_speed, initial_saturation)"},
        }) {
     SCOPED_TRACE(c.set);
     const SceneError e = error_of(kData + "/cloth_only.json", {c.set});
@@ -741,6 +745,11 @@ TEST_F(SceneFileTest, CoreRejectionsOfAClothNameTheirKey) {
     EXPECT_TRUE(contains(e.what(), std::string("(set by the override '") + c.set + "')")) << e.what();
     EXPECT_EQ(log_.errors.size() - logged, 1u) << "the core logged its rejection";
   }
+  // a porous cloth's numbers the core refuses name their key too
+  const SceneError e = error_of(kData + "/cloth_only.json", {"cloths[0].porous={\"pore_fraction\": 2}"});
+  EXPECT_EQ(e.key, "cloths[0].porous.pore_fraction") << e.what();
+  EXPECT_TRUE(contains(e.what(), "soak_scene_set_cloth_porous: cloths[0].porous: pore_fraction must be at most 1"))
+      << e.what();
   expected_errors_ = log_.errors.size();
 }
 

@@ -197,3 +197,26 @@ TEST_F(PipelinePlanBuildTest, PipelineBuildsWhatThePlanNames) {
     EXPECT_NE(p.coupling(), nullptr);
   }
 }
+
+namespace {
+
+TEST(PlanTest, OnlyAPorousClothBuildsTheDiffusionStage) {
+  SceneSpec s = dry_cloth();
+  EXPECT_FALSE(plan(s).has(StageId::Diffusion)) << "a dry cloth builds no porous stage";
+  s.cloths.push_back(sheet(0.2f));
+  s.cloths[1].label = "cloths[1]";
+  s.cloths[1].porous.on = true;
+  const Plan p = plan(s);
+  EXPECT_TRUE(p.has(StageId::Diffusion, 1));
+  EXPECT_FALSE(p.has(StageId::Diffusion, 0));
+  EXPECT_EQ(p.describe(), "cloth[0], cloth[1], diffusion[1]");
+  SceneSpec wet = tank();
+  wet.cloths.push_back(sheet(0.08f));
+  wet.cloths[0].porous.on = true;
+  const std::vector<StageId> got = ids(plan(wet));
+  // after the cloth and the coupling, before nothing else (a closed tank has no lifecycle)
+  ASSERT_FALSE(got.empty());
+  EXPECT_EQ(got.back(), StageId::Diffusion);
+}
+
+}  // namespace

@@ -609,6 +609,37 @@ static inline void soak_cloth_desc_init(soak_cloth_desc* d) {
 
 SOAK_API soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc);
 
+/* Liquid inside a cloth (docs/porous.md): how much it holds and how liquid
+ * spreads in it.  Attached to cloth `cloth` (in the order added); a cloth
+ * without one is dry and builds no porous stage.  Capacity (kg at saturation
+ * 1) = rest density (the fluid's, else 1000) x pore_fraction x thickness x
+ * each node's rest area.  Liquid moves between nodes by diffusion with
+ * diffusivity k_d and drifts down the cloth at drift_speed, in whole quanta
+ * of the liquid ledger (a closed vertical strip settles to s ~ exp(-z U / k_d):
+ * the height liquid wicks up is about k_d / U).  Absorption from the fluid comes in a
+ * later release. */
+typedef struct soak_porous_desc {
+  uint32_t struct_size;
+  uint32_t reserved0;
+  float thickness;            /* m, > 0: the fabric's (cotton shirt 0.3-1 mm) */
+  float pore_fraction;        /* (0, 1]: its pore volume fraction */
+  float diffusivity;          /* k_d, m^2/s, >= 0 (woven cotton ~1.8e-5; the paper's 0.1 is ~5000x faster) */
+  float drift_speed;          /* U, m/s, >= 0: gravity's drift of liquid down a saturated vertical cloth */
+  float initial_saturation;   /* >= 0: every node's liquid at the start, as a fraction of its capacity */
+  float reserved1;
+} soak_porous_desc;
+
+static inline void soak_porous_desc_init(soak_porous_desc* d) {
+  memset(d, 0, sizeof(*d));
+  d->struct_size = (uint32_t)sizeof(*d);
+  d->thickness = 0.5e-3f;
+  d->pore_fraction = 0.6f;
+  d->diffusivity = 1.8e-5f;
+  d->drift_speed = 1.8e-4f; /* with k_d 1.8e-5: liquid wicks up about 0.1 m */
+}
+
+SOAK_API soak_status soak_scene_set_cloth_porous(soak_scene* scene, uint32_t cloth, const soak_porous_desc* desc);
+
 /* Cloth `index` (in the order added): its triangles (written once) and its
  * nodes now.  Any pointer may be NULL; SOAK_TRUNCATED when capacity is short. */
 typedef struct soak_cloth_state {
@@ -622,6 +653,8 @@ typedef struct soak_cloth_state {
   float* velocities;            /* capacity * 3 */
   float* masses;                /* capacity: solid + held liquid, kg */
   uint32_t* triangles;          /* triangle_capacity * 3 */
+  float* liquid_masses;         /* capacity: the liquid each node holds, kg (0 for a dry cloth) */
+  float* saturations;           /* capacity: liquid / capacity (soak_porous_desc; 0 for a dry cloth) */
 } soak_cloth_state;
 
 static inline void soak_cloth_state_init(soak_cloth_state* s) {

@@ -308,4 +308,25 @@ soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc)
   });
 }
 
+soak_status soak_scene_set_cloth_porous(soak_scene* scene, uint32_t cloth, const soak_porous_desc* desc) {
+  return guard(scene ? scene->ctx : nullptr, "soak_scene_set_cloth_porous", [&] {
+    soak_porous_desc d = copy_in(desc, soak_porous_desc_init, "desc");
+    if (cloth >= scene->spec.cloths.size())
+      bad("cloth " + std::to_string(cloth), "no such cloth (the scene has " +
+                                                std::to_string(scene->spec.cloths.size()) + "; add it first)");
+    const std::string w = scene->spec.cloths[cloth].label + ".porous";
+    need_positive(w, "thickness", d.thickness);
+    need_positive(w, "pore_fraction", d.pore_fraction);
+    if (d.pore_fraction > 1.0f) bad(w, "pore_fraction must be at most 1 (got " + std::to_string(d.pore_fraction) + ")");
+    need_nonnegative(w, "diffusivity", d.diffusivity);
+    need_nonnegative(w, "drift_speed", d.drift_speed);
+    need_nonnegative(w, "initial_saturation", d.initial_saturation);
+    PorousSpec& p = scene->spec.cloths[cloth].porous;
+    p.on = true;
+    p.thickness = d.thickness, p.pore_fraction = d.pore_fraction, p.k_d = d.diffusivity;
+    p.drift_speed = d.drift_speed, p.initial_saturation = d.initial_saturation;
+    return soak_status(SOAK_OK);
+  });
+}
+
 }  // extern "C"

@@ -237,6 +237,14 @@ soak_status soak_solver_get_cloth(const soak_solver* solver, uint32_t index, soa
     if (d.positions) vec3(d.positions, c.positions());
     if (d.velocities) vec3(d.velocities, c.velocities());
     if (d.masses) std::copy_n(c.masses().begin(), k, d.masses);
+    if (d.liquid_masses || d.saturations) {
+      const std::vector<float> liquid = c.liquid_mass();
+      if (d.liquid_masses) std::copy_n(liquid.begin(), k, d.liquid_masses);
+      if (d.saturations) {
+        const Diffusion* porous = solver->impl->diffusion(index);
+        for (size_t i = 0; i < k; ++i) d.saturations[i] = porous ? liquid[i] / porous->capacity()[i] : 0.0f;
+      }
+    }
     if (d.triangles)
       for (size_t t = 0; t < std::min<size_t>(tris.size(), d.triangle_capacity); ++t)
         std::memcpy(d.triangles + 3 * t, tris[t].data(), 3 * sizeof(uint32_t));

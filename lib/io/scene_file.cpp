@@ -314,6 +314,9 @@ class Parser {
     std::vector<uint32_t> pins;
     // the JSON key of each field the core may name in its message
     std::vector<std::pair<std::string, std::string>> fields;
+    bool porous = false;  // "porous" given: liquid inside it (soak_scene_set_cloth_porous)
+    soak_porous_desc porous_desc;
+    std::vector<std::pair<std::string, std::string>> porous_fields;
   };
   soak_scene_desc scene_{};
   bool has_fluid_ = false;
@@ -560,8 +563,8 @@ size_t Parser::choice(const json& j, const std::string& path, std::initializer_l
 
 void Parser::parse_cloth(const json& c, const std::string& cp) {
   object(c, cp, {"integrator", "grid", "mesh", "areal_density", "stiffness", "damping", "substeps", "xpbd_iterations",
-                 "thickness", "friction", "self_collision", "pins"});
-  Cloth x{cp, {}, {}, {}, {}};
+                 "thickness", "friction", "self_collision", "pins", "porous"});
+  Cloth x{cp, {}, {}, {}, {}, false, {}, {}};
   soak_cloth_desc& d = x.desc;
   soak_cloth_desc_init(&d);
   get(c, cp, "integrator", [&](const json& j, const std::string& p) {
@@ -709,6 +712,23 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
               {"thickness", sub(cp, "thickness")},
               {"friction", sub(cp, "friction")},
               {"self_distance", sub(cp, "self_collision")}};
+  get(c, cp, "porous", [&](const json& j, const std::string& pp) {
+    object(j, pp, {"thickness", "pore_fraction", "diffusivity", "drift_speed", "initial_saturation"});
+    soak_porous_desc& q = x.porous_desc;
+    soak_porous_desc_init(&q);
+    x.porous = true;
+    get(j, pp, "thickness", [&](const json& v, const std::string& p) { q.thickness = positive(v, p); });
+    get(j, pp, "pore_fraction", [&](const json& v, const std::string& p) { q.pore_fraction = positive(v, p); });
+    get(j, pp, "diffusivity", [&](const json& v, const std::string& p) { q.diffusivity = nonnegative(v, p); });
+    get(j, pp, "drift_speed", [&](const json& v, const std::string& p) { q.drift_speed = nonnegative(v, p); });
+    get(j, pp, "initial_saturation",
+        [&](const json& v, const std::string& p) { q.initial_saturation = nonnegative(v, p); });
+    x.porous_fields = {{"thickness", sub(pp, "thickness")},
+                       {"pore_fraction", sub(pp, "pore_fraction")},
+                       {"diffusivity", sub(pp, "diffusivity")},
+                       {"drift_speed", sub(pp, "drift_speed")},
+                       {"initial_saturation", sub(pp, "initial_saturation")}};
+  });
   cloths_.push_back(std::move(x));
 }
 
@@ -834,6 +854,9 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
     c.desc.pin_count = uint32_t(c.pins.size());
     c.desc.pin_indices = c.pins.empty() ? nullptr : c.pins.data();
     check(soak_scene_add_cloth(out.scene, &c.desc), c.label, c.fields);
+    if (c.porous)
+      check(soak_scene_set_cloth_porous(out.scene, uint32_t(&c - cloths_.data()), &c.porous_desc), c.label + ".porous",
+            c.porous_fields);
   }
   out.text = root.dump(2, ' ', false, json::error_handler_t::replace);  // overrides may hold any bytes
   return out;

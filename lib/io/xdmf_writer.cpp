@@ -172,8 +172,10 @@ std::string XdmfWriter::write_frame(const ParticleFrame& fr) {
                                           std::to_string(meshes_.size()) + " registered");
   for (size_t k = 0; k < meshes_.size(); ++k) {
     const MeshFrame& m = fr.meshes[k];
-    if (m.name != meshes_[k].name || !m.position || !m.velocity || !m.mass || m.position->size() != meshes_[k].nodes ||
-        m.velocity->size() != meshes_[k].nodes || m.mass->size() != meshes_[k].nodes)
+    const size_t nodes = meshes_[k].nodes;
+    if (m.name != meshes_[k].name || !m.position || !m.velocity || !m.mass || !m.liquid_mass || !m.saturation ||
+        m.position->size() != nodes || m.velocity->size() != nodes || m.mass->size() != nodes ||
+        m.liquid_mass->size() != nodes || m.saturation->size() != nodes)
       fail(SOAK_ERROR_INVALID_ARGUMENT, "output frame: mesh '" + meshes_[k].name + "' is missing or has other lengths");
   }
   const std::string rel = frame_file(frames_.size() + 1);
@@ -192,6 +194,8 @@ std::string XdmfWriter::write_frame(const ParticleFrame& fr) {
     f.dataset((m.name + "_position").c_str(), H5T_NATIVE_FLOAT, m.position->data(), m.position->size(), 3);
     f.dataset((m.name + "_velocity").c_str(), H5T_NATIVE_FLOAT, m.velocity->data(), m.velocity->size(), 3);
     f.dataset((m.name + "_mass").c_str(), H5T_NATIVE_FLOAT, m.mass->data(), m.mass->size(), 1);
+    f.dataset((m.name + "_liquid_mass").c_str(), H5T_NATIVE_FLOAT, m.liquid_mass->data(), m.liquid_mass->size(), 1);
+    f.dataset((m.name + "_saturation").c_str(), H5T_NATIVE_FLOAT, m.saturation->data(), m.saturation->size(), 1);
   }
   f.attribute("time", fr.time);
   for (const auto& [k, v] : fr.attributes) f.attribute(k, v);
@@ -271,6 +275,8 @@ void XdmfWriter::write_index() const {
         << "</Geometry>\n";
       attr(e.file, "velocity", m.name + "_velocity", m.nodes, 3, "Float");
       attr(e.file, "mass", m.name + "_mass", m.nodes, 1, "Float");
+      attr(e.file, "liquid_mass", m.name + "_liquid_mass", m.nodes, 1, "Float");
+      attr(e.file, "saturation", m.name + "_saturation", m.nodes, 1, "Float");
       x << "</Grid>\n";
     }
     for (const Static& st : statics_) {

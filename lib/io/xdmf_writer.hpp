@@ -22,6 +22,8 @@ struct MeshFrame {
   const std::vector<Vec3>* position = nullptr;   // required
   const std::vector<Vec3>* velocity = nullptr;   // required
   const std::vector<float>* mass = nullptr;      // required
+  const std::vector<float>* liquid_mass = nullptr;  // required: kg per node (0 for a dry cloth)
+  const std::vector<float>* saturation = nullptr;   // required: liquid / capacity (0 for a dry cloth)
 };
 
 struct ParticleFrame {
@@ -48,7 +50,8 @@ class XdmfWriter {
                          const std::vector<std::array<uint32_t, 3>>& triangles);
   // A triangle mesh whose nodes move (a cloth): the triangles are written once
   // (<name>.h5), the nodes with every frame (<name>_position, _velocity,
-  // _mass in the frame file); every frame of the index holds its grid.
+  // _mass, _liquid_mass, _saturation in the frame file); every frame of the
+  // index holds its grid.
   void add_mesh_series(const std::string& name, const std::vector<std::array<uint32_t, 3>>& triangles,
                        size_t nodes);
   // Appends a frame and rewrites the index; returns the frame's file.

@@ -67,6 +67,9 @@ uint64_t fingerprint(const SceneSpec& s) {
     f.pod(c.substeps), f.pod(c.xpbd_iterations), f.pod(c.pin_preset), f.pod(c.pin_box), f.pod(c.pin_box_min),
         f.pod(c.pin_box_max);
     f.bytes(c.pins.data(), c.pins.size() * sizeof(uint32_t));
+    f.pod(c.porous.on);
+    for (float v : {c.porous.thickness, c.porous.pore_fraction, c.porous.k_d, c.porous.drift_speed, c.porous.initial_saturation})
+      f.pod(v);
   }
   return f.h;
 }

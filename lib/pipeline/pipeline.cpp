@@ -8,6 +8,7 @@
 #include "pipeline/translate.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <functional>
 #include <utility>
@@ -19,10 +20,20 @@ Pipeline::Pipeline(Context& ctx, const SceneSpec& scene)
     : ctx_(ctx), scene_(scene), fingerprint_(fingerprint(scene)), plan_(soak::plan(scene)), clock_(ctx) {
   check_budget(scene, ctx.info().global_memory_bytes);
   if (plan_.has(StageId::Fluid)) build_fluid(scene);
+  if (!fluid_) {
+    // without fluid the ledger's unit is set by the porous cloths: 2^22 quanta
+    // in the smallest node's capacity (room for a saturation of 1024)
+    double smallest = INFINITY;
+    for (const ClothSpec& c : scene.cloths)
+      if (c.porous.on)
+        for (float cap : physical_capacity(cloth_mesh(c), porous_kg_per_area(c.porous, 1000.0f)))
+          smallest = std::min(smallest, double(cap));
+    if (std::isfinite(smallest) && smallest > 0) cloth_quantum_ = smallest / double(1u << 22);
+  }
   for (const PlannedStage& s : plan_.stages)
     if (s.id == StageId::Cloth) build_cloth(s.cloth);
   // the books open with what the solver holds (docs/porous.md)
-  ledger_.open(fluid_ ? fluid_->quantum() : Cloth::kDefaultQuantum, fluid_ ? fluid_->total_quanta() : 0,
+  ledger_.open(fluid_ ? fluid_->quantum() : cloth_quantum_, fluid_ ? fluid_->total_quanta() : 0,
                cloth_quanta());
 }
 
@@ -45,7 +56,24 @@ void Pipeline::build_cloth(uint32_t i) {
   topo.triangles = mesh.triangles;
   cloth_meshes_.push_back(topo);
   cloths_.push_back(named(c.label, [&] { return std::make_unique<Cloth>(ctx_, mesh, p, pins); }));
-  if (fluid_) cloths_.back()->set_quantum(fluid_->quantum());  // one ledger unit for every owner
+  Cloth& built = *cloths_.back();
+  built.set_quantum(fluid_ ? fluid_->quantum() : cloth_quantum_);  // one ledger unit for every owner
+  diffusions_.resize(cloths_.size());
+  if (plan_.has(StageId::Diffusion, i)) {
+    const float rho0 = fluid_ ? scene_.fluid.rest_density : 1000.0f;
+    const std::vector<float> cap = physical_capacity(mesh, porous_kg_per_area(c.porous, rho0));
+    diffusions_.back() = named(c.label + ".porous", [&] {
+      return std::make_unique<Diffusion>(ctx_, built, mesh, cap, diffusion_params(scene_, c.porous));
+    });
+    if (c.porous.initial_saturation > 0) {
+      std::vector<float> m(cap.size());
+      for (size_t k = 0; k < cap.size(); ++k) m[k] = c.porous.initial_saturation * cap[k];
+      named(c.label + ".porous.initial_saturation", [&] {
+        built.set_liquid_mass(m);
+        return 0;
+      });
+    }
+  }
   if (!plan_.has(StageId::ClothPorous, i)) return;
   // two-way coupling through the porous particles (stages/coupling.hpp)
   const FluidSpec& fs = scene_.fluid;
@@ -234,6 +262,12 @@ StepReport Pipeline::attempt(double cap, bool refuse_capped, double& tried) {
     }
     if (!cloths_.empty()) clock_.lap(kCloth);
   }
+  // liquid spreading inside each porous cloth, over the step's dt (its
+  // substeps from the stability bound; too many is StepTooLarge: a redo)
+  bool diffused = false;
+  for (auto& d : diffusions_)
+    if (d) d->step(float(dt)), diffused = true;
+  if (diffused) clock_.lap(kCloth);
   return rep;
 }
 

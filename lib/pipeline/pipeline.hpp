@@ -16,6 +16,7 @@
 #include "stages/cloth_porous.hpp"
 #include "stages/coupling.hpp"
 #include "stages/dfsph.hpp"
+#include "stages/diffusion.hpp"
 #include "stages/lifecycle.hpp"
 #include "stages/neighbor_search.hpp"
 
@@ -65,6 +66,10 @@ class Pipeline {
   const RunTotals& totals() const { return totals_; }
   // The liquid ledger (whole quanta), checked after every step.
   const Ledger& ledger() const { return ledger_; }
+  // A porous cloth's diffusion stage (its capacities), or null for a dry one.
+  const Diffusion* diffusion(size_t cloth) const {
+    return cloth < diffusions_.size() ? diffusions_[cloth].get() : nullptr;
+  }
   size_t capacity() const { return fluid_ ? fluid_->capacity() : 0; }
   const Dfsph* fluid() const { return fluid_.get(); }  // null in a cloth-only scene
   size_t cloth_count() const { return cloths_.size(); }
@@ -108,6 +113,8 @@ class Pipeline {
   double time_ = 0;
   RunTotals totals_;
   Ledger ledger_;
+  std::vector<std::unique_ptr<Diffusion>> diffusions_;  // by cloth index (null: dry)
+  double cloth_quantum_ = Cloth::kDefaultQuantum;       // the ledger's unit without fluid
   uint64_t cloth_quanta();  // the liquid all cloths hold
   bool failed_ = false;
 };

@@ -18,6 +18,7 @@ const char* stage_name(StageId id) {
     case StageId::Cloth: return "cloth";
     case StageId::ClothPorous: return "cloth_porous";
     case StageId::Coupling: return "coupling";
+    case StageId::Diffusion: return "diffusion";
     case StageId::Lifecycle: return "lifecycle";
   }
   return "?";
@@ -37,7 +38,8 @@ std::string Plan::describe() const {
   for (const PlannedStage& s : stages) {
     if (!out.empty()) out += ", ";
     out += stage_name(s.id);
-    if (s.id == StageId::Cloth || s.id == StageId::ClothPorous || s.id == StageId::Coupling)
+    if (s.id == StageId::Cloth || s.id == StageId::ClothPorous || s.id == StageId::Coupling ||
+        s.id == StageId::Diffusion)
       out += "[" + std::to_string(s.cloth) + "]";
   }
   return out;
@@ -64,6 +66,9 @@ Plan plan(const SceneSpec& scene) {
     add(StageId::ClothPorous, 0);
     add(StageId::Coupling, 0);
   }
+  // a dry cloth builds no porous stage
+  for (uint32_t i = 0; i < scene.cloths.size(); ++i)
+    if (scene.cloths[i].porous.on) add(StageId::Diffusion, i);
   // an open domain (no container walls) lets fluid out; nozzles let it in
   const bool container = std::any_of(scene.boundaries.begin(), scene.boundaries.end(),
                                      [](const BoundarySpec& b) { return b.container; });

@@ -1,7 +1,7 @@
 // Which stages a scene builds, decided from the scene alone (no device, no
 // sampling), in the order a step runs them: neighbour search, boundary,
 // fluid, Akinci forces, each cloth, the coupled cloth's porous particles and
-// the coupling, lifecycle.  With a coupled cloth the fluid, coupling and
+// the coupling, diffusion in each porous cloth, lifecycle.  With a coupled cloth the fluid, coupling and
 // cloth interleave within the step (stages/coupling.hpp); the list keeps
 // this order.  The Pipeline builds what the plan names and nothing else.
 #pragma once
@@ -22,6 +22,7 @@ enum class StageId : uint8_t {
   Cloth,           // one per cloth
   ClothPorous,     // the coupled cloth's porous particles: fluid and a cloth
   Coupling,        // the fluid-cloth exchange, with them
+  Diffusion,       // liquid spreading inside a cloth: one per cloth with a porous desc
   Lifecycle,       // outflow and nozzles: fluid with emitters or an open domain (no container)
 };
 
@@ -29,7 +30,7 @@ const char* stage_name(StageId id);  // "neighbor_search", "boundary", ...
 
 struct PlannedStage {
   StageId id;
-  uint32_t cloth = 0;  // Cloth, ClothPorous, Coupling: the cloth's index in the scene
+  uint32_t cloth = 0;  // Cloth, ClothPorous, Coupling, Diffusion: the cloth's index in the scene
 };
 
 struct Plan {

@@ -47,6 +47,12 @@ struct EmitterSpec {
   std::string label;
 };
 
+// Liquid inside a cloth (soak_porous_desc, docs/porous.md).
+struct PorousSpec {
+  bool on = false;
+  float thickness = 0.5e-3f, pore_fraction = 0.6f, k_d = 1.8e-5f, drift_speed = 1.8e-4f, initial_saturation = 0;
+};
+
 struct ClothSpec {
   uint32_t integrator = 0;  // 0 explicit, 1 XPBD
   bool grid = true;
@@ -61,6 +67,7 @@ struct ClothSpec {
   std::vector<uint32_t> pins;
   bool pin_box = false;
   Vec3f pin_box_min{}, pin_box_max{};
+  PorousSpec porous;
   std::string label;
 };
 

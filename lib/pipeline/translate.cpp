@@ -117,4 +117,16 @@ CouplingParams coupling_params(const FluidSpec& fs, const ClothSpec& c) {
   return cp;
 }
 
+double porous_kg_per_area(const PorousSpec& p, float rho0) {
+  return double(rho0) * p.pore_fraction * p.thickness;
+}
+
+DiffusionParams diffusion_params(const SceneSpec& scene, const PorousSpec& p) {
+  DiffusionParams d;
+  d.k_d = p.k_d;
+  d.drift_speed = p.drift_speed;
+  for (int a = 0; a < 3; ++a) d.gravity[a] = scene.gravity[a];
+  return d;
+}
+
 }  // namespace soak

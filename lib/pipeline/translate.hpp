@@ -5,6 +5,7 @@
 #include "pipeline/scene.hpp"
 #include "stages/cloth.hpp"
 #include "stages/coupling.hpp"
+#include "stages/diffusion.hpp"
 #include "stages/dfsph.hpp"
 
 #include <string>
@@ -33,5 +34,8 @@ ClothParams cloth_params(const SceneSpec& scene, const ClothSpec& c);
 // Its pinned nodes: the index list, then the preset's, then the box's.
 std::vector<uint32_t> cloth_pins(const ClothSpec& c, const ClothMesh& mesh);
 CouplingParams coupling_params(const FluidSpec& fs, const ClothSpec& c);
+// A porous cloth's capacity per rest area, kg/m^2: rho0 pore_fraction thickness.
+double porous_kg_per_area(const PorousSpec& p, float rho0);
+DiffusionParams diffusion_params(const SceneSpec& scene, const PorousSpec& p);
 
 }  // namespace soak

@@ -9,6 +9,22 @@
 
 namespace soak {
 
+std::vector<float> physical_capacity(const ClothMesh& rest, double kg_per_area) {
+  std::vector<double> area(rest.vertices.size(), 0.0);
+  for (const auto& t : rest.triangles) {
+    double e1[3], e2[3];
+    for (int a = 0; a < 3; ++a)
+      e1[a] = double(rest.vertices[t[1]][a]) - rest.vertices[t[0]][a],
+      e2[a] = double(rest.vertices[t[2]][a]) - rest.vertices[t[0]][a];
+    const double cr[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
+    const double third = std::sqrt(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]) / 6.0;
+    for (uint32_t k : t) area[k] += third;
+  }
+  std::vector<float> out(area.size());
+  for (size_t i = 0; i < area.size(); ++i) out[i] = float(area[i] * kg_per_area);
+  return out;
+}
+
 Diffusion::Diffusion(Context& ctx, Cloth& cloth, const ClothMesh& rest, const std::vector<float>& capacity,
                      const DiffusionParams& p)
     : cloth_(cloth),
@@ -23,7 +39,8 @@ Diffusion::Diffusion(Context& ctx, Cloth& cloth, const ClothMesh& rest, const st
   for (float c : capacity_)
     if (!(c > 0.0f) || !std::isfinite(c)) fail(SOAK_ERROR_INVALID_ARGUMENT, "porous: a node's capacity must be > 0");
   if (!(p_.k_d >= 0.0f) || !std::isfinite(p_.k_d)) fail(SOAK_ERROR_INVALID_ARGUMENT, "porous.k_d must be >= 0");
-  if (!(p_.eta_d >= 0.0f) || !std::isfinite(p_.eta_d)) fail(SOAK_ERROR_INVALID_ARGUMENT, "porous.eta_d must be >= 0");
+  if (!(p_.drift_speed >= 0.0f) || !std::isfinite(p_.drift_speed))
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "porous.drift_speed must be >= 0");
 
   // cotangent weights of the rest mesh (Pinkall & Polthier 1993): edge (i, j)
   // gets (cot a + cot b) / 2 over the angles opposite it; the lumped node
@@ -48,7 +65,7 @@ Diffusion::Diffusion(Context& ctx, Cloth& cloth, const ClothMesh& rest, const st
   // an obtuse pair makes a weight negative: clamped at 0, the maximum
   // principle holds on any mesh (the price: less accuracy there)
   std::vector<cl_uint2> ends;
-  std::vector<cl_float> weight;
+  std::vector<cl_float> weight, length;
   std::vector<std::vector<uint32_t>> at(n_);
   for (const auto& [e, c] : cot) {
     const double per_area = 0.5 * (capacity_[e.first] / area[e.first] + capacity_[e.second] / area[e.second]);
@@ -58,17 +75,22 @@ Diffusion::Diffusion(Context& ctx, Cloth& cloth, const ClothMesh& rest, const st
     at[e.second].push_back(uint32_t(ends.size()));
     ends.push_back(cl_uint2{{e.first, e.second}});
     weight.push_back(w);
+    double l2 = 0;
+    for (int a = 0; a < 3; ++a) {
+      const double d = double(rest.vertices[e.second][a]) - rest.vertices[e.first][a];
+      l2 += d * d;
+    }
+    length.push_back(float(std::sqrt(l2)));
   }
   std::vector<cl_uint> off(1, 0), node_edge;
-  double rate = 0;  // max_i sum_j W_ij / C_i
+  double rate = 0;  // max_i sum_j W_ij (k_d + U |x_ij|) / C_i: the fastest a node can drain
   for (size_t i = 0; i < n_; ++i) {
     double s = 0;
-    for (uint32_t e : at[i]) node_edge.push_back(e), s += edges_[e].w;
+    for (uint32_t e : at[i]) node_edge.push_back(e), s += edges_[e].w * (double(p_.k_d) + double(p_.drift_speed) * length[e]);
     off.push_back(cl_uint(node_edge.size()));
     rate = std::max(rate, s / capacity_[i]);
   }
-  const double k = double(p_.k_d) * (1.0 + p_.eta_d) * rate;
-  dt_stable_ = k > 0 ? 1.0 / k : INFINITY;
+  dt_stable_ = rate > 0 ? 1.0 / rate : INFINITY;
 
   const size_t E = std::max<size_t>(ends.size(), 1);
   ends_ = Buffer<cl_uint2>(ctx, E, "diffusion.ends");
@@ -99,7 +121,7 @@ uint32_t Diffusion::step(float dt) {
 }
 
 void Diffusion::step_substeps(float dt, uint32_t n) {
-  if (edges_.empty() || !(p_.k_d > 0.0f) || n == 0) return;
+  if (edges_.empty() || !(p_.k_d > 0.0f || p_.drift_speed > 0.0f) || n == 0) return;
   const float h = dt / float(n);
   const double g = std::sqrt(double(p_.gravity[0]) * p_.gravity[0] + double(p_.gravity[1]) * p_.gravity[1] +
                              double(p_.gravity[2]) * p_.gravity[2]);
@@ -109,7 +131,7 @@ void Diffusion::step_substeps(float dt, uint32_t n) {
   Buffer<cl_uint>& q = cloth_.liquid_quanta();
   const cl_uint E = cl_uint(edges_.size()), N = cl_uint(n_);
   for (uint32_t s = 0; s < n; ++s) {
-    flux_k_.args(ends_, weight_, q, cap_, cloth_.x(), E, float(cloth_.quantum()), h, p_.k_d, p_.eta_d, g_hat, flux_)
+    flux_k_.args(ends_, weight_, q, cap_, cloth_.x(), E, float(cloth_.quantum()), h, p_.k_d, p_.drift_speed, g_hat, flux_)
         .run(E);
     limit_k_.args(off_, node_edge_, ends_, flux_, q, N, lambda_).run(N);
     apply_k_.args(off_, node_edge_, ends_, flux_, lambda_, N, q).run(N);

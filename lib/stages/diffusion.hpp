@@ -2,16 +2,18 @@
 // form of docs/porous.md): the nodes own the liquid (whole quanta of the
 // ledger, Cloth::liquid_quanta), and each mesh edge (i, j) carries one
 // antisymmetric flux per substep,
-//   F_ij = dt k_d c_ij w_ij [(s_i - s_j) + eta_d s_up cos(x_j - x_i, g)],
+//   F_ij = dt c_ij w_ij [k_d (s_i - s_j) + U |x_ij| s_up cos(x_j - x_i, g)],
 // with s = m_liquid / capacity, w_ij = (cot a + cot b) / 2 the cotangent
 // weight of the rest mesh (clamped at 0), c_ij the mean capacity per area of
 // its ends (kg/m^2), s_up the saturation of the edge's upper end (gravity
-// cannot draw liquid out of dry cloth, and it moves liquid down).  In the
-// continuum: d(c s)/dt = div(k_d c grad s) - ..., so D = k_d for uniform c.
+// cannot draw liquid out of dry cloth, and it moves liquid down at U).  In
+// the continuum: d(c s)/dt = div(k_d c grad s) - div(c s U g_hat): D = k_d and
+// a drift speed U whatever the mesh (the paper's eta_d (s_i - s_j + eta_d cos)
+// drifts at eta_d k_d / |x_ij|, which changes with the resolution).
 // Fluxes are whole quanta (rounded), limited so no node gives more than it
 // holds, computed once per edge and gathered by both ends: the ledger stays
 // exact, and there are no atomics.  Substeps: forward Euler keeps the
-// maximum principle for dt_sub (1 + eta_d) k_d max_i sum_j c_ij w_ij / C_i <= 1.
+// maximum principle for dt_sub max_i sum_j c_ij w_ij (k_d + U |x_ij|) / C_i <= 1.
 #pragma once
 
 #include "core/buffer.hpp"
@@ -24,10 +26,15 @@ namespace soak {
 
 struct DiffusionParams {
   float k_d = 1.8e-5f;  // m^2/s: diffusivity (woven cotton ~1.8e-5; the paper's 0.1 is ~5000x faster)
-  float eta_d = 0.0f;   // gravity coefficient (paper 0.01): the drift along the cloth, as a fraction of k_d
+  float drift_speed = 0.0f;  // U, m/s: gravity's drift of liquid down a saturated vertical cloth
   float gravity[3] = {0.0f, 0.0f, -9.81f};
   uint32_t max_substeps = 4096;  // beyond it a step is refused (StepTooLarge: the pipeline halves dt)
 };
+
+// Each node's capacity (kg at saturation 1) in the physical mode: rest density
+// x pore fraction x thickness (kg_per_area, kg/m^2) x the node's lumped rest
+// area (a third of its triangles'; method.md eq. 1 mode (b)).
+std::vector<float> physical_capacity(const ClothMesh& rest, double kg_per_area);
 
 class Diffusion {
  public:
