@@ -96,6 +96,19 @@ class SolverTest : public ::testing::Test {
     block(s, lo, top);
     return s;
   }
+  // An 11 x 11 sheet over origin + [0, 1] u + [0, 1] v, hanging from its top corners.
+  static soak_cloth_desc sheet_11x11(const float origin[3], const float u[3], const float v[3]) {
+    soak_cloth_desc c;
+    soak_cloth_desc_init(&c);
+    for (int a = 0; a < 3; ++a) c.origin[a] = origin[a], c.u[a] = u[a], c.v[a] = v[a];
+    c.grid_nu = 11, c.grid_nv = 11;
+    c.k_stretch = 500, c.k_shear = 50, c.k_bend = 5;
+    c.air_damping = 1.0f;
+    c.substeps = 20;
+    c.pin_preset = SOAK_CLOTH_PIN_TOP_CORNERS;
+    c.label = "cloths[0]";
+    return c;
+  }
   soak_solver* solver(soak_scene* s) {
     soak_solver* v = nullptr;
     EXPECT_EQ(soak_solver_create(ctx_, s, &v), SOAK_OK) << err();
@@ -528,16 +541,8 @@ TEST_F(SolverTest, ClothOnlySceneHangsFromItsPinsAndCheckpoints) {
   soak_scene* s = scene(1.0f / 200, 0.0f);  // no fluid: the cloth steps at the scene's dt
   const float lo[3] = {-0.1f, -0.1f, -0.5f}, hi[3] = {0.1f, 0.1f, -0.3f};
   box(s, lo, hi, false);  // an obstacle the sheet falls onto
-  soak_cloth_desc c;
-  soak_cloth_desc_init(&c);
-  c.origin[0] = -0.25f, c.origin[2] = 0.0f;
-  c.u[0] = 0.5f, c.v[1] = 0.5f;
-  c.grid_nu = 11, c.grid_nv = 11;
-  c.k_stretch = 500, c.k_shear = 50, c.k_bend = 5;
-  c.air_damping = 1.0f;
-  c.substeps = 20;
-  c.pin_preset = SOAK_CLOTH_PIN_TOP_CORNERS;
-  c.label = "cloths[0]";
+  const float o[3] = {-0.25f, 0, 0}, u[3] = {0.5f, 0, 0}, vv[3] = {0, 0.5f, 0};
+  soak_cloth_desc c = sheet_11x11(o, u, vv);
   ASSERT_EQ(soak_scene_add_cloth(s, &c), SOAK_OK) << err();
   soak_solver* v = solver(s);
   uint32_t count = 0;
@@ -647,16 +652,8 @@ TEST_F(SolverTest, APorousClothHoldsItsLiquidAndLetsItDrift) {
   // = 0.6 kg/m^2) starts half saturated; liquid drifts down, the books close,
   // and the nodes are as heavy as dry + liquid
   soak_scene* s = scene(1e-3f, 0.0f);
-  soak_cloth_desc c;
-  soak_cloth_desc_init(&c);
-  c.origin[0] = -0.15f, c.origin[2] = 0.3f;
-  c.u[0] = 0.3f, c.v[2] = -0.3f;
-  c.grid_nu = 11, c.grid_nv = 11;
-  c.k_stretch = 500, c.k_shear = 50, c.k_bend = 5;
-  c.air_damping = 1.0f;
-  c.substeps = 20;
-  c.pin_preset = SOAK_CLOTH_PIN_TOP_CORNERS;
-  c.label = "cloths[0]";
+  const float o[3] = {-0.15f, 0, 0.3f}, u[3] = {0.3f, 0, 0}, vv[3] = {0, 0, -0.3f};
+  soak_cloth_desc c = sheet_11x11(o, u, vv);
   ASSERT_EQ(soak_scene_add_cloth(s, &c), SOAK_OK) << err();
   soak_porous_desc p;
   soak_porous_desc_init(&p);
