@@ -400,6 +400,8 @@ int run_scene(const RunOptions& o) {
                 {"total", double(st.ledger_fluid + st.ledger_in_cloth) * st.ledger_quantum},
                 {"quantum", st.ledger_quantum},
                 {"ledger_exact", st.ledger_exact != 0}}},
+      {"porous", {{"nodes", st.porous_nodes}, {"saturation_avg", st.saturation_avg},
+                  {"saturation_max", st.saturation_max}, {"in_cloth", st.mass_in_cloth}}},
       {"density_error", {{"avg", st.density_error_avg}, {"max", st.density_error_max}}},
       {"iterations", {{"density_avg", st.density_iterations_avg}, {"density_max", st.density_iterations_max},
                       {"divergence_avg", st.divergence_iterations_avg},

@@ -685,6 +685,9 @@ TEST_F(SolverTest, APorousClothHoldsItsLiquidAndLetsItDrift) {
   for (int i = 0; i < 11; ++i) top += sat[11 + i], bottom += sat[9 * 11 + i];
   std::printf("porous sheet after 0.5 s: saturation row 1 %.4f, row 9 %.4f (mean)\n", top / 11, bottom / 11);
   EXPECT_GT(bottom, top) << "liquid drifts down";
+  EXPECT_EQ(st.porous_nodes, 121u);
+  EXPECT_NEAR(st.saturation_avg, 0.5, 0.01);  // the drift moves liquid, not the mean over equal-area nodes much
+  EXPECT_GT(st.saturation_max, st.saturation_avg);
   const float dry = 0.2f * 0.03f * 0.03f;  // an interior node: areal density x its area
   EXPECT_NEAR(m[60], dry + liq[60], 1e-6f);
   EXPECT_GT(liq[60], 0.0f);

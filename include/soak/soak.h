@@ -501,7 +501,8 @@ typedef struct soak_solver_stats {
   uint64_t ledger_fluid, ledger_in_cloth, ledger_left_domain, ledger_from_nozzles, ledger_initial; /* quanta */
   double mass_in_cloth;             /* kg: the liquid the cloths hold */
   uint32_t ledger_exact;            /* 1: the books closed at the last step */
-  uint32_t reserved1;
+  uint32_t porous_nodes;            /* nodes of the cloths with a soak_porous_desc */
+  double saturation_avg, saturation_max; /* over those nodes, now (0 without any) */
 } soak_solver_stats;
 
 static inline void soak_solver_stats_init(soak_solver_stats* s) {

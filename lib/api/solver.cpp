@@ -137,6 +137,20 @@ soak_status soak_solver_get_stats(const soak_solver* solver, soak_solver_stats* 
     o.ledger_from_nozzles = l.nozzle_quanta, o.ledger_initial = l.initial_quanta;
     o.mass_in_cloth = l.in_cloth;
     o.ledger_exact = l.exact ? 1u : 0u;
+    double sum = 0, top = 0;
+    uint64_t nodes = 0;
+    for (size_t k = 0; k < p.cloth_count(); ++k) {
+      const Diffusion* d = p.diffusion(k);
+      if (!d) continue;
+      const std::vector<float> liquid = p.cloth(k).liquid_mass();
+      for (size_t i = 0; i < liquid.size(); ++i) {
+        const double s = double(liquid[i]) / d->capacity()[i];
+        sum += s, top = std::max(top, s), ++nodes;
+      }
+    }
+    o.porous_nodes = uint32_t(nodes);
+    o.saturation_avg = nodes ? sum / double(nodes) : 0.0;
+    o.saturation_max = top;
     copy_out(stats, o, "stats");
     return soak_status(SOAK_OK);
   });
