@@ -652,7 +652,7 @@ TEST_F(SolverTest, APorousClothHoldsItsLiquidAndLetsItDrift) {
   // = 0.6 kg/m^2) starts half saturated; liquid drifts down, the books close,
   // and the nodes are as heavy as dry + liquid
   soak_scene* s = scene(1e-3f, 0.0f);
-  const float o[3] = {-0.15f, 0, 0.3f}, u[3] = {0.3f, 0, 0}, vv[3] = {0, 0, -0.3f};
+  const float o[3] = {-0.15f, 0, 0}, u[3] = {0.3f, 0, 0}, vv[3] = {0, 0, 0.3f};  // row 10 on top, pinned
   soak_cloth_desc c = sheet_11x11(o, u, vv);
   ASSERT_EQ(soak_scene_add_cloth(s, &c), SOAK_OK) << err();
   soak_porous_desc p;
@@ -681,9 +681,10 @@ TEST_F(SolverTest, APorousClothHoldsItsLiquidAndLetsItDrift) {
   soak_cloth_state_init(&cs);
   cs.capacity = 121, cs.masses = m.data(), cs.liquid_masses = liq.data(), cs.saturations = sat.data();
   ASSERT_EQ(soak_solver_get_cloth(v, 0, &cs), SOAK_OK) << err();
-  double top = 0, bottom = 0;
-  for (int i = 0; i < 11; ++i) top += sat[11 + i], bottom += sat[9 * 11 + i];
-  std::printf("porous sheet after 0.5 s: saturation row 1 %.4f, row 9 %.4f (mean)\n", top / 11, bottom / 11);
+  double top = 0, bottom = 0;  // rows 9 and 1: second from the top and from the bottom
+  for (int i = 0; i < 11; ++i) top += sat[9 * 11 + i], bottom += sat[11 + i];
+  std::printf("porous sheet after 0.5 s: saturation 2nd row from the top %.4f, from the bottom %.4f (mean)\n", top / 11,
+              bottom / 11);
   EXPECT_GT(bottom, top) << "liquid drifts down";
   EXPECT_EQ(st.porous_nodes, 121u);
   EXPECT_NEAR(st.saturation_avg, 0.5, 0.01);  // the drift moves liquid, not the mean over equal-area nodes much

@@ -6,6 +6,8 @@
 // breaks it, and liquid that moves down a hanging sheet, not up.
 #include "stages/diffusion.hpp"
 
+#include "pipeline/pipeline.hpp"
+
 #include "core/error.hpp"
 #include "fixture.hpp"
 
@@ -271,6 +273,44 @@ TEST_F(DiffusionTest, AClosedVerticalStripSettlesToTheExponentialProfile) {
   EXPECT_NEAR(length, lattice, 0.002 * lattice);  // the scheme's own steady state
   EXPECT_NEAR(length, want, 0.03 * want);         // the continuum's: measured 1.0 %
   EXPECT_EQ(total(sh), before);
+}
+
+TEST_F(DiffusionTest, TheLedgerStaysExactOverTenThousandStepsOfAPorousClothScene) {
+  // the test (a), diffusion only, through the whole pipeline: a sheet
+  // hanging from its top corners (it swings), soaked to 0.7, diffusing and
+  // drifting for 10^4 steps; the library checks the books after every step
+  // and the cloth's quanta never change
+  SceneSpec s;
+  ClothSpec c;
+  c.origin = {-0.1f, 0, 0}, c.u = {0.2f, 0, 0}, c.v = {0, 0.02f, 0.2f};  // row 8 on top: its corners are pinned
+  c.nu = c.nv = 9;
+  c.areal_density = 0.3f, c.k_stretch = 300, c.k_shear = 30, c.k_bend = 3, c.air_damping = 1;
+  c.substeps = 10;
+  c.pin_preset = SOAK_CLOTH_PIN_TOP_CORNERS;
+  c.porous.on = true;
+  c.porous.thickness = 1e-3f, c.porous.k_d = 1e-4f, c.porous.drift_speed = 2e-3f, c.porous.initial_saturation = 0.7f;
+  c.label = "cloths[0]";
+  s.cloths.push_back(c);
+  s.dt = 2e-3f;
+  Pipeline p(ctx(), s);
+  const uint64_t held = p.ledger().report().in_cloth_quanta;
+  EXPECT_GT(held, 0u);
+  for (int k = 1; k <= 10000; ++k) {
+    p.step();
+    if (k % 1000 == 0) {
+      ASSERT_TRUE(p.ledger().report().exact) << "step " << k;
+      ASSERT_EQ(p.ledger().report().in_cloth_quanta, held) << "step " << k;
+    }
+  }
+  const std::vector<float> liquid = p.cloth(0).liquid_mass();
+  const std::vector<Point> xs = p.cloth(0).positions();
+  double top = 0, bottom = 0;  // the second row from the top and from the bottom (interior, equal areas)
+  for (uint32_t i = 0; i < 9; ++i) top += liquid[7 * 9 + i], bottom += liquid[9 + i];
+  ASSERT_GT(xs[7 * 9 + 4][2], xs[9 + 4][2]) << "the sheet hangs from row 8";
+  std::printf("10^4 steps (20 s): %llu quanta in the cloth throughout; liquid 2nd row from the top %.3g kg, from "
+              "the bottom %.3g kg\n",
+              (unsigned long long)held, top, bottom);
+  EXPECT_GT(bottom, 1.5 * top) << "liquid drifts down";
 }
 
 TEST_F(DiffusionTest, BadParametersAreRefusedByName) {
