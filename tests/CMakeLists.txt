@@ -149,3 +149,10 @@ endforeach()
 # Which stages a scene builds (plan), and the pipeline building exactly those.
 soak_gtest(test_pipeline_plan pipeline_plan.cpp fixture.cpp)
 target_link_libraries(test_pipeline_plan PRIVATE soak_internal)
+
+# Absorption of fluid into a porous cloth: references, rates, whole absorption, momentum.
+soak_gtest(test_absorption absorption.cpp fixture.cpp)
+target_link_libraries(test_absorption PRIVATE soak_internal)
+if(OCLGRIND)
+  soak_oclgrind(absorption test_absorption "*MatchesTheDoubleReference*")
+endif()

@@ -754,9 +754,9 @@ TEST_F(SolverTest, GettersTakeConstHandlesAndTheStageCountIsAGetter) {
   size_t bytes = 0;
   EXPECT_EQ(soak_solver_checkpoint_size(v, &bytes), SOAK_OK);
   EXPECT_GT(bytes, 0u);
-  EXPECT_EQ(soak_stage_count(), 9u);
+  EXPECT_EQ(soak_stage_count(), 10u);
   EXPECT_LE(soak_stage_count(), uint32_t(SOAK_STAGE_SLOTS));
-  EXPECT_STREQ(soak_stage_name(soak_stage_count() - 1), "coupling");
+  EXPECT_STREQ(soak_stage_name(soak_stage_count() - 1), "porous");
   EXPECT_EQ(soak_stage_name(soak_stage_count()), nullptr);
 }
 

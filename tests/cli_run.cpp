@@ -125,7 +125,7 @@ TEST(CliRun, JsonSummaryHasTheStableKeys) {
   for (const char* k : {"density_avg", "density_max", "divergence_avg", "divergence_max"})
     EXPECT_TRUE(j["iterations"].contains(k)) << k;
   for (const char* k : {"neighbors", "density", "divergence", "forces", "pressure", "integrate", "lifecycle", "cloth",
-                        "coupling"})
+                        "coupling", "porous"})
     EXPECT_TRUE(j["stage_s"].contains(k)) << k;
   EXPECT_EQ(j["scene"], "run_tank");
   EXPECT_EQ(j["status"], "SOAK_OK");

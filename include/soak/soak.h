@@ -430,7 +430,8 @@ enum {
   SOAK_STAGE_INTEGRATE = 5,   /* health checks, advection */
   SOAK_STAGE_LIFECYCLE = 6,   /* emission and removal */
   SOAK_STAGE_CLOTH = 7,       /* cloth substeps and collisions */
-  SOAK_STAGE_COUPLING = 8     /* fluid-cloth forces through the porous particles, the no-leak check */
+  SOAK_STAGE_COUPLING = 8,    /* fluid-cloth forces through the porous particles, the no-leak check */
+  SOAK_STAGE_POROUS = 9       /* liquid into and inside porous cloths: absorption, diffusion */
 };
 /* Room for later stages in soak_solver_stats, so adding one keeps the ABI. */
 #define SOAK_STAGE_SLOTS 16
@@ -503,6 +504,8 @@ typedef struct soak_solver_stats {
   uint32_t ledger_exact;            /* 1: the books closed at the last step */
   uint32_t porous_nodes;            /* nodes of the cloths with a soak_porous_desc */
   double saturation_avg, saturation_max; /* over those nodes, now (0 without any) */
+  uint64_t absorbed_particles;      /* fluid particles a porous cloth absorbed whole, over the run */
+  double mass_absorbed;             /* kg: liquid moved from the fluid into the cloths, over the run */
 } soak_solver_stats;
 
 static inline void soak_solver_stats_init(soak_solver_stats* s) {
@@ -610,15 +613,26 @@ static inline void soak_cloth_desc_init(soak_cloth_desc* d) {
 
 SOAK_API soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc);
 
-/* Liquid inside a cloth (docs/porous.md): how much it holds and how liquid
- * spreads in it.  Attached to cloth `cloth` (in the order added); a cloth
- * without one is dry and builds no porous stage.  Capacity (kg at saturation
- * 1) = rest density (the fluid's, else 1000) x pore_fraction x thickness x
- * each node's rest area.  Liquid moves between nodes by diffusion with
- * diffusivity k_d and drifts down the cloth at drift_speed, in whole quanta
- * of the liquid ledger (a closed vertical strip settles to s ~ exp(-z U / k_d):
- * the height liquid wicks up is about k_d / U).  Absorption from the fluid comes in a
- * later release. */
+/* Liquid inside a cloth (docs/porous.md): how much it holds, how liquid
+ * spreads in it and how it soaks in from the fluid.  Attached to cloth
+ * `cloth` (in the order added); a cloth without one is dry and builds no
+ * porous stage.  Capacity (kg at saturation 1) = rest density (the fluid's,
+ * else 1000) x pore_fraction x thickness x each node's rest area.  Liquid
+ * moves between nodes by diffusion with diffusivity k_d and drifts down the
+ * cloth at drift_speed, in whole quanta of the liquid ledger (a closed
+ * vertical strip settles to s ~ exp(-z U / k_d): the height liquid wicks up
+ * is about k_d / U).  A cloth coupled to fluid absorbs it (seed paper eq. 7):
+ * a fluid particle next to the cloth gives the fraction absorption_rate per
+ * second of its mass while the cloth there is below its target saturation
+ * s_max + (s_max - 1) cos(theta), theta between the particle and the pore-flow
+ * direction (eqs. 5-6: away from the fluid, with gravity), and is absorbed
+ * whole below min_mass_fraction of a full particle. */
+typedef uint32_t soak_absorb_side;
+enum {
+  SOAK_ABSORB_SIDE_LITERAL = 0, /* the paper's: theta against the flow; the side the fluid comes from fills to 1 */
+  SOAK_ABSORB_SIDE_INFLOW = 1   /* theta against the reversed flow: the inflow side fills to 2 s_max - 1 */
+};
+
 typedef struct soak_porous_desc {
   uint32_t struct_size;
   uint32_t reserved0;
@@ -628,6 +642,12 @@ typedef struct soak_porous_desc {
   float drift_speed;          /* U, m/s, >= 0: gravity's drift of liquid down a saturated vertical cloth */
   float initial_saturation;   /* >= 0: every node's liquid at the start, as a fraction of its capacity */
   float reserved1;
+  float absorption_rate;      /* k_a, 1/s, >= 0 (0: no absorption); the paper's 0.01 per step is 10 at dt = 1 ms */
+  float s_max;                /* [1, 2]: the target side-on (paper 1.18); 1: the cloth only fills, never beyond */
+  float pressure_coefficient; /* k_p, m^2/s^2, >= 0: the virtual pressure's weight against gravity (paper 16.8) */
+  float min_mass_fraction;    /* (0, 1): a particle left below this fraction of a full one is absorbed whole */
+  soak_absorb_side absorb_side;
+  uint32_t reserved2;
 } soak_porous_desc;
 
 static inline void soak_porous_desc_init(soak_porous_desc* d) {
@@ -637,6 +657,11 @@ static inline void soak_porous_desc_init(soak_porous_desc* d) {
   d->pore_fraction = 0.6f;
   d->diffusivity = 1.8e-5f;
   d->drift_speed = 1.8e-4f; /* with k_d 1.8e-5: liquid wicks up about 0.1 m */
+  d->absorption_rate = 10.0f;
+  d->s_max = 1.18f;
+  d->pressure_coefficient = 16.8f;
+  d->min_mass_fraction = 0.25f;
+  d->absorb_side = SOAK_ABSORB_SIDE_LITERAL;
 }
 
 SOAK_API soak_status soak_scene_set_cloth_porous(soak_scene* scene, uint32_t cloth, const soak_porous_desc* desc);

@@ -321,10 +321,20 @@ soak_status soak_scene_set_cloth_porous(soak_scene* scene, uint32_t cloth, const
     need_nonnegative(w, "diffusivity", d.diffusivity);
     need_nonnegative(w, "drift_speed", d.drift_speed);
     need_nonnegative(w, "initial_saturation", d.initial_saturation);
+    need_nonnegative(w, "absorption_rate", d.absorption_rate);
+    if (!(d.s_max >= 1.0f && d.s_max <= 2.0f)) bad(w, "s_max must be in [1, 2] (got " + std::to_string(d.s_max) + ")");
+    need_nonnegative(w, "pressure_coefficient", d.pressure_coefficient);
+    if (!(d.min_mass_fraction > 0.0f && d.min_mass_fraction < 1.0f))
+      bad(w, "min_mass_fraction must be in (0, 1) (got " + std::to_string(d.min_mass_fraction) + ")");
+    if (d.absorb_side != SOAK_ABSORB_SIDE_LITERAL && d.absorb_side != SOAK_ABSORB_SIDE_INFLOW)
+      bad(w, "absorb_side must be SOAK_ABSORB_SIDE_LITERAL (0) or SOAK_ABSORB_SIDE_INFLOW (1) (got " +
+                 std::to_string(d.absorb_side) + ")");
     PorousSpec& p = scene->spec.cloths[cloth].porous;
     p.on = true;
     p.thickness = d.thickness, p.pore_fraction = d.pore_fraction, p.k_d = d.diffusivity;
     p.drift_speed = d.drift_speed, p.initial_saturation = d.initial_saturation;
+    p.k_a = d.absorption_rate, p.s_max = d.s_max, p.k_p = d.pressure_coefficient;
+    p.min_mass = d.min_mass_fraction, p.absorb_side = d.absorb_side;
     return soak_status(SOAK_OK);
   });
 }

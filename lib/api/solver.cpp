@@ -15,7 +15,8 @@ static_assert(size_t(SOAK_STAGE_NEIGHBORS) == size_t(kNeighbors) && size_t(SOAK_
                   size_t(SOAK_STAGE_DIVERGENCE) == size_t(kDivergence) && size_t(SOAK_STAGE_FORCES) == size_t(kForces) &&
                   size_t(SOAK_STAGE_PRESSURE) == size_t(kPressure) && size_t(SOAK_STAGE_INTEGRATE) == size_t(kIntegrate) &&
                   size_t(SOAK_STAGE_LIFECYCLE) == size_t(kLifecycle) && size_t(SOAK_STAGE_CLOTH) == size_t(kCloth) &&
-                  size_t(SOAK_STAGE_COUPLING) == size_t(kCoupling) && size_t(kStageCount) <= SOAK_STAGE_SLOTS,
+                  size_t(SOAK_STAGE_COUPLING) == size_t(kCoupling) && size_t(SOAK_STAGE_POROUS) == size_t(kPorous) &&
+                  size_t(kStageCount) <= SOAK_STAGE_SLOTS,
               "soak_stage and soak::Stage must agree");
 
 soak_solver::~soak_solver() {
@@ -42,6 +43,7 @@ const char* soak_stage_name(soak_stage stage) {
     case SOAK_STAGE_LIFECYCLE: return "lifecycle";
     case SOAK_STAGE_CLOTH: return "cloth";
     case SOAK_STAGE_COUPLING: return "coupling";
+    case SOAK_STAGE_POROUS: return "porous";
     default: return nullptr;
   }
 }
@@ -151,6 +153,8 @@ soak_status soak_solver_get_stats(const soak_solver* solver, soak_solver_stats* 
     o.porous_nodes = uint32_t(nodes);
     o.saturation_avg = nodes ? sum / double(nodes) : 0.0;
     o.saturation_max = top;
+    o.absorbed_particles = t.absorbed;
+    o.mass_absorbed = double(t.absorbed_quanta) * l.quantum;
     copy_out(stats, o, "stats");
     return soak_status(SOAK_OK);
   });

@@ -11,7 +11,7 @@
 namespace soak {
 
 // The pipeline's stages, in the order of soak_stage (lib/api checks it).
-enum Stage : size_t { kNeighbors, kDensity, kDivergence, kForces, kPressure, kIntegrate, kLifecycle, kCloth, kCoupling, kStageCount };
+enum Stage : size_t { kNeighbors, kDensity, kDivergence, kForces, kPressure, kIntegrate, kLifecycle, kCloth, kCoupling, kPorous, kStageCount };
 
 template <size_t N>
 class StageClock {

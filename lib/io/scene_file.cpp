@@ -713,7 +713,8 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
               {"friction", sub(cp, "friction")},
               {"self_distance", sub(cp, "self_collision")}};
   get(c, cp, "porous", [&](const json& j, const std::string& pp) {
-    object(j, pp, {"thickness", "pore_fraction", "diffusivity", "drift_speed", "initial_saturation"});
+    object(j, pp, {"thickness", "pore_fraction", "diffusivity", "drift_speed", "initial_saturation",
+                   "absorption_rate", "s_max", "pressure_coefficient", "min_mass_fraction", "absorb_side"});
     soak_porous_desc& q = x.porous_desc;
     soak_porous_desc_init(&q);
     x.porous = true;
@@ -723,11 +724,30 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
     get(j, pp, "drift_speed", [&](const json& v, const std::string& p) { q.drift_speed = nonnegative(v, p); });
     get(j, pp, "initial_saturation",
         [&](const json& v, const std::string& p) { q.initial_saturation = nonnegative(v, p); });
+    get(j, pp, "absorption_rate", [&](const json& v, const std::string& p) { q.absorption_rate = nonnegative(v, p); });
+    get(j, pp, "s_max", [&](const json& v, const std::string& p) { q.s_max = positive(v, p); });
+    get(j, pp, "pressure_coefficient",
+        [&](const json& v, const std::string& p) { q.pressure_coefficient = nonnegative(v, p); });
+    get(j, pp, "min_mass_fraction", [&](const json& v, const std::string& p) { q.min_mass_fraction = positive(v, p); });
+    get(j, pp, "absorb_side", [&](const json& v, const std::string& p) {
+      const std::string side = string(v, p);
+      if (side == "literal")
+        q.absorb_side = SOAK_ABSORB_SIDE_LITERAL;
+      else if (side == "inflow")
+        q.absorb_side = SOAK_ABSORB_SIDE_INFLOW;
+      else
+        fail(p, "must be \"literal\" or \"inflow\", found \"" + side + "\"");
+    });
     x.porous_fields = {{"thickness", sub(pp, "thickness")},
                        {"pore_fraction", sub(pp, "pore_fraction")},
                        {"diffusivity", sub(pp, "diffusivity")},
                        {"drift_speed", sub(pp, "drift_speed")},
-                       {"initial_saturation", sub(pp, "initial_saturation")}};
+                       {"initial_saturation", sub(pp, "initial_saturation")},
+                       {"absorption_rate", sub(pp, "absorption_rate")},
+                       {"s_max", sub(pp, "s_max")},
+                       {"pressure_coefficient", sub(pp, "pressure_coefficient")},
+                       {"min_mass_fraction", sub(pp, "min_mass_fraction")},
+                       {"absorb_side", sub(pp, "absorb_side")}};
   });
   cloths_.push_back(std::move(x));
 }

@@ -59,9 +59,10 @@ void Pipeline::build_cloth(uint32_t i) {
   Cloth& built = *cloths_.back();
   built.set_quantum(fluid_ ? fluid_->quantum() : cloth_quantum_);  // one ledger unit for every owner
   diffusions_.resize(cloths_.size());
+  std::vector<float> cap;  // kg each node holds at s = 1 (porous cloths)
   if (plan_.has(StageId::Diffusion, i)) {
     const float rho0 = fluid_ ? scene_.fluid.rest_density : 1000.0f;
-    const std::vector<float> cap = physical_capacity(mesh, porous_kg_per_area(c.porous, rho0));
+    cap = physical_capacity(mesh, porous_kg_per_area(c.porous, rho0));
     diffusions_.back() = named(c.label + ".porous", [&] {
       return std::make_unique<Diffusion>(ctx_, built, mesh, cap, diffusion_params(scene_, c.porous));
     });
@@ -86,6 +87,11 @@ void Pipeline::build_cloth(uint32_t i) {
   if (!light.empty()) ctx_.log(SOAK_LOG_WARNING, light);
   if (plan_.has(StageId::Coupling, i))
     coupling_ = std::make_unique<Coupling>(ctx_, *ns_, *fluid_, cloth, *porous_, fs.radius, coupling_params(fs, c));
+  if (plan_.has(StageId::Absorption, i))
+    absorption_ = named(c.label + ".porous", [&] {
+      return std::make_unique<Absorption>(ctx_, *ns_, *fluid_, boundary_.get(), cloth, *porous_, cap, fs.radius,
+                                          particle_mass(fs), absorption_params(scene_, c.porous));
+    });
 }
 
 void Pipeline::build_fluid(const SceneSpec& scene) {
@@ -194,6 +200,8 @@ StepReport Pipeline::step() {
     t.divergence_iterations_max = std::max(t.divergence_iterations_max, f.divergence_iterations);
     t.max_speed = std::max(t.max_speed, f.max_speed);
     t.crossed += rep.crossed;
+    t.absorbed += rep.absorbed;
+    t.absorbed_quanta += rep.absorbed_quanta;
     t.cloth_max_speed = std::max(t.cloth_max_speed, rep.cloth_max_speed);
     return rep;
   } catch (...) {
@@ -267,7 +275,7 @@ StepReport Pipeline::attempt(double cap, bool refuse_capped, double& tried) {
   bool diffused = false;
   for (auto& d : diffusions_)
     if (d) d->step(float(dt)), diffused = true;
-  if (diffused) clock_.lap(kCloth);
+  if (diffused) clock_.lap(kPorous);
   return rep;
 }
 
@@ -304,12 +312,18 @@ void Pipeline::step_coupled(StepReport& rep) {
     fluid_->advect();
     rep.crossed = coupling_->resolve().crossed;
     clock_.lap(kCoupling);
+    if (absorption_) {  // fluid into the cloth, at the step's end (stages/absorption.hpp)
+      const AbsorptionStepStats a = absorption_->step(float(rep.fluid.dt));
+      rep.absorbed_quanta = a.quanta;
+      rep.absorbed = a.removed;
+      clock_.lap(kPorous);
+    }
   }
 }
 
 std::vector<uint8_t> Pipeline::save() const {
   std::vector<uint8_t> out = checkpoint::begin(fingerprint_);
-  size_t at = begin_section(out, tag("PIPE"), 1);
+  size_t at = begin_section(out, tag("PIPE"), kPipeSectionVersion);
   put(out, time_);
   put(out, totals_);
   put(out, cloth_speed_);
@@ -351,7 +365,7 @@ void Pipeline::load(const uint8_t* data, size_t size) {
 void Pipeline::load_unchecked(const uint8_t* data, size_t size) {
   const uint8_t* p = nullptr;
   const uint8_t* end = checkpoint::open(data, size, fingerprint_, p);
-  const uint8_t* sec = open_section(p, end, tag("PIPE"), 1, "PIPE");
+  const uint8_t* sec = open_section(p, end, tag("PIPE"), kPipeSectionVersion, "PIPE");
   double t = 0;
   RunTotals tot;
   std::array<double, kStageCount> secs{};

@@ -11,6 +11,7 @@
 #include "pipeline/ledger.hpp"
 #include "pipeline/plan.hpp"
 #include "pipeline/scene.hpp"
+#include "stages/absorption.hpp"
 #include "stages/boundary.hpp"
 #include "stages/cloth.hpp"
 #include "stages/cloth_porous.hpp"
@@ -33,6 +34,8 @@ struct StepReport {
   double cloth_max_speed = 0, cloth_max_strain = 0;
   uint32_t crossed = 0;  // fluid particles the coupling's no-leak check put back
   uint32_t redos = 0;    // times the step was redone with half the dt
+  uint32_t absorbed = 0;         // fluid particles a porous cloth absorbed whole
+  uint64_t absorbed_quanta = 0;  // liquid moved into the cloth (ledger quanta)
 };
 
 struct ClothTopology {
@@ -51,6 +54,7 @@ struct RunTotals {
   double cloth_max_speed = 0;
   uint64_t retried_steps = 0, step_redos = 0;  // steps redone with a smaller dt, and the redos
   double dt_min = 0;                           // the smallest step taken
+  uint64_t absorbed = 0, absorbed_quanta = 0;  // particles absorbed whole, quanta absorbed
 };
 
 class Pipeline {
@@ -78,6 +82,10 @@ class Pipeline {
   const std::vector<Point>& boundary_points() const { return boundary_points_; }
   const ClothPorous* porous() const { return porous_.get(); }      // the coupled cloth's, or null
   const Coupling* coupling() const { return coupling_.get(); }
+  const Absorption* absorption() const { return absorption_.get(); }
+  Absorption* absorption_stage() { return absorption_.get(); }  // tests: one more absorption pass
+  // PIPE section: time, totals, cloth speed, stage times (2: the porous stage's time, absorbed totals)
+  static constexpr uint32_t kPipeSectionVersion = 2;
   StageClock<kStageCount>& clock() { return clock_; }
   uint64_t device_bytes() const;
 
@@ -108,6 +116,7 @@ class Pipeline {
   std::vector<ClothTopology> cloth_meshes_;
   std::unique_ptr<ClothPorous> porous_;  // of cloth 0, with fluid
   std::unique_ptr<Coupling> coupling_;
+  std::unique_ptr<Absorption> absorption_;  // into the coupled cloth, when porous
   double cloth_speed_ = 0;  // the last step's, for the fluid's CFL step
   StageClock<kStageCount> clock_;
   double time_ = 0;

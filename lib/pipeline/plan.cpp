@@ -18,6 +18,7 @@ const char* stage_name(StageId id) {
     case StageId::Cloth: return "cloth";
     case StageId::ClothPorous: return "cloth_porous";
     case StageId::Coupling: return "coupling";
+    case StageId::Absorption: return "absorption";
     case StageId::Diffusion: return "diffusion";
     case StageId::Lifecycle: return "lifecycle";
   }
@@ -39,7 +40,7 @@ std::string Plan::describe() const {
     if (!out.empty()) out += ", ";
     out += stage_name(s.id);
     if (s.id == StageId::Cloth || s.id == StageId::ClothPorous || s.id == StageId::Coupling ||
-        s.id == StageId::Diffusion)
+        s.id == StageId::Absorption || s.id == StageId::Diffusion)
       out += "[" + std::to_string(s.cloth) + "]";
   }
   return out;
@@ -65,6 +66,8 @@ Plan plan(const SceneSpec& scene) {
   if (fluid && !scene.cloths.empty()) {  // two-way coupling of cloth 0 through its porous particles
     add(StageId::ClothPorous, 0);
     add(StageId::Coupling, 0);
+    // a porous coupled cloth soaks the fluid up (unless its rate is 0)
+    if (scene.cloths[0].porous.on && scene.cloths[0].porous.k_a > 0) add(StageId::Absorption, 0);
   }
   // a dry cloth builds no porous stage
   for (uint32_t i = 0; i < scene.cloths.size(); ++i)

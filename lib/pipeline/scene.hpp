@@ -51,6 +51,9 @@ struct EmitterSpec {
 struct PorousSpec {
   bool on = false;
   float thickness = 0.5e-3f, pore_fraction = 0.6f, k_d = 1.8e-5f, drift_speed = 1.8e-4f, initial_saturation = 0;
+  // absorption (stages/absorption.hpp): rate per second, s_max, k_p, m_min / m0, side (0 literal, 1 inflow)
+  float k_a = 10.0f, s_max = 1.18f, k_p = 16.8f, min_mass = 0.25f;
+  uint32_t absorb_side = 0;
 };
 
 struct ClothSpec {

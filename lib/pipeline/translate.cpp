@@ -130,3 +130,18 @@ DiffusionParams diffusion_params(const SceneSpec& scene, const PorousSpec& p) {
 }
 
 }  // namespace soak
+
+namespace soak {
+
+AbsorptionParams absorption_params(const SceneSpec& scene, const PorousSpec& p) {
+  AbsorptionParams a;
+  a.k_a = p.k_a;
+  a.s_max = p.s_max;
+  a.k_p = p.k_p;
+  a.min_mass = p.min_mass;
+  a.side = AbsorbSide(p.absorb_side);
+  for (int k = 0; k < 3; ++k) a.gravity[k] = scene.gravity[k];
+  return a;
+}
+
+}  // namespace soak

@@ -3,6 +3,7 @@
 #pragma once
 
 #include "pipeline/scene.hpp"
+#include "stages/absorption.hpp"
 #include "stages/cloth.hpp"
 #include "stages/coupling.hpp"
 #include "stages/diffusion.hpp"
@@ -37,5 +38,6 @@ CouplingParams coupling_params(const FluidSpec& fs, const ClothSpec& c);
 // A porous cloth's capacity per rest area, kg/m^2: rho0 pore_fraction thickness.
 double porous_kg_per_area(const PorousSpec& p, float rho0);
 DiffusionParams diffusion_params(const SceneSpec& scene, const PorousSpec& p);
+AbsorptionParams absorption_params(const SceneSpec& scene, const PorousSpec& p);
 
 }  // namespace soak

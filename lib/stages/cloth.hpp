@@ -126,6 +126,12 @@ class Cloth {
   Buffer<cl_uint>& liquid_quanta() { return liquid_quanta_; }
   const Buffer<cl_uint>& liquid_quanta() const { return liquid_quanta_; }
   void liquid_changed();
+  // For the porous stages' kernels: velocities (a stage that gives a node
+  // mass also gives it momentum), the solid and liquid masses, pinned flags.
+  Buffer<cl_float4>& velocity_buffer() { return v_; }
+  const Buffer<cl_float>& solid_mass() const { return m_solid_; }
+  const Buffer<cl_float>& liquid_mass_buffer() const { return m_liquid_; }
+  const Buffer<cl_uint>& pinned_buffer() const { return pinned_; }
   // The fluid's quantum (Dfsph::quantum), set before any liquid is held;
   // a cloth without fluid keeps kDefaultQuantum.
   static constexpr double kDefaultQuantum = 1.0 / (1u << 30);  // kg

@@ -58,6 +58,11 @@ class ClothPorous {
   const Buffer<cl_float>& psi_sorted() const { return psi_sorted_; }  // the porous set's sorted order
   const Buffer<cl_float4>& velocities_sorted() const { return v_sorted_; }
   const Buffer<cl_uint4>& corners() const { return corner_; }  // the face's three nodes, sampling order
+  const Buffer<cl_float4>& weights() const { return weight_; }  // barycentric, sampling order
+  // The node -> (particle, weight) CSR on the device (porous stages gather through it).
+  const Buffer<cl_uint>& map_offsets_buffer() const { return map_off_; }
+  const Buffer<cl_uint>& map_particles_buffer() const { return map_part_; }
+  const Buffer<cl_float>& map_weights_buffer() const { return map_w_; }
   // The CSR, for tests: offsets (nodes + 1), particle indices, weights.
   const std::vector<uint32_t>& map_offsets() const { return off_; }
   const std::vector<uint32_t>& map_particles() const { return part_; }
