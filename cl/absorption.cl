@@ -37,12 +37,11 @@ inline float absorption_pair(float4 xi, float4 xk, float4 flow_k, float s_k, flo
 
 /* node quanta, capacity (kg), room limit (quanta) and 1/sum of weights; porous corners,
  * weights, x (sampling order), psi_s; fluid x, m; boundary x_b, psi_b; pf, pb lists ->
- * per porous particle (sorted): s_s (eq. 3), flow_s (eqs. 5-6, with P' = -k_p sum V grad W:
+ * per porous particle (sorted): s_s (its fullest node's saturation), flow_s (eqs. 5-6, with P' = -k_p sum V grad W:
  * away from the fluid and the walls), room_s (quanta it may take: its share of its
  * nodes' room, eq. 9's normalisation), vol_s (Akinci volume). */
 __kernel void absorption_porous_state(__global const uint* node_q, __global const float* cap, __global const uint* q_max,
-                                      __global const float* inv_wsum, __global const uint4* corner,
-                                      __global const float4* weight, __global const float4* xp,
+                                      __global const float* inv_wsum, __global const uint4* corner, __global const float4* xp,
                                       __global const uint* perm_p, __global const float* psi_s, uint np,
                                       __global const float4* x, __global const float* m, __global const uint* pf_off,
                                       __global const uint* pf_idx, __global const float4* xb,
@@ -54,10 +53,11 @@ __kernel void absorption_porous_state(__global const uint* node_q, __global cons
   if (k >= np) return;
   uint p = perm_p[k];
   uint4 c = corner[p];
-  float4 w = weight[p];
   float4 xk = xp[p];
-  s_s[k] = w.x * (node_q[c.x] * quantum / cap[c.x]) + w.y * (node_q[c.y] * quantum / cap[c.y]) +
-           w.z * (node_q[c.z] * quantum / cap[c.z]);
+  /* the saturation a pair fills towards its target: the fullest of the three nodes, not eq. 3's
+   * interpolation (with it the nodes under one particle passed the paper's "only up to 1" by 21 %:
+   * tests/absorption.cpp, docs/porous.md) */
+  s_s[k] = fmax(node_q[c.x] * quantum / cap[c.x], fmax(node_q[c.y] * quantum / cap[c.y], node_q[c.z] * quantum / cap[c.z]));
   /* a margin of 1024 quanta per node covers the integer rounding of the splits */
   float r0 = ((float)q_max[c.x] - (float)node_q[c.x] - 1024.0f) * inv_wsum[c.x];
   float r1 = ((float)q_max[c.y] - (float)node_q[c.y] - 1024.0f) * inv_wsum[c.y];
@@ -258,9 +258,10 @@ __kernel void absorption_nodes(__global const uint* gain, __global const float4*
   uint before = node_q[n];
   ulong after = (ulong)before + dq;
   bad[n] = (after > 0xFFFFFFFFul || (dq > 0u && after > (ulong)q_max[n])) ? 1u : 0u;
-  if (dq == 0u) return;
+  /* a small gain can floor to no quanta here and still bring momentum */
+  if (dq == 0u && pm.x == 0.0f && pm.y == 0.0f && pm.z == 0.0f) return;
   node_q[n] = (uint)min(after, (ulong)0xFFFFFFFFul);
-  if (pinned[n]) return;
+  if (pinned[n]) return; /* a pin takes the momentum */
   float m_old = m_solid[n] + m_liquid[n];
   float m_new = m_solid[n] + (float)after * quantum;
   float4 vn = (m_old * node_v[n] + pm) / m_new;

@@ -252,3 +252,87 @@ TEST_F(AbsorptionTest, AParticleBelowTheMinimumMassIsAbsorbedWhole) {
   EXPECT_EQ(removed, 1u);
   EXPECT_EQ(m.back(), 0.0);
 }
+
+namespace {
+
+// The largest porous-particle saturation (eq. 3) under a single particle
+// resting 2.2 r over a thin sheet in zero gravity, after `t` s: the flow at
+// every porous particle points straight away from the particle, so every
+// pair has cos(theta) = -1.
+double under_one_particle(Context& ctx, uint32_t side, double t) {
+  SceneSpec s = wet_scene({-kR, -kR, 0.2f + 2.2f * kR - kR}, {kR, kR, 0.2f + 2.2f * kR + kR}, 0, 10.0f);
+  s.cloths[0].porous.thickness = 0.0002f;  // 0.12 kg/m^2: a few % of the particle fills what it touches
+  s.cloths[0].porous.absorb_side = side;
+  Pipeline p(ctx, s);
+  while (p.time() < t) p.step();
+  EXPECT_TRUE(p.ledger().report().exact);
+  EXPECT_EQ(p.fluid()->count(), 1u);
+  const std::vector<float> sp = p.absorption()->saturations();
+  return *std::max_element(sp.begin(), sp.end());
+}
+
+}  // namespace
+
+// The target's side (eq. 7; docs/porous.md): on the paper's reading a
+// particle the flow points away from fills the cloth only to 1 ("it cannot
+// pass through"); on the inflow reading to 2 s_max - 1 = 1.36.
+TEST_F(AbsorptionTest, TheTargetIsOneAgainstTheFlowOnThePapersSideAndBeyondOnTheInflowSide) {
+  const double literal = under_one_particle(ctx(), 0, 0.3);
+  const double inflow = under_one_particle(ctx(), 1, 0.3);
+  std::printf("largest porous saturation under one particle after 0.3 s: %.5f (literal), %.5f (inflow)\n", literal,
+              inflow);
+  EXPECT_GT(literal, 0.99);
+  EXPECT_LE(literal, 1.0 + 1e-4);
+  EXPECT_GT(inflow, 1.3);
+  EXPECT_LE(inflow, 1.36 + 1e-4);
+}
+
+// Momentum through absorption: water thrown at a free cloth in zero gravity;
+// each absorption pass moves momentum from the fluid into the nodes with the
+// liquid (perfectly inelastic): the total changes only by float32 rounding.
+TEST_F(AbsorptionTest, AbsorbedLiquidCarriesItsMomentumIntoTheCloth) {
+  SceneSpec s = wet_scene({-0.016f, -0.016f, 0.2f + 3 * kR}, {0.016f, 0.016f, 0.2f + 3 * kR + 0.016f}, 0, 10.0f);
+  s.blocks[0].velocity = {0.1f, 0.05f, -0.4f};
+  s.cloths[0].pin_preset = 0;  // free
+  Pipeline p(ctx(), s);
+  auto momentum = [&](V3& fluid, V3& cloth) {
+    const std::vector<float> mf = p.fluid()->masses();
+    const std::vector<Point> vf = p.fluid()->velocities();
+    fluid = {0, 0, 0};
+    for (size_t i = 0; i < mf.size(); ++i)
+      fluid.x += double(mf[i]) * vf[i][0], fluid.y += double(mf[i]) * vf[i][1], fluid.z += double(mf[i]) * vf[i][2];
+    const std::vector<float> mc = p.cloth(0).masses();
+    const std::vector<Point> vc = p.cloth(0).velocities();
+    cloth = {0, 0, 0};
+    for (size_t i = 0; i < mc.size(); ++i)
+      cloth.x += double(mc[i]) * vc[i][0], cloth.y += double(mc[i]) * vc[i][1], cloth.z += double(mc[i]) * vc[i][2];
+  };
+  double worst = 0, worst_total = 0, moved_sum = 0;
+  int passes = 0;
+  for (int k = 0; k < 40; ++k) {
+    p.step();
+    V3 f0, c0, f1, c1;
+    momentum(f0, c0);
+    const AbsorptionStepStats st = p.absorption_stage()->step(float(p.fluid()->dt()));
+    momentum(f1, c1);
+    if (st.quanta == 0) continue;
+    const V3 moved{f0.x - f1.x, f0.y - f1.y, f0.z - f1.z};
+    const V3 change{f1.x + c1.x - f0.x - c0.x, f1.y + c1.y - f0.y - c0.y, f1.z + c1.z - f0.z - c0.z};
+    worst = std::max(worst, norm(change) / norm(moved));
+    const V3 total{f0.x + c0.x, f0.y + c0.y, f0.z + c0.z};
+    worst_total = std::max(worst_total, norm(change) / norm(total));
+    moved_sum += norm(moved);
+    ++passes;
+  }
+  std::printf("%d absorption passes moved %.3g kg m/s in all; worst total change %.3g of what moved, %.3g of the "
+              "total\n",
+              passes, moved_sum, worst, worst_total);
+  EXPECT_GT(passes, 10);
+  // what is left is the float32 rounding of the absorbing nodes' new velocities
+  // (~6e-8 of their momentum, while a pass moves ~1e-3 of it): measured 1.9e-4
+  // of what moved and ~1e-8 of the total
+  EXPECT_LT(worst, 6e-4);
+  EXPECT_LT(worst_total, 3e-7);
+  p.step();  // the extra passes moved liquid between owners: the books still close
+  EXPECT_TRUE(p.ledger().report().exact);
+}

@@ -665,6 +665,22 @@ TEST_F(SolverTest, APorousClothHoldsItsLiquidAndLetsItDrift) {
     EXPECT_EQ(soak_scene_set_cloth_porous(s, 0, &bad), SOAK_ERROR_INVALID_ARGUMENT);
     EXPECT_TRUE(contains(err(), "cloths[0].porous") && contains(err(), "pore_fraction")) << err();
     EXPECT_EQ(soak_scene_set_cloth_porous(s, 3, &p), SOAK_ERROR_INVALID_ARGUMENT);
+    // the absorption's numbers, each refused by name
+    struct {
+      void (*set)(soak_porous_desc&);
+      const char* name;
+    } cases[] = {{[](soak_porous_desc& d) { d.absorption_rate = -1; }, "absorption_rate"},
+                 {[](soak_porous_desc& d) { d.s_max = 0.9f; }, "s_max"},
+                 {[](soak_porous_desc& d) { d.s_max = NAN; }, "s_max"},
+                 {[](soak_porous_desc& d) { d.pressure_coefficient = -2; }, "pressure_coefficient"},
+                 {[](soak_porous_desc& d) { d.min_mass_fraction = 0; }, "min_mass_fraction"},
+                 {[](soak_porous_desc& d) { d.absorb_side = 7; }, "absorb_side"}};
+    for (const auto& c : cases) {
+      soak_porous_desc b = p;
+      c.set(b);
+      EXPECT_EQ(soak_scene_set_cloth_porous(s, 0, &b), SOAK_ERROR_INVALID_ARGUMENT) << c.name;
+      EXPECT_TRUE(contains(err(), c.name)) << err();
+    }
   }
   ASSERT_EQ(soak_scene_set_cloth_porous(s, 0, &p), SOAK_OK) << err();
   soak_solver* v = solver(s);

@@ -713,7 +713,11 @@ TEST_F(SceneFileTest, BadClothValuesNameTheirKey) {
            {"cloths[0].porous={\"thickness\": 0}", "cloths[0].porous.thickness", "must be > 0, found 0"},
            {"cloths[0].porous={\"drift_speed\": -1}", "cloths[0].porous.drift_speed", "must be >= 0, found -1"},
            {"cloths[0].porous={\"wick\": 1}", "cloths[0].porous.wick",
-            "unknown key (cloths[0].porous takes thickness, pore_fraction, diffusivity, drift_speed, initial_saturation)"},
+            "unknown key (cloths[0].porous takes thickness, pore_fraction, diffusivity, drift_speed, initial_saturation, "
+            "absorption_rate, s_max, pressure_coefficient, min_mass_fraction, absorb_side)"},
+           {"cloths[0].porous={\"absorb_side\": \"sideways\"}", "cloths[0].porous.absorb_side",
+            "must be \"literal\" or \"inflow\", found \"sideways\""},
+           {"cloths[0].porous={\"absorption_rate\": -1}", "cloths[0].porous.absorption_rate", "must be >= 0, found -1"},
        }) {
     SCOPED_TRACE(c.set);
     const SceneError e = error_of(kData + "/cloth_only.json", {c.set});
@@ -750,6 +754,12 @@ TEST_F(SceneFileTest, CoreRejectionsOfAClothNameTheirKey) {
   EXPECT_EQ(e.key, "cloths[0].porous.pore_fraction") << e.what();
   EXPECT_TRUE(contains(e.what(), "soak_scene_set_cloth_porous: cloths[0].porous: pore_fraction must be at most 1"))
       << e.what();
+  // and so do the absorption's
+  const SceneError e2 = error_of(kData + "/cloth_only.json", {"cloths[0].porous={\"s_max\": 0.5}"});
+  EXPECT_EQ(e2.key, "cloths[0].porous.s_max") << e2.what();
+  EXPECT_TRUE(contains(e2.what(), "s_max must be in [1, 2]")) << e2.what();
+  const SceneError e3 = error_of(kData + "/cloth_only.json", {"cloths[0].porous={\"min_mass_fraction\": 1}"});
+  EXPECT_EQ(e3.key, "cloths[0].porous.min_mass_fraction") << e3.what();
   expected_errors_ = log_.errors.size();
 }
 

@@ -152,7 +152,7 @@ AbsorptionStepStats Absorption::step(float dt) {
   }
   Buffer<cl_uint>& nq = cloth_.liquid_quanta();
   state_
-      .args(nq, cap_, q_max_, inv_wsum_, porous_.corners(), porous_.weights(), porous_.positions(), perm,
+      .args(nq, cap_, q_max_, inv_wsum_, porous_.corners(), porous_.positions(), perm,
             porous_.psi_sorted(), cl_uint(np), f.x, f.m, pf.offsets, pf.indices, *xb, *psib, *pb_off, *pb_idx,
             cl_uint(walls ? 1 : 0), q, rho0_, h_, p_.k_p, g, s_s_, flow_s_, room_s_, vol_s_)
       .run(np);

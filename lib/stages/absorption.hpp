@@ -1,7 +1,8 @@
 // Absorption of fluid into a porous cloth (seed paper eqs. 3 and 5-8, in the
 // conservative per-second form of docs/porous.md).  Once per step, after the
 // fluid has advected and the cloth has moved:
-//   porous state: s_p = sum_k w_k s_k (eq. 3); the pore-flow direction
+//   porous state: s_p = max_k s_k over its three nodes (eq. 3 interpolates;
+//     the fullest node keeps every node within the pair's target); the pore-flow direction
 //     v_p = (P' + g) / (|P' + g| + eps), P' = -k_p sum_i V_i gradW_pi over the
 //     fluid and rigid boundary particles near p (eqs. 5-6: away from them);
 //     the quanta p may take (its share of its nodes' room below s*_max);
@@ -68,7 +69,8 @@ class Absorption {
   float s_star_max() const { return 2.0f * p_.s_max - 1.0f; }
   double norm() const { return c_norm_; }
   const AbsorptionParams& params() const { return p_; }
-  // The last step's porous state (sampling order; readbacks, for tests).
+  // The last step's porous state (sampling order; readbacks, for tests):
+  // each particle's fullest node's saturation, and its flow direction.
   std::vector<float> saturations() const;
   std::vector<Point> flow_directions() const;
 
