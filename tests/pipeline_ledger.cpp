@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cstring>
+
 using namespace soak;
 
 namespace {
@@ -117,6 +119,121 @@ TEST_F(LedgerPipelineTest, AJetThroughAnOpenDomainKeepsTheBooksEveryStep) {
   while (q.time() < 0.3) q.step();
   EXPECT_EQ(q.ledger().report().left_quanta, p.ledger().report().left_quanta);
   EXPECT_TRUE(q.ledger().report().exact);
+}
+
+// A horizontal porous sheet pinned on its edges at z = 0.2 (11 x 11 nodes
+// over `side`, XPBD with few iterations: these runs are about the books).
+ClothSpec porous_sheet(float side, float thickness) {
+  ClothSpec c;
+  c.integrator = 1;
+  c.origin = {-side / 2, -side / 2, 0.2f};
+  c.u = {side, 0, 0};
+  c.v = {0, side, 0};
+  c.nu = c.nv = 11;
+  c.areal_density = 5.0f;
+  c.k_stretch = 1000, c.k_shear = 100, c.k_bend = 1, c.air_damping = 0.5f;
+  c.substeps = 4, c.xpbd_iterations = 10;
+  c.pin_preset = SOAK_CLOTH_PIN_ALL_EDGES;
+  c.label = "cloths[0]";
+  c.porous.on = true;
+  c.porous.thickness = thickness;
+  return c;
+}
+
+// The test (b), absorption only: a pool resting on a porous sheet
+// (no diffusion, no drift) in a closed box soaks in over 10^4 steps; the
+// library checks the books every step, and here fluid + cloth hold the
+// initial quanta exactly.
+TEST_F(LedgerPipelineTest, AbsorptionKeepsTheBooksOverTenThousandSteps) {
+  SceneSpec s;
+  s.has_fluid = true;
+  s.dt = 2e-3f, s.cfl = 0.4f;
+  s.fluid.radius = 0.004f;
+  BlockSpec b;
+  b.min = {-0.016f, -0.016f, 0.2f + 2.2f * 0.004f}, b.max = {0.016f, 0.016f, 0.2f + 2.2f * 0.004f + 0.016f};
+  b.label = "fluid.blocks[0]";
+  s.blocks.push_back(b);
+  BoundarySpec box;  // closed: nothing leaves
+  box.container = true;
+  box.min = {-0.06f, -0.06f, 0.1f}, box.max = {0.06f, 0.06f, 0.3f};
+  box.label = "boundaries[0]";
+  s.boundaries.push_back(box);
+  ClothSpec c = porous_sheet(0.1f, 0.004f);  // 2.4 kg/m^2: 0.024 kg at s = 1, more than the pool
+  c.porous.k_d = 0, c.porous.drift_speed = 0;
+  s.cloths.push_back(c);
+  Pipeline p(ctx(), s);
+  const uint64_t initial = p.ledger().report().initial_quanta;
+  const size_t n0 = p.fluid()->count();
+  for (int k = 1; k <= 10000; ++k) {
+    p.step();
+    const Ledger::Report r = p.ledger().report();
+    ASSERT_TRUE(r.exact) << "step " << k;
+    ASSERT_EQ(r.fluid_quanta + r.in_cloth_quanta, initial) << "step " << k;
+    ASSERT_EQ(r.left_quanta, 0u) << "step " << k;
+  }
+  const Ledger::Report r = p.ledger().report();
+  std::printf("10^4 steps (%.1f s): %zu of %zu particles absorbed whole, %.4f of the liquid in the cloth\n", p.time(),
+              size_t(p.totals().absorbed), n0, double(r.in_cloth_quanta) / double(initial));
+  // measured: 16 of 32 whole, 0.86 of the liquid in the cloth (the rest rests on cloth it already filled)
+  EXPECT_GE(p.totals().absorbed, n0 / 4);
+  EXPECT_GT(double(r.in_cloth_quanta), 0.5 * double(initial)) << "most of the pool soaks in";
+  EXPECT_EQ(p.totals().absorbed + p.fluid()->count(), n0);
+}
+
+// The test (c): water poured from a nozzle onto a porous sheet in a
+// closed box (absorption, diffusion and drift on) for 10^4 steps: the books
+// close every step with what the nozzle added; a checkpoint taken half-way
+// goes on bitwise.
+TEST_F(LedgerPipelineTest, WaterPouredOntoAPorousClothInAClosedBoxKeepsTheBooks) {
+  SceneSpec s;
+  s.has_fluid = true;
+  s.dt = 2e-3f, s.cfl = 0.4f;
+  s.fluid.radius = 0.004f;
+  BoundarySpec box;
+  box.container = true;
+  box.min = {-0.06f, -0.06f, 0.1f}, box.max = {0.06f, 0.06f, 0.32f};
+  box.label = "boundaries[0]";
+  s.boundaries.push_back(box);
+  EmitterSpec e;
+  e.position = {0.01f, 0, 0.3f};
+  e.direction = {0, 0, -1};
+  e.radius = 0.02f, e.speed = 0.5f, e.start = 0, e.end = 0.3f;
+  e.label = "fluid.emitters[0]";
+  s.emitters.push_back(e);
+  ClothSpec c = porous_sheet(0.1f, 0.001f);  // 0.6 kg/m^2: it fills and the rest runs off its edges
+  c.porous.k_d = 1e-4f, c.porous.drift_speed = 1e-3f;
+  s.cloths.push_back(c);
+  Pipeline p(ctx(), s);
+  std::vector<uint8_t> blob;
+  std::vector<Point> x500;
+  std::vector<float> l500;
+  for (int k = 1; k <= 10000; ++k) {
+    p.step();
+    const Ledger::Report r = p.ledger().report();
+    ASSERT_TRUE(r.exact) << "step " << k;
+    ASSERT_EQ(r.fluid_quanta + r.in_cloth_quanta, r.initial_quanta + r.nozzle_quanta) << "step " << k;
+    ASSERT_EQ(r.left_quanta, 0u) << "a closed box";
+    if (k == 400) blob = p.save();
+    if (k == 500) x500 = p.fluid()->positions(), l500 = p.cloth(0).liquid_mass();
+  }
+  const Ledger::Report r = p.ledger().report();
+  std::printf("10^4 steps (%.1f s): %llu particles poured, %llu absorbed whole, %.3g kg in the cloth, %.3g kg in the "
+              "fluid\n",
+              p.time(), (unsigned long long)p.totals().emitted, (unsigned long long)p.totals().absorbed, r.in_cloth,
+              r.fluid);
+  EXPECT_GT(p.totals().emitted, 100u);
+  EXPECT_GT(r.in_cloth_quanta, 0u);
+  EXPECT_GT(r.fluid_quanta, 0u) << "more than the cloth holds was poured";
+  // a solver loaded from step 400's checkpoint (absorbing then) reaches step 500 bitwise as the run did
+  Pipeline a(ctx(), s);
+  a.load(blob.data(), blob.size());
+  for (int k = 0; k < 100; ++k) a.step();
+  const std::vector<Point> xa = a.fluid()->positions();
+  ASSERT_EQ(xa.size(), x500.size());
+  EXPECT_EQ(0, std::memcmp(xa.data(), x500.data(), xa.size() * sizeof(Point)));
+  const std::vector<float> la = a.cloth(0).liquid_mass();
+  EXPECT_EQ(0, std::memcmp(la.data(), l500.data(), la.size() * sizeof(float)));
+  EXPECT_GT(a.totals().absorbed_quanta, 0u);
 }
 
 }  // namespace

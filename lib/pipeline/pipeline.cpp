@@ -316,6 +316,9 @@ void Pipeline::step_coupled(StepReport& rep) {
       const AbsorptionStepStats a = absorption_->step(float(rep.fluid.dt));
       rep.absorbed_quanta = a.quanta;
       rep.absorbed = a.removed;
+      // the nodes took the liquid's momentum: the porous particles' velocities follow
+      // (as a loaded checkpoint computes them)
+      porous_->interpolate(cloth.x(), cloth.v());
       clock_.lap(kPorous);
     }
   }
