@@ -150,12 +150,17 @@ __kernel void ns_density(__global const float4* qpos, __global const uint* qcell
   out[i] = sum;
 }
 
-/* query pos/particle_cell (sorted), table, target pos (sorted) -> counts[i] = neighbours of i. */
+/* query pos/particle_cell (sorted), table, target pos (sorted) -> counts[i] = neighbours of i
+ * (masked: 0 for the i whose range in mask, a list's offsets, is empty). */
 __kernel void ns_count(__global const float4* qpos, __global const uint* qcell, uint n,
                        __global const uint2* table, __global const float4* tpos, float h2,
-                       __global uint* counts) {
+                       __global const uint* mask, uint masked, __global uint* counts) {
   uint i = get_global_id(0);
   if (i >= n) return;
+  if (masked && mask[i + 1u] == mask[i]) {
+    counts[i] = 0u;
+    return;
+  }
   float4 xi = qpos[i];
   uint cnt = 0u;
   __global const uint2* row = table + qcell[i] * 27u;
@@ -173,9 +178,10 @@ __kernel void ns_count(__global const float4* qpos, __global const uint* qcell, 
  * target indices (sorted) of i's neighbours, in cell-table order. */
 __kernel void ns_fill(__global const float4* qpos, __global const uint* qcell, uint n,
                       __global const uint2* table, __global const float4* tpos, float h2,
-                      __global const uint* offsets, __global uint* list) {
+                      __global const uint* mask, uint masked, __global const uint* offsets, __global uint* list) {
   uint i = get_global_id(0);
   if (i >= n) return;
+  if (masked && mask[i + 1u] == mask[i]) return;
   float4 xi = qpos[i];
   uint o = offsets[i];
   __global const uint2* row = table + qcell[i] * 27u;

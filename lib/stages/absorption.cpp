@@ -145,7 +145,8 @@ AbsorptionStepStats Absorption::step(float dt) {
   const Buffer<cl_float4>* xb = &no_x_;
   const Buffer<cl_float>* psib = &no_psi_;
   if (walls) {
-    const NeighborLists& pb = ns_.build_lists(ps, boundary_->set());
+    // only for the porous particles with fluid near: the others' state is not read
+    const NeighborLists& pb = ns_.build_lists(ps, boundary_->set(), &pf.offsets);
     pb_off = &pb.offsets, pb_idx = &pb.indices;
     xb = &ns_.set(boundary_->set()).sorted_pos;
     psib = &boundary_->psi();

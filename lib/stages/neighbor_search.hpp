@@ -90,7 +90,9 @@ class NeighborSearch {
   // Compact lists of (q, t): count, scan, fill.  Reads back one number (the
   // 64-bit total) to size the list; more than 2^32 pairs or more than the
   // device allows is SOAK_ERROR_OUT_OF_DEVICE_MEMORY.
-  NeighborLists& build_lists(size_t q, size_t t);
+  // With `mask` (offsets of another list of q, sorted q order): only the
+  // query particles whose range there is non-empty get neighbours.
+  NeighborLists& build_lists(size_t q, size_t t, const Buffer<cl_uint>* mask = nullptr);
   // The lists of (q, t) as last built; SOAK_ERROR_INTERNAL if a set changed since.
   const NeighborLists& lists(size_t q, size_t t) const;
 
@@ -138,6 +140,7 @@ class NeighborSearch {
   std::vector<Link> links_;
   Buffer<cl_uint2> flag_partial_;
   Buffer<cl_uint> spread_;
+  Buffer<cl_uint> no_mask_;  // a bound, unread argument of unmasked list builds
 };
 
 }  // namespace soak
