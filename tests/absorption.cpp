@@ -9,11 +9,13 @@
 #include "fixture.hpp"
 #include "pipeline/pipeline.hpp"
 #include "pipeline/translate.hpp"
+#include "stages/boundary.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <random>
 
 using namespace soak;
 
@@ -335,4 +337,83 @@ TEST_F(AbsorptionTest, AbsorbedLiquidCarriesItsMomentumIntoTheCloth) {
   EXPECT_LT(worst_total, 3e-7);
   p.step();  // the extra passes moved liquid between owners: the books still close
   EXPECT_TRUE(p.ledger().report().exact);
+}
+
+namespace {
+
+// A column (8 x 8 x 12 at r = 5 mm, 2.2 r from the walls of a closed box)
+// whose particles have masses `frac` x m0, settled for 0.6 s: the column's
+// height above its lowest particle centre (twice the mean height), the mean
+// density of the particles more than h below its top, and the largest speed
+// at the end.
+struct Column {
+  double top = 0, density = 0, vmax = 0, volume = 0;
+};
+Column settle(Context& ctx, const std::vector<float>& frac) {
+  const float r = 0.005f, h = 4 * r, dx = 2 * r, gap = 2.2f * r;
+  const int nxy = 8, nz = 12;
+  const float L = 2 * gap + (nxy - 1) * dx, top = gap + (nz - 1) * dx;
+  float lo[3] = {0, 0, 0}, hi[3] = {L, L, 2 * top}, dlo[3] = {-h, -h, -h}, dhi[3] = {L + h, L + h, 2 * top + h};
+  NeighborSearch ns(ctx, make_grid(dlo, dhi, h));
+  Boundary b(ctx, ns, 1000.0f);
+  b.set_points(sample_box(lo, hi, r));
+  DfsphParams p;
+  p.dt = 1e-3f;
+  p.xsph = 0.1f;
+  p.has_container = true;
+  std::copy(lo, lo + 3, p.container_min);
+  std::copy(hi, hi + 3, p.container_max);
+  Dfsph f(ctx, ns, &b, p);
+  std::vector<Point> x;
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < nxy; ++j)
+      for (int i = 0; i < nxy; ++i) x.push_back({gap + i * dx, gap + j * dx, gap + k * dx});
+  const float m0 = 1000.0f * dx * dx * dx;
+  std::vector<float> m(x.size());
+  for (size_t i = 0; i < x.size(); ++i) m[i] = frac[i % frac.size()] * m0;
+  f.set_particles(x, {}, m);
+  for (int s = 0; s < 600; ++s) f.step();
+  Column c;
+  std::vector<Point> xs = f.positions();
+  std::vector<float> rho = f.densities();
+  std::vector<float> mm = f.masses();
+  std::vector<double> z;
+  for (const Point& q : xs) z.push_back(q[2]);
+  // a uniform column from its lowest centre z_b has mean height z_b + H / 2
+  double mean = 0;
+  for (double q : z) mean += q / double(z.size());
+  const double zb = *std::min_element(z.begin(), z.end());
+  c.top = 2 * (mean - zb);
+  double rs = 0;
+  size_t nr = 0;
+  for (size_t i = 0; i < xs.size(); ++i)
+    if (xs[i][2] < zb + c.top - h) rs += rho[i], ++nr;
+  c.density = rs / double(nr);
+  for (const Point& v : f.velocities()) c.vmax = std::max(c.vmax, std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]));
+  for (float q : mm) c.volume += q / 1000.0;
+  return c;
+}
+
+}  // namespace
+
+// h stays fixed when a particle loses mass (docs/porous.md): its volume
+// m/rho0 shrinks and the density solve packs the fluid closer, so a column of
+// particles lightened as absorption leaves them (0.25-1 m0) settles stable,
+// at rest density, to the height its volume gives.
+TEST_F(AbsorptionTest, LighterParticlesPackCloserAndTheColumnKeepsItsVolume) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(0.25f, 1.0f);
+  std::vector<float> mixed(97);
+  for (float& f : mixed) f = u(rng);
+  const Column full = settle(ctx(), {1.0f}), light = settle(ctx(), mixed);
+  const double ratio = light.top / full.top, expect = light.volume / full.volume;
+  std::printf("full: height %.4f m, interior density %.1f, vmax %.3f m/s; lightened (volume x %.3f): height %.4f m "
+              "(x %.3f), density %.1f, vmax %.3f\n",
+              full.top, full.density, full.vmax, expect, light.top, ratio, light.density, light.vmax);
+  // mixed masses read a little low in the summation density (measured -1.4 %), so the column stands that much
+  // taller; the height follows the volume within 3.1 % beyond that (a column that did not pack closer would stand
+  // at x 1)
+  EXPECT_NEAR(light.density, 1000.0, 45.0);
+  EXPECT_NEAR(ratio, expect * 1000.0 / light.density, 0.09 * expect);
+  EXPECT_LT(light.vmax, 3 * std::max(full.vmax, 0.02));
 }

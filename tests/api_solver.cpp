@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -681,6 +682,14 @@ TEST_F(SolverTest, APorousClothHoldsItsLiquidAndLetsItDrift) {
       EXPECT_EQ(soak_scene_set_cloth_porous(s, 0, &b), SOAK_ERROR_INVALID_ARGUMENT) << c.name;
       EXPECT_TRUE(contains(err(), c.name)) << err();
     }
+  }
+  {
+    // a caller built before the absorption fields: its struct ends at reserved1,
+    // and what lies past its struct_size is not read (the defaults apply)
+    soak_porous_desc old = p;
+    old.struct_size = uint32_t(offsetof(soak_porous_desc, absorption_rate));
+    old.absorption_rate = -1, old.absorb_side = 99;
+    EXPECT_EQ(soak_scene_set_cloth_porous(s, 0, &old), SOAK_OK) << err();
   }
   ASSERT_EQ(soak_scene_set_cloth_porous(s, 0, &p), SOAK_OK) << err();
   soak_solver* v = solver(s);

@@ -275,6 +275,68 @@ TEST_F(DiffusionTest, AClosedVerticalStripSettlesToTheExponentialProfile) {
   EXPECT_EQ(total(sh), before);
 }
 
+// Horizontal wicking (the cotton test): a 0.4 m strip (81 x 3 nodes
+// at 5 mm, no drift, long enough that its closed end does not matter) whose first column is held at s = 1 (a reservoir,
+// refilled every step) wicks as s = erfc(x / (2 sqrt(D t))): the s = 0.5 front
+// at 0.954 sqrt(D t), 3.13, 6.26 and 9.90 cm after 60, 240 and 600 s for woven
+// cotton's D = 1.8e-5 m^2/s (the 3.2, 6.3, 10 cm), and goes as t^0.5.
+TEST_F(DiffusionTest, AStripWickingFromAReservoirAdvancesAsTheSquareRootOfTime) {
+  const uint32_t cols = 81;
+  const float L = 0.4f;
+  Sheet sh;
+  {
+    const float o[3] = {0, 0, 0}, u[3] = {L, 0, 0}, v[3] = {0, 0.01f, 0};
+    sh.mesh = make_grid_mesh(o, u, v, cols, 3);
+    ClothParams cp;
+    std::vector<uint32_t> pins(sh.mesh.vertices.size());
+    std::iota(pins.begin(), pins.end(), 0u);
+    sh.cloth = std::make_unique<Cloth>(ctx(), sh.mesh, cp, pins);
+    sh.capacity = physical_capacity(sh.mesh, 0.3);
+    sh.cloth->set_quantum(*std::min_element(sh.capacity.begin(), sh.capacity.end()) / double(1u << 22));
+  }
+  DiffusionParams p;
+  p.k_d = 1.8e-5f, p.drift_speed = 0;
+  p.gravity[0] = p.gravity[1] = p.gravity[2] = 0;
+  Diffusion d(ctx(), *sh.cloth, sh.mesh, sh.capacity, p);
+  std::vector<double> sat(sh.capacity.size(), 0.0);
+  const double dt = 0.2;  // one substep (the bound is a^2 / (6 D) = 0.23 s at the corners): the reservoir is refilled at each
+  ASSERT_GT(d.stable_substep(), dt);
+  auto front = [&](const std::vector<double>& s) {  // where the middle row crosses 0.5
+    for (uint32_t i = 1; i < cols; ++i) {
+      const double a = s[cols + i - 1], b = s[cols + i];
+      if (a >= 0.5 && b < 0.5) return L / (cols - 1) * ((i - 1) + (a - 0.5) / (a - b));
+    }
+    return -1.0;
+  };
+  std::vector<std::pair<double, double>> fronts;
+  double t = 0;
+  for (double mark : {60.0, 120.0, 240.0, 420.0, 600.0}) {
+    while (t < mark - 1e-9) {
+      sat = saturation(sh);
+      for (uint32_t j = 0; j < 3; ++j) sat[j * cols] = 1.0;  // the reservoir end
+      set_saturation(sh, sat);
+      d.step(float(dt));
+      t += dt;
+    }
+    sat = saturation(sh);
+    fronts.push_back({t, front(sat)});
+  }
+  double n = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+  for (auto [tt, x] : fronts) {
+    const double want = 2 * 0.476936 * std::sqrt(p.k_d * tt);
+    std::printf("t = %3.0f s: front %.2f cm (erfc %.2f cm, %+.1f %%)\n", tt, 100 * x, 100 * want,
+                100 * (x - want) / want);
+    if (tt == 60 || tt == 240 || tt == 600) {
+      EXPECT_NEAR(x, want, 0.05 * want);
+    }
+    const double lx = std::log(tt), ly = std::log(x);
+    n += 1, sx += lx, sy += ly, sxx += lx * lx, sxy += lx * ly;
+  }
+  const double slope = (n * sxy - sx * sy) / (n * sxx - sx * sx);
+  std::printf("front ~ t^%.3f\n", slope);
+  EXPECT_NEAR(slope, 0.5, 0.03);
+}
+
 TEST_F(DiffusionTest, TheLedgerStaysExactOverTenThousandStepsOfAPorousClothScene) {
   // the test (a), diffusion only, through the whole pipeline: a sheet
   // hanging from its top corners (it swings), soaked to 0.7, diffusing and
