@@ -38,6 +38,7 @@ find_package(Threads REQUIRED)
 
 add_subdirectory(lib)
 add_subdirectory(cli)
+add_subdirectory(bench)
 
 if(SOAK_BUILD_TESTS)
   enable_testing()

@@ -3,6 +3,9 @@
 // node <- particle gather (conservation, each node against a reference).
 #include "stages/cloth_porous.hpp"
 
+#include "pipeline/pipeline.hpp"
+#include "stages/coupling.hpp"
+
 #include "core/error.hpp"
 #include "fixture.hpp"
 #include "sph_reference.hpp"
@@ -160,5 +163,52 @@ TEST_F(ClothPorousTest, FaceCountsBeforeSamplingAreTheSamplersOwn) {
     double n = 0;
     for (const auto& t : m.triangles) n += porous_face_count(m.vertices[t[0]], m.vertices[t[1]], m.vertices[t[2]], sp);
     EXPECT_EQ(n, double(sample_porous(m, sp).size())) << sp;
+  }
+}
+
+// The paper's capacity mode (eq. 1): on a flat sheet a node holds (1 - Phi)
+// rho0 per area times an effective thickness 1 / int W dA, the porous
+// particles' Akinci volumes per area; without a fluid (no radius) the mode is
+// refused by name.
+TEST_F(ClothPorousTest, ThePapersCapacityIsTheAkinciVolumesPorousShare) {
+  for (float r : {0.004f, 0.0025f}) {  // two sizes: the thickness follows h, whatever the sampling
+    const double h = 4 * r, sigma = 8.0 / (M_PI * h * h * h);
+    double integral = 0;  // int W dA over a plane through the kernel's centre (Simpson in rho)
+    const int steps = 4000;
+    for (int k = 0; k <= steps; ++k) {
+      const double rho = h * k / steps, q = rho / h, c = (k == 0 || k == steps) ? 1 : (k % 2 ? 4 : 2);
+      const double w = q <= 0.5 ? sigma * (6 * q * q * (q - 1) + 1) : sigma * 2 * (1 - q) * (1 - q) * (1 - q);
+      integral += c * w * 2 * M_PI * rho;
+    }
+    integral *= h / steps / 3;
+    const double tau = 1 / integral, pore = 0.03;
+    const float o[3] = {-0.15f, -0.15f, 0}, u[3] = {0.3f, 0, 0}, v[3] = {0, 0.3f, 0};
+    const ClothMesh mesh = make_grid_mesh(o, u, v, 31, 31);
+    const std::vector<float> cap = paper_capacity(mesh, sample_porous(mesh, kPorousSpacing * r), h, 1000.0 * pore);
+    const double area = 0.01 * 0.01;  // an interior node's lumped area
+    const double got = cap[15 * 31 + 15] / area, want = 1000.0 * pore * tau;
+    std::printf("r = %.1f mm: effective thickness 1 / int W dA = %.4f h = %.2f mm; interior node %.4f kg/m^2 (want "
+                "%.4f, %+.2f %%)\n",
+                1e3 * r, tau / h, 1e3 * tau, got, want, 100 * (got - want) / want);
+    EXPECT_NEAR(got, want, 0.005 * want);
+  }
+}
+
+TEST_F(ClothPorousTest, ThePapersCapacityWithoutAFluidIsRefusedByName) {
+  soak_test::ExpectErrors quiet;
+  SceneSpec s;
+  ClothSpec c;
+  c.origin = {0, 0, 0}, c.u = {0.1f, 0, 0}, c.v = {0, 0.1f, 0};
+  c.nu = c.nv = 5;
+  c.label = "cloths[0]";
+  c.porous.on = true;
+  c.porous.capacity_mode = 1;
+  s.cloths.push_back(c);
+  try {
+    Pipeline p(ctx(), s);
+    ADD_FAILURE() << "built";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_SCENE);
+    EXPECT_NE(std::string(e.what()).find("cloths[0].porous.capacity"), std::string::npos) << e.what();
   }
 }

@@ -214,8 +214,13 @@ TEST_F(SceneFileTest, PaperSizeScenesHaveThePapersSizes) {
   const std::string dir = kScenes + "/paper";
   std::set<std::string> names;
   for (const auto& f : json_files(dir)) names.insert(fs::path(f).stem().string());
-  EXPECT_EQ(names, (std::set<std::string>{"cloth_hammock", "cloth_side_jet", "cloth_sphere"}));
+  EXPECT_EQ(names, (std::set<std::string>{"cloth_hammock", "cloth_side_jet", "cloth_sphere", "cloth_wet_hammock",
+                                          "cloth_wet_sphere"}));
   EXPECT_EQ(cloth_nodes(spec(load(dir + "/cloth_sphere.json"))), 14641u);
+  EXPECT_EQ(cloth_nodes(spec(load(dir + "/cloth_wet_sphere.json"))), 14641u);
+  LoadedScene wet3 = load(dir + "/cloth_wet_hammock.json");
+  EXPECT_EQ(cloth_nodes(spec(wet3)), 14641u);
+  EXPECT_TRUE(spec(wet3).cloths[0].porous.on);
   LoadedScene jet = load(dir + "/cloth_side_jet.json");
   EXPECT_EQ(cloth_nodes(spec(jet)), 18225u);
   EXPECT_NEAR(particle_estimate(spec(jet)), 405224, 0.02 * 405224);
@@ -714,7 +719,9 @@ TEST_F(SceneFileTest, BadClothValuesNameTheirKey) {
            {"cloths[0].porous={\"drift_speed\": -1}", "cloths[0].porous.drift_speed", "must be >= 0, found -1"},
            {"cloths[0].porous={\"wick\": 1}", "cloths[0].porous.wick",
             "unknown key (cloths[0].porous takes thickness, pore_fraction, diffusivity, drift_speed, initial_saturation, "
-            "absorption_rate, s_max, pressure_coefficient, min_mass_fraction, absorb_side)"},
+            "absorption_rate, s_max, pressure_coefficient, min_mass_fraction, absorb_side, capacity)"},
+           {"cloths[0].porous={\"capacity\": \"sponge\"}", "cloths[0].porous.capacity",
+            "must be \"physical\" or \"paper\", found \"sponge\""},
            {"cloths[0].porous={\"absorb_side\": \"sideways\"}", "cloths[0].porous.absorb_side",
             "must be \"literal\" or \"inflow\", found \"sideways\""},
            {"cloths[0].porous={\"absorption_rate\": -1}", "cloths[0].porous.absorption_rate", "must be >= 0, found -1"},

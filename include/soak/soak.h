@@ -633,6 +633,14 @@ enum {
   SOAK_ABSORB_SIDE_INFLOW = 1   /* theta against the reversed flow: the inflow side fills to 2 s_max - 1 */
 };
 
+/* How a node's capacity is computed (docs/porous.md). */
+typedef uint32_t soak_porous_capacity;
+enum {
+  SOAK_POROUS_CAPACITY_PHYSICAL = 0, /* rest density x pore_fraction x thickness x rest area: real fabric numbers */
+  SOAK_POROUS_CAPACITY_PAPER = 1     /* the paper's eq. 1: rest density x pore_fraction (its 1 - Phi) x the porous
+                                        particles' Akinci volumes (an effective thickness ~0.71 h; needs a fluid) */
+};
+
 typedef struct soak_porous_desc {
   uint32_t struct_size;
   uint32_t reserved0;
@@ -647,7 +655,7 @@ typedef struct soak_porous_desc {
   float pressure_coefficient; /* k_p, m^2/s^2, >= 0: the virtual pressure's weight against gravity (paper 16.8) */
   float min_mass_fraction;    /* (0, 1): a particle left below this fraction of a full one is absorbed whole */
   soak_absorb_side absorb_side;
-  uint32_t reserved2;
+  soak_porous_capacity capacity_mode;
 } soak_porous_desc;
 
 static inline void soak_porous_desc_init(soak_porous_desc* d) {
@@ -662,6 +670,7 @@ static inline void soak_porous_desc_init(soak_porous_desc* d) {
   d->pressure_coefficient = 16.8f;
   d->min_mass_fraction = 0.25f;
   d->absorb_side = SOAK_ABSORB_SIDE_LITERAL;
+  d->capacity_mode = SOAK_POROUS_CAPACITY_PHYSICAL;
 }
 
 SOAK_API soak_status soak_scene_set_cloth_porous(soak_scene* scene, uint32_t cloth, const soak_porous_desc* desc);

@@ -329,12 +329,15 @@ soak_status soak_scene_set_cloth_porous(soak_scene* scene, uint32_t cloth, const
     if (d.absorb_side != SOAK_ABSORB_SIDE_LITERAL && d.absorb_side != SOAK_ABSORB_SIDE_INFLOW)
       bad(w, "absorb_side must be SOAK_ABSORB_SIDE_LITERAL (0) or SOAK_ABSORB_SIDE_INFLOW (1) (got " +
                  std::to_string(d.absorb_side) + ")");
+    if (d.capacity_mode != SOAK_POROUS_CAPACITY_PHYSICAL && d.capacity_mode != SOAK_POROUS_CAPACITY_PAPER)
+      bad(w, "capacity_mode must be SOAK_POROUS_CAPACITY_PHYSICAL (0) or SOAK_POROUS_CAPACITY_PAPER (1) (got " +
+                 std::to_string(d.capacity_mode) + ")");
     PorousSpec& p = scene->spec.cloths[cloth].porous;
     p.on = true;
     p.thickness = d.thickness, p.pore_fraction = d.pore_fraction, p.k_d = d.diffusivity;
     p.drift_speed = d.drift_speed, p.initial_saturation = d.initial_saturation;
     p.k_a = d.absorption_rate, p.s_max = d.s_max, p.k_p = d.pressure_coefficient;
-    p.min_mass = d.min_mass_fraction, p.absorb_side = d.absorb_side;
+    p.min_mass = d.min_mass_fraction, p.absorb_side = d.absorb_side, p.capacity_mode = d.capacity_mode;
     return soak_status(SOAK_OK);
   });
 }

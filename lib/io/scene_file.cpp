@@ -714,7 +714,8 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
               {"self_distance", sub(cp, "self_collision")}};
   get(c, cp, "porous", [&](const json& j, const std::string& pp) {
     object(j, pp, {"thickness", "pore_fraction", "diffusivity", "drift_speed", "initial_saturation",
-                   "absorption_rate", "s_max", "pressure_coefficient", "min_mass_fraction", "absorb_side"});
+                   "absorption_rate", "s_max", "pressure_coefficient", "min_mass_fraction", "absorb_side",
+                   "capacity"});
     soak_porous_desc& q = x.porous_desc;
     soak_porous_desc_init(&q);
     x.porous = true;
@@ -738,6 +739,15 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
       else
         fail(p, "must be \"literal\" or \"inflow\", found \"" + side + "\"");
     });
+    get(j, pp, "capacity", [&](const json& v, const std::string& p) {
+      const std::string mode = string(v, p);
+      if (mode == "physical")
+        q.capacity_mode = SOAK_POROUS_CAPACITY_PHYSICAL;
+      else if (mode == "paper")
+        q.capacity_mode = SOAK_POROUS_CAPACITY_PAPER;
+      else
+        fail(p, "must be \"physical\" or \"paper\", found \"" + mode + "\"");
+    });
     x.porous_fields = {{"thickness", sub(pp, "thickness")},
                        {"pore_fraction", sub(pp, "pore_fraction")},
                        {"diffusivity", sub(pp, "diffusivity")},
@@ -747,7 +757,8 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
                        {"s_max", sub(pp, "s_max")},
                        {"pressure_coefficient", sub(pp, "pressure_coefficient")},
                        {"min_mass_fraction", sub(pp, "min_mass_fraction")},
-                       {"absorb_side", sub(pp, "absorb_side")}};
+                       {"absorb_side", sub(pp, "absorb_side")},
+                       {"capacity_mode", sub(pp, "capacity")}};
   });
   cloths_.push_back(std::move(x));
 }

@@ -26,7 +26,7 @@ Pipeline::Pipeline(Context& ctx, const SceneSpec& scene)
     double smallest = INFINITY;
     for (const ClothSpec& c : scene.cloths)
       if (c.porous.on)
-        for (float cap : physical_capacity(cloth_mesh(c), porous_kg_per_area(c.porous, 1000.0f)))
+        for (float cap : porous_capacity(scene, c, cloth_mesh(c)))
           smallest = std::min(smallest, double(cap));
     if (std::isfinite(smallest) && smallest > 0) cloth_quantum_ = smallest / double(1u << 22);
   }
@@ -61,8 +61,7 @@ void Pipeline::build_cloth(uint32_t i) {
   diffusions_.resize(cloths_.size());
   std::vector<float> cap;  // kg each node holds at s = 1 (porous cloths)
   if (plan_.has(StageId::Diffusion, i)) {
-    const float rho0 = fluid_ ? scene_.fluid.rest_density : 1000.0f;
-    cap = physical_capacity(mesh, porous_kg_per_area(c.porous, rho0));
+    cap = porous_capacity(scene_, c, mesh);
     diffusions_.back() = named(c.label + ".porous", [&] {
       return std::make_unique<Diffusion>(ctx_, built, mesh, cap, diffusion_params(scene_, c.porous));
     });

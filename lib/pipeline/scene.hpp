@@ -54,6 +54,7 @@ struct PorousSpec {
   // absorption (stages/absorption.hpp): rate per second, s_max, k_p, m_min / m0, side (0 literal, 1 inflow)
   float k_a = 10.0f, s_max = 1.18f, k_p = 16.8f, min_mass = 0.25f;
   uint32_t absorb_side = 0;
+  uint32_t capacity_mode = 0;  // 0 physical, 1 the paper's (eq. 1; needs a fluid)
 };
 
 struct ClothSpec {

@@ -145,3 +145,18 @@ AbsorptionParams absorption_params(const SceneSpec& scene, const PorousSpec& p) 
 }
 
 }  // namespace soak
+
+namespace soak {
+
+std::vector<float> porous_capacity(const SceneSpec& scene, const ClothSpec& c, const ClothMesh& mesh) {
+  const float rho0 = scene.has_fluid ? scene.fluid.rest_density : 1000.0f;
+  if (c.porous.capacity_mode == 0) return physical_capacity(mesh, porous_kg_per_area(c.porous, rho0));
+  if (!scene.has_fluid)
+    fail(SOAK_ERROR_SCENE, c.label + ".porous.capacity: \"paper\" needs a fluid (the porous particles' volumes "
+                                     "follow its particle radius); use \"physical\" for a cloth alone");
+  const float r = scene.fluid.radius;
+  return paper_capacity(mesh, sample_porous(mesh, kPorousSpacing * r), 4.0 * r,
+                        double(rho0) * c.porous.pore_fraction);
+}
+
+}  // namespace soak

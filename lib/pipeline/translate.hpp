@@ -39,5 +39,9 @@ CouplingParams coupling_params(const FluidSpec& fs, const ClothSpec& c);
 double porous_kg_per_area(const PorousSpec& p, float rho0);
 DiffusionParams diffusion_params(const SceneSpec& scene, const PorousSpec& p);
 AbsorptionParams absorption_params(const SceneSpec& scene, const PorousSpec& p);
+// A porous cloth's node capacities (kg at s = 1) in its mode: physical
+// (rest density x pore fraction x thickness x rest area) or the paper's
+// (eq. 1: the porous particles' Akinci volumes; SOAK_ERROR_SCENE without fluid).
+std::vector<float> porous_capacity(const SceneSpec& scene, const ClothSpec& c, const ClothMesh& mesh);
 
 }  // namespace soak

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 
 namespace soak {
 
@@ -70,6 +71,51 @@ std::vector<PorousSample> sample_porous(const ClothMesh& mesh, float spacing, do
       }
   }
   return out;
+}
+
+std::vector<float> paper_capacity(const ClothMesh& rest, const std::vector<PorousSample>& samples, double h,
+                                  double kg_per_volume) {
+  const size_t n = samples.size();
+  std::vector<std::array<double, 3>> x(n);
+  for (size_t i = 0; i < n; ++i) {
+    x[i] = {0, 0, 0};
+    for (int k = 0; k < 3; ++k)
+      for (int a = 0; a < 3; ++a) x[i][a] += double(samples[i].weight[k]) * rest.vertices[samples[i].corner[k]][a];
+  }
+  // the rest state's kernel sums over a cell hash of side h
+  auto cell = [&](const std::array<double, 3>& p) {
+    return std::array<int64_t, 3>{int64_t(std::floor(p[0] / h)), int64_t(std::floor(p[1] / h)),
+                                  int64_t(std::floor(p[2] / h))};
+  };
+  std::map<std::array<int64_t, 3>, std::vector<uint32_t>> cells;
+  for (uint32_t i = 0; i < n; ++i) cells[cell(x[i])].push_back(i);
+  const double sigma = 8.0 / (M_PI * h * h * h);
+  auto w = [&](double r) {
+    const double q = r / h;
+    if (q <= 0.5) return sigma * (6 * q * q * (q - 1) + 1);
+    if (q <= 1.0) return sigma * 2 * (1 - q) * (1 - q) * (1 - q);
+    return 0.0;
+  };
+  std::vector<float> cap(rest.vertices.size(), 0.0f);
+  std::vector<double> acc(rest.vertices.size(), 0.0);
+  for (size_t i = 0; i < n; ++i) {
+    const std::array<int64_t, 3> c = cell(x[i]);
+    double sum = 0;
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          auto it = cells.find({c[0] + dx, c[1] + dy, c[2] + dz});
+          if (it == cells.end()) continue;
+          for (uint32_t j : it->second) {
+            const double d0 = x[i][0] - x[j][0], d1 = x[i][1] - x[j][1], d2 = x[i][2] - x[j][2];
+            sum += w(std::sqrt(d0 * d0 + d1 * d1 + d2 * d2));
+          }
+        }
+    const double volume = 1.0 / sum;  // Akinci 2012: the particle's share of the sheet
+    for (int k = 0; k < 3; ++k) acc[samples[i].corner[k]] += double(samples[i].weight[k]) * volume * kg_per_volume;
+  }
+  for (size_t k = 0; k < acc.size(); ++k) cap[k] = float(acc[k]);
+  return cap;
 }
 
 ClothPorous::ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh, float spacing, float rest_density)

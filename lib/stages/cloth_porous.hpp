@@ -31,6 +31,15 @@ double porous_face_count(const Point& a, const Point& b, const Point& c, double 
 // particle of its own sub-triangle (2/3 of the longest median of the face,
 // over n), over the faces at rest.
 
+// Each node's capacity in the seed paper's mode (eq. 1): sum over the
+// porous particles on its faces of w (1 - Phi) V rho0, with V = 1 / sum_q W
+// the particles' Akinci volume at rest (cubic kernel, support h) and
+// `kg_per_volume` = (1 - Phi) rho0.  On a flat sheet that is (1 - Phi) rho0
+// per area times an effective thickness 1 / int W dA (0.714 h): far more than
+// real fabric unless (1 - Phi) is small (method.md eq. 1).
+std::vector<float> paper_capacity(const ClothMesh& rest, const std::vector<PorousSample>& samples, double h,
+                                  double kg_per_volume);
+
 class ClothPorous {
  public:
   // Adds a point set named "porous" to `ns` (linked to itself).
