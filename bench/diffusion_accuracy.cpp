@@ -1,8 +1,8 @@
-// Diffusion speed against accuracy (issue 10): a Gaussian pulse on a flat
-// 61 x 61 sheet (5 mm nodes) with the paper's fast k_d = 0.1 m^2/s, stepped
-// at dt = 2 ms (a coupled scene's step) with n substeps per step, from below
-// the stable count (the maximum principle breaks) to 8x it, until the
-// variance doubles. Prints CSV: substeps, substep / stable bound, wall ms per
+// Diffusion speed against accuracy (issue 10): a Gaussian pulse (sigma0 =
+// 2 cm) on a flat 61 x 61 sheet (5 mm nodes) with a fast k_d = 0.01 m^2/s
+// (500x woven cotton, a tenth of the paper's), stepped at dt = 2 ms (a coupled
+// scene's step) with n substeps per step, from below the stable count to 8x
+// it, until the variance doubles (10 steps). Prints CSV: substeps, substep / stable bound, wall ms per
 // step, sigma^2 error and peak error against the continuum (sigma^2 = sigma0^2
 // + 2 D t, peak x sigma0^2 / sigma^2), the largest saturation seen over the
 // start's peak (> 1: the maximum principle broke), and the ledger's change.
@@ -24,7 +24,7 @@ int main() {
     ContextOptions o;
     Context ctx(o);
     const uint32_t n = 61;
-    const float L = 0.3f, kd = 0.1f, dt = 2e-3f;
+    const float L = 0.3f, kd = 0.01f, dt = 2e-3f;
     const float origin[3] = {0, 0, 0}, u[3] = {L, 0, 0}, v[3] = {0, L, 0};
     const ClothMesh mesh = make_grid_mesh(origin, u, v, n, n);
     std::vector<uint32_t> pins(mesh.vertices.size());
@@ -32,7 +32,7 @@ int main() {
     const std::vector<float> cap = physical_capacity(mesh, 0.3);
     const double a = L / (n - 1), sigma0 = 4 * a, c = L / 2;
     std::printf("substeps,substep_over_bound,ms_per_step,sigma2_error,peak_error,max_over_start,ledger_change\n");
-    for (uint32_t sub : {3u, 4u, 5u, 6u, 8u, 12u, 16u, 24u, 32u, 48u}) {
+    for (uint32_t sub : {1u, 2u, 3u, 4u, 5u, 6u, 8u, 10u, 12u, 16u, 20u, 24u, 32u, 40u}) {
       ClothParams cp;
       Cloth cloth(ctx, mesh, cp, pins);
       cloth.set_quantum(*std::min_element(cap.begin(), cap.end()) / double(1u << 22));

@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Diffusion speed against accuracy (issue 10): runs build/bench/soak_bench_diffusion
-(a Gaussian pulse on a 61 x 61 sheet at 5 mm with the paper's k_d = 0.1 m^2/s,
-dt = 2 ms, n substeps per step) and draws the sigma^2 and peak errors against the
+(a Gaussian pulse on a 61 x 61 sheet at 5 mm with k_d = 0.01 m^2/s, 500x
+woven cotton, dt = 2 ms, n substeps per step) and draws the sigma^2 and peak errors against the
 continuum, and the time per step, against the substep count.
 
   bench/diffusion_accuracy.py [--bench build/bench/soak_bench_diffusion]
@@ -50,7 +50,7 @@ def main():
     ax[0].set_yscale("log")
     ax[0].set_xlabel("substeps per 2 ms step")
     ax[0].set_ylabel("|error| against the continuum, %")
-    ax[0].set_title("Gaussian pulse, k_d 0.1 m^2/s, 5 mm nodes (red: beyond the bound)")
+    ax[0].set_title("Gaussian pulse, k_d 0.01 m^2/s, 5 mm nodes (red: beyond the bound)", fontsize=9)
     ax[0].legend()
     ax[1].plot(n, [float(r["ms_per_step"]) for r in rows], "o-")
     ax[1].set_xscale("log")

@@ -150,20 +150,10 @@ __kernel void ns_density(__global const float4* qpos, __global const uint* qcell
   out[i] = sum;
 }
 
-/* query pos/particle_cell (sorted), table, target pos (sorted) -> counts[i] = neighbours of i
- * (masked: 0 for the i whose range in mask, a list's offsets, is empty). */
-__kernel void ns_count(__global const float4* qpos, __global const uint* qcell, uint n,
-                       __global const uint2* table, __global const float4* tpos, float h2,
-                       __global const uint* mask, uint masked, __global uint* counts) {
-  uint i = get_global_id(0);
-  if (i >= n) return;
-  if (masked && mask[i + 1u] == mask[i]) {
-    counts[i] = 0u;
-    return;
-  }
-  float4 xi = qpos[i];
+/* The neighbours of query i (sorted order) among the targets within h: their count, and
+ * their indices written from list[o] on, in cell-table order. */
+inline uint ns_count_one(float4 xi, __global const uint2* row, __global const float4* tpos, float h2) {
   uint cnt = 0u;
-  __global const uint2* row = table + qcell[i] * 27u;
   for (uint k = 0u; k < 27u; ++k) {
     uint2 r = row[k];
     for (uint j = r.x; j < r.y; ++j) {
@@ -171,20 +161,10 @@ __kernel void ns_count(__global const float4* qpos, __global const uint* qcell, 
       cnt += (d.x * d.x + d.y * d.y + d.z * d.z < h2) ? 1u : 0u;
     }
   }
-  counts[i] = cnt;
+  return cnt;
 }
-
-/* as ns_count, with offsets = exclusive scan of counts -> list[offsets[i] ..) =
- * target indices (sorted) of i's neighbours, in cell-table order. */
-__kernel void ns_fill(__global const float4* qpos, __global const uint* qcell, uint n,
-                      __global const uint2* table, __global const float4* tpos, float h2,
-                      __global const uint* mask, uint masked, __global const uint* offsets, __global uint* list) {
-  uint i = get_global_id(0);
-  if (i >= n) return;
-  if (masked && mask[i + 1u] == mask[i]) return;
-  float4 xi = qpos[i];
-  uint o = offsets[i];
-  __global const uint2* row = table + qcell[i] * 27u;
+inline void ns_fill_one(float4 xi, __global const uint2* row, __global const float4* tpos, float h2, uint o,
+                        __global uint* list) {
   for (uint k = 0u; k < 27u; ++k) {
     uint2 r = row[k];
     for (uint j = r.x; j < r.y; ++j) {
@@ -192,6 +172,42 @@ __kernel void ns_fill(__global const float4* qpos, __global const uint* qcell, u
       if (d.x * d.x + d.y * d.y + d.z * d.z < h2) list[o++] = j;
     }
   }
+}
+
+/* query pos/particle_cell (sorted), table, target pos (sorted) -> counts[i] = neighbours of i. */
+__kernel void ns_count(__global const float4* qpos, __global const uint* qcell, uint n,
+                       __global const uint2* table, __global const float4* tpos, float h2,
+                       __global uint* counts) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  counts[i] = ns_count_one(qpos[i], table + qcell[i] * 27u, tpos, h2);
+}
+
+/* as ns_count, with offsets = exclusive scan of counts -> list[offsets[i] ..) =
+ * target indices (sorted) of i's neighbours, in cell-table order. */
+__kernel void ns_fill(__global const float4* qpos, __global const uint* qcell, uint n,
+                      __global const uint2* table, __global const float4* tpos, float h2,
+                      __global const uint* offsets, __global uint* list) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  ns_fill_one(qpos[i], table + qcell[i] * 27u, tpos, h2, offsets[i], list);
+}
+
+/* ns_count and ns_fill for only the i whose range in mask (another list's offsets) is
+ * non-empty; the others get none. */
+__kernel void ns_count_masked(__global const float4* qpos, __global const uint* qcell, uint n,
+                              __global const uint2* table, __global const float4* tpos, float h2,
+                              __global const uint* mask, __global uint* counts) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  counts[i] = mask[i + 1u] == mask[i] ? 0u : ns_count_one(qpos[i], table + qcell[i] * 27u, tpos, h2);
+}
+__kernel void ns_fill_masked(__global const float4* qpos, __global const uint* qcell, uint n,
+                             __global const uint2* table, __global const float4* tpos, float h2,
+                             __global const uint* mask, __global const uint* offsets, __global uint* list) {
+  uint i = get_global_id(0);
+  if (i >= n || mask[i + 1u] == mask[i]) return;
+  ns_fill_one(qpos[i], table + qcell[i] * 27u, tpos, h2, offsets[i], list);
 }
 
 /* query pos (sorted), offsets (n + 1), list, target pos/mass (sorted) -> out[i],

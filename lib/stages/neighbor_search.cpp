@@ -119,10 +119,10 @@ NeighborSearch::NeighborSearch(Context& ctx, const Grid& grid)
       fill_(ctx, "neighbor_search", "ns_fill"),
       density_list_(ctx, "neighbor_search", "ns_density_list"),
       count_flags_(ctx, "neighbor_search", "ns_count_flags"),
-      spread_(ctx, grid.spread.size(), "ns.spread"),
-      no_mask_(ctx, 1, "ns.no_mask") {
+      count_masked_(ctx, "neighbor_search", "ns_count_masked"),
+      fill_masked_(ctx, "neighbor_search", "ns_fill_masked"),
+      spread_(ctx, grid.spread.size(), "ns.spread") {
   spread_.write(grid_.spread);
-  no_mask_.fill(0u, 1);
 }
 
 size_t NeighborSearch::add_set(const std::string& name) {
@@ -244,9 +244,10 @@ NeighborLists& NeighborSearch::build_lists(size_t qi, size_t ti, const Buffer<cl
   const cl_float h2 = grid_.cell * grid_.cell;
   // counts -> offsets[0..n), total in 64 bits before anything is sized by it
   if (mask && mask->size() < n + 1) fail(SOAK_ERROR_INTERNAL, "neighbour search: list mask shorter than the set + 1");
-  const Buffer<cl_uint>& m = mask ? *mask : no_mask_;
-  const cl_uint masked = mask ? 1u : 0u;
-  count_.args(q.sorted_pos, q.particle_cell, nn, l.table, t.sorted_pos, h2, m, masked, nl.offsets).run(n);
+  if (mask)
+    count_masked_.args(q.sorted_pos, q.particle_cell, nn, l.table, t.sorted_pos, h2, *mask, nl.offsets).run(n);
+  else
+    count_.args(q.sorted_pos, q.particle_cell, nn, l.table, t.sorted_pos, h2, nl.offsets).run(n);
   const uint64_t total = scan_.sum64(nl.offsets, n);
   if (total > 0xFFFFFFFFull)
     fail(SOAK_ERROR_OUT_OF_DEVICE_MEMORY,
@@ -257,7 +258,11 @@ NeighborLists& NeighborSearch::build_lists(size_t qi, size_t ti, const Buffer<cl
     nl.indices = Buffer<cl_uint>(ctx_, nl.total + nl.total / 4 + 1, "ns.list_indices");
   scan_.exclusive(nl.offsets, nl.offsets, n);
   nl.offsets.fill(static_cast<cl_uint>(total), 1, n);
-  fill_.args(q.sorted_pos, q.particle_cell, nn, l.table, t.sorted_pos, h2, m, masked, nl.offsets, nl.indices).run(n);
+  if (mask)
+    fill_masked_.args(q.sorted_pos, q.particle_cell, nn, l.table, t.sorted_pos, h2, *mask, nl.offsets, nl.indices)
+        .run(n);
+  else
+    fill_.args(q.sorted_pos, q.particle_cell, nn, l.table, t.sorted_pos, h2, nl.offsets, nl.indices).run(n);
   return nl;
 }
 

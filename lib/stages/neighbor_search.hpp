@@ -135,12 +135,11 @@ class NeighborSearch {
   Scan scan_;
   RadixSort sort_;
   Kernel keys_, hash_insert_, gather4_, gather1_, gatheru_, scatter1_, heads_, cells_, table_, density_, count_, fill_,
-      density_list_, count_flags_;
+      density_list_, count_flags_, count_masked_, fill_masked_;
   std::vector<PointSet> sets_;
   std::vector<Link> links_;
   Buffer<cl_uint2> flag_partial_;
   Buffer<cl_uint> spread_;
-  Buffer<cl_uint> no_mask_;  // a bound, unread argument of unmasked list builds
 };
 
 }  // namespace soak
