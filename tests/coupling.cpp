@@ -266,6 +266,42 @@ TEST_F(CouplingTest, HammockPinsCarryClothAndWater) {
   EXPECT_EQ(p.totals().removed, 0u);  // no water spilled
 }
 
+// The same hammock, porous and absorbing: the pins carry the dry cloth, the
+// liquid it soaked up (node mass = dry + liquid, in the integrator) and the
+// water still on it; the liquid's share is large enough that leaving it out
+// would miss by far more than the tolerance.
+TEST_F(CouplingTest, AWetHammocksPinsCarryItsLiquidToo) {
+  SceneSpec s = hammock(4.0f, 0);
+  s.blocks[0].min = {-0.09f, -0.09f, 0.2f + 2.2f * 0.004f};
+  s.blocks[0].max = {0.09f, 0.09f, 0.2f + 2.2f * 0.004f + 0.02f};
+  s.cloths[0].k_stretch = 300, s.cloths[0].k_shear = 30;
+  s.cloths[0].air_damping = 10.0f;
+  s.cloths[0].spring_damping = 0.5f;
+  s.cloths[0].porous.on = true;
+  s.cloths[0].porous.thickness = 0.004f;  // 2.4 kg/m^2: 0.22 kg over the sheet at s = 1
+  s.cloths[0].porous.k_d = 1e-4f, s.cloths[0].porous.drift_speed = 0;
+  s.cloths[0].porous.k_a = 20.0f;
+  Pipeline p(ctx(), s);
+  double dry = 0;
+  for (float q : p.cloth(0).masses()) dry += q;
+  double sum = 0, t_sum = 0;
+  const double t_end = 1.0;
+  while (p.time() < t_end) {
+    StepReport r = p.step();
+    if (p.time() > t_end - 0.2) sum += pin_support_z(p) * r.fluid.dt, t_sum += r.fluid.dt;
+  }
+  const double support = sum / t_sum, liquid = p.ledger().report().in_cloth, water = p.fluid()->total_mass();
+  const double weight = (dry + liquid + water) * 9.81;
+  std::printf("wet hammock: dry cloth %.4f kg, liquid in it %.4f kg, water on it %.4f kg: weight %.4f N, pins carry "
+              "%.4f N (%.2f %%); without the liquid %.2f %%\n",
+              dry, liquid, water, weight, support, 100 * (support / weight - 1),
+              100 * (support / ((dry + water) * 9.81) - 1));
+  EXPECT_GT(liquid, 0.1 * (liquid + water)) << "the cloth soaked up a good share";
+  EXPECT_NEAR(support / weight, 1.0, 0.015);
+  EXPECT_EQ(p.totals().removed, 0u);
+  EXPECT_TRUE(p.ledger().report().exact);
+}
+
 // Jets into a sheet pinned on all edges, at increasing speed: no water ends
 // up below the sheet (the porous stages are off: it is a wall).
 TEST_F(CouplingTest, JetsDoNotLeakThroughThePinnedSheet) {
