@@ -374,7 +374,8 @@ int run_scene(const RunOptions& o) {
 
   soak_solver_stats st = stats();
   const double expected = st.mass_initial + st.mass_from_nozzles - st.mass_left_domain;
-  const double drift = expected > 0 ? (st.mass_active - expected) / expected : 0.0;
+  // the fluid's budget in kg, with what the cloths absorbed from it
+  const double drift = expected > 0 ? (st.mass_active + st.mass_absorbed - expected) / expected : 0.0;
   const bool stable = code == 0;
   json stage = json::object();
   for (uint32_t i = 0; i < soak_stage_count(); ++i) stage[soak_stage_name(i)] = st.stage_seconds[i];

@@ -276,7 +276,9 @@ TEST_F(SceneFileTest, EveryShippedSceneMakesASolverThatSteps) {
       EXPECT_GT(stats.boundary_particles, 0u);  // boundaries are sampled for the fluid only
     }
     if (!spec(s).blocks.empty()) {
+      // most of the blocks' lattice is left once the gap along walls and cloths is cut out
       EXPECT_GT(stats.particles_initial, 1000u);
+      EXPECT_GT(double(stats.particles_initial), 0.4 * particle_estimate(spec(s)));
     }
     uint32_t cloths = 0;
     EXPECT_EQ(soak_solver_cloth_count(solver, &cloths), SOAK_OK) << soak_context_last_error(ctx_);

@@ -119,7 +119,7 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
   fluid_->set_clock(&clock_);
   if (open) lifecycle_ = std::make_unique<Lifecycle>(ctx_, *fluid_, scene.emitters, r, m0, d.lo, d.hi);
   totals_.particles_initial = x.size();
-  totals_.mass_initial = double(m0) * double(x.size());
+  totals_.mass_initial = fluid_->total_mass();  // whole quanta x q, as every term of the budget
 }
 
 uint64_t Pipeline::device_bytes() const { return ctx_.device_bytes(); }
@@ -170,10 +170,16 @@ StepReport Pipeline::step() {
     const double dt = rep.fluid.dt;
     cloth_speed_ = rep.cloth_max_speed;
     if (lifecycle_) {
-      if (rep.fluid.leaving_domain > 0) rep.removed = lifecycle_->remove_outside(totals_.mass_left_domain);
+      double removed_mass = 0;  // float masses summed; the budget books the exact quanta instead
+      if (rep.fluid.leaving_domain > 0) rep.removed = lifecycle_->remove_outside(removed_mass);
       rep.emitted = lifecycle_->emit(time_, dt);
-      ledger_.add_from_nozzles(lifecycle_->take_quanta_added());
-      ledger_.add_left_domain(lifecycle_->take_quanta_removed());
+      const uint64_t added = lifecycle_->take_quanta_added(), left = lifecycle_->take_quanta_removed();
+      ledger_.add_from_nozzles(added);
+      ledger_.add_left_domain(left);
+      // the mass budget in kg from the same whole quanta (absorbed particles have
+      // any mass, so float masses no longer sum exactly)
+      totals_.mass_emitted += double(added) * fluid_->quantum();
+      totals_.mass_left_domain += double(left) * fluid_->quantum();
       clock_.lap(kLifecycle);
     }
     // the books close every step, as integers (one device sum per owner)
@@ -188,7 +194,6 @@ StepReport Pipeline::step() {
     if (redos) ++t.retried_steps;
     t.step_redos += redos;
     t.dt_min = t.steps == 1 ? dt : std::min(t.dt_min, dt);
-    if (lifecycle_) t.mass_emitted += double(lifecycle_->mass_per_particle()) * rep.emitted;
     const DfsphStepStats& f = rep.fluid;
     if (!f.density_converged) ++t.unconverged_steps;
     t.density_error_sum += f.density_error;

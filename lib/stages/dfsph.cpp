@@ -593,9 +593,11 @@ double Dfsph::quantum() const {
 uint64_t Dfsph::total_quanta() { return n_ ? scan_.sum64(quanta_, n_) : 0; }
 
 double Dfsph::total_mass() const {
-  double s = 0;
-  for (float m : by_id(m_)) s += m;
-  return s;
+  // whole quanta, summed as integers: the ledger's number in kg (the float
+  // masses round each particle's quanta x q)
+  uint64_t s = 0;
+  for (cl_uint q : by_id(quanta_)) s += q;
+  return double(s) * quantum();
 }
 
 }  // namespace soak

@@ -181,7 +181,7 @@ class Dfsph {
   std::vector<float> densities() const;   // as computed at the start of the last step
   std::vector<float> pressures() const;   // p_i = rho_i (kappa sums of both solves, last step)
   std::vector<float> masses() const;
-  double total_mass() const;              // in the caller's order, in double
+  double total_mass() const;              // whole quanta x quantum(), in double (the ledger's fluid in kg)
 
   // Device state, sorted order (for tests).
   const Buffer<cl_float>& rho() const { return rho_; }
