@@ -51,6 +51,18 @@ class DiffusionTest : public soak_test::SoakTest {
     s.cloth->set_quantum(*std::min_element(s.capacity.begin(), s.capacity.end()) / double(1u << 22));
     return s;
   }
+  // a held grid from the origin along u (nu nodes) and v (nv), 0.3 kg/m^2 of capacity
+  Sheet strip(const float u[3], const float v[3], uint32_t nu, uint32_t nv) {
+    Sheet s;
+    const float o[3] = {0, 0, 0};
+    s.mesh = make_grid_mesh(o, u, v, nu, nv);
+    std::vector<uint32_t> pins(s.mesh.vertices.size());
+    std::iota(pins.begin(), pins.end(), 0u);
+    s.cloth = std::make_unique<Cloth>(ctx(), s.mesh, ClothParams{}, pins);
+    s.capacity = physical_capacity(s.mesh, 0.3);
+    s.cloth->set_quantum(*std::min_element(s.capacity.begin(), s.capacity.end()) / double(1u << 22));
+    return s;
+  }
   static void set_saturation(Sheet& s, const std::vector<double>& sat) {
     std::vector<cl_uint> q(sat.size());
     for (size_t i = 0; i < sat.size(); ++i) q[i] = cl_uint(std::llround(sat[i] * s.capacity[i] / s.cloth->quantum()));
@@ -242,17 +254,8 @@ TEST_F(DiffusionTest, AClosedVerticalStripSettlesToTheExponentialProfile) {
   // of 5 mm nodes; first-order upwind drift: a / ln(1 + U a / D) = 0.2525 m
   const uint32_t rows = 41;
   const float L = 0.2f;
-  Sheet sh;
-  {
-    const float o[3] = {0, 0, 0}, u[3] = {0.01f, 0, 0}, v[3] = {0, 0, -L};
-    sh.mesh = make_grid_mesh(o, u, v, 3, rows);
-    ClothParams cp;
-    std::vector<uint32_t> pins(sh.mesh.vertices.size());
-    std::iota(pins.begin(), pins.end(), 0u);
-    sh.cloth = std::make_unique<Cloth>(ctx(), sh.mesh, cp, pins);
-    sh.capacity = physical_capacity(sh.mesh, 0.3);
-    sh.cloth->set_quantum(*std::min_element(sh.capacity.begin(), sh.capacity.end()) / double(1u << 22));
-  }
+  const float u[3] = {0.01f, 0, 0}, v[3] = {0, 0, -L};
+  Sheet sh = strip(u, v, 3, rows);
   DiffusionParams p;
   p.k_d = 1e-4f, p.drift_speed = 4e-4f;
   Diffusion d(ctx(), *sh.cloth, sh.mesh, sh.capacity, p);
@@ -276,24 +279,15 @@ TEST_F(DiffusionTest, AClosedVerticalStripSettlesToTheExponentialProfile) {
 }
 
 // Horizontal wicking (the cotton test): a 0.4 m strip (81 x 3 nodes
-// at 5 mm, no drift, long enough that its closed end does not matter) whose first column is held at s = 1 (a reservoir,
-// refilled every step) wicks as s = erfc(x / (2 sqrt(D t))): the s = 0.5 front
+// at 5 mm, no drift, long enough that its closed end does not matter) whose
+// first column is held at s = 1 (a reservoir, refilled every step) wicks as s = erfc(x / (2 sqrt(D t))): the s = 0.5 front
 // at 0.954 sqrt(D t), 3.13, 6.26 and 9.90 cm after 60, 240 and 600 s for woven
 // cotton's D = 1.8e-5 m^2/s (the 3.2, 6.3, 10 cm), and goes as t^0.5.
 TEST_F(DiffusionTest, AStripWickingFromAReservoirAdvancesAsTheSquareRootOfTime) {
   const uint32_t cols = 81;
   const float L = 0.4f;
-  Sheet sh;
-  {
-    const float o[3] = {0, 0, 0}, u[3] = {L, 0, 0}, v[3] = {0, 0.01f, 0};
-    sh.mesh = make_grid_mesh(o, u, v, cols, 3);
-    ClothParams cp;
-    std::vector<uint32_t> pins(sh.mesh.vertices.size());
-    std::iota(pins.begin(), pins.end(), 0u);
-    sh.cloth = std::make_unique<Cloth>(ctx(), sh.mesh, cp, pins);
-    sh.capacity = physical_capacity(sh.mesh, 0.3);
-    sh.cloth->set_quantum(*std::min_element(sh.capacity.begin(), sh.capacity.end()) / double(1u << 22));
-  }
+  const float u[3] = {L, 0, 0}, v[3] = {0, 0.01f, 0};
+  Sheet sh = strip(u, v, cols, 3);
   DiffusionParams p;
   p.k_d = 1.8e-5f, p.drift_speed = 0;
   p.gravity[0] = p.gravity[1] = p.gravity[2] = 0;
