@@ -133,7 +133,7 @@ __kernel void absorption_limit(__global const float4* x, __global const float* a
 
 /* fluid x, v, quanta, m, a, take, whole; porous state, lambda_s; fp lists -> pair_q[o]: the
  * quanta pair o moves (whole, decided here once), quanta_i and m_i = quanta_i q after,
- * keep_i (0: absorbed whole), bad_i (1: left between 0 and m_min, a broken bound).  A whole
+ * keep_i (0: absorbed whole), bad[bad_at + i] (1: left between 0 and m_min, a broken bound).  A whole
  * particle not cut by any limiter goes entirely (the rounding remainder one quantum per
  * pair); one that was cut keeps at least m_min. */
 __kernel void absorption_take(__global const float4* x, __global uint* quanta, __global float* m, uint n,
@@ -142,14 +142,14 @@ __kernel void absorption_take(__global const float4* x, __global uint* quanta, _
                               __global const uint* perm_p, __global const float* s_s, __global const float4* flow_s,
                               __global const float* vol_s, __global const float* lambda_s, float h, float c_norm,
                               float s_max, uint side, uint q_min, float quantum, __global uint* pair_q,
-                              __global uint* keep, __global uint* bad) {
+                              __global uint* keep, uint bad_at, __global uint* bad) {
   uint i = get_global_id(0);
   if (i >= n) return;
   uint o0 = fp_off[i], o1 = fp_off[i + 1u];
   uint qi = quanta[i];
   float a = a_in[i];
   keep[i] = 1u;
-  bad[i] = 0u;
+  bad[bad_at + i] = 0u;
   if (a <= 0.0f || take[i] <= 0.0f) {
     for (uint o = o0; o < o1; ++o) pair_q[o] = 0u;
     return;
@@ -192,14 +192,14 @@ __kernel void absorption_take(__global const float4* x, __global uint* quanta, _
   }
   if (sum > qi) {
     for (uint o = o0; o < o1; ++o) pair_q[o] = 0u;
-    bad[i] = 1u;
+    bad[bad_at + i] = 1u;
     return;
   }
   uint left = qi - (uint)sum;
   quanta[i] = left;
   m[i] = left * quantum;
   keep[i] = left > 0u ? 1u : 0u;
-  bad[i] = (left > 0u && left < q_min) ? 1u : 0u;
+  bad[bad_at + i] = (left > 0u && left < q_min) ? 1u : 0u;
 }
 
 /* fluid v, pair_q; fp, pf lists; perm_p -> per porous particle (sampling order): gain[p] =

@@ -103,7 +103,6 @@ Absorption::Absorption(Context& ctx, NeighborSearch& ns, Dfsph& fluid, const Bou
   flow_s_ = Buffer<cl_float4>(ctx, np, "absorption.flow");
   mom_ = Buffer<cl_float4>(ctx, np, "absorption.momentum");
   gain_ = Buffer<cl_uint>(ctx, np, "absorption.gain");
-  node_bad_ = Buffer<cl_uint>(ctx, nodes, "absorption.node_bad");
   no_off_ = Buffer<cl_uint>(ctx, np + 1, "absorption.no_lists");
   no_off_.fill(0u, np + 1);
   no_x_ = Buffer<cl_float4>(ctx, 1, "absorption.no_boundary");
@@ -118,7 +117,7 @@ void Absorption::ensure_fluid(size_t cap, size_t pairs) {
     whole_ = Buffer<cl_uint>(ctx_, cap, "absorption.whole");
     keep_ = Buffer<cl_uint>(ctx_, cap, "absorption.keep");
     dst_ = Buffer<cl_uint>(ctx_, cap, "absorption.dst");
-    fluid_bad_ = Buffer<cl_uint>(ctx_, cap, "absorption.fluid_bad");
+    bad_ = Buffer<cl_uint>(ctx_, cloth_.nodes() + cap, "absorption.bad");  // nodes, then particles
   }
   if (pair_q_.size() < std::max<size_t>(pairs, 1))
     pair_q_ = Buffer<cl_uint>(ctx_, std::max<size_t>(pairs, 1) * 3 / 2, "absorption.pair_quanta");
@@ -167,19 +166,20 @@ AbsorptionStepStats Absorption::step(float dt) {
       .run(np);
   take_
       .args(f.x, f.quanta, f.m, cl_uint(n), a_, take_amount_, whole_, fp.offsets, fp.indices, porous_.positions(),
-            perm, s_s_, flow_s_, vol_s_, lambda_s_, h_, norm, p_.s_max, side, q_min_, q, pair_q_, keep_, fluid_bad_)
+            perm, s_s_, flow_s_, vol_s_, lambda_s_, h_, norm, p_.s_max, side, q_min_, q, pair_q_, keep_,
+            cl_uint(nodes), bad_)
       .run(n);
   gain_k_.args(f.v, pair_q_, fp.offsets, fp.indices, pf.offsets, pf.indices, perm, cl_uint(np), q, gain_, mom_).run(np);
-  const uint64_t before = cloth_.total_liquid_quanta();
   nodes_
       .args(gain_, mom_, wq_, porous_.corners(), porous_.map_offsets_buffer(), porous_.map_particles_buffer(),
             porous_.map_weights_buffer(), cl_uint(nodes), nq, cloth_.velocity_buffer(), cloth_.solid_mass(),
-            cloth_.liquid_mass_buffer(), cloth_.pinned_buffer(), q_max_, q, node_bad_)
+            cloth_.liquid_mass_buffer(), cloth_.pinned_buffer(), q_max_, q, bad_)
       .run(nodes);
   cloth_.liquid_changed();
-  st.quanta = cloth_.total_liquid_quanta() - before;
-  // the bounds, then the particles absorbed whole leave through the registry
-  const uint64_t bad = scan_.sum64(node_bad_, nodes) + scan_.sum64(fluid_bad_, n);
+  // three small readbacks: what moved, the bounds (nodes then particles in one
+  // array), the particles kept; those absorbed whole leave through the registry
+  st.quanta = scan_.sum64(gain_, np);
+  const uint64_t bad = scan_.sum64(bad_, nodes + n);
   if (bad)
     fail(SOAK_ERROR_INTERNAL, "porous: absorption broke a bound (a node beyond s*_max or a particle below m_min) at " +
                                   std::to_string(bad) + " places; " + fluid_.setting());

@@ -61,8 +61,8 @@ class Absorption {
              const AbsorptionParams& p);
 
   // After the fluid advected and the porous particles were interpolated
-  // (the step's lists are still those of its start).  Two readbacks: the
-  // particles kept and the bounds.
+  // (the step's lists are still those of its start).  Three small
+  // readbacks: what moved, the bounds and the particles kept.
   AbsorptionStepStats step(float dt);
 
   // The largest saturation any pair can target: s_max + (s_max - 1).
@@ -92,9 +92,9 @@ class Absorption {
   Buffer<cl_uint2> wq_;
   Buffer<cl_float> s_s_, room_s_, vol_s_, lambda_s_;
   Buffer<cl_float4> flow_s_, mom_;
-  Buffer<cl_uint> gain_, node_bad_;
+  Buffer<cl_uint> gain_;
   Buffer<cl_float> a_, take_amount_;
-  Buffer<cl_uint> whole_, keep_, dst_, fluid_bad_, pair_q_;
+  Buffer<cl_uint> whole_, keep_, dst_, bad_, pair_q_;
   Buffer<cl_uint> no_off_;
   Buffer<cl_float4> no_x_;
   Buffer<cl_float> no_psi_;
