@@ -181,7 +181,10 @@ __kernel void absorption_take(__global const float4* x, __global uint* quanta, _
     sum = qi - left;
   } else if (sum <= qi && qi - sum < q_min && sum > 0u) {
     /* keep m_min: scale every pair down in integers (each only shrinks) */
-    ulong allowed = qi > q_min ? qi - q_min : 0u;
+    /* every particle holds at least q_min (what absorption leaves, and more at the start); a
+     * broken invariant wraps here and is caught below as a broken bound (no select: oclgrind
+     * lacks the saturating subtraction clang would make of one) */
+    ulong allowed = (ulong)qi - (ulong)q_min;
     ulong s2 = 0;
     for (uint o = o0; o < o1; ++o) {
       uint qo = (uint)(((ulong)pair_q[o] * allowed) / sum);

@@ -232,6 +232,42 @@ TEST_F(NeighborSearchTest, TwoPointSetsAgainstEachOther) {
   expect_matches_reference(wall, fluid, d, user_lists(ns, b, f));
 }
 
+// A masked build (the porous particles' walls, stages/absorption): the query
+// particles whose range in the mask (another list's offsets) is empty get no
+// neighbours, the others exactly those of the unmasked build.
+TEST_F(NeighborSearchTest, AMaskedBuildListsOnlyTheMaskedIn) {
+  Domain d = {{0, 0, 0}, {1, 1, 1}, 0.08f};
+  auto fluid = uniform(800, 0.1f, 0.6f, 5), wall = uniform(600, 0.1f, 0.6f, 6);
+  NeighborSearch ns(ctx(), make_grid(d.lo, d.hi, d.h));
+  size_t f = ns.add_set("fluid"), b = ns.add_set("boundary");
+  ns.link(f, b);
+  Buffer<cl_float4> fp = upload(ctx(), fluid), bp = upload(ctx(), wall);
+  ns.update(b, bp, wall.size());
+  ns.update(f, fp, fluid.size());
+  const Sets all = user_lists(ns, f, b);
+  // mask: every third sorted query particle in
+  std::vector<cl_uint> m(fluid.size() + 1, 0);
+  for (size_t i = 0; i < fluid.size(); ++i) m[i + 1] = m[i] + (i % 3 == 0 ? 1u : 0u);
+  Buffer<cl_uint> mask(ctx(), m.size(), "test.mask");
+  mask.write(m);
+  NeighborLists& l = ns.build_lists(f, b, &mask);
+  std::vector<cl_uint> off = l.offsets.to_vector(fluid.size() + 1), idx = l.indices.to_vector(l.total);
+  std::vector<cl_uint> qperm = ns.set(f).perm.to_vector(fluid.size()), tperm = ns.set(b).perm.to_vector(wall.size());
+  size_t in = 0;
+  for (size_t i = 0; i < fluid.size(); ++i) {
+    std::vector<uint32_t> got;
+    for (cl_uint o = off[i]; o < off[i + 1]; ++o) got.push_back(tperm[idx[o]]);
+    std::sort(got.begin(), got.end());
+    if (i % 3 == 0) {
+      EXPECT_EQ(got, all[qperm[i]]) << "sorted " << i;
+      in += !got.empty();
+    } else {
+      EXPECT_TRUE(got.empty()) << "sorted " << i;
+    }
+  }
+  EXPECT_GT(in, 50u);
+}
+
 TEST_F(NeighborSearchTest, EmptyTargetSetGivesNoNeighbours) {
   NeighborSearch ns(ctx(), make_grid(kUnit.lo, kUnit.hi, kUnit.h));
   size_t f = ns.add_set("fluid"), b = ns.add_set("empty");
