@@ -48,12 +48,12 @@ double norm(const V3& v) { return std::sqrt(v.x * v.x + v.y * v.y + v.z * v.z); 
 // Fluid block above a horizontal porous cloth of side `side` at z = 0.2
 // (pinned on all edges, 5 kg/m^2: above the coupling's stable ratio).
 SceneSpec wet_scene(const Vec3f& lo, const Vec3f& hi, float gravity, float k_a, uint32_t nodes = 21,
-                    float side = 0.1f) {
+                    float side = 0.1f, float r = kR) {
   SceneSpec s;
   s.has_fluid = true;
   s.gravity = {0, 0, gravity};
   s.dt = 1e-3f;
-  s.fluid.radius = kR;
+  s.fluid.radius = r;
   BlockSpec b;
   b.min = lo, b.max = hi;
   b.label = "fluid.blocks[0]";
@@ -91,28 +91,32 @@ std::map<uint32_t, double> masses_by_id(const Dfsph& f) {
 // a particle one fluid spacing (2r) over a flat sheet sum to 1: the plane
 // integrals of the norm, checked against the sum over a sampled sheet.
 TEST_F(AbsorptionTest, TheWeightsOfAParticleOverAFlatSheetSumToOne) {
-  const double h = 4 * kR, c = absorption_norm(h, 2 * kR);
-  const float o[3] = {-0.05f, -0.05f, 0}, u[3] = {0.1f, 0, 0}, v[3] = {0, 0.1f, 0};
-  const ClothMesh mesh = make_grid_mesh(o, u, v, 21, 21);
-  const std::vector<PorousSample> ps = sample_porous(mesh, kPorousSpacing * kR);
-  std::vector<Point> x;
-  for (const PorousSample& s : ps) {
-    Point p{0, 0, 0};
-    for (int k = 0; k < 3; ++k)
-      for (int a = 0; a < 3; ++a) p[a] += s.weight[k] * mesh.vertices[s.corner[k]][a];
-    x.push_back(p);
-  }
-  for (double height : {2.0, 1.5, 2.5}) {
-    double sum = 0;
-    const Point probe{0.0013f, -0.0021f, float(height * kR)};
-    for (const Point& p : x) {
-      double ws = 0;
-      for (const Point& q : x) ws += cubic_w(norm(sub(p, q)), h);
-      sum += lap(norm(sub(probe, p)), h) / ws / c;
+  for (float r : {kR, 0.0025f}) {  // two sizes: the norm is a ratio of plane integrals, whatever the spacing
+    const double h = 4 * r, c = absorption_norm(h, 2 * r);
+    const float o[3] = {-0.05f, -0.05f, 0}, u[3] = {0.1f, 0, 0}, v[3] = {0, 0.1f, 0};
+    const ClothMesh mesh = make_grid_mesh(o, u, v, 21, 21);
+    const std::vector<PorousSample> ps = sample_porous(mesh, kPorousSpacing * r);
+    std::vector<Point> x;
+    for (const PorousSample& s : ps) {
+      Point p{0, 0, 0};
+      for (int k = 0; k < 3; ++k)
+        for (int a = 0; a < 3; ++a) p[a] += s.weight[k] * mesh.vertices[s.corner[k]][a];
+      x.push_back(p);
     }
-    std::printf("sum of omega at %.1f r over the sheet: %.4f\n", height, sum);
-    if (height == 2.0) {
-      EXPECT_NEAR(sum, 1.0, 0.02);
+    for (double height : {2.0, 1.5, 2.5}) {
+      double sum = 0;
+      const Point probe{0.0013f, -0.0021f, float(height * r)};
+      for (const Point& p : x) {
+        if (norm(sub(probe, p)) >= h) continue;
+        double ws = 0;
+        for (const Point& q : x) ws += cubic_w(norm(sub(p, q)), h);
+        sum += lap(norm(sub(probe, p)), h) / ws / c;
+      }
+      std::printf("r = %.1f mm: sum of omega at %.1f r over the sheet: %.4f (plane integrals %.4f)\n", 1e3 * r, height,
+                  sum, absorption_norm(h, height * r) / c);
+      if (height == 2.0) {  // measured 0.9994 (4 mm), 1.0147 (2.5 mm): the sampled lattice
+        EXPECT_NEAR(sum, 1.0, 0.045);
+      }
     }
   }
 }
@@ -202,8 +206,8 @@ namespace {
 // A single particle 2.2 r over a thick (large capacity, so s stays ~0)
 // sheet, zero gravity: its mass until time `until`, sampled every `every` s.
 std::vector<double> resting_particle(Context& ctx, float dt, double until, double every, double* a0 = nullptr,
-                                     uint64_t* removed = nullptr) {
-  SceneSpec s = wet_scene({-kR, -kR, 0.2f + 2.2f * kR - kR}, {kR, kR, 0.2f + 2.2f * kR + kR}, 0, 10.0f);
+                                     uint64_t* removed = nullptr, float r = kR) {
+  SceneSpec s = wet_scene({-r, -r, 0.2f + 2.2f * r - r}, {r, r, 0.2f + 2.2f * r + r}, 0, 10.0f, 21, 0.1f, r);
   s.dt = dt;
   s.cloths[0].porous.thickness = 0.5f;  // 300 kg/m^2: the particle fills ~1% of what it touches
   Pipeline p(ctx, s);
@@ -227,23 +231,28 @@ std::vector<double> resting_particle(Context& ctx, float dt, double until, doubl
 // exp(-k_a a t), a the particle's weight sum times its target (1: the side
 // the fluid comes from, the paper's), within 2 %; dt and dt/2 agree within 1 %.
 TEST_F(AbsorptionTest, ARestingParticleLosesMassAtTheRateKaPredictsWhateverTheStep) {
-  double a0 = 0;
-  const std::vector<double> m = resting_particle(ctx(), 1e-3f, 0.1, 0.02, &a0);
-  const std::vector<double> half = resting_particle(ctx(), 5e-4f, 0.1, 0.02);
-  ASSERT_EQ(m.size(), half.size());
-  std::printf("a0 = %.4f\n", a0);
-  EXPECT_GT(a0, 0.2);
-  double worst = 0, worst_dt = 0;
-  for (size_t k = 1; k < m.size(); ++k) {
-    const double t = 0.02 * k, expect = m[0] * std::exp(-10.0 * a0 * t);
-    if (m[k] < 0.3 * m[0]) break;  // near m_min it goes whole
-    worst = std::max(worst, std::fabs(m[k] / expect - 1));
-    worst_dt = std::max(worst_dt, std::fabs(half[k] / m[k] - 1));
-    std::printf("t = %.2f s: m/m0 = %.5f (closed form %.5f), dt/2 %.5f\n", t, m[k] / m[0], expect / m[0],
-                half[k] / m[0]);
+  for (float r : {kR, 0.0025f}) {  // two sizes
+    double a0 = 0;
+    const std::vector<double> m = resting_particle(ctx(), 1e-3f, 0.1, 0.02, &a0, nullptr, r);
+    const std::vector<double> half = resting_particle(ctx(), 5e-4f, 0.1, 0.02, nullptr, nullptr, r);
+    ASSERT_EQ(m.size(), half.size());
+    // a0 against the continuum: the plane integrals at the particle's 2.2 r over those at 2 r
+    const double h = 4.0 * r, plane = absorption_norm(h, 2.2 * r) / absorption_norm(h, 2.0 * r);
+    std::printf("r = %.1f mm: a0 = %.4f (plane integrals %.4f, %+.2f %%)\n", 1e3 * r, a0, plane,
+                100 * (a0 / plane - 1));
+    EXPECT_NEAR(a0, plane, 0.08 * plane);  // measured -1.2 % (4 mm), -2.7 % (2.5 mm): the sampled lattice
+    double worst = 0, worst_dt = 0;
+    for (size_t k = 1; k < m.size(); ++k) {
+      const double t = 0.02 * k, expect = m[0] * std::exp(-10.0 * a0 * t);
+      if (m[k] < 0.3 * m[0]) break;  // near m_min it goes whole
+      worst = std::max(worst, std::fabs(m[k] / expect - 1));
+      worst_dt = std::max(worst_dt, std::fabs(half[k] / m[k] - 1));
+      std::printf("t = %.2f s: m/m0 = %.5f (closed form %.5f), dt/2 %.5f\n", t, m[k] / m[0], expect / m[0],
+                  half[k] / m[0]);
+    }
+    EXPECT_LT(worst, 0.02);
+    EXPECT_LT(worst_dt, 0.01);
   }
-  EXPECT_LT(worst, 0.02);
-  EXPECT_LT(worst_dt, 0.01);
 }
 
 // Below m_min the particle goes whole, through the registry's compaction;
