@@ -298,6 +298,29 @@ TEST_F(AbsorptionTest, TheTargetIsOneAgainstTheFlowOnThePapersSideAndBeyondOnThe
   EXPECT_LE(inflow, 1.36 + 1e-4);
 }
 
+// The pore-flow direction (eqs. 5-6): under a pool resting on a horizontal
+// sheet, away from the fluid (down through the cloth) at every porous
+// particle that has fluid near; beside and below it gravity alone, down too.
+TEST_F(AbsorptionTest, ThePoreFlowPointsAwayFromThePoolThroughTheCloth) {
+  SceneSpec s = wet_scene({-0.016f, -0.016f, 0.2f + 2.2f * kR}, {0.016f, 0.016f, 0.2f + 2.2f * kR + 0.016f}, -9.81f,
+                          10.0f);
+  Pipeline p(ctx(), s);
+  for (int k = 0; k < 5; ++k) p.step();
+  const std::vector<Point> v = p.absorption()->flow_directions();
+  std::vector<cl_float4> x4 = p.porous()->positions().to_vector(v.size());
+  double worst = 1;
+  size_t under = 0;
+  for (size_t k = 0; k < v.size(); ++k) {
+    if (std::fabs(x4[k].s[0]) > 0.012f || std::fabs(x4[k].s[1]) > 0.012f) continue;  // well under the pool
+    const double len = std::sqrt(double(v[k][0]) * v[k][0] + double(v[k][1]) * v[k][1] + double(v[k][2]) * v[k][2]);
+    worst = std::min(worst, -v[k][2] / len);
+    ++under;
+  }
+  std::printf("%zu porous particles under the pool: flow . (-z) >= %.4f\n", under, worst);
+  EXPECT_GT(under, 20u);
+  EXPECT_GT(worst, 0.9985);  // measured 0.9995
+}
+
 // Momentum through absorption: water thrown at a free cloth in zero gravity;
 // each absorption pass moves momentum from the fluid into the nodes with the
 // liquid (perfectly inelastic): the total changes only by float32 rounding.

@@ -67,8 +67,6 @@ class Absorption {
 
   // The largest saturation any pair can target: s_max + (s_max - 1).
   float s_star_max() const { return 2.0f * p_.s_max - 1.0f; }
-  double norm() const { return c_norm_; }
-  const AbsorptionParams& params() const { return p_; }
   // The last step's porous state (sampling order; readbacks, for tests):
   // each particle's fullest node's saturation, and its flow direction.
   std::vector<float> saturations() const;

@@ -41,7 +41,6 @@ class Lifecycle {
   // mass_removed.
   uint32_t remove_outside(double& mass_removed);
 
-  double mass_per_particle() const { return m0_; }
   // Quanta (Dfsph::quantum) the nozzles added and the outflow removed since
   // the last call, exactly, for the liquid ledger; each call zeroes its count.
   uint64_t take_quanta_added() { return std::exchange(quanta_added_, 0); }
