@@ -241,7 +241,7 @@ __kernel void absorption_gain(__global const float4* v, __global const uint* pai
 __kernel void absorption_nodes(__global const uint* gain, __global const float4* mom, __global const uint2* wq,
                                __global const uint4* corner, __global const uint* off, __global const uint* part,
                                __global const float* w, uint nodes, __global uint* node_q, __global float4* node_v,
-                               __global const float* m_solid, __global const float* m_liquid,
+                               __global const float* m_solid,
                                __global const uint* pinned, __global const uint* q_max, float quantum,
                                __global uint* bad) {
   uint n = get_global_id(0);
@@ -265,9 +265,10 @@ __kernel void absorption_nodes(__global const uint* gain, __global const float4*
   if (dq == 0u && pm.x == 0.0f && pm.y == 0.0f && pm.z == 0.0f) return;
   node_q[n] = (uint)min(after, (ulong)0xFFFFFFFFul);
   if (pinned[n]) return; /* a pin takes the momentum */
-  float m_old = m_solid[n] + m_liquid[n];
+  /* as v + (momentum - dm v) / m_new: one rounding of v, not five of m v */
   float m_new = m_solid[n] + (float)after * quantum;
-  float4 vn = (m_old * node_v[n] + pm) / m_new;
+  float4 v0 = node_v[n];
+  float4 vn = v0 + (pm - ((float)dq * quantum) * v0) / m_new;
   vn.w = 0.0f;
   node_v[n] = vn;
 }

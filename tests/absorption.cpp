@@ -323,52 +323,148 @@ TEST_F(AbsorptionTest, ThePoreFlowPointsAwayFromThePoolThroughTheCloth) {
 
 // Momentum through absorption: water thrown at a free cloth in zero gravity;
 // each absorption pass moves momentum from the fluid into the nodes with the
-// liquid (perfectly inelastic): the total changes only by float32 rounding.
+// liquid (perfectly inelastic): the total changes only by float32 rounding,
+// well below the issue's 1e-5 of what a pass moves.  Two sizes.
 TEST_F(AbsorptionTest, AbsorbedLiquidCarriesItsMomentumIntoTheCloth) {
-  SceneSpec s = wet_scene({-0.016f, -0.016f, 0.2f + 3 * kR}, {0.016f, 0.016f, 0.2f + 3 * kR + 0.016f}, 0, 10.0f);
-  s.blocks[0].velocity = {0.1f, 0.05f, -0.4f};
-  s.cloths[0].pin_preset = 0;  // free
-  Pipeline p(ctx(), s);
-  auto momentum = [&](V3& fluid, V3& cloth) {
-    const std::vector<float> mf = p.fluid()->masses();
-    const std::vector<Point> vf = p.fluid()->velocities();
-    fluid = {0, 0, 0};
-    for (size_t i = 0; i < mf.size(); ++i)
-      fluid.x += double(mf[i]) * vf[i][0], fluid.y += double(mf[i]) * vf[i][1], fluid.z += double(mf[i]) * vf[i][2];
-    const std::vector<float> mc = p.cloth(0).masses();
-    const std::vector<Point> vc = p.cloth(0).velocities();
-    cloth = {0, 0, 0};
-    for (size_t i = 0; i < mc.size(); ++i)
-      cloth.x += double(mc[i]) * vc[i][0], cloth.y += double(mc[i]) * vc[i][1], cloth.z += double(mc[i]) * vc[i][2];
-  };
-  double worst = 0, worst_total = 0, moved_sum = 0;
-  int passes = 0;
-  for (int k = 0; k < 40; ++k) {
-    p.step();
-    V3 f0, c0, f1, c1;
-    momentum(f0, c0);
-    const AbsorptionStepStats st = p.absorption_stage()->step(float(p.fluid()->dt()));
-    momentum(f1, c1);
-    if (st.quanta == 0) continue;
-    const V3 moved{f0.x - f1.x, f0.y - f1.y, f0.z - f1.z};
-    const V3 change{f1.x + c1.x - f0.x - c0.x, f1.y + c1.y - f0.y - c0.y, f1.z + c1.z - f0.z - c0.z};
-    worst = std::max(worst, norm(change) / norm(moved));
-    const V3 total{f0.x + c0.x, f0.y + c0.y, f0.z + c0.z};
-    worst_total = std::max(worst_total, norm(change) / norm(total));
-    moved_sum += norm(moved);
-    ++passes;
+  for (float r : {kR, 0.0025f}) {
+    const float w = 4 * r, z = 0.2f + 3 * r;
+    SceneSpec s = wet_scene({-w, -w, z}, {w, w, z + w}, 0, 10.0f, 21, 0.1f, r);
+    s.blocks[0].velocity = {0.1f, 0.05f, -0.4f};
+    s.cloths[0].pin_preset = 0;  // free
+    Pipeline p(ctx(), s);
+    // the masses exact, from the ledger's whole quanta: the float masses' own
+    // rounding (~3e-8 of a particle's momentum) is larger than what is measured
+    const double q = p.fluid()->quantum();
+    const std::vector<float> dry = p.cloth(0).solid_mass().to_vector(p.cloth(0).nodes());
+    auto momentum = [&](V3& fluid, V3& cloth) {
+      const std::vector<cl_uint> qf = p.fluid()->quanta_by_id();
+      const std::vector<Point> vf = p.fluid()->velocities();
+      fluid = {0, 0, 0};
+      for (size_t i = 0; i < qf.size(); ++i) {
+        const double m = double(qf[i]) * q;
+        fluid.x += m * vf[i][0], fluid.y += m * vf[i][1], fluid.z += m * vf[i][2];
+      }
+      const std::vector<cl_uint> qc = p.cloth(0).liquid_quanta().to_vector(p.cloth(0).nodes());
+      const std::vector<Point> vc = p.cloth(0).velocities();
+      cloth = {0, 0, 0};
+      for (size_t i = 0; i < qc.size(); ++i) {
+        const double m = double(dry[i]) + double(qc[i]) * q;
+        cloth.x += m * vc[i][0], cloth.y += m * vc[i][1], cloth.z += m * vc[i][2];
+      }
+    };
+    double worst = 0, worst_total = 0, moved_sum = 0;
+    int passes = 0;
+    for (int k = 0; k < 40; ++k) {
+      p.step();
+      V3 f0, c0, f1, c1;
+      momentum(f0, c0);
+      const AbsorptionStepStats st = p.absorption_stage()->step(float(p.fluid()->dt()));
+      momentum(f1, c1);
+      if (st.quanta == 0) continue;
+      const V3 moved{f0.x - f1.x, f0.y - f1.y, f0.z - f1.z};
+      const V3 change{f1.x + c1.x - f0.x - c0.x, f1.y + c1.y - f0.y - c0.y, f1.z + c1.z - f0.z - c0.z};
+      worst = std::max(worst, norm(change) / norm(moved));
+      const V3 total{f0.x + c0.x, f0.y + c0.y, f0.z + c0.z};
+      worst_total = std::max(worst_total, norm(change) / norm(total));
+      moved_sum += norm(moved);
+      ++passes;
+    }
+    std::printf("r = %.1f mm: %d absorption passes moved %.3g kg m/s in all; worst change of the total %.3g of what "
+                "a pass moved, %.3g of the total\n",
+                1e3 * r, passes, moved_sum, worst, worst_total);
+    EXPECT_GT(passes, 10);
+    // what is left is the rounding of the absorbing nodes' new velocities
+    // (v + dv: half an ulp of v): measured 2.95e-6 (4 mm) and 2.6e-6 (2.5 mm)
+    // of what a pass moved, ~3e-9 of the total
+    EXPECT_LT(worst, 1e-5);
+    EXPECT_LT(worst_total, 3e-8);
+    p.step();  // the extra passes moved liquid between owners: the books still close
+    EXPECT_TRUE(p.ledger().report().exact);
   }
-  std::printf("%d absorption passes moved %.3g kg m/s in all; worst total change %.3g of what moved, %.3g of the "
-              "total\n",
-              passes, moved_sum, worst, worst_total);
-  EXPECT_GT(passes, 10);
-  // what is left is the float32 rounding of the absorbing nodes' new velocities
-  // (~6e-8 of their momentum, while a pass moves ~1e-3 of it): measured 1.9e-4
-  // of what moved and ~1e-8 of the total
-  EXPECT_LT(worst, 6e-4);
-  EXPECT_LT(worst_total, 3e-7);
-  p.step();  // the extra passes moved liquid between owners: the books still close
-  EXPECT_TRUE(p.ledger().report().exact);
+}
+
+// Wet weight, absorbed: a ribbon of two 11-node chains (5 cm apart, 5 cm
+// rows, top row pinned, springs only along the columns and the rungs) hangs
+// still; a layer of water one particle thick resting against it is absorbed
+// in the first steps and diffused evenly (eta_d = 0).  Its columns stretch by
+// the static solution, sum over the 10 levels of the weight below / (2 k),
+// dry and wet, and since every node's mass grows by the same factor
+// 1 + M_liquid / M_dry (about 2: the felt's areal density is the layer's),
+// the stretch grows by it.  The 11-node chain of the issue has no triangles
+// to sample porous particles on; the ribbon is two of them joined by rungs.
+// Two sizes: r = 4 and 3 mm (the layer, and so the felt, 8 and 6 kg/m^2).
+TEST_F(AbsorptionTest, ARibbonSagsByItsAbsorbedWeight) {
+  const int rows = 11;
+  const double k = 100, g = 9.81;
+  for (float r : {kR, 0.003f}) {
+    auto ribbon = [&](bool wet) {
+      SceneSpec s;
+      s.gravity = {0, 0, -float(g)};
+      s.dt = 2e-3f;
+      s.fluid.radius = r;
+      ClothSpec c;
+      c.integrator = 0;
+      c.origin = {0, -0.025f, 0.1f};
+      c.u = {0, 0.05f, 0};
+      c.v = {0, 0, 0.5f};
+      c.nu = 2, c.nv = rows;
+      c.areal_density = 7.5f * r / kR;  // about the layer's 2 r rho0
+      c.k_stretch = float(k), c.k_shear = 0, c.k_bend = 0;  // columns and rungs: linear under a vertical load
+      c.air_damping = 4.0f;  // e^-24 of the motion is left after 6 s
+      c.substeps = 10;
+      c.pin_preset = 3;  // the top row
+      c.label = "cloths[0]";
+      c.porous.on = true;
+      c.porous.thickness = 0.01f, c.porous.pore_fraction = 0.9f;  // 9 kg/m^2 of room
+      c.porous.k_d = 0.02f, c.porous.drift_speed = 0;  // spreads over the ribbon within a second
+      c.porous.k_a = 1e4f;  // taken whole in the first steps, before it can run down
+      s.cloths.push_back(c);
+      if (wet) {
+        s.has_fluid = true;
+        BlockSpec b;
+        b.min = {1.3f * r, -0.024f, 0.1f + r};  // one layer at x = 2.3 r, beyond the seeding gap of 2.2 r
+        b.max = {3.3f * r, 0.024f, 0.6f - r};
+        b.label = "fluid.blocks[0]";
+        s.blocks.push_back(b);
+      }
+      return s;
+    };
+    // node (row j from the bottom, column c) is 2 j + c
+    auto static_stretch = [&](const std::vector<double>& m) {
+      double sum = 0, below = 0;
+      for (int j = 0; j < rows - 1; ++j) below += g * (m[2 * j] + m[2 * j + 1]), sum += below;
+      return sum / (2 * k);
+    };
+    double stretch[2] = {0, 0}, expect[2] = {0, 0}, dry_mass = 0, liquid_mass = 0, worst_even = 0;
+    for (int wet = 0; wet < 2; ++wet) {
+      Pipeline p(ctx(), ribbon(wet));
+      const std::vector<float> dry = p.cloth(0).solid_mass().to_vector(p.cloth(0).nodes());
+      while (p.time() < 6.0) p.step();
+      const std::vector<Point> x = p.cloth(0).positions();
+      stretch[wet] = 0.5 * ((0.1 - x[0][2]) + (0.1 - x[1][2]));  // the bottom row's mean
+      const std::vector<float> liquid = p.cloth(0).liquid_mass();
+      std::vector<double> m(dry.size());
+      for (size_t i = 0; i < dry.size(); ++i) m[i] = double(dry[i]) + liquid[i];
+      expect[wet] = static_stretch(m);
+      if (!wet) continue;
+      ASSERT_EQ(p.fluid()->count(), 0u) << "every particle absorbed";
+      EXPECT_TRUE(p.ledger().report().exact);
+      for (size_t i = 0; i < dry.size(); ++i) dry_mass += dry[i], liquid_mass += liquid[i];
+      for (size_t i = 0; i < dry.size(); ++i)
+        worst_even = std::max(worst_even, std::fabs(liquid[i] / dry[i] / (liquid_mass / dry_mass) - 1));
+    }
+    const double factor = 1 + liquid_mass / dry_mass;
+    std::printf("r = %.0f mm ribbon: dry %.4f kg, absorbed %.4f kg (liquid / dry even within %.2g); stretch dry %.3f "
+                "mm (static %+.3f %%), wet %.3f mm (static %+.3f %%): x %.5f against x %.5f (%+.4f %%)\n",
+                1e3 * r, dry_mass, liquid_mass, worst_even, 1e3 * stretch[0], 100 * (stretch[0] / expect[0] - 1),
+                1e3 * stretch[1], 100 * (stretch[1] / expect[1] - 1), stretch[1] / stretch[0], factor,
+                100 * (stretch[1] / stretch[0] / factor - 1));
+    EXPECT_GT(liquid_mass, 0.9 * dry_mass);
+    EXPECT_LT(worst_even, 1e-3);
+    // measured on pocl: static within 1e-5 dry and wet, the factor within 4.0e-5 (4 mm) and 2.6e-5 (3 mm)
+    for (int wet = 0; wet < 2; ++wet) EXPECT_NEAR(stretch[wet], expect[wet], 5e-5 * expect[wet]);
+    EXPECT_NEAR(stretch[1] / stretch[0], factor, 1.2e-4 * factor);
+  }
 }
 
 namespace {

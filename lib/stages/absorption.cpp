@@ -173,7 +173,7 @@ AbsorptionStepStats Absorption::step(float dt) {
   nodes_
       .args(gain_, mom_, wq_, porous_.corners(), porous_.map_offsets_buffer(), porous_.map_particles_buffer(),
             porous_.map_weights_buffer(), cl_uint(nodes), nq, cloth_.velocity_buffer(), cloth_.solid_mass(),
-            cloth_.liquid_mass_buffer(), cloth_.pinned_buffer(), q_max_, q, bad_)
+            cloth_.pinned_buffer(), q_max_, q, bad_)
       .run(nodes);
   cloth_.liquid_changed();
   // three small readbacks: what moved, the bounds (nodes then particles in one

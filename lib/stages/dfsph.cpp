@@ -505,6 +505,8 @@ std::vector<uint32_t> Dfsph::ids() const {
 
 std::vector<float> Dfsph::masses() const { return by_id(m_); }
 
+std::vector<cl_uint> Dfsph::quanta_by_id() const { return by_id(quanta_); }
+
 void Dfsph::mark_start() {
   attrs_.mark(n_);
   start_ = {n_, steps_, unconverged_streak_, next_id_, last_max_speed_, speed_limit_, dt_, true};

@@ -145,6 +145,7 @@ class Dfsph {
   static constexpr cl_uint kRestQuanta = 1u << 24;
   double quantum() const;           // kg
   uint64_t total_quanta();          // of the active particles (one device sum)
+  std::vector<cl_uint> quanta_by_id() const;  // each particle's whole quanta, user order
   // Checkpoint section format of save()/load().
   static constexpr uint32_t kSectionVersion = 2;
   void set_count(size_t n);
