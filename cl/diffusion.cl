@@ -26,27 +26,38 @@ __kernel void diffusion_flux(__global const uint2* ends, __global const float* w
   flux[e] = k;
 }
 
-/* off/node_edge (node i's edges), ends, flux, quanta -> lambda_i = floor(2^24 min(1, Q_i / O_i)),
- * O_i = what i gives over all its edges: the fixed-point share of each outgoing flux i pays. */
+/* off/node_edge (node i's edges), ends, flux, quanta, q_max -> lambda_i = floor(2^24 min(1, Q_i / O_i)),
+ * O_i = what i gives over all its edges: the fixed-point share of each outgoing flux i pays;
+ * lambda_in_i = floor(2^24 min(1, R_i / I_i)), R_i = q_max_i - Q_i its room below s*_max and I_i
+ * what its edges would bring: the share of each incoming flux i accepts. */
 __kernel void diffusion_limit(__global const uint* off, __global const uint* node_edge, __global const uint2* ends,
-                              __global const long* flux, __global const uint* quanta, uint n, __global uint* lambda) {
+                              __global const long* flux, __global const uint* quanta, __global const uint* q_max,
+                              uint n, __global uint* lambda, __global uint* lambda_in) {
   uint i = get_global_id(0);
   if (i >= n) return;
-  long out = 0;
+  long out = 0, in = 0;
   for (uint o = off[i]; o < off[i + 1u]; ++o) {
     uint e = node_edge[o];
     long f = flux[e];
-    if (ends[e].x == i && f > 0) out += f;
-    if (ends[e].y == i && f < 0) out -= f;
+    if (ends[e].x == i) {
+      if (f > 0) out += f; else in -= f;
+    } else {
+      if (f < 0) out -= f; else in += f;
+    }
   }
   long q = (long)quanta[i];
+  long room = (long)q_max[i] - q;
+  if (room < 0) room = 0;
   lambda[i] = out > q ? (uint)((q << 24) / out) : (1u << 24);
+  lambda_in[i] = in > room ? (uint)((room << 24) / in) : (1u << 24);
 }
 
-/* off/node_edge, ends, flux, lambda -> quanta_i += what its edges bring - what they take:
- * each edge moves (|f| lambda_donor) >> 24 quanta, the same number seen from both ends. */
+/* off/node_edge, ends, flux, lambda, lambda_in -> quanta_i += what its edges bring - what they take:
+ * each edge moves (|f| min(lambda_donor, lambda_in_receiver)) >> 24 quanta, the same number seen
+ * from both ends. */
 __kernel void diffusion_apply(__global const uint* off, __global const uint* node_edge, __global const uint2* ends,
-                              __global const long* flux, __global const uint* lambda, uint n, __global uint* quanta) {
+                              __global const long* flux, __global const uint* lambda, __global const uint* lambda_in,
+                              uint n, __global uint* quanta) {
   uint i = get_global_id(0);
   if (i >= n) return;
   long dq = 0;
@@ -55,7 +66,8 @@ __kernel void diffusion_apply(__global const uint* off, __global const uint* nod
     long f = flux[e];
     if (f == 0) continue;
     uint a = ends[e].x, b = ends[e].y;
-    long moved = ((f > 0 ? f : -f) * (long)lambda[f > 0 ? a : b]) >> 24;  /* a -> b when f > 0 */
+    uint share = f > 0 ? min(lambda[a], lambda_in[b]) : min(lambda[b], lambda_in[a]);
+    long moved = ((f > 0 ? f : -f) * (long)share) >> 24;  /* a -> b when f > 0 */
     long signed_moved = f > 0 ? moved : -moved;
     dq += a == i ? -signed_moved : signed_moved;
   }

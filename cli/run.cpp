@@ -394,10 +394,12 @@ int run_scene(const RunOptions& o) {
                      {"removed", st.particles_removed}, {"boundary", st.boundary_particles}}},
       {"mass", {{"initial", st.mass_initial}, {"final", st.mass_active}, {"from_nozzles", st.mass_from_nozzles},
                 {"left_domain", st.mass_left_domain}, {"relative_drift", drift},
-                // the ledger, in kg from whole quanta: fluid + in_cloth + left_domain = initial + nozzles exactly
+                // the ledger, in kg from whole quanta: fluid + in_cloth + left_domain = initial + nozzles +
+                // reservoirs (net) exactly
                 {"fluid", double(st.ledger_fluid) * st.ledger_quantum},
                 {"in_cloth", double(st.ledger_in_cloth) * st.ledger_quantum},
                 {"nozzles", double(st.ledger_from_nozzles) * st.ledger_quantum},
+                {"reservoirs", st.mass_from_reservoirs},
                 {"total", double(st.ledger_fluid + st.ledger_in_cloth) * st.ledger_quantum},
                 {"quantum", st.ledger_quantum},
                 {"ledger_exact", st.ledger_exact != 0}}},

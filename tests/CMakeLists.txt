@@ -156,3 +156,10 @@ target_link_libraries(test_absorption PRIVATE soak_internal)
 if(OCLGRIND)
   soak_oclgrind(absorption test_absorption "*MatchesTheDoubleReference*")
 endif()
+
+# Reservoirs: held nodes of a porous cloth; horizontal wicking through the pipeline.
+soak_gtest(test_reservoir reservoir.cpp fixture.cpp)
+target_link_libraries(test_reservoir PRIVATE soak_internal)
+if(OCLGRIND)
+  soak_oclgrind(reservoir test_reservoir "*HeldNodesAreSetToTheirTarget*")
+endif()

@@ -719,6 +719,81 @@ TEST_F(SolverTest, APorousClothHoldsItsLiquidAndLetsItDrift) {
   EXPECT_GT(liq[60], 0.0f);
 }
 
+// A reservoir through the ABI: the top row of a hanging porous sheet held at
+// s = 1 feeds it (liquid drifts down); the stats carry the reservoir's in and
+// out and the books close; bad reservoirs are refused by name.
+TEST_F(SolverTest, AReservoirFeedsAPorousClothAndTheLedgerBooksIt) {
+  soak_scene* s = scene(1e-3f, 0.0f);
+  const float o[3] = {-0.15f, 0, 0}, u[3] = {0.3f, 0, 0}, vv[3] = {0, 0, 0.3f};  // row 10 on top
+  soak_cloth_desc c = sheet_11x11(o, u, vv);
+  ASSERT_EQ(soak_scene_add_cloth(s, &c), SOAK_OK) << err();
+  soak_reservoir_desc r;
+  soak_reservoir_desc_init(&r);
+  EXPECT_EQ(r.saturation, 1.0f);
+  const float lo[3] = {-1, -1, 0.29f}, hi[3] = {1, 1, 1};
+  for (int a = 0; a < 3; ++a) r.box_min[a] = lo[a], r.box_max[a] = hi[a];
+  {
+    Expect e;
+    EXPECT_EQ(soak_scene_add_cloth_reservoir(s, 0, nullptr), SOAK_ERROR_INVALID_ARGUMENT);
+    EXPECT_TRUE(contains(err(), "soak_scene_add_cloth_reservoir: desc is NULL")) << err();
+    soak_reservoir_desc b = r;
+    b.struct_size = 8;
+    EXPECT_EQ(soak_scene_add_cloth_reservoir(s, 0, &b), SOAK_ERROR_INVALID_ARGUMENT);
+    EXPECT_TRUE(contains(err(), "desc->struct_size is 8")) << err();
+    EXPECT_EQ(soak_scene_add_cloth_reservoir(s, 4, &r), SOAK_ERROR_INVALID_ARGUMENT);
+    EXPECT_TRUE(contains(err(), "cloth 4: no such cloth")) << err();
+    b = r, b.box_min[2] = NAN;
+    EXPECT_EQ(soak_scene_add_cloth_reservoir(s, 0, &b), SOAK_ERROR_INVALID_ARGUMENT);
+    EXPECT_TRUE(contains(err(), "cloths[0].porous.reservoirs[0]") && contains(err(), "box_min")) << err();
+    b = r, b.box_max[0] = -2;
+    EXPECT_EQ(soak_scene_add_cloth_reservoir(s, 0, &b), SOAK_ERROR_INVALID_ARGUMENT);
+    EXPECT_TRUE(contains(err(), "box_min must not exceed box_max on any axis (axis 0)")) << err();
+    b = r, b.saturation = 2.5f;
+    EXPECT_EQ(soak_scene_add_cloth_reservoir(s, 0, &b), SOAK_ERROR_INVALID_ARGUMENT);
+    EXPECT_TRUE(contains(err(), "saturation must be in [0, 2]")) << err();
+    // a reservoir needs a porous cloth: refused at solver creation, by name
+    ASSERT_EQ(soak_scene_add_cloth_reservoir(s, 0, &r), SOAK_OK) << err();
+    soak_solver* v = nullptr;
+    EXPECT_EQ(soak_solver_create(ctx_, s, &v), SOAK_ERROR_SCENE);
+    EXPECT_TRUE(contains(err(), "cloths[0].porous.reservoirs[0]: a reservoir holds liquid in a porous cloth")) << err();
+  }
+  soak_porous_desc p;
+  soak_porous_desc_init(&p);
+  p.thickness = 1e-3f, p.diffusivity = 1e-4f, p.drift_speed = 5e-3f;
+  ASSERT_EQ(soak_scene_set_cloth_porous(s, 0, &p), SOAK_OK) << err();
+  {
+    Expect e;  // a second box that holds no node
+    soak_reservoir_desc b = r;
+    b.box_min[2] = 5, b.box_max[2] = 6;
+    ASSERT_EQ(soak_scene_add_cloth_reservoir(s, 0, &b), SOAK_OK) << err();
+    soak_solver* v = nullptr;
+    EXPECT_EQ(soak_solver_create(ctx_, s, &v), SOAK_ERROR_SCENE);
+    EXPECT_TRUE(contains(err(), "cloths[0].porous.reservoirs[1]: the box holds no node of cloths[0]")) << err();
+  }
+  soak_scene* s2 = scene(1e-3f, 0.0f);  // the same, without the empty box
+  ASSERT_EQ(soak_scene_add_cloth(s2, &c), SOAK_OK) << err();
+  ASSERT_EQ(soak_scene_set_cloth_porous(s2, 0, &p), SOAK_OK) << err();
+  ASSERT_EQ(soak_scene_add_cloth_reservoir(s2, 0, &r), SOAK_OK) << err();
+  soak_solver* v = solver(s2);
+  soak_solver_stats st = stats(v);
+  const uint64_t initial = st.ledger_initial;
+  EXPECT_GT(initial, 0u) << "the held row starts full";
+  for (int k = 0; k < 300; ++k) ASSERT_EQ(soak_solver_step(v, nullptr), SOAK_OK) << err();
+  st = stats(v);
+  EXPECT_EQ(st.ledger_exact, 1u);
+  EXPECT_GT(st.ledger_reservoir_in, 0u) << "liquid leaves the held row: the reservoir refills it";
+  EXPECT_EQ(st.ledger_in_cloth + st.ledger_reservoir_out, initial + st.ledger_reservoir_in);
+  EXPECT_DOUBLE_EQ(st.mass_from_reservoirs,
+                   (double(st.ledger_reservoir_in) - double(st.ledger_reservoir_out)) * st.ledger_quantum);
+  std::vector<float> sat(121);
+  soak_cloth_state cs;
+  soak_cloth_state_init(&cs);
+  cs.capacity = 121, cs.saturations = sat.data();
+  ASSERT_EQ(soak_solver_get_cloth(v, 0, &cs), SOAK_OK) << err();
+  for (int i = 0; i < 11; ++i) EXPECT_NEAR(sat[10 * 11 + i], 1.0f, 1e-5f) << "the top row is held";
+  EXPECT_GT(sat[9 * 11 + 5], 0.0f);
+}
+
 TEST_F(SolverTest, MaxParticlesBoundsClothNodes) {
   Expect e;
   soak_scene_desc d;

@@ -248,6 +248,34 @@ TEST_F(DiffusionTest, LiquidMovesDownAHangingSheetNotUp) {
   EXPECT_EQ(total(dry), 0u);
 }
 
+// A hanging sheet wet to 0.9 with a strong drift piles its liquid up at the
+// hem; no node ever goes beyond s*_max (the receivers' limiter: the hem's
+// rows fill to it and stop, the rest stays above), at two s_max, and the
+// ledger is exact throughout.
+TEST_F(DiffusionTest, DriftFillsTheHemUpToTheMaximumAndNoFurther) {
+  for (float s_star : {1.0f, 1.36f}) {
+    Sheet sh = sheet(11, 0.1f, 0.3f, /*hanging=*/true);  // row 10 at the bottom
+    DiffusionParams p;
+    p.k_d = 1e-5f, p.drift_speed = 2e-2f;
+    p.max_saturation = s_star;
+    Diffusion d(ctx(), *sh.cloth, sh.mesh, sh.capacity, p);
+    set_saturation(sh, std::vector<double>(sh.capacity.size(), 0.9));
+    const uint64_t before = total(sh);
+    double top = 0;
+    for (int k = 0; k < 200; ++k) {
+      d.step(0.05f);
+      for (double v : saturation(sh)) top = std::max(top, v);
+    }
+    const std::vector<double> s = saturation(sh);
+    double hem = 0;
+    for (uint32_t i = 0; i < 11; ++i) hem += s[10 * 11 + i] / 11;
+    std::printf("s*_max %.2f: the hem's row %.6f after 10 s, the largest node ever %.6f\n", s_star, hem, top);
+    EXPECT_EQ(total(sh), before) << "not one quantum created or lost";
+    EXPECT_LE(top, s_star * (1 + 1e-6)) << "a node beyond s*_max";
+    EXPECT_GT(hem, 0.999 * s_star) << "the hem filled up to it";
+  }
+}
+
 TEST_F(DiffusionTest, AClosedVerticalStripSettlesToTheExponentialProfile) {
   // diffusion up against a drift down: steady state s(z) ~ exp(-U z / D) below
   // the top, decay length D / U = 0.25 m (k_d 1e-4, U 4e-4 m/s) on a 0.2 m strip

@@ -721,7 +721,14 @@ TEST_F(SceneFileTest, BadClothValuesNameTheirKey) {
            {"cloths[0].porous={\"drift_speed\": -1}", "cloths[0].porous.drift_speed", "must be >= 0, found -1"},
            {"cloths[0].porous={\"wick\": 1}", "cloths[0].porous.wick",
             "unknown key (cloths[0].porous takes thickness, pore_fraction, diffusivity, drift_speed, initial_saturation, "
-            "absorption_rate, s_max, pressure_coefficient, min_mass_fraction, absorb_side, capacity)"},
+            "absorption_rate, s_max, pressure_coefficient, min_mass_fraction, absorb_side, capacity, reservoirs)"},
+           {"cloths[0].porous={\"reservoirs\": {}}", "cloths[0].porous.reservoirs", "expected an array, found an object"},
+           {"cloths[0].porous={\"reservoirs\": [{\"saturation\": 1}]}", "cloths[0].porous.reservoirs[0].box",
+            "required key missing"},
+           {"cloths[0].porous={\"reservoirs\": [{\"box\": {\"min\": [0, 0, 0], \"max\": [1, 1, 1]}, \"level\": 1}]}",
+            "cloths[0].porous.reservoirs[0].level", "unknown key (cloths[0].porous.reservoirs[0] takes box, saturation)"},
+           {"cloths[0].porous={\"reservoirs\": [{\"box\": {\"min\": [0, 0, 0], \"max\": [1, 1, 1]}, \"saturation\": -1}]}",
+            "cloths[0].porous.reservoirs[0].saturation", "must be >= 0, found -1"},
            {"cloths[0].porous={\"capacity\": \"sponge\"}", "cloths[0].porous.capacity",
             "must be \"physical\" or \"paper\", found \"sponge\""},
            {"cloths[0].porous={\"absorb_side\": \"sideways\"}", "cloths[0].porous.absorb_side",
@@ -769,6 +776,19 @@ TEST_F(SceneFileTest, CoreRejectionsOfAClothNameTheirKey) {
   EXPECT_TRUE(contains(e2.what(), "s_max must be in [1, 2]")) << e2.what();
   const SceneError e3 = error_of(kData + "/cloth_only.json", {"cloths[0].porous={\"min_mass_fraction\": 1}"});
   EXPECT_EQ(e3.key, "cloths[0].porous.min_mass_fraction") << e3.what();
+  // and a reservoir's
+  const SceneError e4 = error_of(
+      kData + "/cloth_only.json",
+      {"cloths[0].porous={\"reservoirs\": [{\"box\": {\"min\": [0, 0, 0], \"max\": [1, -1, 1]}}]}"});
+  EXPECT_EQ(e4.key, "cloths[0].porous.reservoirs[0].box.min") << e4.what();
+  EXPECT_TRUE(contains(e4.what(), "soak_scene_add_cloth_reservoir: cloths[0].porous.reservoirs[0]: box_min must not "
+                                  "exceed box_max on any axis (axis 1)"))
+      << e4.what();
+  const SceneError e5 = error_of(
+      kData + "/cloth_only.json",
+      {"cloths[0].porous={\"reservoirs\": [{\"box\": {\"min\": [0, 0, 0], \"max\": [1, 1, 1]}, \"saturation\": 3}]}"});
+  EXPECT_EQ(e5.key, "cloths[0].porous.reservoirs[0].saturation") << e5.what();
+  EXPECT_TRUE(contains(e5.what(), "saturation must be in [0, 2] (got 3")) << e5.what();
   expected_errors_ = log_.errors.size();
 }
 

@@ -219,4 +219,21 @@ TEST(PlanTest, OnlyAPorousClothBuildsTheDiffusionStage) {
   EXPECT_EQ(got.back(), StageId::Diffusion);
 }
 
+TEST(PlanTest, AReservoirComesLastAndNeedsAPorousCloth) {
+  SceneSpec s = dry_cloth();
+  ReservoirSpec r;
+  r.max = {1, 1, 1};
+  r.label = "cloths[0].porous.reservoirs[0]";
+  s.cloths[0].porous.reservoirs.push_back(r);
+  try {
+    plan(s);
+    ADD_FAILURE() << "a reservoir on a dry cloth was planned";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_SCENE);
+    EXPECT_NE(std::string(e.what()).find("cloths[0].porous.reservoirs[0]"), std::string::npos) << e.what();
+  }
+  s.cloths[0].porous.on = true;
+  EXPECT_EQ(plan(s).describe(), "cloth[0], diffusion[0], reservoir[0]");
+}
+
 }  // namespace

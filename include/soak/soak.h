@@ -506,6 +506,11 @@ typedef struct soak_solver_stats {
   double saturation_avg, saturation_max; /* over those nodes, now (0 without any) */
   uint64_t absorbed_particles;      /* fluid particles a porous cloth absorbed whole, over the run */
   double mass_absorbed;             /* kg: liquid moved from the fluid into the cloths, over the run */
+  /* Reservoirs (soak_scene_add_cloth_reservoir): what they gave the cloths and
+   * took from them; the ledger then reads fluid + in_cloth + left_domain +
+   * reservoir_out = initial + from_nozzles + reservoir_in. */
+  uint64_t ledger_reservoir_in, ledger_reservoir_out; /* quanta */
+  double mass_from_reservoirs;      /* kg, net: in less out, over the run */
 } soak_solver_stats;
 
 static inline void soak_solver_stats_init(soak_solver_stats* s) {
@@ -674,6 +679,29 @@ static inline void soak_porous_desc_init(soak_porous_desc* d) {
 }
 
 SOAK_API soak_status soak_scene_set_cloth_porous(soak_scene* scene, uint32_t cloth, const soak_porous_desc* desc);
+
+/* A reservoir holds the nodes of a porous cloth whose rest positions lie in
+ * [box_min, box_max] (inclusive) at `saturation`, after every step: the end of
+ * a strip dipped in a bath that never runs dry (a Dirichlet condition on the
+ * liquid).  What it gives or takes is booked in the ledger (ledger_reservoir_in
+ * and _out).  A node in two boxes is held by the first.  At solver creation the
+ * box must hold a node and saturation must not exceed the cloth's s_max
+ * (SOAK_ERROR_SCENE otherwise); the cloth needs a soak_porous_desc. */
+typedef struct soak_reservoir_desc {
+  uint32_t struct_size;
+  uint32_t reserved0;
+  float box_min[3], box_max[3]; /* m */
+  float saturation;             /* [0, 2]: held content as a fraction of each node's capacity */
+  float reserved1;
+} soak_reservoir_desc;
+
+static inline void soak_reservoir_desc_init(soak_reservoir_desc* d) {
+  memset(d, 0, sizeof(*d));
+  d->struct_size = (uint32_t)sizeof(*d);
+  d->saturation = 1.0f;
+}
+
+SOAK_API soak_status soak_scene_add_cloth_reservoir(soak_scene* scene, uint32_t cloth, const soak_reservoir_desc* desc);
 
 /* Cloth `index` (in the order added): its triangles (written once) and its
  * nodes now.  Any pointer may be NULL; SOAK_TRUNCATED when capacity is short. */

@@ -77,6 +77,7 @@ SOAK_FIRST_LAYOUT(soak_solver_stats, reserved0);
 SOAK_FIRST_LAYOUT(soak_particles, ids);
 SOAK_FIRST_LAYOUT(soak_cloth_state, triangles);
 SOAK_FIRST_LAYOUT(soak_porous_desc, reserved1);
+SOAK_FIRST_LAYOUT(soak_reservoir_desc, reserved1);
 #undef SOAK_FIRST_LAYOUT
 
 // Copies a caller's input struct: struct_size from the first published layout

@@ -342,4 +342,26 @@ soak_status soak_scene_set_cloth_porous(soak_scene* scene, uint32_t cloth, const
   });
 }
 
+soak_status soak_scene_add_cloth_reservoir(soak_scene* scene, uint32_t cloth, const soak_reservoir_desc* desc) {
+  return guard(scene ? scene->ctx : nullptr, "soak_scene_add_cloth_reservoir", [&] {
+    soak_reservoir_desc d = copy_in(desc, soak_reservoir_desc_init, "desc");
+    if (cloth >= scene->spec.cloths.size())
+      bad("cloth " + std::to_string(cloth), "no such cloth (the scene has " +
+                                                std::to_string(scene->spec.cloths.size()) + "; add it first)");
+    ClothSpec& c = scene->spec.cloths[cloth];
+    const std::string w = c.label + ".porous.reservoirs[" + std::to_string(c.porous.reservoirs.size()) + "]";
+    need_finite3(w, "box_min", d.box_min);
+    need_finite3(w, "box_max", d.box_max);
+    for (int a = 0; a < 3; ++a)
+      if (!(d.box_min[a] <= d.box_max[a]))
+        bad(w, "box_min must not exceed box_max on any axis (axis " + std::to_string(a) + ")");
+    if (!(d.saturation >= 0.0f && d.saturation <= 2.0f))
+      bad(w, "saturation must be in [0, 2] (got " + std::to_string(d.saturation) + ")");
+    ReservoirSpec r;
+    r.min = vec(d.box_min), r.max = vec(d.box_max), r.saturation = d.saturation, r.label = w;
+    c.porous.reservoirs.push_back(r);
+    return soak_status(SOAK_OK);
+  });
+}
+
 }  // extern "C"

@@ -317,6 +317,7 @@ class Parser {
     bool porous = false;  // "porous" given: liquid inside it (soak_scene_set_cloth_porous)
     soak_porous_desc porous_desc;
     std::vector<std::pair<std::string, std::string>> porous_fields;
+    std::vector<Labeled<soak_reservoir_desc>> reservoirs;  // porous.reservoirs
   };
   soak_scene_desc scene_{};
   bool has_fluid_ = false;
@@ -564,7 +565,7 @@ size_t Parser::choice(const json& j, const std::string& path, std::initializer_l
 void Parser::parse_cloth(const json& c, const std::string& cp) {
   object(c, cp, {"integrator", "grid", "mesh", "areal_density", "stiffness", "damping", "substeps", "xpbd_iterations",
                  "thickness", "friction", "self_collision", "pins", "porous"});
-  Cloth x{cp, {}, {}, {}, {}, false, {}, {}};
+  Cloth x{cp, {}, {}, {}, {}, false, {}, {}, {}};
   soak_cloth_desc& d = x.desc;
   soak_cloth_desc_init(&d);
   get(c, cp, "integrator", [&](const json& j, const std::string& p) {
@@ -715,7 +716,7 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
   get(c, cp, "porous", [&](const json& j, const std::string& pp) {
     object(j, pp, {"thickness", "pore_fraction", "diffusivity", "drift_speed", "initial_saturation",
                    "absorption_rate", "s_max", "pressure_coefficient", "min_mass_fraction", "absorb_side",
-                   "capacity"});
+                   "capacity", "reservoirs"});
     soak_porous_desc& q = x.porous_desc;
     soak_porous_desc_init(&q);
     x.porous = true;
@@ -747,6 +748,23 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
         q.capacity_mode = SOAK_POROUS_CAPACITY_PAPER;
       else
         fail(p, "must be \"physical\" or \"paper\", found \"" + mode + "\"");
+    });
+    get(j, pp, "reservoirs", [&](const json& arr, const std::string& ap) {
+      for (size_t i = 0; i < array(arr, ap).size(); ++i) {
+        const std::string rp = item(ap, i);
+        const json& r = arr[i];
+        object(r, rp, {"box", "saturation"});
+        Labeled<soak_reservoir_desc> d;
+        d.label = rp;
+        soak_reservoir_desc_init(&d.desc);
+        const json& b = req(r, rp, "box", "an object with min and max, m");
+        const std::string bp = sub(rp, "box");
+        object(b, bp, {"min", "max"});
+        vec3(req(b, bp, "min", "an array of 3 numbers, m"), sub(bp, "min"), d.desc.box_min);
+        vec3(req(b, bp, "max", "an array of 3 numbers, m"), sub(bp, "max"), d.desc.box_max);
+        get(r, rp, "saturation", [&](const json& v, const std::string& p) { d.desc.saturation = nonnegative(v, p); });
+        x.reservoirs.push_back(d);
+      }
     });
     x.porous_fields = {{"thickness", sub(pp, "thickness")},
                        {"pore_fraction", sub(pp, "pore_fraction")},
@@ -888,6 +906,11 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
     if (c.porous)
       check(soak_scene_set_cloth_porous(out.scene, uint32_t(&c - cloths_.data()), &c.porous_desc), c.label + ".porous",
             c.porous_fields);
+    for (const auto& r : c.reservoirs)
+      check(soak_scene_add_cloth_reservoir(out.scene, uint32_t(&c - cloths_.data()), &r.desc), r.label,
+            {{"box_min", sub(sub(r.label, "box"), "min")},
+             {"box_max", sub(sub(r.label, "box"), "max")},
+             {"saturation", sub(r.label, "saturation")}});
   }
   out.text = root.dump(2, ' ', false, json::error_handler_t::replace);  // overrides may hold any bytes
   return out;

@@ -68,8 +68,12 @@ uint64_t fingerprint(const SceneSpec& s) {
         f.pod(c.pin_box_max);
     f.bytes(c.pins.data(), c.pins.size() * sizeof(uint32_t));
     f.pod(c.porous.on);
-    for (float v : {c.porous.thickness, c.porous.pore_fraction, c.porous.k_d, c.porous.drift_speed, c.porous.initial_saturation})
+    const PorousSpec& q = c.porous;
+    for (float v : {q.thickness, q.pore_fraction, q.k_d, q.drift_speed, q.initial_saturation, q.k_a, q.s_max, q.k_p,
+                    q.min_mass})
       f.pod(v);
+    f.pod(q.absorb_side), f.pod(q.capacity_mode);
+    for (const ReservoirSpec& r : q.reservoirs) f.pod(r.min), f.pod(r.max), f.pod(r.saturation);
   }
   return f.h;
 }

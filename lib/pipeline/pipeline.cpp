@@ -74,6 +74,8 @@ void Pipeline::build_cloth(uint32_t i) {
       });
     }
   }
+  reservoirs_.resize(cloths_.size());
+  if (plan_.has(StageId::Reservoir, i)) build_reservoir(i, mesh, cap);
   if (!plan_.has(StageId::ClothPorous, i)) return;
   // two-way coupling through the porous particles (stages/coupling.hpp)
   const FluidSpec& fs = scene_.fluid;
@@ -91,6 +93,31 @@ void Pipeline::build_cloth(uint32_t i) {
       return std::make_unique<Absorption>(ctx_, *ns_, *fluid_, boundary_.get(), cloth, *porous_, cap, fs.radius,
                                           particle_mass(fs), absorption_params(scene_, c.porous));
     });
+}
+
+void Pipeline::build_reservoir(uint32_t i, const ClothMesh& mesh, const std::vector<float>& cap) {
+  const ClothSpec& c = scene_.cloths.at(i);
+  Cloth& cloth = *cloths_.at(i);
+  std::vector<uint32_t> nodes;
+  std::vector<cl_uint> target;
+  std::vector<char> held(mesh.vertices.size(), 0);  // a node in two boxes: the first one holds it
+  for (const ReservoirSpec& r : c.porous.reservoirs) {
+    if (!(r.saturation >= 0 && r.saturation <= c.porous.s_max))
+      fail(SOAK_ERROR_SCENE, r.label + ": saturation " + std::to_string(r.saturation) + " is outside [0, s_max = " +
+                                 std::to_string(c.porous.s_max) + "]");
+    const std::vector<uint32_t> in = nodes_in_box(mesh, r.min.data(), r.max.data());
+    if (in.empty())
+      fail(SOAK_ERROR_SCENE, r.label + ": the box holds no node of " + c.label +
+                                 " (inclusive, against the nodes' rest positions)");
+    for (uint32_t k : in)
+      if (!held[k]) {
+        held[k] = 1;
+        nodes.push_back(k);
+        target.push_back(cl_uint(std::llround(double(r.saturation) * cap[k] / cloth.quantum())));
+      }
+  }
+  reservoirs_[i] = std::make_unique<Reservoir>(ctx_, cloth, nodes, target);
+  reservoirs_[i]->step();  // the held nodes start at their saturation, before the books open
 }
 
 void Pipeline::build_fluid(const SceneSpec& scene) {
@@ -182,6 +209,15 @@ StepReport Pipeline::step() {
       totals_.mass_left_domain += double(left) * fluid_->quantum();
       clock_.lap(kLifecycle);
     }
+    // reservoirs hold their nodes for the next step; the books take what that moved
+    bool held = false;
+    for (auto& r : reservoirs_)
+      if (r) {
+        const Reservoir::Flow f = r->step();
+        ledger_.add_reservoirs(f.in, f.out);
+        held = true;
+      }
+    if (held) clock_.lap(kPorous);
     // the books close every step, as integers (one device sum per owner)
     ledger_.check(fluid_ ? fluid_->total_quanta() : 0, cloth_quanta(), totals_.steps + 1);
     time_ += dt;

@@ -18,6 +18,7 @@
 #include "stages/coupling.hpp"
 #include "stages/dfsph.hpp"
 #include "stages/diffusion.hpp"
+#include "stages/reservoir.hpp"
 #include "stages/lifecycle.hpp"
 #include "stages/neighbor_search.hpp"
 
@@ -83,6 +84,10 @@ class Pipeline {
   const ClothPorous* porous() const { return porous_.get(); }      // the coupled cloth's, or null
   const Coupling* coupling() const { return coupling_.get(); }
   const Absorption* absorption() const { return absorption_.get(); }
+  // A porous cloth's reservoirs (its held nodes), or null.
+  const Reservoir* reservoir(size_t cloth) const {
+    return cloth < reservoirs_.size() ? reservoirs_[cloth].get() : nullptr;
+  }
   Absorption* absorption_stage() { return absorption_.get(); }  // tests: one more absorption pass
   // PIPE section: time, totals, cloth speed, stage times (2: the porous stage's time, absorbed totals)
   static constexpr uint32_t kPipeSectionVersion = 2;
@@ -98,6 +103,7 @@ class Pipeline {
   void load_unchecked(const uint8_t* data, size_t size);
   void build_fluid(const SceneSpec& scene);
   void build_cloth(uint32_t i);
+  void build_reservoir(uint32_t i, const ClothMesh& mesh, const std::vector<float>& capacity);
   StepReport attempt(double cap, bool refuse_capped, double& tried);
   double min_dt() const;
   std::string would_hold(double tried, double floor, const std::function<void()>& restore);
@@ -123,6 +129,7 @@ class Pipeline {
   RunTotals totals_;
   Ledger ledger_;
   std::vector<std::unique_ptr<Diffusion>> diffusions_;  // by cloth index (null: dry)
+  std::vector<std::unique_ptr<Reservoir>> reservoirs_;  // by cloth index (null: none)
   double cloth_quantum_ = Cloth::kDefaultQuantum;       // the ledger's unit without fluid
   uint64_t cloth_quanta();  // the liquid all cloths hold
   bool failed_ = false;

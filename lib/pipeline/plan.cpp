@@ -21,6 +21,7 @@ const char* stage_name(StageId id) {
     case StageId::Absorption: return "absorption";
     case StageId::Diffusion: return "diffusion";
     case StageId::Lifecycle: return "lifecycle";
+    case StageId::Reservoir: return "reservoir";
   }
   return "?";
 }
@@ -40,7 +41,7 @@ std::string Plan::describe() const {
     if (!out.empty()) out += ", ";
     out += stage_name(s.id);
     if (s.id == StageId::Cloth || s.id == StageId::ClothPorous || s.id == StageId::Coupling ||
-        s.id == StageId::Absorption || s.id == StageId::Diffusion)
+        s.id == StageId::Absorption || s.id == StageId::Diffusion || s.id == StageId::Reservoir)
       out += "[" + std::to_string(s.cloth) + "]";
   }
   return out;
@@ -70,12 +71,20 @@ Plan plan(const SceneSpec& scene) {
     if (scene.cloths[0].porous.on && scene.cloths[0].porous.k_a > 0) add(StageId::Absorption, 0);
   }
   // a dry cloth builds no porous stage
-  for (uint32_t i = 0; i < scene.cloths.size(); ++i)
-    if (scene.cloths[i].porous.on) add(StageId::Diffusion, i);
+  for (uint32_t i = 0; i < scene.cloths.size(); ++i) {
+    const PorousSpec& q = scene.cloths[i].porous;
+    if (!q.on && !q.reservoirs.empty())
+      fail(SOAK_ERROR_SCENE, q.reservoirs[0].label + ": a reservoir holds liquid in a porous cloth, and " +
+                                 scene.cloths[i].label + " has no porous description");
+    if (q.on) add(StageId::Diffusion, i);
+  }
   // an open domain (no container walls) lets fluid out; nozzles let it in
   const bool container = std::any_of(scene.boundaries.begin(), scene.boundaries.end(),
                                      [](const BoundarySpec& b) { return b.container; });
   if (fluid && (!container || !scene.emitters.empty())) add(StageId::Lifecycle);
+  // after everything that moves liquid in a step: the held nodes are the next step's boundary condition
+  for (uint32_t i = 0; i < scene.cloths.size(); ++i)
+    if (!scene.cloths[i].porous.reservoirs.empty()) add(StageId::Reservoir, i);
   return p;
 }
 

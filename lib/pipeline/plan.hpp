@@ -25,13 +25,14 @@ enum class StageId : uint8_t {
   Absorption,      // fluid into the coupled cloth: with a porous desc and absorption_rate > 0
   Diffusion,       // liquid spreading inside a cloth: one per cloth with a porous desc
   Lifecycle,       // outflow and nozzles: fluid with emitters or an open domain (no container)
+  Reservoir,       // nodes held at a saturation: one per porous cloth with reservoirs
 };
 
 const char* stage_name(StageId id);  // "neighbor_search", "boundary", ...
 
 struct PlannedStage {
   StageId id;
-  uint32_t cloth = 0;  // Cloth, ClothPorous, Coupling, Diffusion: the cloth's index in the scene
+  uint32_t cloth = 0;  // Cloth, ClothPorous, Coupling, Absorption, Diffusion, Reservoir: the cloth's index
 };
 
 struct Plan {

@@ -47,6 +47,13 @@ struct EmitterSpec {
   std::string label;
 };
 
+// Nodes of a porous cloth held at a saturation (soak_reservoir_desc, stages/reservoir.hpp).
+struct ReservoirSpec {
+  Vec3f min{}, max{};  // the nodes of the rest mesh inside, inclusive
+  float saturation = 1;
+  std::string label;
+};
+
 // Liquid inside a cloth (soak_porous_desc, docs/porous.md).
 struct PorousSpec {
   bool on = false;
@@ -55,6 +62,7 @@ struct PorousSpec {
   float k_a = 10.0f, s_max = 1.18f, k_p = 16.8f, min_mass = 0.25f;
   uint32_t absorb_side = 0;
   uint32_t capacity_mode = 0;  // 0 physical, 1 the paper's (eq. 1; needs a fluid)
+  std::vector<ReservoirSpec> reservoirs;
 };
 
 struct ClothSpec {

@@ -125,6 +125,7 @@ DiffusionParams diffusion_params(const SceneSpec& scene, const PorousSpec& p) {
   DiffusionParams d;
   d.k_d = p.k_d;
   d.drift_speed = p.drift_speed;
+  d.max_saturation = 2.0f * p.s_max - 1.0f;  // s*_max, as the absorption's (stages/absorption.hpp)
   for (int a = 0; a < 3; ++a) d.gravity[a] = scene.gravity[a];
   return d;
 }

@@ -124,13 +124,18 @@ std::vector<uint32_t> pin_preset(const ClothMesh& mesh, const std::string& name)
   return p;
 }
 
-std::vector<uint32_t> pin_box(const ClothMesh& mesh, const float lo[3], const float hi[3]) {
+std::vector<uint32_t> nodes_in_box(const ClothMesh& mesh, const float lo[3], const float hi[3]) {
   std::vector<uint32_t> p;
   for (uint32_t i = 0; i < mesh.vertices.size(); ++i) {
     bool in = true;
     for (int a = 0; a < 3; ++a) in = in && mesh.vertices[i][a] >= lo[a] && mesh.vertices[i][a] <= hi[a];
     if (in) p.push_back(i);
   }
+  return p;
+}
+
+std::vector<uint32_t> pin_box(const ClothMesh& mesh, const float lo[3], const float hi[3]) {
+  std::vector<uint32_t> p = nodes_in_box(mesh, lo, hi);
   if (p.empty()) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth pins: the box holds no node");
   return p;
 }

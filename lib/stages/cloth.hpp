@@ -193,6 +193,8 @@ class Cloth {
 // Pin presets of a grid: "corners" (4), "top_corners" (the 2 of the last
 // row), "top_edge" (the last row), "all_edges"; any mesh: nodes inside a box.
 std::vector<uint32_t> pin_preset(const ClothMesh& mesh, const std::string& name);
+// The nodes of `mesh` inside [lo, hi] (inclusive; none is an empty list).
+std::vector<uint32_t> nodes_in_box(const ClothMesh& mesh, const float lo[3], const float hi[3]);
 std::vector<uint32_t> pin_box(const ClothMesh& mesh, const float lo[3], const float hi[3]);
 
 }  // namespace soak

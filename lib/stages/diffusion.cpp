@@ -41,6 +41,8 @@ Diffusion::Diffusion(Context& ctx, Cloth& cloth, const ClothMesh& rest, const st
   if (!(p_.k_d >= 0.0f) || !std::isfinite(p_.k_d)) fail(SOAK_ERROR_INVALID_ARGUMENT, "porous.k_d must be >= 0");
   if (!(p_.drift_speed >= 0.0f) || !std::isfinite(p_.drift_speed))
     fail(SOAK_ERROR_INVALID_ARGUMENT, "porous.drift_speed must be >= 0");
+  if (!(p_.max_saturation >= 1.0f && p_.max_saturation <= 1024.0f))
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "porous: s*_max must be in [1, 1024]");
 
   // cotangent weights of the rest mesh (Pinkall & Polthier 1993): edge (i, j)
   // gets (cot a + cot b) / 2 over the angles opposite it; the lumped node
@@ -101,6 +103,13 @@ Diffusion::Diffusion(Context& ctx, Cloth& cloth, const ClothMesh& rest, const st
   cap_ = Buffer<cl_float>(ctx, n_, "diffusion.capacity");
   cap_.write(capacity_);
   lambda_ = Buffer<cl_uint>(ctx, n_, "diffusion.lambda");
+  lambda_in_ = Buffer<cl_uint>(ctx, n_, "diffusion.lambda_in");
+  // each node's room: whole quanta up to s*_max (as Absorption's q_max)
+  std::vector<cl_uint> qmax(n_);
+  for (size_t i = 0; i < n_; ++i)
+    qmax[i] = cl_uint(std::min(4294967295.0, std::floor(double(p_.max_saturation) * capacity_[i] / cloth.quantum())));
+  q_max_ = Buffer<cl_uint>(ctx, n_, "diffusion.q_max");
+  q_max_.write(qmax);
   off_ = Buffer<cl_uint>(ctx, off.size(), "diffusion.off");
   off_.write(off);
   node_edge_ = Buffer<cl_uint>(ctx, std::max<size_t>(node_edge.size(), 1), "diffusion.node_edge");
@@ -133,8 +142,8 @@ void Diffusion::step_substeps(float dt, uint32_t n) {
   for (uint32_t s = 0; s < n; ++s) {
     flux_k_.args(ends_, weight_, q, cap_, cloth_.x(), E, float(cloth_.quantum()), h, p_.k_d, p_.drift_speed, g_hat, flux_)
         .run(E);
-    limit_k_.args(off_, node_edge_, ends_, flux_, q, N, lambda_).run(N);
-    apply_k_.args(off_, node_edge_, ends_, flux_, lambda_, N, q).run(N);
+    limit_k_.args(off_, node_edge_, ends_, flux_, q, q_max_, N, lambda_, lambda_in_).run(N);
+    apply_k_.args(off_, node_edge_, ends_, flux_, lambda_, lambda_in_, N, q).run(N);
   }
   cloth_.liquid_changed();
 }

@@ -11,8 +11,9 @@
 // a drift speed U whatever the mesh (the paper's eta_d (s_i - s_j + eta_d cos)
 // drifts at eta_d k_d / |x_ij|, which changes with the resolution).
 // Fluxes are whole quanta (rounded), limited so no node gives more than it
-// holds, computed once per edge and gathered by both ends: the ledger stays
-// exact, and there are no atomics.  Substeps: forward Euler keeps the
+// holds nor receives beyond s*_max (max_saturation), computed once per edge
+// and gathered by both ends: the ledger stays exact, and there are no atomics.
+// The cloth's quantum must be set before a Diffusion is built.  Substeps: forward Euler keeps the
 // maximum principle for dt_sub max_i sum_j c_ij w_ij (k_d + U |x_ij|) / C_i <= 1.
 #pragma once
 
@@ -28,6 +29,10 @@ struct DiffusionParams {
   float k_d = 1.8e-5f;  // m^2/s: diffusivity (woven cotton ~1.8e-5; the paper's 0.1 is ~5000x faster)
   float drift_speed = 0.0f;  // U, m/s: gravity's drift of liquid down a saturated vertical cloth
   float gravity[3] = {0.0f, 0.0f, -9.81f};
+  // s*_max = 2 s_max - 1, the fullest absorption fills a node: no edge brings
+  // a node beyond it (gravity's drift would pile liquid up at a hem otherwise;
+  // emission, issue 12, is what lets it out)
+  float max_saturation = 1.36f;
   uint32_t max_substeps = 4096;  // beyond it a step is refused (StepTooLarge: the pipeline halves dt)
 };
 
@@ -66,7 +71,7 @@ class Diffusion {
   double dt_stable_ = 0;
   Buffer<cl_uint2> ends_;
   Buffer<cl_float> weight_, cap_;
-  Buffer<cl_uint> lambda_;
+  Buffer<cl_uint> lambda_, lambda_in_, q_max_;
   Buffer<cl_long> flux_;
   Buffer<cl_uint> off_, node_edge_;
   Kernel flux_k_, limit_k_, apply_k_;
