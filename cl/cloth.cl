@@ -91,14 +91,17 @@ __kernel void cloth_xpbd_predict(__global float4* x, __global float4* v, __globa
   x[i] = xi + h * vi;
 }
 
-/* x, springs (a, b, rest, compliance), inverse masses, lambda -> for spring s:
- * dl = (-C - at lambda_s) / (w_a + w_b + at) with at = compliance / h^2, scaled by beta_s
- * (1 / the larger spring count of its ends: under-relaxed Jacobi, same fixed point);
- * lambda_s += dl, corr_s = dl * (x_a - x_b) / |x_a - x_b|. */
-__kernel void cloth_xpbd_springs(__global const float4* x, __global const uint2* ends,
-                                 __global const float* rest, __global const float* compliance,
-                                 __global const float* beta, __global const float* inv_mass,
-                                 __global float* lambda, __global float4* corr, uint springs, float h) {
+/* x, x_prev, springs (a, b, rest, compliance), inverse masses, lambda, dashpot c -> for spring s:
+ * dl = (-C - at lambda_s - gamma grad C . (x - x_prev)) / ((1 + gamma)(w_a + w_b) + at) with
+ * at = compliance / h^2 and gamma = c compliance / h (XPBD's constraint damping, Macklin et al.
+ * 2016 eq. 26: a dashpot c, N s/m, in parallel with the spring), scaled by beta_s (1 / the larger
+ * spring count of its ends: under-relaxed Jacobi, same fixed point); lambda_s += dl,
+ * corr_s = dl * (x_a - x_b) / |x_a - x_b|. */
+__kernel void cloth_xpbd_springs(__global const float4* x, __global const float4* x_prev,
+                                 __global const uint2* ends, __global const float* rest,
+                                 __global const float* compliance, __global const float* beta,
+                                 __global const float* inv_mass, __global float* lambda, __global float4* corr,
+                                 uint springs, float h, float dashpot) {
   uint s = get_global_id(0);
   if (s >= springs) return;
   uint2 e = ends[s];
@@ -115,9 +118,13 @@ __kernel void cloth_xpbd_springs(__global const float4* x, __global const uint2*
     corr[s] = (float4)(0.0f);
     return;
   }
-  float dl = beta[s] * (-(len - rest[s]) - at * lambda[s]) / (wsum + at);
+  float4 n = d / len;
+  float gamma = dashpot * compliance[s] / h;
+  float4 moved = (x[e.x] - x_prev[e.x]) - (x[e.y] - x_prev[e.y]);
+  float rate = n.x * moved.x + n.y * moved.y + n.z * moved.z; /* grad C . (x - x_prev) */
+  float dl = beta[s] * (-(len - rest[s]) - at * lambda[s] - gamma * rate) / ((1.0f + gamma) * wsum + at);
   lambda[s] += dl;
-  corr[s] = dl * d / len;
+  corr[s] = dl * n;
 }
 
 /* corr (per spring), node -> spring CSR (node_spring, with the node at end a or b) ->

@@ -142,6 +142,63 @@ TEST_F(ClothTest, ChainSagsAsTheStaticSolutionAndTwiceWhenWet) {
   }
 }
 
+// Spring dashpots (spring_damping c, N s/m, both integrators): one node of
+// m = 0.01 kg on a 2 cm spring of k = 100 N/m (omega 100 rad/s), pulled 2 mm
+// and let go in zero g, rings down as exp(-c t / 2m): the decay rate the
+// dashpot adds to the undamped run's (0 explicit, XPBD's own numerical
+// damping, omega^2 h / 2, otherwise) is c / 2m, at damping ratios 0.05 and
+// 0.2.  Five times critical, the node creeps back without overshoot.  The
+// spring sits at the origin: XPBD's velocity (x - x_prev) / h is quantized at
+// ulp(x) / h (7e-5 m/s at 0.1 m for h = 0.1 ms), which blurs a slow creep.
+TEST_F(ClothTest, SpringDashpotsDampAsTheirCoefficientSays) {
+  const double m = 0.01, k = 100, A = 2e-3;
+  ClothMesh mesh;
+  mesh.vertices = {{0, 0, 0.01f}, {0, 0, -0.01f}};
+  const std::vector<Spring> spring = {{0, 1, 0.02f, SpringKind::Stretch}};
+  auto decay = [&](ClothIntegrator integ, double c, double* overshoot) {
+    ClothParams p;
+    p.k_stretch = float(k);
+    p.spring_damping = float(c);
+    p.gravity[2] = 0;
+    p.substeps = 10;
+    p.xpbd_iterations = 4;
+    p.integrator = integ;
+    Cloth cl(ctx(), mesh, p, {0}, std::vector<float>(2, float(m)), spring);
+    std::vector<Point> x = mesh.vertices, v(2, Point{0, 0, 0});
+    x[1][2] -= float(A);
+    cl.set_state(x, v);
+    std::vector<double> z;  // from the rest position
+    for (int s = 0; s < 600; ++s) cl.step(1e-3f), z.push_back(double(cl.positions()[1][2]) + 0.01);
+    if (overshoot) *overshoot = *std::max_element(z.begin(), z.end());
+    // the peaks of |z| above 1 % of the pull; a least-squares line through their logs
+    double n = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+    for (size_t i = 1; i + 1 < z.size(); ++i) {
+      const double a = std::fabs(z[i]);
+      if (a > std::fabs(z[i - 1]) && a >= std::fabs(z[i + 1]) && a > 0.01 * A) {
+        const double t = 1e-3 * double(i + 1), y = std::log(a);
+        n += 1, sx += t, sy += y, sxx += t * t, sxy += t * y;
+      }
+    }
+    return n > 2 ? -(n * sxy - sx * sy) / (n * sxx - sx * sx) : 0.0;
+  };
+  const double crit = 2 * std::sqrt(k * m);  // 2 N s/m
+  for (ClothIntegrator integ : {ClothIntegrator::Explicit, ClothIntegrator::Xpbd}) {
+    const char* name = integ == ClothIntegrator::Xpbd ? "XPBD" : "explicit";
+    const double base = decay(integ, 0, nullptr);
+    for (double zeta : {0.05, 0.2}) {
+      const double c = zeta * crit, got = decay(integ, c, nullptr) - base, want = c / (2 * m);
+      std::printf("%s: damping ratio %.2f: decay %.3f /s over the undamped %.3f /s (c / 2m = %.3f, %+.2f %%)\n", name,
+                  zeta, got, base, want, 100 * (got / want - 1));
+      EXPECT_NEAR(got, want, 0.03 * want) << name;
+    }
+    double over = 0;
+    decay(integ, 5 * crit, &over);
+    std::printf("%s: five times critical: the largest excursion past the rest length %.3g m (pulled %.0g m)\n", name,
+                over, A);
+    EXPECT_LT(over, 1e-4 * A) << name << ": overdamped, it must not overshoot";
+  }
+}
+
 TEST_F(ClothTest, PinnedSheetSettlesAtTheNewtonEquilibrium) {
   // a 0.5 m sheet of 11 x 11 nodes pinned on all edges sags under its weight;
   // the same spring network solved statically in double (Newton, from the

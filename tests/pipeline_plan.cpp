@@ -169,6 +169,40 @@ TEST(PipelinePlanTest, ScenesThePipelineCannotBuildAreRefused) {
 // The pipeline builds what the plan names, and only that.
 class PipelinePlanBuildTest : public soak_test::SoakTest {};
 
+// The built stages, one per planned one and in its order, each named as the
+// plan names it; the ones with state between steps have a checkpoint section.
+TEST_F(PipelinePlanBuildTest, EveryPlannedStageIsBuiltInOrderWithItsName) {
+  SceneSpec wet = tank();
+  wet.cloths.push_back(sheet(0.07f));
+  wet.blocks.front().max[2] = 0.04f;
+  wet.cloths[0].porous.on = true;
+  wet.fluid.surface_tension = 0.05f;
+  ReservoirSpec r;
+  r.min = {-1, -1, -1}, r.max = {1, 1, 1};
+  r.saturation = 0.5f;
+  r.label = "cloths[0].porous.reservoirs[0]";
+  wet.cloths[0].porous.reservoirs.push_back(r);
+  for (const SceneSpec& s : {tank(), dry_cloth(), wet}) {
+    Pipeline p(ctx(), s);
+    SCOPED_TRACE(p.plan().describe());
+    ASSERT_EQ(p.stages().size(), p.plan().stages.size());
+    std::vector<std::string> sections;
+    for (size_t i = 0; i < p.stages().size(); ++i) {
+      EXPECT_EQ(std::string(p.stages()[i]->name()), stage_name(p.plan().stages[i].id));
+      if (p.stages()[i]->section_tag()) sections.push_back(p.stages()[i]->name());
+    }
+    std::vector<std::string> want;
+    for (const PlannedStage& st : p.plan().stages)
+      if (st.id == StageId::Fluid || st.id == StageId::Cloth || st.id == StageId::Lifecycle)
+        want.push_back(stage_name(st.id));
+    EXPECT_EQ(sections, want) << "the fluid, each cloth and the lifecycle carry state between steps";
+  }
+  Pipeline p(ctx(), wet);
+  EXPECT_EQ(p.plan().describe(),
+            "neighbor_search, boundary, fluid, akinci_forces, cloth[0], cloth_porous[0], coupling[0], absorption[0], "
+            "diffusion[0], reservoir[0]");
+}
+
 TEST_F(PipelinePlanBuildTest, PipelineBuildsWhatThePlanNames) {
   {
     Pipeline p(ctx(), tank());

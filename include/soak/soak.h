@@ -589,7 +589,8 @@ typedef struct soak_cloth_desc {
   const uint32_t* mesh_indices;       /* triangle_count * 3 */
   float areal_density;                /* kg/m^2; _init(): 0.2 */
   float k_stretch, k_shear, k_bend;   /* N/m; _init(): 1000, 100, 10 */
-  float spring_damping;               /* N s/m along springs (explicit only) */
+  float spring_damping;               /* N s/m: a dashpot along each spring, both integrators (a node m on a
+                                         spring k is critically damped at 2 sqrt(k m)) */
   float air_damping;                  /* 1/s */
   uint32_t substeps;                  /* per fluid step; _init(): 10 */
   uint32_t xpbd_iterations;           /* per substep; _init(): 20 */

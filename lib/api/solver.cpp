@@ -17,7 +17,7 @@ static_assert(size_t(SOAK_STAGE_NEIGHBORS) == size_t(kNeighbors) && size_t(SOAK_
                   size_t(SOAK_STAGE_LIFECYCLE) == size_t(kLifecycle) && size_t(SOAK_STAGE_CLOTH) == size_t(kCloth) &&
                   size_t(SOAK_STAGE_COUPLING) == size_t(kCoupling) && size_t(SOAK_STAGE_POROUS) == size_t(kPorous) &&
                   size_t(kStageCount) <= SOAK_STAGE_SLOTS,
-              "soak_stage and soak::Stage must agree");
+              "soak_stage and soak::ClockSlot must agree");
 
 soak_solver::~soak_solver() {
   impl.reset();  // the pipeline's buffers go back to the context first

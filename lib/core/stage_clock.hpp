@@ -10,8 +10,8 @@
 
 namespace soak {
 
-// The pipeline's stages, in the order of soak_stage (lib/api checks it).
-enum Stage : size_t { kNeighbors, kDensity, kDivergence, kForces, kPressure, kIntegrate, kLifecycle, kCloth, kCoupling, kPorous, kStageCount };
+// The clock's slots (the timed parts of a step), in the order of soak_stage (lib/api checks it).
+enum ClockSlot : size_t { kNeighbors, kDensity, kDivergence, kForces, kPressure, kIntegrate, kLifecycle, kCloth, kCoupling, kPorous, kStageCount };
 
 template <size_t N>
 class StageClock {

@@ -27,8 +27,9 @@ struct Fnv {
 
 constexpr char kMagic[8] = {'S', 'O', 'A', 'K', 'C', 'K', 'P', 'T'};
 // 2: stage slots, coupling totals, the cloth's last speed; 3: total size, sections
-// with their own version and CRC-64, a CRC-64 over the whole blob
-constexpr uint32_t kCheckpointVersion = 3;
+// with their own version and CRC-64, a CRC-64 over the whole blob; 4: the
+// stages' sections in plan order (core/stage.hpp), the ledger's reservoirs
+constexpr uint32_t kCheckpointVersion = 4;
 constexpr size_t kHeader = 8 + 4 + 8 + 8;  // magic, version, total size, scene fingerprint
 
 }  // namespace
@@ -115,28 +116,6 @@ const uint8_t* open(const uint8_t* data, size_t size, uint64_t fingerprint, cons
   take(p, end, fp);
   if (fp != fingerprint) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: made from a different scene");
   return end;
-}
-
-void put_cloth(std::vector<uint8_t>& out, const Cloth& c) {
-  const size_t at = begin_section(out, tag("CLTH"), Cloth::kSectionVersion);
-  for (const Point& q : c.positions()) put(out, q);
-  for (const Point& q : c.velocities()) put(out, q);
-  put_buffer(out, c.liquid_quanta(), c.nodes());
-  end_section(out, at);
-}
-
-void take_cloth(const uint8_t*& p, const uint8_t* end, Cloth& c) {
-  const uint8_t* sec = open_section(p, end, tag("CLTH"), Cloth::kSectionVersion, "CLTH");
-  std::vector<Point> x(c.nodes()), v(c.nodes());
-  for (Point& q : x) take(p, sec, q);
-  for (Point& q : v) take(p, sec, q);
-  const std::vector<cl_uint> quanta = take_vector<cl_uint>(p, sec, c.nodes());
-  close_section(p, sec, "CLTH");
-  for (const auto* w : {&x, &v})
-    for (const Point& q : *w) check_value(finite(q[0]) && finite(q[1]) && finite(q[2]), "cloth node");
-  c.set_state(x, v);
-  c.liquid_quanta().write(quanta);
-  c.liquid_changed();
 }
 
 }  // namespace checkpoint

@@ -1,7 +1,8 @@
 // The checkpoint format (3): magic, format version, total size, the scene's
 // fingerprint, then sections (core/bytes.hpp: tag, version, length, payload,
-// payload CRC-64), then a CRC-64 (XZ) over everything before it.  Each stage
-// writes its own section; the pipeline orders them.
+// payload CRC-64), then a CRC-64 (XZ) over everything before it.  The
+// pipeline's own section (PIPE) and the ledger's (LEDG) come first, then each
+// stage's with state (core/stage.hpp), in plan order.
 #pragma once
 
 #include "pipeline/scene.hpp"
@@ -25,11 +26,6 @@ void finish(std::vector<uint8_t>& out);
 // fingerprint (SOAK_ERROR_INVALID_ARGUMENT / VERSION_MISMATCH, by name).
 // Returns the sections' end; p points at the first.
 const uint8_t* open(const uint8_t* data, size_t size, uint64_t fingerprint, const uint8_t*& p);
-
-// A cloth's section (CLTH, Cloth::kSectionVersion): node positions, velocities, liquid quanta.  take_cloth
-// checks every value before it sets the state.
-void put_cloth(std::vector<uint8_t>& out, const Cloth& c);
-void take_cloth(const uint8_t*& p, const uint8_t* end, Cloth& c);
 
 }  // namespace checkpoint
 }  // namespace soak

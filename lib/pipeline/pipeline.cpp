@@ -35,6 +35,33 @@ Pipeline::Pipeline(Context& ctx, const SceneSpec& scene)
   // the books open with what the solver holds (docs/porous.md)
   ledger_.open(fluid_ ? fluid_->quantum() : cloth_quantum_, fluid_ ? fluid_->total_quanta() : 0,
                cloth_quanta());
+  list_stages();
+}
+
+void Pipeline::list_stages() {
+  // every stage the plan names, built, in plan order; nothing else was built
+  // (tests/pipeline_plan.cpp)
+  auto at = [](auto& v, uint32_t i) -> Stage* { return i < v.size() ? v[i].get() : nullptr; };
+  for (const PlannedStage& s : plan_.stages) {
+    Stage* st = nullptr;
+    switch (s.id) {
+      case StageId::NeighborSearch: st = ns_.get(); break;
+      case StageId::Boundary: st = boundary_.get(); break;
+      case StageId::Fluid: st = fluid_.get(); break;
+      case StageId::AkinciForces: st = fluid_ ? fluid_->forces() : nullptr; break;
+      case StageId::Cloth: st = at(cloths_, s.cloth); break;
+      case StageId::ClothPorous: st = porous_.get(); break;
+      case StageId::Coupling: st = coupling_.get(); break;
+      case StageId::Absorption: st = absorption_.get(); break;
+      case StageId::Diffusion: st = at(diffusions_, s.cloth); break;
+      case StageId::Lifecycle: st = lifecycle_.get(); break;
+      case StageId::Reservoir: st = at(reservoirs_, s.cloth); break;
+    }
+    if (!st || std::string(st->name()) != stage_name(s.id))
+      fail(SOAK_ERROR_INTERNAL, std::string("pipeline: the plan names ") + stage_name(s.id) + " and the pipeline " +
+                                    (st ? std::string("built ") + st->name() : std::string("built none")));
+    stages_.push_back(st);
+  }
 }
 
 uint64_t Pipeline::cloth_quanta() {
@@ -375,17 +402,12 @@ std::vector<uint8_t> Pipeline::save() const {
   at = begin_section(out, tag("LEDG"), Ledger::kSectionVersion);
   ledger_.save(out);
   end_section(out, at);
-  if (fluid_) {
-    at = begin_section(out, tag("DFSP"), Dfsph::kSectionVersion);
-    fluid_->save(out);
-    end_section(out, at);
-  }
-  if (lifecycle_) {
-    at = begin_section(out, tag("LIFE"), 1);
-    lifecycle_->save(out);
-    end_section(out, at);
-  }
-  for (const auto& c : cloths_) checkpoint::put_cloth(out, *c);
+  for (const Stage* st : stages_)  // each stage with state, in plan order
+    if (st->section_tag()) {
+      at = begin_section(out, st->section_tag(), st->section_version());
+      st->save_section(out);
+      end_section(out, at);
+    }
   checkpoint::finish(out);
   return out;
 }
@@ -428,17 +450,12 @@ void Pipeline::load_unchecked(const uint8_t* data, size_t size) {
   sec = open_section(p, end, tag("LEDG"), Ledger::kSectionVersion, "LEDG");
   ledger.load(p, sec);
   close_section(p, sec, "LEDG");
-  if (fluid_) {
-    sec = open_section(p, end, tag("DFSP"), Dfsph::kSectionVersion, "DFSP");
-    fluid_->load(p, sec);
-    close_section(p, sec, "DFSP");
-  }
-  if (lifecycle_) {
-    sec = open_section(p, end, tag("LIFE"), 1, "LIFE");
-    lifecycle_->load(p, sec);
-    close_section(p, sec, "LIFE");
-  }
-  for (auto& c : cloths_) checkpoint::take_cloth(p, end, *c);
+  for (Stage* st : stages_)
+    if (st->section_tag()) {
+      sec = open_section(p, end, st->section_tag(), st->section_version(), st->name());
+      st->load_section(p, sec);
+      close_section(p, sec, st->name());
+    }
   if (p != end) fail(SOAK_ERROR_INVALID_ARGUMENT, "checkpoint: trailing bytes");
   // the loaded books must hold what the loaded owners hold
   const Ledger::Report lr = ledger.report();

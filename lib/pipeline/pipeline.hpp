@@ -84,6 +84,8 @@ class Pipeline {
   const ClothPorous* porous() const { return porous_.get(); }      // the coupled cloth's, or null
   const Coupling* coupling() const { return coupling_.get(); }
   const Absorption* absorption() const { return absorption_.get(); }
+  // The built stages, in plan order (core/stage.hpp): each one's name() is the plan's stage_name.
+  const std::vector<Stage*>& stages() const { return stages_; }
   // A porous cloth's reservoirs (its held nodes), or null.
   const Reservoir* reservoir(size_t cloth) const {
     return cloth < reservoirs_.size() ? reservoirs_[cloth].get() : nullptr;
@@ -104,6 +106,7 @@ class Pipeline {
   void build_fluid(const SceneSpec& scene);
   void build_cloth(uint32_t i);
   void build_reservoir(uint32_t i, const ClothMesh& mesh, const std::vector<float>& capacity);
+  void list_stages();
   StepReport attempt(double cap, bool refuse_capped, double& tried);
   double min_dt() const;
   std::string would_hold(double tried, double floor, const std::function<void()>& restore);
@@ -131,6 +134,7 @@ class Pipeline {
   std::vector<std::unique_ptr<Diffusion>> diffusions_;  // by cloth index (null: dry)
   std::vector<std::unique_ptr<Reservoir>> reservoirs_;  // by cloth index (null: none)
   double cloth_quantum_ = Cloth::kDefaultQuantum;       // the ledger's unit without fluid
+  std::vector<Stage*> stages_;                          // what plan_ names, in its order
   uint64_t cloth_quanta();  // the liquid all cloths hold
   bool failed_ = false;
 };

@@ -21,6 +21,7 @@
 // particle is left between 0 and m_min (an internal error otherwise).
 #pragma once
 
+#include "core/stage.hpp"
 #include "core/scan.hpp"
 #include "stages/boundary.hpp"
 #include "stages/cloth.hpp"
@@ -52,8 +53,9 @@ struct AbsorptionStepStats {
 // the viscosity Laplacian for omega), support h.
 double absorption_norm(double h, double z);
 
-class Absorption {
+class Absorption : public Stage {
  public:
+  const char* name() const override { return "absorption"; }
   // capacity: kg each node holds at s = 1 (the diffusion stage's); r: the
   // fluid radius (omega is normalised at height 2r, one fluid spacing); m0: a full particle's mass.
   Absorption(Context& ctx, NeighborSearch& ns, Dfsph& fluid, const Boundary* boundary, Cloth& cloth,

@@ -7,6 +7,7 @@
 // cl/akinci_forces.cl.
 #pragma once
 
+#include "core/stage.hpp"
 #include "core/buffer.hpp"
 #include "core/kernel.hpp"
 #include "stages/neighbor_search.hpp"
@@ -37,8 +38,9 @@ struct FluidView {
   float h;                                                       // support radius
 };
 
-class AkinciForces {
+class AkinciForces : public Stage {
  public:
+  const char* name() const override { return "akinci_forces"; }
   // Every parameter finite, the rest density > 0 and the coefficients >= 0,
   // else SOAK_ERROR_INVALID_ARGUMENT.
   AkinciForces(Context& ctx, const AkinciForceParams& p);

@@ -3,6 +3,7 @@
 // volume-weighted mass psi_b = rho0 / sum_k W_bk on the device.
 #pragma once
 
+#include "core/stage.hpp"
 #include "stages/neighbor_search.hpp"
 
 #include <array>
@@ -36,8 +37,9 @@ double count_plane(const float u[3], const float v[3], double spacing);
 double count_triangles(const std::vector<Point>& vertices, const std::vector<std::array<uint32_t, 3>>& triangles,
                        double spacing);
 
-class Boundary {
+class Boundary : public Stage {
  public:
+  const char* name() const override { return "boundary"; }
   // Adds a point set named "boundary" to `ns` and links it to itself.
   Boundary(Context& ctx, NeighborSearch& ns, float rest_density);
   // Uploads the points (sorted once) and computes psi.  Non-finite points or a

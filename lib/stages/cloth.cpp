@@ -426,7 +426,9 @@ ClothStepStats Cloth::step(float dt) {
     predict_.args(x_, v_, x2_, pinned_, f_ext_, inv_mass_, cl_uint(n_), g, p_.air_damping, h).run(n_);
     lambda_.fill(0.0f, std::max<size_t>(S, 1));
     for (uint32_t it = 0; it < p_.xpbd_iterations; ++it) {
-      xpbd_springs_.args(x_, ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, S, h).run(S);
+      xpbd_springs_.args(x_, x2_, ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, S, h,
+                         p_.spring_damping)
+          .run(S);
       xpbd_gather_.args(x_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_)).run(n_);
     }
     xpbd_velocity_.args(x_, x2_, v_, cl_uint(n_), h).run(n_);
@@ -553,6 +555,25 @@ void Cloth::set_state(const std::vector<Point>& x, const std::vector<Point>& v) 
   }
   x_.write(hx);
   v_.write(hv);
+}
+
+void Cloth::save_section(std::vector<uint8_t>& out) const {
+  for (const Point& q : positions()) bytes::put(out, q);
+  for (const Point& q : velocities()) bytes::put(out, q);
+  bytes::put_buffer(out, liquid_quanta_, n_);
+}
+
+void Cloth::load_section(const uint8_t*& p, const uint8_t* end) {
+  std::vector<Point> x(n_), v(n_);
+  for (Point& q : x) bytes::take(p, end, q);
+  for (Point& q : v) bytes::take(p, end, q);
+  const std::vector<cl_uint> quanta = bytes::take_vector<cl_uint>(p, end, n_);
+  for (const auto* w : {&x, &v})
+    for (const Point& q : *w)
+      bytes::check_value(bytes::finite(q[0]) && bytes::finite(q[1]) && bytes::finite(q[2]), "cloth node");
+  set_state(x, v);
+  liquid_quanta_.write(quanta);
+  liquid_changed();
 }
 
 }  // namespace soak

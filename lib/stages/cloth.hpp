@@ -8,6 +8,7 @@
 // method.md section 5); the step reports when it goes unstable.
 #pragma once
 
+#include "core/stage.hpp"
 #include "core/buffer.hpp"
 #include "core/kernel.hpp"
 #include "core/scan.hpp"
@@ -62,7 +63,10 @@ struct ClothParams {
   uint32_t xpbd_iterations = 20;  // per substep
   float areal_density = 0.2f;  // kg/m^2
   float k_stretch = 1000.0f, k_shear = 100.0f, k_bend = 10.0f;  // N/m
-  float spring_damping = 0.0f;  // N s/m along each spring (explicit integrator only)
+  // N s/m: a dashpot in parallel with each spring (Kelvin-Voigt: the fabric's
+  // internal loss), both integrators; a node of mass m on a spring k is
+  // critically damped at 2 sqrt(k m).  Springs with k = 0 carry none.
+  float spring_damping = 0.0f;
   float air_damping = 0.0f;     // 1/s, on every node's velocity
   float gravity[3] = {0.0f, 0.0f, -9.81f};
   uint32_t substeps = 10;       // per step
@@ -90,8 +94,9 @@ struct ClothStepStats {
   double max_speed = 0, max_strain = 0;
 };
 
-class Cloth {
+class Cloth : public Stage {
  public:
+  const char* name() const override { return "cloth"; }
   // pinned: node indices held in place.  Springs: build_springs(mesh) unless
   // given (a mesh without triangles, a chain, needs them and node_mass).
   // Masses: each triangle's area times the areal density, a third to each
@@ -146,8 +151,13 @@ class Cloth {
   // (as Dfsph::mark_start).
   void mark_start();
   void restore_start();
-  // Checkpoint section format (positions, velocities and liquid quanta).
+  // Checkpoint section (CLTH): positions, velocities and liquid quanta;
+  // loading checks every value before it sets the state.
   static constexpr uint32_t kSectionVersion = 2;
+  uint32_t section_tag() const override { return bytes::tag("CLTH"); }
+  uint32_t section_version() const override { return kSectionVersion; }
+  void save_section(std::vector<uint8_t>& out) const override;
+  void load_section(const uint8_t*& p, const uint8_t* end) override;
 
  private:
   Context& ctx_;

@@ -6,6 +6,7 @@
 // (forces now; absorbed mass with the porous stages) without atomics.
 #pragma once
 
+#include "core/stage.hpp"
 #include "stages/cloth.hpp"
 #include "stages/neighbor_search.hpp"
 
@@ -40,8 +41,9 @@ double porous_face_count(const Point& a, const Point& b, const Point& c, double 
 std::vector<float> paper_capacity(const ClothMesh& rest, const std::vector<PorousSample>& samples, double h,
                                   double kg_per_volume);
 
-class ClothPorous {
+class ClothPorous : public Stage {
  public:
+  const char* name() const override { return "cloth_porous"; }
   // Adds a point set named "porous" to `ns` (linked to itself).
   ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh, float spacing, float rest_density);
 

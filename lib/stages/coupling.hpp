@@ -16,6 +16,7 @@
 // half a fluid layer per area (docs/architecture.md, coupling).
 #pragma once
 
+#include "core/stage.hpp"
 #include "core/scan.hpp"
 #include "stages/cloth.hpp"
 #include "stages/cloth_porous.hpp"
@@ -56,8 +57,9 @@ struct CouplingStepStats {
   uint32_t crossed = 0;  // fluid particles the no-leak check put back this step
 };
 
-class Coupling {
+class Coupling : public Stage {
  public:
+  const char* name() const override { return "coupling"; }
   // Attaches the porous set to `fluid` (Dfsph::set_porous); build it after
   // the fluid's particles are set (per-particle buffers take its capacity).
   // `r` is the fluid particle radius.

@@ -526,7 +526,7 @@ void Dfsph::restore_start() {
 
 using namespace bytes;
 
-void Dfsph::save(std::vector<uint8_t>& out) const {
+void Dfsph::save_section(std::vector<uint8_t>& out) const {
   put(out, uint64_t(n_));
   put(out, steps_);
   put(out, unconverged_streak_);
@@ -537,7 +537,7 @@ void Dfsph::save(std::vector<uint8_t>& out) const {
   attrs_.save(out, n_);
 }
 
-void Dfsph::load(const uint8_t*& p, const uint8_t* end) {
+void Dfsph::load_section(const uint8_t*& p, const uint8_t* end) {
   uint64_t n = 0, steps = 0;
   uint32_t streak = 0, next_id = 0;
   double last_max_speed = 0, speed_limit = 0;

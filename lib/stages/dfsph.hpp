@@ -5,6 +5,7 @@
 // caller's order visible.
 #pragma once
 
+#include "core/stage.hpp"
 #include "core/attributes.hpp"
 #include "core/scan.hpp"
 #include "core/stage_clock.hpp"
@@ -90,8 +91,9 @@ struct DfsphStepStats {
   bool density_converged = true, divergence_converged = true;
 };
 
-class Dfsph {
+class Dfsph : public Stage {
  public:
+  const char* name() const override { return "fluid"; }
   // `boundary` may be null (no walls).  Its set must belong to `ns`.
   Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const DfsphParams& params);
 
@@ -146,7 +148,7 @@ class Dfsph {
   double quantum() const;           // kg
   uint64_t total_quanta();          // of the active particles (one device sum)
   std::vector<cl_uint> quanta_by_id() const;  // each particle's whole quanta, user order
-  // Checkpoint section format of save()/load().
+  // Checkpoint section format of save_section()/load_section().
   static constexpr uint32_t kSectionVersion = 2;
   void set_count(size_t n);
   uint32_t next_id() const { return next_id_; }
@@ -162,8 +164,11 @@ class Dfsph {
   }
   // Host scalars and device state [0, count) in internal order, for
   // checkpoints: a loaded solver continues bitwise as the saved one.
-  void save(std::vector<uint8_t>& out) const;
-  void load(const uint8_t*& p, const uint8_t* end);
+  AkinciForces* forces() { return forces_.get(); }  // null unless a coefficient is set
+  uint32_t section_tag() const override { return bytes::tag("DFSP"); }
+  uint32_t section_version() const override { return kSectionVersion; }
+  void save_section(std::vector<uint8_t>& out) const override;
+  void load_section(const uint8_t*& p, const uint8_t* end) override;
   // The start of a step, kept on the device (buffer copies, no readback) so
   // that a step refused by one of its checks (StepTooLarge) can be redone
   // from it with a smaller dt (Pipeline::step).
@@ -234,7 +239,7 @@ class Dfsph {
   Kernel density_alpha_, residual_, correct_, accelerate_, advect_, warm_, xsph_, health_, viscosity_;
   std::unique_ptr<AkinciForces> forces_;  // built only when a coefficient is set
   StageClock<kStageCount>* clock_ = nullptr;
-  void lap(Stage s) {
+  void lap(ClockSlot s) {
     if (clock_) clock_->lap(s);
   }
   uint32_t next_id_ = 0;

@@ -17,6 +17,7 @@
 // maximum principle for dt_sub max_i sum_j c_ij w_ij (k_d + U |x_ij|) / C_i <= 1.
 #pragma once
 
+#include "core/stage.hpp"
 #include "core/buffer.hpp"
 #include "core/kernel.hpp"
 #include "stages/cloth.hpp"
@@ -41,8 +42,9 @@ struct DiffusionParams {
 // area (a third of its triangles'; method.md eq. 1 mode (b)).
 std::vector<float> physical_capacity(const ClothMesh& rest, double kg_per_area);
 
-class Diffusion {
+class Diffusion : public Stage {
  public:
+  const char* name() const override { return "diffusion"; }
   // capacity: kg of liquid each node holds at s = 1 (rest state, > 0).
   Diffusion(Context& ctx, Cloth& cloth, const ClothMesh& rest, const std::vector<float>& capacity,
             const DiffusionParams& p);

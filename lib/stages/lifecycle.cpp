@@ -153,14 +153,14 @@ uint32_t Lifecycle::remove_outside(double& mass_removed) {
   return uint32_t(n - kept);
 }
 
-void Lifecycle::save(std::vector<uint8_t>& out) const {
+void Lifecycle::save_section(std::vector<uint8_t>& out) const {
   for (const Nozzle& z : nozzles_) {
     bytes::put(out, z.travelled);
     bytes::put(out, uint8_t(z.started));
   }
 }
 
-void Lifecycle::load(const uint8_t*& p, const uint8_t* end) {
+void Lifecycle::load_section(const uint8_t*& p, const uint8_t* end) {
   for (Nozzle& z : nozzles_) {
     uint8_t started = 0;
     bytes::take(p, end, z.travelled);

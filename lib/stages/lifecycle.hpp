@@ -5,6 +5,7 @@
 // trip per particle.
 #pragma once
 
+#include "core/stage.hpp"
 #include "core/scan.hpp"
 #include "pipeline/scene.hpp"
 #include "stages/dfsph.hpp"
@@ -14,8 +15,9 @@
 
 namespace soak {
 
-class Lifecycle {
+class Lifecycle : public Stage {
  public:
+  const char* name() const override { return "lifecycle"; }
   // r: particle radius; m0: mass of an emitted particle (rounded to whole
   // quanta of the fluid's ledger); [lo, hi]: the domain.
   Lifecycle(Context& ctx, Dfsph& fluid, const std::vector<EmitterSpec>& emitters, float r, float m0,
@@ -45,8 +47,12 @@ class Lifecycle {
   // the last call, exactly, for the liquid ledger; each call zeroes its count.
   uint64_t take_quanta_added() { return std::exchange(quanta_added_, 0); }
   uint64_t take_quanta_removed() { return std::exchange(quanta_removed_, 0); }
-  void save(std::vector<uint8_t>& out) const;
-  void load(const uint8_t*& p, const uint8_t* end);
+  // Checkpoint section (LIFE): the nozzles' carry-over and their counts.
+  static constexpr uint32_t kSectionVersion = 1;
+  uint32_t section_tag() const override { return bytes::tag("LIFE"); }
+  uint32_t section_version() const override { return kSectionVersion; }
+  void save_section(std::vector<uint8_t>& out) const override;
+  void load_section(const uint8_t*& p, const uint8_t* end) override;
 
  private:
   struct Nozzle {

@@ -8,6 +8,7 @@
 // cells are stored, however large the declared domain.
 #pragma once
 
+#include "core/stage.hpp"
 #include "core/buffer.hpp"
 #include "core/kernel.hpp"
 #include "core/scan.hpp"
@@ -69,8 +70,9 @@ struct DomainReport {
   uint32_t non_finite = 0;  // NaN or inf coordinates (no neighbours)
 };
 
-class NeighborSearch {
+class NeighborSearch : public Stage {
  public:
+  const char* name() const override { return "neighbor_search"; }
   NeighborSearch(Context& ctx, const Grid& grid);
 
   const Grid& grid() const { return grid_; }

@@ -8,6 +8,7 @@
 // node's velocity (a source moving with the cloth).  docs/porous.md.
 #pragma once
 
+#include "core/stage.hpp"
 #include "core/buffer.hpp"
 #include "core/kernel.hpp"
 #include "stages/cloth.hpp"
@@ -17,8 +18,9 @@
 
 namespace soak {
 
-class Reservoir {
+class Reservoir : public Stage {
  public:
+  const char* name() const override { return "reservoir"; }
   // nodes: distinct node indices; target: each one's held content in whole quanta.
   Reservoir(Context& ctx, Cloth& cloth, const std::vector<uint32_t>& nodes, const std::vector<cl_uint>& target);
 
