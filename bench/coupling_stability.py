@@ -1,9 +1,11 @@
 #!/usr/bin/python3
-"""Fluid-cloth coupling stability (issue 4): where the explicit force
+"""Fluid-cloth coupling stability (issues 4 and 11): where the force
 exchange holds, as the cloth's areal density against one layer of fluid
-particles (rest density x 2r), at several particle radii.
+particles (rest density x 2r), at several particle radii, for the weak
+(explicit) exchange or the strong coupling (the cloth in the pressure solve).
 
-  bench/coupling_stability.py [--soak build/cli/soak] [--csv docs/coupling_stability.csv]
+  bench/coupling_stability.py [--soak build/cli/soak] [--coupling weak|strong|auto]
+                              [--csv docs/coupling_stability.csv]
                               [--png docs/coupling_stability.png] [--end 0.6]
 
 Runs bench/scenes/coupling_hammock.json (water resting on a pinned cloth)
@@ -20,19 +22,23 @@ import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 RADII = [0.003, 0.004, 0.006]
-RATIOS = [0.0625, 0.125, 0.25, 0.5, 1.0]
+RATIOS = [0.015625, 0.0625, 0.125, 0.25, 0.5, 1.0]
 
 
-def run(soak, r, ratio, end, out):
+def run(soak, r, ratio, end, out, coupling):
     areal = ratio * 1000.0 * 2 * r
     cmd = [soak, "run", os.path.join(HERE, "scenes", "coupling_hammock.json"), "--out", out, "--quiet", "--json",
-           "--end", str(end), "--set", f"fluid.particle_radius={r}", "--set", f"cloths[0].areal_density={areal}"]
+           "--end", str(end), "--set", f"fluid.particle_radius={r}", "--set", f"cloths[0].areal_density={areal}",
+           "--set", f"cloths[0].coupling={coupling}"]
     p = subprocess.run(cmd, capture_output=True, text=True)
     d = json.loads(p.stdout) if p.stdout.strip() else {"status": "no output", "max_speed": float("nan")}
     node_speed = d.get("cloth_max_speed", float("nan"))  # over every step of the run
-    return {"r": r, "ratio": ratio, "areal_density": areal, "status": d["status"], "sim_time": d.get("sim_time", 0),
+    return {"coupling": coupling, "r": r, "ratio": ratio, "areal_density": areal, "status": d["status"],
+            "sim_time": d.get("sim_time", 0),
             "fluid_max_speed": d.get("max_speed", float("nan")), "cloth_max_speed": node_speed,
-            "wall_s": d.get("wall_s", 0), "error": d.get("error", "")}
+            "wall_s": d.get("wall_s", 0), "steps": d.get("steps", 0),
+            "density_iterations_avg": d.get("iterations", {}).get("density_avg", float("nan")),
+            "error": d.get("error", "")}
 
 
 def main():
@@ -41,12 +47,13 @@ def main():
     p.add_argument("--csv", default=os.path.join(HERE, "..", "docs", "coupling_stability.csv"))
     p.add_argument("--png", default=os.path.join(HERE, "..", "docs", "coupling_stability.png"))
     p.add_argument("--end", type=float, default=0.6)
+    p.add_argument("--coupling", default="weak", choices=["weak", "strong", "auto"])
     a = p.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for r in RADII:
             for ratio in RATIOS:
-                row = run(a.soak, r, ratio, a.end, os.path.join(tmp, f"r{r}_{ratio}"))
+                row = run(a.soak, r, ratio, a.end, os.path.join(tmp, f"r{r}_{ratio}"), a.coupling)
                 print(f"r = {r * 1000:.0f} mm, areal density {row['areal_density']:.2f} kg/m^2 ({ratio} of a layer): "
                       f"{row['status']} at t = {row['sim_time']:.3f} s, cloth max {row['cloth_max_speed']:.2f} m/s, "
                       f"fluid max {row['fluid_max_speed']:.2f} m/s, {row['wall_s']:.0f} s", flush=True)
@@ -65,12 +72,13 @@ def main():
         for x in sub:
             if x["status"] != "SOAK_OK":
                 ax.scatter([x["ratio"]], [x["cloth_max_speed"]], marker="x", c="red", s=80, zorder=3)
-    ax.axvline(0.5, color="k", ls="--", lw=1, label="warning below 0.5")
+    if a.coupling == "weak":
+        ax.axvline(0.5, color="k", ls="--", lw=1, label="warning below 0.5")
     ax.set_xscale("log", base=2)
     ax.set_yscale("log")
     ax.set_xlabel("cloth areal density / (rest density x 2r)")
     ax.set_ylabel("largest cloth node speed (m/s)")
-    ax.set_title("Water resting in a hammock: x = run failed (reported)")
+    ax.set_title(f"Water resting in a hammock, {a.coupling} coupling: x = run failed (reported)", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -34,3 +34,37 @@ __kernel void porous_psi(__global const float* kernel_sum, uint n, float rho0, _
   uint p = get_global_id(0);
   if (p < n) psi[p] = kernel_sum[p] > 0.0f ? rho0 / kernel_sum[p] : 0.0f;
 }
+
+/* node v; particle faces, weights; perm (the porous set's sorted -> sampling order) ->
+ * v_s[k] = sum_c w_c node_v[c] of sorted particle k: the velocities a strong coupling's
+ * pressure iterations see (positions stay those of the step's start). */
+__kernel void porous_velocity_sorted(__global const float4* node_v, __global const uint4* corner,
+                                     __global const float4* weight, __global const uint* perm, uint n,
+                                     __global float4* v_s) {
+  uint k = get_global_id(0);
+  if (k >= n) return;
+  uint p = perm[k];
+  uint4 c = corner[p];
+  float4 w = weight[p];
+  v_s[k] = (float4)((w.x * node_v[c.x] + w.y * node_v[c.y] + w.z * node_v[c.z]).xyz, 0.0f);
+}
+
+/* node solid and liquid mass, pinned, W_n (the sum of the weights node n has over its
+ * particles); faces, weights, perm -> inv_m_s[k] = sum_c w_c W_c / m_c over free corners:
+ * how fast sorted particle k moves per unit force when every particle near it is pushed
+ * alike (a node's force is W_c F, its speed-up W_c F / m_c), 0 where all corners are pinned. */
+__kernel void porous_inverse_mass_sorted(__global const float* m_solid, __global const float* m_liquid,
+                                         __global const uint* pinned, __global const float* wsum,
+                                         __global const uint4* corner, __global const float4* weight,
+                                         __global const uint* perm, uint n, __global float* inv_m_s) {
+  uint k = get_global_id(0);
+  if (k >= n) return;
+  uint p = perm[k];
+  uint4 c = corner[p];
+  float4 w = weight[p];
+  float s = 0.0f;
+  if (!pinned[c.x]) s += w.x * wsum[c.x] / (m_solid[c.x] + m_liquid[c.x]);
+  if (!pinned[c.y]) s += w.y * wsum[c.y] / (m_solid[c.y] + m_liquid[c.y]);
+  if (!pinned[c.z]) s += w.z * wsum[c.z] / (m_solid[c.z] + m_liquid[c.z]);
+  inv_m_s[k] = s;
+}

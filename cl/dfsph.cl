@@ -23,7 +23,7 @@ __kernel void dfsph_density_alpha(__global const float4* x, __global const float
                                   __global const uint* fb_off, __global const uint* fb_idx,
                                   __global const float4* xp, __global const float4* vp,
                                   __global const float* psip, __global const uint* fp_off,
-                                  __global const uint* fp_idx, float h,
+                                  __global const uint* fp_idx, __global const float* invmp, uint mobile, float h,
                                   __global float* rho, __global float* alpha, __global float4* gb,
                                   __global float* gbv, uint cache, __global float4* G) {
   uint i = get_global_id(0);
@@ -60,6 +60,9 @@ __kernel void dfsph_density_alpha(__global const float4* x, __global const float
     float4 gw = psip[k] * soak_cubic_grad(d, r, h);
     gbi += gw;
     bv -= dot(vp[k], gw);
+    /* a moving boundary that answers the pressure (mobile, strong coupling) adds its own
+     * speed-up to the diagonal: kappa_i moves k by dt m_i (kappa_i / rho_i) psi_k gW invm_k */
+    if (mobile) sq += dot(gw, gw) * m[i] * invmp[k];
   }
   g += gbi;
   float denom = dot(g, g) + sq;
@@ -271,4 +274,24 @@ __kernel void dfsph_correct_cached(__global float4* v, __global const float* rho
   a += ki * gb[i];
   v[i] -= dt * a;
   kappa_sum[i] += kappa[i];
+}
+
+/* x, porous x, v, psi (sorted), fp lists -> gbv_i = -sum_k psi_k v_k . gradW_ik: the moving
+ * boundary's part of Drho_i/Dt again, after a strong coupling moved its particles within
+ * the solve (as in dfsph_density_alpha). */
+__kernel void dfsph_porous_rate(__global const float4* x, uint n, __global const float4* xp,
+                                __global const float4* vp, __global const float* psip,
+                                __global const uint* fp_off, __global const uint* fp_idx, float h,
+                                __global float* gbv) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float4 xi = x[i];
+  float bv = 0.0f;
+  for (uint o = fp_off[i]; o < fp_off[i + 1u]; ++o) {
+    uint k = fp_idx[o];
+    float4 d = xi - xp[k];
+    float r = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+    bv -= dot(vp[k], psip[k] * soak_cubic_grad(d, r, h));
+  }
+  gbv[i] = bv;
 }

@@ -719,6 +719,21 @@ TEST_F(SolverTest, APorousClothHoldsItsLiquidAndLetsItDrift) {
   EXPECT_GT(liq[60], 0.0f);
 }
 
+// The coupling mode of a cloth: _init() gives AUTO; a value outside the enum
+// is refused by name.
+TEST_F(SolverTest, ACouplingModeOutsideTheEnumIsRefused) {
+  soak_scene* s = scene(1e-3f, 0.0f);
+  const float o[3] = {-0.15f, 0, 0}, u[3] = {0.3f, 0, 0}, vv[3] = {0, 0, 0.3f};
+  soak_cloth_desc c = sheet_11x11(o, u, vv);
+  EXPECT_EQ(c.coupling, SOAK_CLOTH_COUPLING_AUTO);
+  Expect e;
+  c.coupling = 3;
+  EXPECT_EQ(soak_scene_add_cloth(s, &c), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "cloths[0]: coupling must be SOAK_CLOTH_COUPLING_WEAK (0), _STRONG (1) or _AUTO (2) "
+                              "(got 3)"))
+      << err();
+}
+
 // A reservoir through the ABI: the top row of a hanging porous sheet held at
 // s = 1 feeds it (liquid drifts down); the stats carry the reservoir's in and
 // out and the books close; bad reservoirs are refused by name.

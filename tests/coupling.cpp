@@ -266,6 +266,30 @@ TEST_F(CouplingTest, HammockPinsCarryClothAndWater) {
   EXPECT_EQ(p.totals().removed, 0u);  // no water spilled
 }
 
+// The light cloth the weak exchange shakes apart within 0.1 s
+// (CouplingTest.LightCloth...: 0.2 kg/m^2 under 5.5 cm of water, 1/40 of a
+// fluid layer at r = 4 mm) holds under the strong coupling, which auto picks
+// for it: no failure, no warning, and no node faster than the water falls.
+TEST_F(CouplingTest, TheLightClothHoldsUnderTheStrongCoupling) {
+  Pipeline p(ctx(), hammock(0.2f, 1));
+  EXPECT_TRUE(soak_test::shared_log().warnings.empty()) << "auto couples a light cloth strongly: nothing to warn";
+  double cloth_max = 0, fluid_max = 0;
+  uint64_t crossed = 0;
+  while (p.time() < 0.3) {
+    const StepReport r = p.step();
+    cloth_max = std::max(cloth_max, r.cloth_max_speed);
+    fluid_max = std::max(fluid_max, r.fluid.max_speed);
+    crossed += r.crossed;
+  }
+  std::printf("0.2 kg/m^2 hammock, strong, 0.3 s: fastest node %.3f m/s, fastest water %.3f m/s, %llu no-leak "
+              "corrections, %.2f density iterations a step\n",
+              cloth_max, fluid_max, (unsigned long long)crossed,
+              double(p.totals().density_iterations_sum) / double(p.totals().steps));
+  // measured 1.69 against 1.87 m/s on pocl (weak: beyond 60 m/s within 0.1 s, then the step failed)
+  EXPECT_LT(cloth_max, 2 * fluid_max);
+  EXPECT_TRUE(p.ledger().report().exact);
+}
+
 // The same hammock, porous and absorbing: the pins carry the dry cloth, the
 // liquid it soaked up (node mass = dry + liquid, in the integrator) and the
 // water still on it; the liquid's share is large enough that leaving it out
@@ -454,12 +478,16 @@ TEST_F(CouplingTest, StepsBeyondTheNoLeakReachAreRedoneWithTheCflLimit) {
   for (const Point& q : p.fluid()->positions()) EXPECT_GT(q[2], lowest - 0.004);
 }
 
-// A cloth far lighter than a layer of the water (0.2 kg/m^2 against 8) is
-// warned about when the solver is built, and when the exchange shakes it
-// apart the failure says why.
+// A cloth far lighter than a layer of the water (0.2 kg/m^2 against 8),
+// coupled weakly on request, is warned about when the solver is built, and
+// when the exchange shakes it apart the failure says why (the strong
+// coupling, which auto picks for it, holds it:
+// CouplingTest.AFabricWeightHammock...).
 TEST_F(CouplingTest, LightClothIsWarnedAndItsFailureNamed) {
   soak_test::ExpectErrors quiet;
-  Pipeline p(ctx(), hammock(0.2f, 1));
+  SceneSpec s = hammock(0.2f, 1);
+  s.cloths[0].coupling = 0;  // weak, asked for
+  Pipeline p(ctx(), s);
   bool warned = false;
   for (const std::string& w : soak_test::shared_log().warnings)
     warned = warned || w.find("of one fluid layer") != std::string::npos;

@@ -699,6 +699,8 @@ TEST_F(SceneFileTest, BadClothValuesNameTheirKey) {
            {"cloths[0].grid.u=[0, 0, 0]", "cloths[0].grid.u", "must be non-zero"},
            {"cloths[0].grid.v=[2, 0, 0]", "cloths[0].grid", "are parallel: the grid has no area"},
            {"cloths[0].integrator=1", "cloths[0].integrator", "expected \"explicit\" or \"xpbd\", found the number 1"},
+           {"cloths[0].coupling=tight", "cloths[0].coupling",
+            "expected \"weak\", \"strong\" or \"auto\", found the string \"tight\""},
            {"cloths[0].areal_density=0", "cloths[0].areal_density", "must be > 0, found 0"},
            {"cloths[0].stiffness.stretch=-1", "cloths[0].stiffness.stretch", "must be >= 0, found -1"},
            {"cloths[0].damping.air=-0.5", "cloths[0].damping.air", "must be >= 0, found -0.5"},

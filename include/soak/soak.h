@@ -564,6 +564,14 @@ enum {
   SOAK_CLOTH_XPBD = 1      /* XPBD, Jacobi iterations: stable at any substep, softer when under-iterated */
 };
 
+typedef uint32_t soak_cloth_coupling;
+enum {
+  SOAK_CLOTH_COUPLING_WEAK = 0,   /* explicit exchange: stable for a cloth of at least half a fluid layer per area */
+  SOAK_CLOTH_COUPLING_STRONG = 1, /* the cloth in the fluid's pressure solve (docs/architecture.md, coupling):
+                                     stable for light fabric, at the cost of a trial cloth step per iteration */
+  SOAK_CLOTH_COUPLING_AUTO = 2    /* strong below half a fluid layer per area (rest density x r), weak above */
+};
+
 typedef uint32_t soak_cloth_pins;
 enum {
   SOAK_CLOTH_PIN_NONE = 0,
@@ -602,6 +610,8 @@ typedef struct soak_cloth_desc {
   const uint32_t* pin_indices;        /* pin_count node indices (copied) */
   float pin_box_min[3], pin_box_max[3];
   const char* label;                  /* optional, copied */
+  soak_cloth_coupling coupling;       /* with a fluid: how the forces are exchanged; _init(): AUTO */
+  uint32_t reserved0;
 } soak_cloth_desc;
 
 static inline void soak_cloth_desc_init(soak_cloth_desc* d) {
@@ -615,6 +625,7 @@ static inline void soak_cloth_desc_init(soak_cloth_desc* d) {
   d->xpbd_iterations = 20;
   d->thickness = 0.005f;
   d->friction = 0.3f;
+  d->coupling = SOAK_CLOTH_COUPLING_AUTO;
 }
 
 SOAK_API soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc);

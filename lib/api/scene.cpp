@@ -256,6 +256,11 @@ soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc)
     if (d.integrator != SOAK_CLOTH_EXPLICIT && d.integrator != SOAK_CLOTH_XPBD)
       bad(w, "unknown integrator " + std::to_string(d.integrator));
     c.integrator = d.integrator;
+    if (d.coupling != SOAK_CLOTH_COUPLING_WEAK && d.coupling != SOAK_CLOTH_COUPLING_STRONG &&
+        d.coupling != SOAK_CLOTH_COUPLING_AUTO)
+      bad(w, "coupling must be SOAK_CLOTH_COUPLING_WEAK (0), _STRONG (1) or _AUTO (2) (got " +
+                 std::to_string(d.coupling) + ")");
+    c.coupling = d.coupling;
     if (d.mesh_vertices) {
       if (d.vertex_count < 3 || d.triangle_count < 1 || !d.mesh_indices)
         bad(w, "a mesh needs at least 3 vertices, 1 triangle and its indices");

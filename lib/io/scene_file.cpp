@@ -563,13 +563,18 @@ size_t Parser::choice(const json& j, const std::string& path, std::initializer_l
 }
 
 void Parser::parse_cloth(const json& c, const std::string& cp) {
-  object(c, cp, {"integrator", "grid", "mesh", "areal_density", "stiffness", "damping", "substeps", "xpbd_iterations",
+  object(c, cp, {"integrator", "coupling", "grid", "mesh", "areal_density", "stiffness", "damping", "substeps", "xpbd_iterations",
                  "thickness", "friction", "self_collision", "pins", "porous"});
   Cloth x{cp, {}, {}, {}, {}, false, {}, {}, {}};
   soak_cloth_desc& d = x.desc;
   soak_cloth_desc_init(&d);
   get(c, cp, "integrator", [&](const json& j, const std::string& p) {
     d.integrator = choice(j, p, {"explicit", "xpbd"}) == 0 ? SOAK_CLOTH_EXPLICIT : SOAK_CLOTH_XPBD;
+  });
+  get(c, cp, "coupling", [&](const json& j, const std::string& p) {
+    static const soak_cloth_coupling modes[] = {SOAK_CLOTH_COUPLING_WEAK, SOAK_CLOTH_COUPLING_STRONG,
+                                                SOAK_CLOTH_COUPLING_AUTO};
+    d.coupling = modes[choice(j, p, {"weak", "strong", "auto"})];
   });
 
   // the sheet: a generated grid or a mesh file, exactly one

@@ -66,7 +66,7 @@ uint64_t fingerprint(const SceneSpec& s) {
                     c.friction, c.self_distance})
       f.pod(v);
     f.pod(c.substeps), f.pod(c.xpbd_iterations), f.pod(c.pin_preset), f.pod(c.pin_box), f.pod(c.pin_box_min),
-        f.pod(c.pin_box_max);
+        f.pod(c.pin_box_max), f.pod(c.coupling);
     f.bytes(c.pins.data(), c.pins.size() * sizeof(uint32_t));
     f.pod(c.porous.on);
     const PorousSpec& q = c.porous;

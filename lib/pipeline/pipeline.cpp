@@ -111,10 +111,13 @@ void Pipeline::build_cloth(uint32_t i) {
     return std::make_unique<ClothPorous>(ctx_, *ns_, mesh, kPorousSpacing * fs.radius, fs.rest_density);
   });
   porous_->interpolate(cloth.x(), cloth.v());
-  const std::string light = light_cloth_warning(c.label, c.areal_density, fs.rest_density, fs.radius);
-  if (!light.empty()) ctx_.log(SOAK_LOG_WARNING, light);
+  const CouplingParams cparams = coupling_params(fs, c);
+  if (!cparams.strong) {  // a light cloth asked to be coupled weakly
+    const std::string light = light_cloth_warning(c.label, c.areal_density, fs.rest_density, fs.radius);
+    if (!light.empty()) ctx_.log(SOAK_LOG_WARNING, light);
+  }
   if (plan_.has(StageId::Coupling, i))
-    coupling_ = std::make_unique<Coupling>(ctx_, *ns_, *fluid_, cloth, *porous_, fs.radius, coupling_params(fs, c));
+    coupling_ = std::make_unique<Coupling>(ctx_, *ns_, *fluid_, cloth, *porous_, fs.radius, cparams);
   if (plan_.has(StageId::Absorption, i))
     absorption_ = named(c.label + ".porous", [&] {
       return std::make_unique<Absorption>(ctx_, *ns_, *fluid_, boundary_.get(), cloth, *porous_, cap, fs.radius,

@@ -78,6 +78,7 @@ struct ClothSpec {
   uint32_t pin_preset = 0;  // soak_cloth_pins
   std::vector<uint32_t> pins;
   bool pin_box = false;
+  uint32_t coupling = 2;  // soak_cloth_coupling: 0 weak, 1 strong (the cloth in the pressure solve), 2 auto
   Vec3f pin_box_min{}, pin_box_max{};
   PorousSpec porous;
   std::string label;

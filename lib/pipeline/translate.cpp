@@ -114,6 +114,8 @@ CouplingParams coupling_params(const FluidSpec& fs, const ClothSpec& c) {
   CouplingParams cp;
   cp.friction = fs.boundary_viscosity;
   cp.layer_ratio = layer_ratio(c.areal_density, fs.rest_density, fs.radius);
+  // auto: strong where the weak exchange is not stable (kStableLayerRatio)
+  cp.strong = c.coupling == 1 || (c.coupling == 2 && !(cp.layer_ratio >= kStableLayerRatio));
   return cp;
 }
 

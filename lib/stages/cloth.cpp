@@ -415,6 +415,28 @@ double Cloth::stable_substep() const {
 ClothStepStats Cloth::step(float dt) {
   if (!(dt > 0.0f) || !std::isfinite(dt)) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: dt must be > 0");
   ++steps_;
+  integrate(dt);
+  return health(dt);
+}
+
+void Cloth::trial_velocity(float dt, const Buffer<cl_float4>& f, Buffer<cl_float4>& v_out) {
+  if (trial_x_.size() != n_) {
+    trial_x_ = Buffer<cl_float4>(ctx_, n_, "cloth.trial_x");
+    trial_v_ = Buffer<cl_float4>(ctx_, n_, "cloth.trial_v");
+    trial_f_ = Buffer<cl_float4>(ctx_, n_, "cloth.trial_f");
+  }
+  trial_x_.copy_from(x_, n_);
+  trial_v_.copy_from(v_, n_);
+  trial_f_.copy_from(f_ext_, n_);
+  f_ext_.copy_from(f, n_);
+  integrate(dt);
+  v_out.copy_from(v_, n_);
+  x_.copy_from(trial_x_, n_);
+  v_.copy_from(trial_v_, n_);
+  f_ext_.copy_from(trial_f_, n_);
+}
+
+void Cloth::integrate(float dt) {
   const float h = dt / float(p_.substeps);
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
   const cl_uint S = cl_uint(springs_.size());
@@ -444,6 +466,10 @@ ClothStepStats Cloth::step(float dt) {
     collide();
     self_collide();
   }
+}
+
+ClothStepStats Cloth::health(float dt) {
+  const float h = dt / float(p_.substeps);
   // one small readback per step: max speed, non-finite nodes, max strain
   const cl_uint W = cl_uint(scan_.chunks_for(n_)), chunk = cl_uint((n_ + W - 1) / W);
   if (partial_.size() < W) partial_ = Buffer<cl_float4>(ctx_, W, "cloth.health");

@@ -113,6 +113,10 @@ class Cloth : public Stage {
   // Per-node external force (N), held for the next step(): what the fluid
   // exerts on the cloth (stages/coupling writes it; zero otherwise).
   Buffer<cl_float4>& external_force() { return f_ext_; }
+  // The velocities a step of dt under node forces f would end with, the
+  // cloth's state left as it was (no checks, no readback): the cloth's full
+  // answer, springs included, within a strong coupling's pressure solve.
+  void trial_velocity(float dt, const Buffer<cl_float4>& f, Buffer<cl_float4>& v_out);
   std::vector<Point> external_forces() const;  // a readback
   // Device state, node order (the coupling reads it).
   const Buffer<cl_float4>& x() const { return x_; }
@@ -171,6 +175,9 @@ class Cloth : public Stage {
   std::vector<uint32_t> adj_off_host_;
   std::vector<float> adj_k_host_;
   Kernel substep_, health_;
+  Buffer<cl_float4> trial_x_, trial_v_, trial_f_;
+  void integrate(float dt);           // the substeps of a step, no checks
+  ClothStepStats health(float dt);    // the step's checks (one readback)
   Kernel predict_, xpbd_springs_, xpbd_gather_, xpbd_velocity_;  // XPBD only
   Kernel collide_;                                               // with shapes only
   Kernel collide_mesh_;                                          // with triangles only

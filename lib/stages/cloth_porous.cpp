@@ -127,7 +127,9 @@ ClothPorous::ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh
       samples_(sample_porous(mesh, spacing, &margin_)),
       interpolate_(ctx, "cloth_porous", "porous_interpolate"),
       to_nodes_(ctx, "cloth_porous", "porous_to_nodes"),
-      psi_kernel_(ctx, "cloth_porous", "porous_psi") {
+      psi_kernel_(ctx, "cloth_porous", "porous_psi"),
+      velocity_sorted_(ctx, "cloth_porous", "porous_velocity_sorted"),
+      inverse_mass_(ctx, "cloth_porous", "porous_inverse_mass_sorted") {
   ns_.link(set_, set_);
   const size_t n = samples_.size();
   // node -> (particle, weight), particles in sampling order within a node
@@ -163,6 +165,11 @@ ClothPorous::ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh
   map_off_.write(off_.data(), off_.size());
   map_part_.write(part_.data(), part_.size());
   map_w_.write(w_.data(), w_.size());
+  std::vector<float> wsum(nodes_, 0.0f);
+  for (size_t i = 0; i < nodes_; ++i)
+    for (uint32_t o = off_[i]; o < off_[i + 1]; ++o) wsum[i] += w_[o];
+  wsum_ = Buffer<cl_float>(ctx, std::max<size_t>(nodes_, 1), "porous.node_weight_sum");
+  wsum_.write(wsum.data(), nodes_);
 }
 
 void ClothPorous::update(const Buffer<cl_float4>& node_x, const Buffer<cl_float4>& node_v) {
@@ -204,6 +211,19 @@ std::vector<float> ClothPorous::psi() {
 
 void ClothPorous::to_nodes(const Buffer<cl_float4>& f, Buffer<cl_float4>& node_f) {
   to_nodes_.args(f, map_off_, map_part_, map_w_, cl_uint(nodes_), node_f).run(nodes_);
+}
+
+void ClothPorous::velocities_sorted_from(const Buffer<cl_float4>& node_v) {
+  const size_t n = samples_.size();
+  if (n == 0) return;
+  velocity_sorted_.args(node_v, corner_, weight_, ns_.set(set_).perm, cl_uint(n), v_sorted_).run(n);
+}
+
+void ClothPorous::inverse_masses_sorted(const Buffer<cl_float>& m_solid, const Buffer<cl_float>& m_liquid,
+                                        const Buffer<cl_uint>& pinned, Buffer<cl_float>& inv_m) {
+  const size_t n = samples_.size();
+  if (n == 0) return;
+  inverse_mass_.args(m_solid, m_liquid, pinned, wsum_, corner_, weight_, ns_.set(set_).perm, cl_uint(n), inv_m).run(n);
 }
 
 }  // namespace soak

@@ -58,6 +58,13 @@ class ClothPorous : public Stage {
   void compute_psi(const Buffer<cl_uint>* wet = nullptr);
   // node_f = sum over each node's particles of w * f (f: one float4 per particle).
   void to_nodes(const Buffer<cl_float4>& f, Buffer<cl_float4>& node_f);
+  // For a strong coupling's pressure iterations (stages/coupling): the sorted
+  // velocities from node velocities (positions untouched), and each sorted
+  // particle's mobility, sum over its free corners of w W_n / m_n (W_n the
+  // node's weight sum over its particles), from the nodes' masses and pins.
+  void velocities_sorted_from(const Buffer<cl_float4>& node_v);
+  void inverse_masses_sorted(const Buffer<cl_float>& m_solid, const Buffer<cl_float>& m_liquid,
+                             const Buffer<cl_uint>& pinned, Buffer<cl_float>& inv_m);
 
   size_t count() const { return samples_.size(); }
   double reach_margin() const { return margin_; }  // sample_porous's margin
@@ -88,11 +95,11 @@ class ClothPorous : public Stage {
   std::vector<PorousSample> samples_;
   std::vector<uint32_t> off_, part_;
   std::vector<float> w_;
-  Kernel interpolate_, to_nodes_, psi_kernel_;
+  Kernel interpolate_, to_nodes_, psi_kernel_, velocity_sorted_, inverse_mass_;
   Buffer<cl_uint4> corner_;
   Buffer<cl_float4> weight_, x_, v_, v_sorted_;
   Buffer<cl_uint> map_off_, map_part_;
-  Buffer<cl_float> map_w_, ones_, sum_, psi_sorted_, psi_;
+  Buffer<cl_float> map_w_, ones_, sum_, psi_sorted_, psi_, wsum_;
 };
 
 }  // namespace soak

@@ -35,7 +35,17 @@ Coupling::Coupling(Context& ctx, NeighborSearch& ns, Dfsph& fluid, Cloth& cloth,
   // psi only where fluid is near (the porous -> fluid lists' non-empty rows)
   fluid.set_porous(porous.set(), &porous.velocities_sorted(), &porous.psi_sorted(), [this] {
     porous_.compute_psi(&ns_.lists(porous_.set(), fluid_.set()).offsets);
+    if (p_.strong)
+      porous_.inverse_masses_sorted(cloth_.solid_mass(), cloth_.liquid_mass_buffer(), cloth_.pinned_buffer(), inv_m_);
   });
+  if (p_.strong) {
+    inv_m_ = Buffer<cl_float>(ctx, np, "coupling.porous_inverse_mass");
+    inv_m_.fill(0.0f, np);
+    node_f_ = Buffer<cl_float4>(ctx, std::max<size_t>(cloth.nodes(), 1), "coupling.node_force");
+    node_v_ = Buffer<cl_float4>(ctx, std::max<size_t>(cloth.nodes(), 1), "coupling.node_velocity");
+    fluid.set_porous_mobility(&inv_m_);
+    fluid.set_iteration_hook([this](uint32_t) { iterate(); });  // both solves
+  }
   x0_ = Buffer<cl_float4>(ctx, cap, "coupling.fluid_x0");
   node_x0_ = Buffer<cl_float4>(ctx, cloth.nodes(), "coupling.node_x0");
   crossed_ = Buffer<cl_float>(ctx, cap, "coupling.ccd_crossed");
@@ -82,6 +92,25 @@ void Coupling::exchange() {
   porous_.to_nodes(f_, cloth_.external_force());
 }
 
+void Coupling::iterate() {
+  const size_t n = fluid_.count(), np = porous_.count(), ps = porous_.set();
+  if (n == 0 || np == 0) return;
+  Dfsph::State s = fluid_.state();
+  const NeighborLists& pf = ns_.lists(ps, fluid_.set());
+  const PointSet& set = ns_.set(ps);
+  // the fluid's force on the particles so far (as exchange: both solves' kappa sums; in
+  // the divergence solve the density sums are the last step's, which its warm start
+  // applies again), on the nodes, and the cloth's answer: a trial step under it
+  pressure_
+      .args(s.x, s.m, s.rho, s.kappa_sum_div, s.kappa_sum_den, set.sorted_pos, porous_.psi_sorted(), cl_uint(np),
+            pf.offsets, pf.indices, set.perm, f_s_, cl_uint(p_.friction > 0.0f ? 1 : 0), fluid_.support(), f_)
+      .run(np);
+  porous_.to_nodes(f_, node_f_);
+  cloth_.trial_velocity(fluid_.dt(), node_f_, node_v_);
+  porous_.velocities_sorted_from(node_v_);
+  fluid_.refresh_porous_rate();
+}
+
 CouplingStepStats Coupling::resolve() {
   CouplingStepStats st;
   const size_t n = fluid_.count();
@@ -108,8 +137,8 @@ std::string light_cloth_warning(const std::string& label, float areal_density, f
   char msg[400];
   std::snprintf(msg, sizeof msg,
                 "%s: areal density %.3g kg/m^2 is %.2f of one fluid layer (rest density x 2r = %.3g kg/m^2); below "
-                "%.1f the explicit exchange of forces with the water can shake the cloth apart: raise areal_density "
-                "or refine the fluid",
+                "%.1f the weak (explicit) exchange of forces with the water can shake the cloth apart: use the strong "
+                "coupling (coupling \"strong\" or \"auto\"), raise areal_density or refine the fluid",
                 label.c_str(), double(areal_density), double(ratio), double(rest_density * 2.0f * r),
                 double(kStableLayerRatio));
   return msg;
@@ -144,8 +173,8 @@ std::string Coupling::light_cloth_hint() const {
   if (!light()) return "";
   char msg[200];
   std::snprintf(msg, sizeof msg,
-                " (the cloth is coupled to water it weighs %.2f of a fluid layer against, below the %.1f the force "
-                "exchange needs: raise areal_density)",
+                " (the cloth is coupled weakly to water it weighs %.2f of a fluid layer against, below the %.1f the "
+                "weak exchange needs: use coupling \"strong\" or \"auto\", or raise areal_density)",
                 double(p_.layer_ratio), double(kStableLayerRatio));
   return msg;
 }

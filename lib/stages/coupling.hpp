@@ -35,6 +35,14 @@ struct CouplingParams {
   // The cloth's areal density / (rho0 2r): below kStableLayerRatio a step
   // refused for the reach or the cloth says why (light_cloth_hint).
   float layer_ratio = 1.0f;
+  // Strong coupling (the cloth in the pressure solve, after Gissler et al.
+  // 2019): after every pressure correction of both solves the cloth takes a
+  // trial step under the fluid's force so far (springs, pins and collisions
+  // included), and the solve sees the porous particles move with the nodes'
+  // trial velocities; the solve's diagonal takes the particles' mobility
+  // (their share of the nodes' mass), so a light cloth gets small pressure
+  // steps.  The step itself then runs as in the weak exchange.
+  bool strong = false;
 };
 
 // Coupling policy.  Porous particles sit this many r apart on a coupled
@@ -77,7 +85,8 @@ class Coupling : public Stage {
   // no-leak check is StepTooLarge ("coupling: no-leak reach"); `strain` is
   // the cloth's largest once it has stepped, `step` the step's number.
   void check_reach(double fluid_speed, double cloth_speed, double dt, double strain, uint64_t step) const;
-  bool light() const { return !(p_.layer_ratio >= kStableLayerRatio); }
+  // a light cloth under the weak exchange (the strong one holds it)
+  bool light() const { return !p_.strong && !(p_.layer_ratio >= kStableLayerRatio); }
   std::string light_cloth_hint() const;  // "" unless light()
 
   // The force of the fluid on each porous particle this step (sampling
@@ -97,6 +106,9 @@ class Coupling : public Stage {
   Buffer<cl_float4> f_s_, f_;   // friction (porous sorted order), total force (sampling order)
   Buffer<cl_float4> x0_, node_x0_;  // fluid and node positions at the step's start
   Buffer<cl_float> crossed_;
+  Buffer<cl_float> inv_m_;           // strong: the porous particles' mobility (sorted order)
+  Buffer<cl_float4> node_f_, node_v_;  // strong: the nodes' force and velocity within the solve
+  void iterate();                    // strong: the cloth's answer to one pressure correction
 };
 
 }  // namespace soak

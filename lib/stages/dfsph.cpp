@@ -29,6 +29,7 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
       p_(params),
       set_(ns.add_set("fluid")),
       density_alpha_(ctx, "dfsph", "dfsph_density_alpha"),
+      porous_rate_(ctx, "dfsph", "dfsph_porous_rate"),
       residual_(ctx, "dfsph", params.cache_gradients ? "dfsph_residual_cached" : "dfsph_residual"),
       correct_(ctx, "dfsph", params.cache_gradients ? "dfsph_correct_cached" : "dfsph_correct"),
       accelerate_(ctx, "dfsph", "dfsph_accelerate"),
@@ -184,6 +185,16 @@ void Dfsph::set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buff
   ns_.link(set, set_);
 }
 
+void Dfsph::set_porous_mobility(const Buffer<cl_float>* inv_mass_sorted) { porous_invm_ = inv_mass_sorted; }
+
+void Dfsph::set_iteration_hook(std::function<void(uint32_t)> hook) { hook_ = std::move(hook); }
+
+void Dfsph::refresh_porous_rate() {
+  if (!porous_v_ || n_ == 0) return;
+  const Neighbours nb = neighbours();
+  porous_rate_.args(x_, cl_uint(n_), *nb.xp, *nb.vp, *nb.psip, *nb.fp_off, *nb.fp_idx, ns_.grid().cell, gbv_).run(n_);
+}
+
 Dfsph::Neighbours Dfsph::neighbours() const {
   Neighbours nb{&ns_.lists(set_, set_), &no_boundary_x_,   &no_boundary_psi_, &no_boundary_off_, &no_boundary_off_,
                 &no_boundary_x_,        &no_boundary_x_,   &no_boundary_psi_, &no_boundary_off_, &no_boundary_off_};
@@ -221,7 +232,8 @@ void Dfsph::density_alpha() {
   if (p_.cache_gradients) pair_grad_.ensure(std::max<size_t>(nb.ff->total, 1));
   density_alpha_
       .args(x_, m_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, *nb.xb, *nb.psi, *nb.fb_off, *nb.fb_idx, *nb.xp,
-            *nb.vp, *nb.psip, *nb.fp_off, *nb.fp_idx, ns_.grid().cell, rho_, alpha_, gb_, gbv_,
+            *nb.vp, *nb.psip, *nb.fp_off, *nb.fp_idx, porous_invm_ ? *porous_invm_ : no_boundary_psi_,
+            cl_uint(porous_invm_ ? 1 : 0), ns_.grid().cell, rho_, alpha_, gb_, gbv_,
             cl_uint(p_.cache_gradients ? 1 : 0), pair_grad_)
       .run(n_);
 }
@@ -258,6 +270,7 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
     residual();
     warm_.args(ksum, err_, cl_uint(n_), p_.warm_start_scale, kappa_).run(n_);
     correct(nb, ksum);
+    if (hook_) hook_(mode);
   } else {
     ksum.fill(0.0f, n_);
   }
@@ -277,6 +290,7 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
     }
     if (it == p_.max_iterations) break;
     correct(nb, ksum);
+    if (hook_) hook_(mode);  // a strong coupling moves the cloth with the pressure so far
     iters = it + 1;
   }
   return st;

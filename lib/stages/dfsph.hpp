@@ -120,6 +120,14 @@ class Dfsph : public Stage {
   // (the coupling computes psi there, only where fluid is near).
   void set_porous(size_t set, const Buffer<cl_float4>* v_sorted, const Buffer<cl_float>* psi_sorted,
                   std::function<void()> after_lists = {});
+  // A strong coupling (stages/coupling): the porous particles' mobility
+  // (sorted order, 1/kg; set it before begin(): alpha takes it), a hook
+  // called after every pressure correction of both solves (mode 0 divergence,
+  // 1 density) that may move them, and refresh_porous_rate() for it to call
+  // once it has: the solve then sees their new velocities.
+  void set_porous_mobility(const Buffer<cl_float>* inv_mass_sorted);
+  void set_iteration_hook(std::function<void(uint32_t mode)> hook);
+  void refresh_porous_rate();
   float dt() const { return dt_; }    // the current step's size
   double last_speed() const { return last_max_speed_; }  // what the next CFL step sees
   Buffer<cl_float4>& scratch4() { return tmp4_; }  // capacity-sized, free between the stage's kernels
@@ -236,7 +244,7 @@ class Dfsph : public Stage {
   const Boundary* boundary_;
   DfsphParams p_;
   size_t set_, n_ = 0;
-  Kernel density_alpha_, residual_, correct_, accelerate_, advect_, warm_, xsph_, health_, viscosity_;
+  Kernel density_alpha_, porous_rate_, residual_, correct_, accelerate_, advect_, warm_, xsph_, health_, viscosity_;
   std::unique_ptr<AkinciForces> forces_;  // built only when a coefficient is set
   StageClock<kStageCount>* clock_ = nullptr;
   void lap(ClockSlot s) {
@@ -266,6 +274,8 @@ class Dfsph : public Stage {
   const Buffer<cl_float4>* porous_v_ = nullptr;
   const Buffer<cl_float>* porous_psi_ = nullptr;
   std::function<void()> porous_after_lists_;
+  const Buffer<cl_float>* porous_invm_ = nullptr;  // strong coupling: the porous particles' mobility
+  std::function<void(uint32_t)> hook_;             // strong coupling: after each pressure correction
 
   Buffer<cl_float> gbv_;  // -sum_k psi_k v_k . gradW_ik over the moving boundary (0 without one)
   Buffer<cl_float> alpha_, kappa_, err_;
