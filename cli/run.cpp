@@ -414,6 +414,8 @@ int run_scene(const RunOptions& o) {
       {"max_speed", st.max_speed},
       {"cloth_max_speed", st.cloth_max_speed},
       {"no_leak_corrections", st.no_leak_corrections},
+      {"coupling", {{"strong", st.strong_coupling != 0}, {"trial_steps", st.coupling_trial_steps},
+                    {"trial_steps_per_step", st.steps ? double(st.coupling_trial_steps) / double(st.steps) : 0.0}}},
       {"retried_steps", st.retried_steps},
       {"step_redos", st.step_redos},
       {"dt_min", st.dt_min},

@@ -287,6 +287,8 @@ TEST_F(CouplingTest, TheLightClothHoldsUnderTheStrongCoupling) {
               double(p.totals().density_iterations_sum) / double(p.totals().steps));
   // measured 1.69 against 1.87 m/s on pocl (weak: beyond 60 m/s within 0.1 s, then the step failed)
   EXPECT_LT(cloth_max, 2 * fluid_max);
+  EXPECT_EQ(p.totals().strong_coupling, 1u);
+  EXPECT_GE(p.totals().coupling_trials, 2 * p.totals().steps) << "a trial cloth step in each solve at least";
   EXPECT_TRUE(p.ledger().report().exact);
 }
 

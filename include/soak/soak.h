@@ -511,6 +511,9 @@ typedef struct soak_solver_stats {
    * reservoir_out = initial + from_nozzles + reservoir_in. */
   uint64_t ledger_reservoir_in, ledger_reservoir_out; /* quanta */
   double mass_from_reservoirs;      /* kg, net: in less out, over the run */
+  uint32_t strong_coupling;         /* 1: the coupled cloth is in the fluid's pressure solve (soak_cloth_coupling) */
+  uint32_t reserved1;
+  uint64_t coupling_trial_steps;    /* strong coupling: trial cloth steps inside the pressure solves, over the run */
 } soak_solver_stats;
 
 static inline void soak_solver_stats_init(soak_solver_stats* s) {

@@ -141,6 +141,8 @@ soak_status soak_solver_get_stats(const soak_solver* solver, soak_solver_stats* 
     o.ledger_exact = l.exact ? 1u : 0u;
     o.ledger_reservoir_in = l.reservoir_in_quanta, o.ledger_reservoir_out = l.reservoir_out_quanta;
     o.mass_from_reservoirs = l.reservoirs;
+    o.strong_coupling = t.strong_coupling;
+    o.coupling_trial_steps = t.coupling_trials;
     double sum = 0, top = 0;
     uint64_t nodes = 0;
     for (size_t k = 0; k < p.cloth_count(); ++k) {

@@ -116,8 +116,10 @@ void Pipeline::build_cloth(uint32_t i) {
     const std::string light = light_cloth_warning(c.label, c.areal_density, fs.rest_density, fs.radius);
     if (!light.empty()) ctx_.log(SOAK_LOG_WARNING, light);
   }
-  if (plan_.has(StageId::Coupling, i))
+  if (plan_.has(StageId::Coupling, i)) {
     coupling_ = std::make_unique<Coupling>(ctx_, *ns_, *fluid_, cloth, *porous_, fs.radius, cparams);
+    totals_.strong_coupling = cparams.strong ? 1u : 0u;
+  }
   if (plan_.has(StageId::Absorption, i))
     absorption_ = named(c.label + ".porous", [&] {
       return std::make_unique<Absorption>(ctx_, *ns_, *fluid_, boundary_.get(), cloth, *porous_, cap, fs.radius,
@@ -272,6 +274,7 @@ StepReport Pipeline::step() {
     t.crossed += rep.crossed;
     t.absorbed += rep.absorbed;
     t.absorbed_quanta += rep.absorbed_quanta;
+    t.coupling_trials += rep.coupling_trials;
     t.cloth_max_speed = std::max(t.cloth_max_speed, rep.cloth_max_speed);
     return rep;
   } catch (...) {
@@ -364,6 +367,7 @@ void Pipeline::step_coupled(StepReport& rep) {
     rep.fluid.dt = fluid_->step_size();  // nothing to exchange: zero node forces
   }
   coupling_->exchange();
+  rep.coupling_trials = coupling_->take_trials();
   clock_.lap(kCoupling);
   ClothStepStats cs;
   try {

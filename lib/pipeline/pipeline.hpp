@@ -37,6 +37,7 @@ struct StepReport {
   uint32_t redos = 0;    // times the step was redone with half the dt
   uint32_t absorbed = 0;         // fluid particles a porous cloth absorbed whole
   uint64_t absorbed_quanta = 0;  // liquid moved into the cloth (ledger quanta)
+  uint32_t coupling_trials = 0;  // strong coupling: trial cloth steps inside the pressure solves
 };
 
 struct ClothTopology {
@@ -56,6 +57,8 @@ struct RunTotals {
   uint64_t retried_steps = 0, step_redos = 0;  // steps redone with a smaller dt, and the redos
   double dt_min = 0;                           // the smallest step taken
   uint64_t absorbed = 0, absorbed_quanta = 0;  // particles absorbed whole, quanta absorbed
+  uint64_t coupling_trials = 0;                // strong coupling: trial cloth steps over the run
+  uint32_t strong_coupling = 0;                // 1: the coupled cloth is in the pressure solve
 };
 
 class Pipeline {
@@ -91,8 +94,9 @@ class Pipeline {
     return cloth < reservoirs_.size() ? reservoirs_[cloth].get() : nullptr;
   }
   Absorption* absorption_stage() { return absorption_.get(); }  // tests: one more absorption pass
-  // PIPE section: time, totals, cloth speed, stage times (2: the porous stage's time, absorbed totals)
-  static constexpr uint32_t kPipeSectionVersion = 2;
+  // PIPE section: time, totals, cloth speed, stage times (2: the porous stage's time, absorbed totals;
+  // 3: the strong coupling's trial steps)
+  static constexpr uint32_t kPipeSectionVersion = 3;
   StageClock<kStageCount>& clock() { return clock_; }
   uint64_t device_bytes() const;
 

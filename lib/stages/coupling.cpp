@@ -107,6 +107,7 @@ void Coupling::iterate() {
       .run(np);
   porous_.to_nodes(f_, node_f_);
   cloth_.trial_velocity(fluid_.dt(), node_f_, node_v_);
+  ++trials_;
   porous_.velocities_sorted_from(node_v_);
   fluid_.refresh_porous_rate();
 }

@@ -23,6 +23,7 @@
 #include "stages/dfsph.hpp"
 
 #include <string>
+#include <utility>
 
 namespace soak {
 
@@ -86,6 +87,9 @@ class Coupling : public Stage {
   // the cloth's largest once it has stepped, `step` the step's number.
   void check_reach(double fluid_speed, double cloth_speed, double dt, double strain, uint64_t step) const;
   // a light cloth under the weak exchange (the strong one holds it)
+  bool strong() const { return p_.strong; }
+  // Trial cloth steps taken inside the pressure solves since the last call (strong).
+  uint32_t take_trials() { return std::exchange(trials_, 0u); }
   bool light() const { return !p_.strong && !(p_.layer_ratio >= kStableLayerRatio); }
   std::string light_cloth_hint() const;  // "" unless light()
 
@@ -109,6 +113,7 @@ class Coupling : public Stage {
   Buffer<cl_float> inv_m_;           // strong: the porous particles' mobility (sorted order)
   Buffer<cl_float4> node_f_, node_v_;  // strong: the nodes' force and velocity within the solve
   void iterate();                    // strong: the cloth's answer to one pressure correction
+  uint32_t trials_ = 0;
 };
 
 }  // namespace soak
