@@ -132,7 +132,7 @@ endif()
 soak_gtest(test_coupling coupling.cpp fixture.cpp)
 target_link_libraries(test_coupling PRIVATE soak_internal Eigen3::Eigen)
 if(OCLGRIND)
-  soak_oclgrind(coupling test_coupling "*ExchangeMatches*:*NoLeakCheck*")
+  soak_oclgrind(coupling test_coupling "*ExchangeMatches*:*NoLeakCheck*:*StrongCouplingsParts*")
 endif()
 
 # Every shipped scene (bench/scenes, not paper/) run to its own run.end:

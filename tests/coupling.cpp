@@ -191,6 +191,90 @@ TEST_F(CouplingTest, ExchangeMatchesADoubleReferenceBothWays) {
 // Water thrown down onto a free cloth in open space, no other body: each
 // step the total momentum of water and cloth changes by gravity alone, so
 // whatever one got from the other, the other lost.
+// The strong coupling's parts against their definitions, on a small light
+// sheet under falling water: each porous particle's mobility is
+// sum_c w_c W_c / m_c (W_c its node's weight sum over its particles); the
+// sorted velocities from the nodes equal those interpolate + sort give; a
+// trial step ends with the velocities a real step under the same force
+// does, bitwise, and leaves the cloth as it was; a step of the whole strong
+// exchange runs (also under oclgrind).
+TEST_F(CouplingTest, StrongCouplingsPartsMatchTheirDefinitions) {
+  const float r = 0.005f, h = 4 * r;
+  const float lo[3] = {-0.05f, -0.05f, -0.05f}, hi[3] = {0.15f, 0.15f, 0.15f};
+  NeighborSearch ns(ctx(), make_grid(lo, hi, h));
+  DfsphParams dp;
+  dp.dt = 1e-3f;
+  Dfsph fluid(ctx(), ns, nullptr, dp);
+  const float o[3] = {0, 0, 0.02f}, u[3] = {0.1f, 0, 0}, v[3] = {0, 0.1f, 0};
+  ClothMesh mesh = make_grid_mesh(o, u, v, 11, 11);
+  ClothParams cp;
+  cp.areal_density = 0.1f;
+  cp.integrator = ClothIntegrator::Xpbd;
+  Cloth cloth(ctx(), mesh, cp, {0, 10});
+  ClothPorous porous(ctx(), ns, mesh, 1.5f * r, 1000.0f);
+  std::vector<Point> x, vel;
+  for (int k = 0; k < 2; ++k)
+    for (int j = 0; j < 6; ++j)
+      for (int i = 0; i < 6; ++i) {
+        x.push_back({0.025f + 2 * r * i, 0.025f + 2 * r * j, 0.02f + 2.2f * r + 2 * r * k});
+        vel.push_back({0, 0, -0.5f});
+      }
+  fluid.set_particles(x, vel, {});
+  porous.interpolate(cloth.x(), cloth.v());
+  CouplingParams p;
+  p.strong = true;
+  Coupling c(ctx(), ns, fluid, cloth, porous, r, p);
+  cloth.velocity_buffer().fill(cl_float4{{0.01f, -0.02f, 0.03f, 0.0f}}, cloth.nodes());  // a sheet moving
+  porous.interpolate(cloth.x(), cloth.v());
+  porous.sort();
+  const size_t np = porous.count(), nodes = cloth.nodes();
+  {
+    // sorted velocities from the nodes, as interpolate + sort (before the solve moves them)
+    const std::vector<cl_float4> vs = porous.velocities_sorted().to_vector(np);
+    porous.velocities_sorted_from(cloth.v());
+    const std::vector<cl_float4> vs2 = porous.velocities_sorted().to_vector(np);
+    for (size_t k = 0; k < np; ++k)
+      for (int a = 0; a < 3; ++a) ASSERT_EQ(vs[k].s[a], vs2[k].s[a]);
+  }
+  DfsphStepStats st = fluid.begin();  // the lists' callback computes the mobilities
+  // mobility against its definition
+  std::vector<double> W(nodes, 0.0);
+  for (const PorousSample& q : porous.samples())
+    for (int k = 0; k < 3; ++k) W[q.corner[k]] += q.weight[k];
+  const std::vector<float> m = cloth.masses();
+  const std::vector<cl_uint> perm = ns.set(porous.set()).perm.to_vector(np);
+  const std::vector<cl_float> inv = c.porous_inverse_masses().to_vector(np);
+  double worst = 0;
+  for (size_t k = 0; k < np; ++k) {
+    const PorousSample& q = porous.samples()[perm[k]];
+    double want = 0;
+    for (int a = 0; a < 3; ++a)
+      if (!cloth.pinned()[q.corner[a]]) want += q.weight[a] * W[q.corner[a]] / m[q.corner[a]];
+    worst = std::max(worst, std::fabs(inv[k] - want) / want);
+  }
+  EXPECT_LT(worst, 1e-6) << "mobility";
+  // the solve with the trial steps inside, the exchange, then a trial against a real step
+  fluid.pressure(st);
+  EXPECT_TRUE(st.density_converged);
+  c.exchange();
+  EXPECT_GE(c.take_trials(), 2u);
+  const std::vector<Point> x0 = cloth.positions(), v0 = cloth.velocities();
+  Buffer<cl_float4> vt(ctx(), nodes, "test.trial_v");
+  cloth.trial_velocity(float(fluid.dt()), cloth.external_force(), vt);
+  EXPECT_EQ(cloth.positions(), x0) << "a trial leaves the cloth as it was";
+  EXPECT_EQ(cloth.velocities(), v0);
+  const std::vector<cl_float4> trial = vt.to_vector(nodes);
+  cloth.step(float(fluid.dt()));
+  const std::vector<Point> stepped = cloth.velocities();
+  double moved = 0;
+  for (size_t i = 0; i < nodes; ++i)
+    for (int a = 0; a < 3; ++a) {
+      ASSERT_EQ(trial[i].s[a], stepped[i][a]) << "node " << i;
+      moved = std::max(moved, std::fabs(double(stepped[i][a]) - v0[i][a]));
+    }
+  EXPECT_GT(moved, 0.0) << "the water pushed the sheet";
+}
+
 TEST_F(CouplingTest, MomentumIsExchangedEqualAndOppositeEveryStep) {
   SceneSpec s = water_scene({-0.04f, -0.04f, 0.0095f}, {0.04f, 0.04f, 0.04f}, {0.2f, 0, -1.0f});
   s.fluid.xsph = 0;  // XSPH moves momentum between unequal densities

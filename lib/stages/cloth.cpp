@@ -415,6 +415,7 @@ double Cloth::stable_substep() const {
 ClothStepStats Cloth::step(float dt) {
   if (!(dt > 0.0f) || !std::isfinite(dt)) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: dt must be > 0");
   ++steps_;
+  build_self_lists();
   integrate(dt);
   return health(dt);
 }
@@ -425,10 +426,11 @@ void Cloth::trial_velocity(float dt, const Buffer<cl_float4>& f, Buffer<cl_float
     trial_v_ = Buffer<cl_float4>(ctx_, n_, "cloth.trial_v");
     trial_f_ = Buffer<cl_float4>(ctx_, n_, "cloth.trial_f");
   }
+  if (self_ns_ && !self_lists_) build_self_lists();  // else the last step's pairs (within d + skin)
   trial_x_.copy_from(x_, n_);
   trial_v_.copy_from(v_, n_);
   trial_f_.copy_from(f_ext_, n_);
-  f_ext_.copy_from(f, n_);
+  if (&f != &f_ext_) f_ext_.copy_from(f, n_);  // a copy onto itself is an OpenCL error
   integrate(dt);
   v_out.copy_from(v_, n_);
   x_.copy_from(trial_x_, n_);
@@ -436,14 +438,17 @@ void Cloth::trial_velocity(float dt, const Buffer<cl_float4>& f, Buffer<cl_float
   f_ext_.copy_from(trial_f_, n_);
 }
 
+void Cloth::build_self_lists() {
+  if (!self_ns_) return;
+  self_ns_->update(self_set_, x_, n_);  // pairs for the whole step, within d + skin
+  self_ns_->build_lists(self_set_, self_set_);
+  self_lists_ = true;
+}
+
 void Cloth::integrate(float dt) {
   const float h = dt / float(p_.substeps);
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
   const cl_uint S = cl_uint(springs_.size());
-  if (self_ns_) {  // pairs for the whole step, within d + skin
-    self_ns_->update(self_set_, x_, n_);
-    self_ns_->build_lists(self_set_, self_set_);
-  }
   for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Xpbd; ++s) {
     predict_.args(x_, v_, x2_, pinned_, f_ext_, inv_mass_, cl_uint(n_), g, p_.air_damping, h).run(n_);
     lambda_.fill(0.0f, std::max<size_t>(S, 1));

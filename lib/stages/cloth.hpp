@@ -177,6 +177,8 @@ class Cloth : public Stage {
   Kernel substep_, health_;
   Buffer<cl_float4> trial_x_, trial_v_, trial_f_;
   void integrate(float dt);           // the substeps of a step, no checks
+  void build_self_lists();            // self-collision pairs, once a step
+  bool self_lists_ = false;
   ClothStepStats health(float dt);    // the step's checks (one readback)
   Kernel predict_, xpbd_springs_, xpbd_gather_, xpbd_velocity_;  // XPBD only
   Kernel collide_;                                               // with shapes only

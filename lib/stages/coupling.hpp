@@ -97,6 +97,8 @@ class Coupling : public Stage {
   // order) and its total, for tests (readbacks).
   std::vector<Point> particle_forces() const;
   const Buffer<cl_float4>& particle_force_buffer() const { return f_; }
+  // Strong: each porous particle's mobility, 1/kg, the porous set's sorted order (tests).
+  const Buffer<cl_float>& porous_inverse_masses() const { return inv_m_; }
 
  private:
   Context& ctx_;
