@@ -223,6 +223,7 @@ TEST_F(CouplingTest, StrongCouplingsPartsMatchTheirDefinitions) {
   porous.interpolate(cloth.x(), cloth.v());
   CouplingParams p;
   p.strong = true;
+  p.friction = 1e-3f;  // its force is read by the trials before the first begin() computes it
   Coupling c(ctx(), ns, fluid, cloth, porous, r, p);
   cloth.velocity_buffer().fill(cl_float4{{0.01f, -0.02f, 0.03f, 0.0f}}, cloth.nodes());  // a sheet moving
   porous.interpolate(cloth.x(), cloth.v());
@@ -237,6 +238,7 @@ TEST_F(CouplingTest, StrongCouplingsPartsMatchTheirDefinitions) {
       for (int a = 0; a < 3; ++a) ASSERT_EQ(vs[k].s[a], vs2[k].s[a]);
   }
   DfsphStepStats st = fluid.begin();  // the lists' callback computes the mobilities
+  c.begin();                          // friction
   // mobility against its definition
   std::vector<double> W(nodes, 0.0);
   for (const PorousSample& q : porous.samples())

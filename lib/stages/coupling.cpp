@@ -29,6 +29,8 @@ Coupling::Coupling(Context& ctx, NeighborSearch& ns, Dfsph& fluid, Cloth& cloth,
   }
   const size_t np = std::max<size_t>(porous.count(), 1);
   f_s_ = Buffer<cl_float4>(ctx, p_.friction > 0.0f ? np : 1, "coupling.friction");
+  // read before the first begin() writes it: by a strong coupling's trials in the first divergence solve
+  f_s_.fill(cl_float4{{0, 0, 0, 0}}, p_.friction > 0.0f ? np : 1);
   f_ = Buffer<cl_float4>(ctx, np, "coupling.force");
   f_.fill(cl_float4{{0, 0, 0, 0}}, np);
   const size_t cap = std::max<size_t>(fluid.capacity(), 1);
