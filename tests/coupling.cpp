@@ -63,6 +63,37 @@ SceneSpec hammock(float areal_density, uint32_t integrator) {
   return s;
 }
 
+// A 0.1 m sheet of 11 x 11 nodes at z = 0.02 with its porous particles at
+// `spacing`, and an empty fluid of r = 5 mm (dt 1 ms) over it in a 0.2 m grid:
+// the exchange's parts are tested on it (particles set by the test).
+struct SheetUnderWater {
+  static constexpr float r = 0.005f;
+  NeighborSearch ns;
+  Dfsph fluid;
+  ClothMesh mesh;
+  Cloth cloth;
+  ClothPorous porous;
+  static Grid grid() {
+    const float lo[3] = {-0.05f, -0.05f, -0.05f}, hi[3] = {0.15f, 0.15f, 0.15f};
+    return make_grid(lo, hi, 4 * r);
+  }
+  static DfsphParams params() {
+    DfsphParams dp;
+    dp.dt = 1e-3f;
+    return dp;
+  }
+  static ClothMesh sheet() {
+    const float o[3] = {0, 0, 0.02f}, u[3] = {0.1f, 0, 0}, v[3] = {0, 0.1f, 0};
+    return make_grid_mesh(o, u, v, 11, 11);
+  }
+  SheetUnderWater(Context& ctx, const ClothParams& cp, const std::vector<uint32_t>& pins, float spacing)
+      : ns(ctx, grid()),
+        fluid(ctx, ns, nullptr, params()),
+        mesh(sheet()),
+        cloth(ctx, mesh, cp, pins),
+        porous(ctx, ns, mesh, spacing, 1000.0f) {}
+};
+
 }  // namespace
 
 // The vertical force the pins exert on the cloth: minus everything else on
@@ -94,18 +125,14 @@ double pin_support_z(const Pipeline& p) {
 // the pairs, the node forces against the barycentric map of the reference,
 // and the friction's reaction against the fluid's own momentum change.
 TEST_F(CouplingTest, ExchangeMatchesADoubleReferenceBothWays) {
-  const float r = 0.005f, h = 4 * r;
-  const float lo[3] = {-0.05f, -0.05f, -0.05f}, hi[3] = {0.15f, 0.15f, 0.15f};
-  NeighborSearch ns(ctx(), make_grid(lo, hi, h));
-  DfsphParams dp;
-  dp.dt = 1e-3f;
-  Dfsph fluid(ctx(), ns, nullptr, dp);
-  const float o[3] = {0, 0, 0.02f}, u[3] = {0.1f, 0, 0}, v[3] = {0, 0.1f, 0};
-  ClothMesh mesh = make_grid_mesh(o, u, v, 11, 11);
+  const float r = SheetUnderWater::r, h = 4 * r;
   ClothParams cp;
   cp.areal_density = 5.0f;
-  Cloth cloth(ctx(), mesh, cp, {});
-  ClothPorous porous(ctx(), ns, mesh, r, 1000.0f);
+  SheetUnderWater w(ctx(), cp, {}, r);
+  NeighborSearch& ns = w.ns;
+  Dfsph& fluid = w.fluid;
+  Cloth& cloth = w.cloth;
+  ClothPorous& porous = w.porous;
   std::vector<Point> x, vel;
   for (int k = 0; k < 4; ++k)
     for (int j = 0; j < 8; ++j)
@@ -199,19 +226,15 @@ TEST_F(CouplingTest, ExchangeMatchesADoubleReferenceBothWays) {
 // does, bitwise, and leaves the cloth as it was; a step of the whole strong
 // exchange runs (also under oclgrind).
 TEST_F(CouplingTest, StrongCouplingsPartsMatchTheirDefinitions) {
-  const float r = 0.005f, h = 4 * r;
-  const float lo[3] = {-0.05f, -0.05f, -0.05f}, hi[3] = {0.15f, 0.15f, 0.15f};
-  NeighborSearch ns(ctx(), make_grid(lo, hi, h));
-  DfsphParams dp;
-  dp.dt = 1e-3f;
-  Dfsph fluid(ctx(), ns, nullptr, dp);
-  const float o[3] = {0, 0, 0.02f}, u[3] = {0.1f, 0, 0}, v[3] = {0, 0.1f, 0};
-  ClothMesh mesh = make_grid_mesh(o, u, v, 11, 11);
+  const float r = SheetUnderWater::r;
   ClothParams cp;
   cp.areal_density = 0.1f;
   cp.integrator = ClothIntegrator::Xpbd;
-  Cloth cloth(ctx(), mesh, cp, {0, 10});
-  ClothPorous porous(ctx(), ns, mesh, 1.5f * r, 1000.0f);
+  SheetUnderWater w(ctx(), cp, {0, 10}, 1.5f * r);
+  NeighborSearch& ns = w.ns;
+  Dfsph& fluid = w.fluid;
+  Cloth& cloth = w.cloth;
+  ClothPorous& porous = w.porous;
   std::vector<Point> x, vel;
   for (int k = 0; k < 2; ++k)
     for (int j = 0; j < 6; ++j)

@@ -416,7 +416,7 @@ ClothStepStats Cloth::step(float dt) {
   if (!(dt > 0.0f) || !std::isfinite(dt)) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: dt must be > 0");
   ++steps_;
   build_self_lists();
-  integrate(dt);
+  integrate(dt, f_ext_);
   return health(dt);
 }
 
@@ -424,18 +424,14 @@ void Cloth::trial_velocity(float dt, const Buffer<cl_float4>& f, Buffer<cl_float
   if (trial_x_.size() != n_) {
     trial_x_ = Buffer<cl_float4>(ctx_, n_, "cloth.trial_x");
     trial_v_ = Buffer<cl_float4>(ctx_, n_, "cloth.trial_v");
-    trial_f_ = Buffer<cl_float4>(ctx_, n_, "cloth.trial_f");
   }
   if (self_ns_ && !self_lists_) build_self_lists();  // else the last step's pairs (within d + skin)
   trial_x_.copy_from(x_, n_);
   trial_v_.copy_from(v_, n_);
-  trial_f_.copy_from(f_ext_, n_);
-  if (&f != &f_ext_) f_ext_.copy_from(f, n_);  // a copy onto itself is an OpenCL error
-  integrate(dt);
+  integrate(dt, f);
   v_out.copy_from(v_, n_);
   x_.copy_from(trial_x_, n_);
   v_.copy_from(trial_v_, n_);
-  f_ext_.copy_from(trial_f_, n_);
 }
 
 void Cloth::build_self_lists() {
@@ -445,12 +441,12 @@ void Cloth::build_self_lists() {
   self_lists_ = true;
 }
 
-void Cloth::integrate(float dt) {
+void Cloth::integrate(float dt, const Buffer<cl_float4>& f) {
   const float h = dt / float(p_.substeps);
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
   const cl_uint S = cl_uint(springs_.size());
   for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Xpbd; ++s) {
-    predict_.args(x_, v_, x2_, pinned_, f_ext_, inv_mass_, cl_uint(n_), g, p_.air_damping, h).run(n_);
+    predict_.args(x_, v_, x2_, pinned_, f, inv_mass_, cl_uint(n_), g, p_.air_damping, h).run(n_);
     lambda_.fill(0.0f, std::max<size_t>(S, 1));
     for (uint32_t it = 0; it < p_.xpbd_iterations; ++it) {
       xpbd_springs_.args(x_, x2_, ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, S, h,
@@ -463,7 +459,7 @@ void Cloth::integrate(float dt) {
     self_collide();
   }
   for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Explicit; ++s) {
-    substep_.args(x_, v_, m_solid_, m_liquid_, adj_off_, adj_node_, adj_rest_, adj_k_, pinned_, f_ext_, cl_uint(n_), g,
+    substep_.args(x_, v_, m_solid_, m_liquid_, adj_off_, adj_node_, adj_rest_, adj_k_, pinned_, f, cl_uint(n_), g,
                   p_.spring_damping, p_.air_damping, h, x2_, v2_)
         .run(n_);
     x_.swap(x2_);

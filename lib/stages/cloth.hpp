@@ -175,8 +175,8 @@ class Cloth : public Stage {
   std::vector<uint32_t> adj_off_host_;
   std::vector<float> adj_k_host_;
   Kernel substep_, health_;
-  Buffer<cl_float4> trial_x_, trial_v_, trial_f_;
-  void integrate(float dt);           // the substeps of a step, no checks
+  Buffer<cl_float4> trial_x_, trial_v_;
+  void integrate(float dt, const Buffer<cl_float4>& f);  // the substeps of a step under node forces f, no checks
   void build_self_lists();            // self-collision pairs, once a step
   bool self_lists_ = false;
   ClothStepStats health(float dt);    // the step's checks (one readback)
