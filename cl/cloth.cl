@@ -96,12 +96,13 @@ __kernel void cloth_xpbd_predict(__global float4* x, __global float4* v, __globa
  * at = compliance / h^2 and gamma = c compliance / h (XPBD's constraint damping, Macklin et al.
  * 2016 eq. 26: a dashpot c, N s/m, in parallel with the spring), scaled by beta_s (1 / the larger
  * spring count of its ends: under-relaxed Jacobi, same fixed point); lambda_s += dl,
- * corr_s = dl * (x_a - x_b) / |x_a - x_b|. */
+ * corr_s = dl * (x_a - x_b) / |x_a - x_b|, moved_s += corr_s (the substep's sum: its force on
+ * end a is moved_s / h^2, the pins' measure). */
 __kernel void cloth_xpbd_springs(__global const float4* x, __global const float4* x_prev,
                                  __global const uint2* ends, __global const float* rest,
                                  __global const float* compliance, __global const float* beta,
                                  __global const float* inv_mass, __global float* lambda, __global float4* corr,
-                                 uint springs, float h, float dashpot) {
+                                 __global float4* moved_sum, uint springs, float h, float dashpot) {
   uint s = get_global_id(0);
   if (s >= springs) return;
   uint2 e = ends[s];
@@ -125,6 +126,7 @@ __kernel void cloth_xpbd_springs(__global const float4* x, __global const float4
   float dl = beta[s] * (-(len - rest[s]) - at * lambda[s] - gamma * rate) / ((1.0f + gamma) * wsum + at);
   lambda[s] += dl;
   corr[s] = dl * n;
+  moved_sum[s] += dl * n;
 }
 
 /* corr (per spring), node -> spring CSR (node_spring, with the node at end a or b) ->

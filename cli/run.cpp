@@ -379,6 +379,15 @@ int run_scene(const RunOptions& o) {
   const bool stable = code == 0;
   json stage = json::object();
   for (uint32_t i = 0; i < soak_stage_count(); ++i) stage[soak_stage_name(i)] = st.stage_seconds[i];
+  json pins = json::array();  // per cloth: the force its pins exert, N (settled: the weight it carries)
+  for (uint32_t k = 0; k < n_cloth; ++k) {
+    soak_cloth_state cs;
+    soak_cloth_state_init(&cs);
+    soak_solver_get_cloth(sv.s, k, &cs);  // counts
+    cs.capacity = cs.node_count;          // no arrays: the pin force alone
+    if (soak_solver_get_cloth(sv.s, k, &cs) < 0) throw std::runtime_error(soak_context_last_error(c.ctx));
+    pins.push_back({cs.pin_force[0], cs.pin_force[1], cs.pin_force[2]});
+  }
   json r = {
       {"scene", scene.name},
       {"scene_file", scene.path},
@@ -413,6 +422,7 @@ int run_scene(const RunOptions& o) {
       {"not_converged_steps", not_converged},
       {"max_speed", st.max_speed},
       {"cloth_max_speed", st.cloth_max_speed},
+      {"cloth_pin_force", pins},
       {"no_leak_corrections", st.no_leak_corrections},
       {"coupling", {{"strong", st.strong_coupling != 0}, {"trial_steps", st.coupling_trial_steps},
                     {"trial_steps_per_step", st.steps ? double(st.coupling_trial_steps) / double(st.steps) : 0.0}}},

@@ -6,8 +6,7 @@
 
 #include "core/error.hpp"
 #include "fixture.hpp"
-
-#include <Eigen/Dense>
+#include "spring_reference.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -24,9 +23,6 @@ class ClothTest : public soak_test::SoakTest {};
 
 Vec vec(const Point& p) { return Vec(p[0], p[1], p[2]); }
 
-double stiffness(const ClothParams& p, SpringKind k) {
-  return k == SpringKind::Stretch ? p.k_stretch : k == SpringKind::Shear ? p.k_shear : p.k_bend;
-}
 
 // Spring and damping forces on every node, in double.
 std::vector<Vec> forces(const std::vector<Vec>& x, const std::vector<Vec>& v, const std::vector<Spring>& springs,
@@ -36,7 +32,7 @@ std::vector<Vec> forces(const std::vector<Vec>& x, const std::vector<Vec>& v, co
     Vec d = x[s.b] - x[s.a];
     double len = d.norm();
     Vec e = d / len;
-    Vec fa = (stiffness(p, s.kind) * (len - s.rest) + p.spring_damping * (v[s.b] - v[s.a]).dot(e)) * e;
+    Vec fa = (soak_test::spring_k(p, s.kind) * (len - s.rest) + p.spring_damping * (v[s.b] - v[s.a]).dot(e)) * e;
     f[s.a] += fa;
     f[s.b] -= fa;
   }
@@ -219,37 +215,12 @@ TEST_F(ClothTest, PinnedSheetSettlesAtTheNewtonEquilibrium) {
   const size_t N = got.size();
   std::vector<bool> pinned(N, false);
   for (uint32_t i : pins) pinned[i] = true;
-  std::vector<int> dof(N, -1);
-  int nd = 0;
-  for (size_t i = 0; i < N; ++i)
-    if (!pinned[i]) dof[i] = nd++;
-  std::vector<Vec> X;
-  for (const Point& q : got) X.push_back(vec(q));
-  std::vector<float> m = c.masses();
-  for (int it = 0; it < 20; ++it) {
-    Eigen::VectorXd R = Eigen::VectorXd::Zero(3 * nd);
-    Eigen::MatrixXd K = Eigen::MatrixXd::Zero(3 * nd, 3 * nd);
-    for (size_t i = 0; i < N; ++i)
-      if (dof[i] >= 0) R.segment<3>(3 * dof[i]) += m[i] * Vec(0, 0, -9.81);
-    for (const Spring& s : c.springs()) {
-      Vec d = X[s.b] - X[s.a];
-      const double l = d.norm(), k = stiffness(p, s.kind);
-      Vec e = d / l;
-      Vec fa = k * (l - s.rest) * e;  // on a, towards b
-      Eigen::Matrix3d J = k * ((1 - s.rest / l) * (Eigen::Matrix3d::Identity() - e * e.transpose()) + e * e.transpose());
-      // dfa/dxb = J, dfa/dxa = -J; fb = -fa
-      int a = dof[s.a], b = dof[s.b];
-      if (a >= 0) R.segment<3>(3 * a) += fa;
-      if (b >= 0) R.segment<3>(3 * b) -= fa;
-      if (a >= 0) K.block<3, 3>(3 * a, 3 * a) -= J;
-      if (b >= 0) K.block<3, 3>(3 * b, 3 * b) -= J;
-      if (a >= 0 && b >= 0) K.block<3, 3>(3 * a, 3 * b) += J, K.block<3, 3>(3 * b, 3 * a) += J;
-    }
-    Eigen::VectorXd dx = K.partialPivLu().solve(-R);
-    for (size_t i = 0; i < N; ++i)
-      if (dof[i] >= 0) X[i] += dx.segment<3>(3 * dof[i]);
-    if (dx.norm() < 1e-13) break;
-  }
+  std::vector<Vec> X, load;
+  const std::vector<float> m = c.masses();
+  for (size_t i = 0; i < N; ++i) X.push_back(vec(got[i])), load.push_back(m[i] * Vec(0, 0, -9.81));
+  const soak_test::StaticSolution st = soak_test::static_equilibrium(c.springs(), p, pinned, X, load);
+  ASSERT_LT(st.residual, 1e-9);
+  X = st.x;
   double sag = 0, worst = 0;
   for (size_t i = 0; i < N; ++i) {
     sag = std::max(sag, -X[i].z());
@@ -257,6 +228,53 @@ TEST_F(ClothTest, PinnedSheetSettlesAtTheNewtonEquilibrium) {
   }
   ASSERT_GT(sag, 0.01) << "the sheet does not sag: not a test";
   EXPECT_LT(worst, 0.01 * sag) << "sag " << sag;
+}
+
+// The pins' force (Cloth::pin_force) on a settled sheet pinned on all
+// edges is its weight, with either integrator and however few XPBD
+// iterations: XPBD's multipliers are what moved the free nodes, so they
+// balance the load even where the under-iterated sheet is softer than the
+// spring network (its k * stretch at the pins is printed beside it).
+TEST_F(ClothTest, PinsCarryTheWeightHoweverFewTheXpbdIterations) {
+  const float o[3] = {0, 0, 0}, u[3] = {0.5f, 0, 0}, v[3] = {0, 0.5f, 0};
+  ClothMesh mesh = make_grid_mesh(o, u, v, 11, 11);
+  const std::vector<uint32_t> pins = pin_preset(mesh, "all_edges");
+  struct Case { ClothIntegrator integ; uint32_t iterations; };
+  for (const Case& k : {Case{ClothIntegrator::Explicit, 0}, Case{ClothIntegrator::Xpbd, 2}, Case{ClothIntegrator::Xpbd, 5},
+                        Case{ClothIntegrator::Xpbd, 40}}) {
+    ClothParams p;
+    p.areal_density = 5.0f;
+    p.k_stretch = 200, p.k_shear = 20, p.k_bend = 2;
+    p.air_damping = 8.0f;
+    p.substeps = 10;
+    p.integrator = k.integ;
+    if (k.iterations) p.xpbd_iterations = k.iterations;
+    Cloth c(ctx(), mesh, p, pins);
+    double weight = 0;
+    for (float q : c.masses()) weight += 9.81 * q;
+    for (int s = 0; s < 400; ++s) c.step(0.01f);
+    const std::array<double, 3> f = c.pin_force();
+    // k * stretch at the pins, for comparison
+    double ks = 0;
+    const std::vector<Point> x = c.positions();
+    for (const Spring& s : c.springs()) {
+      const bool pa = c.pinned()[s.a], pb = c.pinned()[s.b];
+      if (pa == pb) continue;
+      const Vec d = vec(x[pa ? s.b : s.a]) - vec(x[pa ? s.a : s.b]);  // from the pin
+      ks -= soak_test::spring_k(p, s.kind) * (d.norm() - s.rest) * d.z() / d.norm();
+    }
+    for (size_t i = 0; i < x.size(); ++i)
+      if (c.pinned()[i]) ks += 9.81 * c.masses()[i];
+    std::printf("%s %u iterations: pins carry %.6f N of %.6f N (%+.2e; sideways %.1e, %.1e); k * stretch says "
+                "%+.2f %%\n",
+                k.integ == ClothIntegrator::Xpbd ? "XPBD" : "explicit", k.iterations, f[2], weight,
+                f[2] / weight - 1, f[0] / weight, f[1] / weight, 100 * (ks / weight - 1));
+    // measured within 1.6e-4 (z) and 2.2e-3 of the weight (x, y: the edges' tensions, several times
+    // the weight, cancel) on pocl: XPBD's corrections of ~1e-5 m round on float coordinates of 0.5 m
+    EXPECT_NEAR(f[2] / weight, 1.0, 5e-4);
+    EXPECT_NEAR(f[0], 0.0, 7e-3 * weight);
+    EXPECT_NEAR(f[1], 0.0, 7e-3 * weight);
+  }
 }
 
 TEST_F(ClothTest, ExplicitStepsFailBeyondTwoOverOmegaMaxAndSaySo) {

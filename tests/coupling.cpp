@@ -96,28 +96,9 @@ struct SheetUnderWater {
 
 }  // namespace
 
-// The vertical force the pins exert on the cloth: minus everything else on
-// the pinned nodes (their springs, the fluid, gravity), in double.
-double pin_support_z(const Pipeline& p) {
-  const Cloth& c = p.cloth(0);
-  std::vector<Point> x = c.positions(), f = c.external_forces();
-  std::vector<float> m = c.masses();
-  const ClothParams& cp = c.params();
-  double fz = 0;
-  for (const Spring& s : c.springs()) {
-    const bool pa = c.pinned()[s.a], pb = c.pinned()[s.b];
-    if (pa == pb) continue;
-    const double k = s.kind == SpringKind::Stretch ? cp.k_stretch : s.kind == SpringKind::Shear ? cp.k_shear : cp.k_bend;
-    double d[3], len = 0;
-    for (int a = 0; a < 3; ++a) d[a] = double(x[s.b][a]) - x[s.a][a], len += d[a] * d[a];
-    len = std::sqrt(len);
-    const double t = k * (len - s.rest);          // tension
-    fz += (pa ? 1.0 : -1.0) * t * d[2] / len;     // on the pinned end, towards the other
-  }
-  for (size_t i = 0; i < x.size(); ++i)
-    if (c.pinned()[i]) fz += f[i][2] + double(m[i]) * cp.gravity[2];
-  return -fz;
-}
+// The vertical force the pins exert on the cloth (Cloth::pin_force: minus
+// everything else on the pinned nodes, their springs, the fluid, gravity).
+double pin_support_z(const Pipeline& p) { return p.cloth(0).pin_force()[2]; }
 
 
 // One step at stage level: the force of the fluid on every porous particle
@@ -367,7 +348,8 @@ TEST_F(CouplingTest, HammockPinsCarryClothAndWater) {
   std::printf("hammock: weight %.4f N (cloth %.4f kg, water %.4f kg), pins carry %.4f N (%.2f %%) over the last 0.2 s; "
               "%llu no-leak corrections\n",
               weight, mc, p.fluid()->total_mass(), support, 100 * (support / weight - 1), (unsigned long long)crossed);
-  // measured: 0.50 % (all), 0.87 % (the water's share) on pocl; 3x that
+  // measured: 0.82 % (all), 1.42 % (the water's share) on pocl with the pins' dashpots counted (0.50 /
+  // 0.87 % without: the bowl still sags a little at 1 s, which its dashpots carry)
   EXPECT_NEAR(support / weight, 1.0, 0.015);
   // and the water's part alone: what the pins carry beyond the cloth's weight
   const double water = p.fluid()->total_mass() * 9.81;

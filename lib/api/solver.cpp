@@ -5,6 +5,8 @@
 #include "pipeline/pipeline.hpp"
 
 #include <algorithm>
+#include <array>
+#include <cstddef>
 #include <cstdio>
 #include <cstring>
 
@@ -266,6 +268,10 @@ soak_status soak_solver_get_cloth(const soak_solver* solver, uint32_t index, soa
         const Diffusion* porous = solver->impl->diffusion(index);
         for (size_t i = 0; i < k; ++i) d.saturations[i] = porous ? liquid[i] / porous->capacity()[i] : 0.0f;
       }
+    }
+    if (state->struct_size >= offsetof(soak_cloth_state, pin_force) + sizeof state->pin_force) {
+      const std::array<double, 3> f = c.pin_force();
+      std::copy(f.begin(), f.end(), state->pin_force);
     }
     if (d.triangles)
       for (size_t t = 0; t < std::min<size_t>(tris.size(), d.triangle_capacity); ++t)

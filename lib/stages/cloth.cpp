@@ -298,6 +298,7 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
     up1(beta_, beta, "cloth.xpbd_beta");
     lambda_ = Buffer<cl_float>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_lambda");
     corr_ = Buffer<cl_float4>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_corr");
+    moved_sum_ = Buffer<cl_float4>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_moved_sum");
     upu(adj_spring_, adj_spring, "cloth.adj_spring");
     inv_mass_ = Buffer<cl_float>(ctx, n_, "cloth.inv_mass");
   } else {
@@ -443,14 +444,16 @@ void Cloth::build_self_lists() {
 
 void Cloth::integrate(float dt, const Buffer<cl_float4>& f) {
   const float h = dt / float(p_.substeps);
+  last_h_ = h;
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
   const cl_uint S = cl_uint(springs_.size());
   for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Xpbd; ++s) {
     predict_.args(x_, v_, x2_, pinned_, f, inv_mass_, cl_uint(n_), g, p_.air_damping, h).run(n_);
     lambda_.fill(0.0f, std::max<size_t>(S, 1));
+    moved_sum_.fill(cl_float4{}, std::max<size_t>(S, 1));
     for (uint32_t it = 0; it < p_.xpbd_iterations; ++it) {
-      xpbd_springs_.args(x_, x2_, ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, S, h,
-                         p_.spring_damping)
+      xpbd_springs_.args(x_, x2_, ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, moved_sum_, S,
+                         h, p_.spring_damping)
           .run(S);
       xpbd_gather_.args(x_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_)).run(n_);
     }
@@ -527,6 +530,45 @@ std::vector<Point> Cloth::external_forces() const {
   std::vector<Point> out;
   for (const cl_float4& p : f_ext_.to_vector(n_)) out.push_back({p.s[0], p.s[1], p.s[2]});
   return out;
+}
+
+std::array<double, 3> Cloth::pin_force() const {
+  std::array<double, 3> f{0, 0, 0};
+  if (std::find(pinned_host_.begin(), pinned_host_.end(), 1u) == pinned_host_.end()) return f;
+  const std::vector<Point> x = positions(), v = velocities(), fe = external_forces();
+  const std::vector<float> m = masses();
+  const bool xpbd = p_.integrator == ClothIntegrator::Xpbd;
+  std::vector<cl_float4> moved;  // XPBD: what each spring moved its end a by in the last substep
+  if (xpbd && !springs_.empty()) moved = moved_sum_.to_vector(springs_.size());
+  const double h2 = double(last_h_) * last_h_;
+  for (size_t s = 0; s < springs_.size(); ++s) {
+    const Spring& sp = springs_[s];
+    const bool pa = pinned_host_[sp.a] != 0, pb = pinned_host_[sp.b] != 0;
+    if (pa == pb) continue;
+    double e[3], len = 0;  // from a to b
+    for (int a = 0; a < 3; ++a) e[a] = double(x[sp.b][a]) - x[sp.a][a], len += e[a] * e[a];
+    len = std::sqrt(len);
+    if (len <= 0) continue;
+    for (double& q : e) q /= len;
+    if (xpbd) {  // on a: moved / h^2, the sum of the iterations' lambda grad C (with their directions)
+      for (int a = 0; a < 3; ++a) f[a] -= (pa ? 1.0 : -1.0) * (h2 > 0 ? double(moved[s].s[a]) / h2 : 0.0);
+      continue;
+    }
+    double pull;  // along e on end a (towards b): the spring's tension
+    {
+      const double k = sp.kind == SpringKind::Stretch ? p_.k_stretch
+                       : sp.kind == SpringKind::Shear ? p_.k_shear
+                                                      : p_.k_bend;
+      double rate = 0;
+      for (int a = 0; a < 3; ++a) rate += (double(v[sp.b][a]) - v[sp.a][a]) * e[a];
+      pull = k > 0 ? k * (len - sp.rest) + p_.spring_damping * rate : 0.0;
+    }
+    for (int a = 0; a < 3; ++a) f[a] -= (pa ? 1.0 : -1.0) * pull * e[a];  // minus the spring on the pinned end
+  }
+  for (size_t i = 0; i < n_; ++i)
+    if (pinned_host_[i])
+      for (int a = 0; a < 3; ++a) f[a] -= double(fe[i][a]) + double(m[i]) * p_.gravity[a];
+  return f;
 }
 
 std::vector<float> Cloth::masses() const {

@@ -118,6 +118,15 @@ class Cloth : public Stage {
   // answer, springs included, within a strong coupling's pressure solve.
   void trial_velocity(float dt, const Buffer<cl_float4>& f, Buffer<cl_float4>& v_out);
   std::vector<Point> external_forces() const;  // a readback
+  // The force the pins exert on the cloth in the last substep, N, summed in
+  // double (readbacks): minus everything else on the pinned nodes, that is
+  // their springs, the fluid and gravity.  XPBD: a spring's force is its
+  // multiplier's lambda grad C / h^2 (Macklin et al. 2016 sec. 4) summed
+  // over the iterations with their directions, what moved its free end, so
+  // it is exact however few the iterations;
+  // explicit: k (|x_ab| - L) plus the dashpot.  Settled, it is the weight
+  // the cloth carries.
+  std::array<double, 3> pin_force() const;
   // Device state, node order (the coupling reads it).
   const Buffer<cl_float4>& x() const { return x_; }
   const Buffer<cl_float4>& v() const { return v_; }
@@ -198,6 +207,7 @@ class Cloth : public Stage {
   void collide();
   Buffer<cl_uint2> ends_;
   Buffer<cl_float> spring_rest_, compliance_, beta_, inv_mass_, lambda_;
+  Buffer<cl_float4> moved_sum_;  // XPBD: per spring, the last substep's corrections summed (pin_force)
   Buffer<cl_float4> corr_;
   Buffer<cl_uint> adj_spring_;
   std::vector<cl_uint> pinned_host_;
@@ -206,6 +216,7 @@ class Cloth : public Stage {
   Buffer<cl_float> m_solid_, m_liquid_, adj_rest_, adj_k_;
   Buffer<cl_uint> adj_off_, adj_node_, pinned_;
   uint64_t steps_ = 0, start_steps_ = 0;
+  float last_h_ = 0;  // the last substep (pin_force)
   Buffer<cl_float4> start_x_, start_v_;
 };
 
