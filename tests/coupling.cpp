@@ -424,7 +424,10 @@ TEST_F(CouplingTest, AWetHammocksPinsCarryItsLiquidToo) {
 TEST_F(CouplingTest, JetsDoNotLeakThroughThePinnedSheet) {
   // with the CFL step (0.4); beyond the no-leak check's reach a step fails
   // and says so (CouplingTest.StepsBeyondTheNoLeakReachAreRefused), and the
-  // check itself is tested alone (CouplingTest.NoLeakCheckPutsCrossersBack)
+  // check itself is tested alone (CouplingTest.NoLeakCheckPutsCrossersBack);
+  // at the sheet's weight and at a shirt's 0.2 kg/m^2 (1/30 of a fluid layer
+  // at r = 3 mm: auto couples it strongly)
+  for (float density : {kSheetDensity, 0.2f})
   for (float speed : {1.0f, 2.0f, 3.5f, 5.0f}) {
     SceneSpec s;
     s.has_fluid = true;
@@ -442,20 +445,25 @@ TEST_F(CouplingTest, JetsDoNotLeakThroughThePinnedSheet) {
     e.end = 0.04f;
     e.label = "fluid.emitters[0]";
     s.emitters.push_back(e);
-    ClothSpec c = square_cloth(0.1f, 0, 21, kSheetDensity, 1, 4);  // pinned on all edges
+    ClothSpec c = square_cloth(0.1f, 0, 21, density, 1, 4);  // pinned on all edges
     c.air_damping = 0.5f;
     s.cloths.push_back(c);
     Pipeline p(ctx(), s);
     uint64_t crossed = 0;
-    while (p.time() < 0.05f / speed + 0.06f) crossed += p.step().crossed;
+    double node_max = 0;
+    while (p.time() < 0.05f / speed + 0.06f) {
+      const StepReport r = p.step();
+      crossed += r.crossed;
+      node_max = std::max(node_max, r.cloth_max_speed);
+    }
     // below the sheet: under the bilinear surface of the nodes at the particle's (x, y)
     std::vector<Point> nodes = p.cloth(0).positions(), x = p.fluid()->positions();
-    size_t below = 0, over = 0;
+    size_t below = 0, over = 0, edge = 0, edge_up = 0;
     for (const Point& q : x) {
       const float gx = (q[0] + 0.1f) / 0.01f, gy = (q[1] + 0.1f) / 0.01f;
       // beside the sheet, or within 2 cm of its edges (what spills over an
       // edge may drift back under it as it falls)
-      if (gx < 2 || gy < 2 || gx >= 18 || gy >= 18) continue;
+      if (gx < 2 || gy < 2 || gx >= 18 || gy >= 18) { ++edge; if (q[2] > 0.03f) ++edge_up; continue; }
       const int i = int(gx), j = int(gy);
       const float a = gx - i, b = gy - j;
       auto z = [&](int ii, int jj) { return nodes[size_t(jj) * 21 + ii][2]; };
@@ -463,10 +471,17 @@ TEST_F(CouplingTest, JetsDoNotLeakThroughThePinnedSheet) {
       if (q[2] < zs - 0.5f * r) ++below;
       else ++over;
     }
-    std::printf("jet %.1f m/s: %zu particles on the sheet, %zu below it, %llu put back by the no-leak check\n", speed,
-                over, below, (unsigned long long)crossed);
-    EXPECT_GT(over, x.size() / 2) << speed << " m/s";  // the jet reached the sheet
+    std::printf("jet %.1f m/s into %.1f kg/m^2 (%s): %zu particles on the sheet, %zu below it, %llu put back by the "
+                "no-leak check, fastest node %.2f m/s\n",
+                speed, density, p.totals().strong_coupling ? "strong" : "weak", over, below,
+                (unsigned long long)crossed, node_max);
+    std::printf("  of %zu: %zu near the edges or beyond, %zu of them above 3 cm (thrown back up)\n", x.size(), edge,
+                edge_up);
+    // the jet reached the sheet (the light sheet, on air damping alone, throws a share of a fast jet back
+    // up like a trampoline: 119 of 297 particles above 3 cm at 5 m/s, measured on pocl)
+    EXPECT_GT(over, x.size() / 3) << speed << " m/s";
     EXPECT_EQ(below, 0u) << speed << " m/s";
+    EXPECT_EQ(p.totals().strong_coupling, density < 1.0f ? 1u : 0u);
   }
 }
 
