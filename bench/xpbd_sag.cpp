@@ -3,7 +3,8 @@
 // damping 8/s, dt 1 ms with 10 substeps, run 3 s to rest, under its weight
 // (AREAL kg/m^2, default 78: about the light hammock's 7 N spread evenly)
 // and, with CENTRE=kg, that much more mass on the nodes of the central 0.12 m
-// square (a concentrated load, as the hammock's water).  Printed per
+// square (a concentrated load, as the hammock's water), or with FORCE=kg
+// its weight as a force on those nodes (as the coupled hammock's load).  Printed per
 // iteration count: the largest sag against the static solution of the same
 // network (double, sparse Newton: tests/spring_reference.hpp), the pins'
 // force against the weight, the fastest node.
@@ -51,6 +52,19 @@ int main(int argc, char** argv) {
         for (size_t i : in) nm[i] += float(std::atof(std::getenv("CENTRE")) / double(in.size()));
       }
       Cloth c(ctx, mesh, p, pins, nm);
+      // FORCE=kg: the weight of that much as a force on the central square's nodes instead
+      std::vector<Vec> fx(mesh.vertices.size(), Vec::Zero());
+      if (std::getenv("FORCE")) {
+        std::vector<size_t> in;
+        for (size_t i = 0; i < mesh.vertices.size(); ++i)
+          if (std::fabs(mesh.vertices[i][0]) <= 0.06f && std::fabs(mesh.vertices[i][1]) <= 0.06f) in.push_back(i);
+        std::vector<cl_float4> f(mesh.vertices.size(), cl_float4{{0, 0, 0, 0}});
+        for (size_t i : in) {
+          f[i].s[2] = float(-9.81 * std::atof(std::getenv("FORCE")) / double(in.size()));
+          fx[i] = Vec(0, 0, f[i].s[2]);
+        }
+        c.external_force().write(f);
+      }
       const auto t0 = std::chrono::steady_clock::now();
       ClothStepStats last;
       for (int s = 0; s < 3000; ++s) last = c.step(1e-3f);
@@ -63,8 +77,8 @@ int main(int argc, char** argv) {
       for (size_t i = 0; i < x.size(); ++i) {
         pinned[i] = c.pinned()[i] != 0;
         X[i] = Vec(x[i][0], x[i][1], x[i][2]);
-        load[i] = Vec(0, 0, -9.81 * m[i]);
-        weight += 9.81 * m[i];
+        load[i] = Vec(0, 0, -9.81 * m[i]) + fx[i];
+        weight += 9.81 * m[i] - fx[i].z();
       }
       const soak_test::StaticSolution st = soak_test::static_equilibrium(c.springs(), p, pinned, X, load);
       double sag = 0, sag_static = 0;
