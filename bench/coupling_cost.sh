@@ -3,7 +3,7 @@
 # binaries in turn (e.g. one built before a change and one after):
 #   bench/coupling_cost.sh OLD/cli/soak build/cli/soak [END]
 # Prints, per scene and repeat: steps, wall s, ms per step, cloth stage s.
-set -eu
+set -euo pipefail
 old=$1 new=$2 end=${3:-0.3}
 out=$(mktemp -d)
 for sc in cloth_hammock cloth_side_jet coupling_hammock cloth_wet_hammock; do

@@ -8,7 +8,7 @@
 // network under the mean load (the fluid's node forces + gravity), solved in
 // double (tests/spring_reference.hpp).
 //   build/bench/soak_bench_light_hammock C END AREAL WINDOW
-//   e.g. build/bench/soak_bench_light_hammock 5 4.0 0.2 0.6
+//   e.g. build/bench/soak_bench_light_hammock 5 4.2 0.2 0.6  (docs/benchmarks.md)
 #include "core/context.hpp"
 #include "pipeline/pipeline.hpp"
 #include "pipeline/scene.hpp"
@@ -28,6 +28,10 @@ int main(int argc, char** argv) {
   }
   const float c = float(std::atof(argv[1])), t_end = float(std::atof(argv[2])), areal = float(std::atof(argv[3]));
   const double window = std::atof(argv[4]);
+  if (!(t_end > 0) || !(window > 0) || window > t_end) {
+    std::fprintf(stderr, "END must be > 0 and WINDOW in (0, END]\n");
+    return 2;
+  }
   try {
     Context ctx{ContextOptions{}};
     SceneSpec s;

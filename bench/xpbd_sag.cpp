@@ -1,7 +1,7 @@
 // How far under-iterated XPBD is from its spring network (issue 11): a 0.3 m
 // sheet of N x N nodes pinned on all edges, k = 1000 / 100 / 1 N/m, air
 // damping 8/s, dt 1 ms with 10 substeps, run 3 s to rest, under its weight
-// (AREAL kg/m^2, default 78: about the light hammock's 7 N spread evenly)
+// (AREAL kg/m^2, default 78: 69 N on the 0.09 m^2, a heavy sheet)
 // and, with CENTRE=kg, that much more mass on the nodes of the central 0.12 m
 // square (a concentrated load, as the hammock's water), or with FORCE=kg
 // its weight as a force on those nodes (as the coupled hammock's load).  Printed per

@@ -28,7 +28,7 @@ __kernel void cloth_substep(__global const float4* x, __global const float4* v, 
     uint j = adj_node[o];
     float4 d = x[j] - xi;
     float len = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
-    if (len <= 0.0f) continue;
+    if (len <= 0.0f || adj_k[o] == 0.0f) continue; /* k = 0: no spring, so no dashpot either */
     float4 e = d / len;
     f += (adj_k[o] * (len - adj_rest[o]) + spring_damping * dot(v[j] - vi, e)) * e;
   }

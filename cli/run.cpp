@@ -385,8 +385,10 @@ int run_scene(const RunOptions& o) {
     soak_cloth_state_init(&cs);
     soak_solver_get_cloth(sv.s, k, &cs);  // counts
     cs.capacity = cs.node_count;          // no arrays: the pin force alone
-    if (soak_solver_get_cloth(sv.s, k, &cs) < 0) throw std::runtime_error(soak_context_last_error(c.ctx));
-    pins.push_back({cs.pin_force[0], cs.pin_force[1], cs.pin_force[2]});
+    if (soak_solver_get_cloth(sv.s, k, &cs) < 0 || std::isnan(cs.pin_force[2]))
+      pins.push_back(nullptr);  // none to give (XPBD has not stepped); the summary is written whatever happened
+    else
+      pins.push_back({cs.pin_force[0], cs.pin_force[1], cs.pin_force[2]});
   }
   json r = {
       {"scene", scene.name},

@@ -720,8 +720,9 @@ TEST_F(SolverTest, APorousClothHoldsItsLiquidAndLetsItDrift) {
 }
 
 // A dry sheet pinned on all edges, settled: soak_cloth_state.pin_force is
-// its weight (XPBD, its multipliers); a caller built against the first
-// layout (struct_size up to the arrays) gets the rest written, not that.
+// its weight (XPBD, its multipliers; NaN before the first step); a caller
+// built before the field (struct_size up to the arrays) gets the rest
+// written, not that.
 TEST_F(SolverTest, TheClothStateSaysWhatThePinsCarry) {
   soak_scene* s = scene(1e-2f, 0.0f);
   const float o[3] = {-0.15f, -0.15f, 0}, u[3] = {0.3f, 0, 0}, vv[3] = {0, 0.3f, 0};
@@ -733,11 +734,13 @@ TEST_F(SolverTest, TheClothStateSaysWhatThePinsCarry) {
   c.substeps = 5;
   ASSERT_EQ(soak_scene_add_cloth(s, &c), SOAK_OK) << err();
   soak_solver* v = solver(s);
-  for (int k = 0; k < 300; ++k) ASSERT_EQ(soak_solver_step(v, nullptr), SOAK_OK) << err();
   std::vector<float> m(121);
   soak_cloth_state cs;
   soak_cloth_state_init(&cs);
   cs.capacity = 121, cs.masses = m.data();
+  ASSERT_EQ(soak_solver_get_cloth(v, 0, &cs), SOAK_OK) << err();
+  EXPECT_TRUE(std::isnan(cs.pin_force[2])) << "XPBD before its first step: no multipliers to read";
+  for (int k = 0; k < 300; ++k) ASSERT_EQ(soak_solver_step(v, nullptr), SOAK_OK) << err();
   ASSERT_EQ(soak_solver_get_cloth(v, 0, &cs), SOAK_OK) << err();
   double weight = 0;
   for (float q : m) weight += 9.81 * q;
@@ -745,6 +748,7 @@ TEST_F(SolverTest, TheClothStateSaysWhatThePinsCarry) {
   std::printf("pins carry %.6f N of %.6f N\n", cs.pin_force[2], weight);
   EXPECT_NEAR(cs.pin_force[2], weight, 1e-4 * weight);  // measured 2e-5 (1, 5 and 10 substeps) on pocl
   EXPECT_NEAR(cs.pin_force[0], 0.0, 7e-3 * weight);
+  EXPECT_NEAR(cs.pin_force[1], 0.0, 7e-3 * weight);
   soak_cloth_state old;
   soak_cloth_state_init(&old);
   old.struct_size = uint32_t(offsetof(soak_cloth_state, pin_force));

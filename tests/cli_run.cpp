@@ -117,9 +117,10 @@ TEST(CliRun, JsonSummaryHasTheStableKeys) {
   ASSERT_EQ(r.code, 0) << stderr_text();
   json j = json::parse(r.out);
   for (const char* k : {"scene", "device", "steps", "frames", "sim_time", "wall_s", "stage_s", "particles", "mass",
-                        "density_error", "iterations", "max_speed", "cloth_max_speed", "no_leak_corrections", "stable",
-                        "status"})
+                        "density_error", "iterations", "max_speed", "cloth_max_speed", "cloth_pin_force", "no_leak_corrections",
+                        "stable", "status"})
     EXPECT_TRUE(j.contains(k)) << k;
+  EXPECT_TRUE(j["cloth_pin_force"].is_array() && j["cloth_pin_force"].empty()) << "a tank has no cloth";
   for (const char* k : {"initial", "final", "emitted", "removed"}) EXPECT_TRUE(j["particles"].contains(k)) << k;
   for (const char* k : {"initial", "final", "left_domain", "relative_drift"}) EXPECT_TRUE(j["mass"].contains(k)) << k;
   for (const char* k : {"density_avg", "density_max", "divergence_avg", "divergence_max"})
@@ -213,6 +214,8 @@ TEST(CliRun, AClothSceneWritesItsTriangleSeries) {
   ASSERT_EQ(r.code, 0) << stderr_text();
   json j = json::parse(r.out);
   EXPECT_EQ(j["cloths"], 1);
+  ASSERT_EQ(j["cloth_pin_force"].size(), 1u);
+  EXPECT_EQ(j["cloth_pin_force"][0], json::array({0.0, 0.0, 0.0})) << "an unpinned cloth";
   EXPECT_EQ(j["particles"]["initial"], 0);
   const std::string x = bytes(out / "cloth_only.xdmf");
   EXPECT_EQ(x.find("<Grid Name=\"fluid\""), std::string::npos) << "a fluid grid without fluid";

@@ -29,6 +29,7 @@ std::vector<Vec> forces(const std::vector<Vec>& x, const std::vector<Vec>& v, co
                         const ClothParams& p) {
   std::vector<Vec> f(x.size(), Vec::Zero());
   for (const Spring& s : springs) {
+    if (soak_test::spring_k(p, s.kind) == 0) continue;  // no spring, no dashpot
     Vec d = x[s.b] - x[s.a];
     double len = d.norm();
     Vec e = d / len;

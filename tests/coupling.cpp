@@ -338,7 +338,7 @@ TEST_F(CouplingTest, HammockPinsCarryClothAndWater) {
   const double weight = (mc + p.fluid()->total_mass()) * 9.81;
   double sum = 0, t_sum = 0;
   uint64_t crossed = 0;
-  const double t_end = 1.0;
+  const double t_end = 1.4;
   while (p.time() < t_end) {
     StepReport r = p.step();
     crossed += r.crossed;
@@ -348,8 +348,8 @@ TEST_F(CouplingTest, HammockPinsCarryClothAndWater) {
   std::printf("hammock: weight %.4f N (cloth %.4f kg, water %.4f kg), pins carry %.4f N (%.2f %%) over the last 0.2 s; "
               "%llu no-leak corrections\n",
               weight, mc, p.fluid()->total_mass(), support, 100 * (support / weight - 1), (unsigned long long)crossed);
-  // measured: 0.82 % (all), 1.42 % (the water's share) on pocl with the pins' dashpots counted (0.50 /
-  // 0.87 % without: the bowl still sags a little at 1 s, which its dashpots carry)
+  // measured: -0.32 % (all), -0.55 % (the water's share) at 1.4 s on pocl, the pins' dashpots counted
+  // (at 1 s the bowl still sagged a little, which its dashpots carried: +0.82 / +1.42 %)
   EXPECT_NEAR(support / weight, 1.0, 0.015);
   // and the water's part alone: what the pins carry beyond the cloth's weight
   const double water = p.fluid()->total_mass() * 9.81;
@@ -414,7 +414,7 @@ TEST_F(CouplingTest, AWetHammocksPinsCarryItsLiquidToo) {
               dry, liquid, water, weight, support, 100 * (support / weight - 1),
               100 * (support / ((dry + water) * 9.81) - 1));
   EXPECT_GT(liquid, 0.1 * (liquid + water)) << "the cloth soaked up a good share";
-  EXPECT_NEAR(support / weight, 1.0, 0.015);
+  EXPECT_NEAR(support / weight, 1.0, 0.015);  // measured 0.56 % on pocl (dashpots counted); without the liquid 17 %
   EXPECT_EQ(p.totals().removed, 0u);
   EXPECT_TRUE(p.ledger().report().exact);
 }
@@ -478,8 +478,8 @@ TEST_F(CouplingTest, JetsDoNotLeakThroughThePinnedSheet) {
     std::printf("  of %zu: %zu near the edges or beyond, %zu of them above 3 cm (thrown back up)\n", x.size(), edge,
                 edge_up);
     // the jet reached the sheet (the light sheet, on air damping alone, throws a share of a fast jet back
-    // up like a trampoline: 119 of 297 particles above 3 cm at 5 m/s, measured on pocl)
-    EXPECT_GT(over, x.size() / 3) << speed << " m/s";
+    // up like a trampoline: at 5 m/s 142 of 297 particles on it, 119 above 3 cm, measured on pocl)
+    EXPECT_GT(over, density < 1.0f ? x.size() / 3 : x.size() / 2) << speed << " m/s";
     EXPECT_EQ(below, 0u) << speed << " m/s";
     EXPECT_EQ(p.totals().strong_coupling, density < 1.0f ? 1u : 0u);
   }

@@ -63,10 +63,14 @@ inline StaticSolution static_equilibrium(const std::vector<soak::Spring>& spring
     out.residual = 0;
     for (int i = 0; i < nd; ++i) out.residual = std::max(out.residual, R.segment<3>(3 * i).norm());
     out.iterations = it;
-    if (out.residual < 1e-11) break;
+    if (out.residual < 1e-11 || it == 49) break;  // the residual reported is of the x returned
     Eigen::SparseMatrix<double> K(3 * nd, 3 * nd);
     K.setFromTriplets(trip.begin(), trip.end());
     Eigen::SparseLU<Eigen::SparseMatrix<double>> lu(K);
+    if (lu.info() != Eigen::Success) {
+      out.residual = INFINITY;  // a singular Jacobian: no answer (callers check the residual)
+      break;
+    }
     const Eigen::VectorXd dx = lu.solve(-R);
     for (size_t i = 0; i < n; ++i)
       if (dof[i] >= 0) x[i] += dx.segment<3>(3 * dof[i]);

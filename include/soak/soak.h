@@ -733,9 +733,11 @@ typedef struct soak_cloth_state {
   uint32_t* triangles;          /* triangle_capacity * 3 */
   float* liquid_masses;         /* capacity: the liquid each node holds, kg (0 for a dry cloth) */
   float* saturations;           /* capacity: liquid / capacity (soak_porous_desc; 0 for a dry cloth) */
-  /* out: the force the pins exert on the cloth in its last substep, N (minus
-   * everything else on the pinned nodes; settled, the weight it carries).
-   * Added after the first layout (0.1): written only when struct_size covers it. */
+  /* out: the force the pins exert on the cloth, N (minus everything else on
+   * the pinned nodes; settled, the weight it carries); XPBD: from the last
+   * step's multipliers, NaN before the first step and after a checkpoint
+   * load.  Added after the first layout (0.1): written only when
+   * struct_size covers it. */
   double pin_force[3];
 } soak_cloth_state;
 

@@ -418,6 +418,7 @@ ClothStepStats Cloth::step(float dt) {
   ++steps_;
   build_self_lists();
   integrate(dt, f_ext_);
+  xpbd_forces_ = true;
   return health(dt);
 }
 
@@ -430,6 +431,7 @@ void Cloth::trial_velocity(float dt, const Buffer<cl_float4>& f, Buffer<cl_float
   trial_x_.copy_from(x_, n_);
   trial_v_.copy_from(v_, n_);
   integrate(dt, f);
+  xpbd_forces_ = false;  // the multipliers are the trial's, not the state's
   v_out.copy_from(v_, n_);
   x_.copy_from(trial_x_, n_);
   v_.copy_from(trial_v_, n_);
@@ -538,6 +540,7 @@ std::array<double, 3> Cloth::pin_force() const {
   const std::vector<Point> x = positions(), v = velocities(), fe = external_forces();
   const std::vector<float> m = masses();
   const bool xpbd = p_.integrator == ClothIntegrator::Xpbd;
+  if (xpbd && !xpbd_forces_) return {NAN, NAN, NAN};  // no committed step's multipliers to read
   std::vector<cl_float4> moved;  // XPBD: what each spring moved its end a by in the last substep
   if (xpbd && !springs_.empty()) moved = moved_sum_.to_vector(springs_.size());
   const double h2 = double(last_h_) * last_h_;
@@ -545,24 +548,20 @@ std::array<double, 3> Cloth::pin_force() const {
     const Spring& sp = springs_[s];
     const bool pa = pinned_host_[sp.a] != 0, pb = pinned_host_[sp.b] != 0;
     if (pa == pb) continue;
+    if (xpbd) {  // on a: moved / h^2, the sum of the iterations' lambda grad C (with their directions)
+      for (int a = 0; a < 3; ++a) f[a] -= (pa ? 1.0 : -1.0) * double(moved[s].s[a]) / h2;
+      continue;
+    }
     double e[3], len = 0;  // from a to b
     for (int a = 0; a < 3; ++a) e[a] = double(x[sp.b][a]) - x[sp.a][a], len += e[a] * e[a];
     len = std::sqrt(len);
     if (len <= 0) continue;
     for (double& q : e) q /= len;
-    if (xpbd) {  // on a: moved / h^2, the sum of the iterations' lambda grad C (with their directions)
-      for (int a = 0; a < 3; ++a) f[a] -= (pa ? 1.0 : -1.0) * (h2 > 0 ? double(moved[s].s[a]) / h2 : 0.0);
-      continue;
-    }
-    double pull;  // along e on end a (towards b): the spring's tension
-    {
-      const double k = sp.kind == SpringKind::Stretch ? p_.k_stretch
-                       : sp.kind == SpringKind::Shear ? p_.k_shear
-                                                      : p_.k_bend;
-      double rate = 0;
-      for (int a = 0; a < 3; ++a) rate += (double(v[sp.b][a]) - v[sp.a][a]) * e[a];
-      pull = k > 0 ? k * (len - sp.rest) + p_.spring_damping * rate : 0.0;
-    }
+    const double k = stiffness(p_, sp.kind);
+    if (k == 0) continue;  // no spring, no dashpot (cloth_substep)
+    double rate = 0;
+    for (int a = 0; a < 3; ++a) rate += (double(v[sp.b][a]) - v[sp.a][a]) * e[a];
+    const double pull = k * (len - sp.rest) + p_.spring_damping * rate;  // along e on end a: the tension
     for (int a = 0; a < 3; ++a) f[a] -= (pa ? 1.0 : -1.0) * pull * e[a];  // minus the spring on the pinned end
   }
   for (size_t i = 0; i < n_; ++i)
@@ -608,6 +607,7 @@ void Cloth::mark_start() {
 
 void Cloth::restore_start() {
   if (start_x_.size() != n_) fail(SOAK_ERROR_INTERNAL, "cloth: no step start to restore");
+  xpbd_forces_ = false;
   x_.copy_from(start_x_, n_);
   v_.copy_from(start_v_, n_);
   liquid_quanta_.copy_from(start_quanta_, n_);
@@ -617,6 +617,7 @@ void Cloth::restore_start() {
 
 void Cloth::set_state(const std::vector<Point>& x, const std::vector<Point>& v) {
   if (x.size() != n_ || v.size() != n_) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: state and nodes differ in count");
+  xpbd_forces_ = false;
   std::vector<cl_float4> hx(n_), hv(n_);
   for (size_t i = 0; i < n_; ++i) {
     hx[i] = {{x[i][0], x[i][1], x[i][2], 0.0f}};

@@ -124,8 +124,10 @@ class Cloth : public Stage {
   // multiplier's lambda grad C / h^2 (Macklin et al. 2016 sec. 4) summed
   // over the iterations with their directions, what moved its free end, so
   // it is exact however few the iterations;
-  // explicit: k (|x_ab| - L) plus the dashpot.  Settled, it is the weight
-  // the cloth carries.
+  // explicit: k (|x_ab| - L) plus the dashpot, from the state after the
+  // step.  Settled, it is the weight the cloth carries.  XPBD before its
+  // first step, or after a restore, a set_state or a checkpoint load (no
+  // committed step's multipliers): NaN.
   std::array<double, 3> pin_force() const;
   // Device state, node order (the coupling reads it).
   const Buffer<cl_float4>& x() const { return x_; }
@@ -216,7 +218,8 @@ class Cloth : public Stage {
   Buffer<cl_float> m_solid_, m_liquid_, adj_rest_, adj_k_;
   Buffer<cl_uint> adj_off_, adj_node_, pinned_;
   uint64_t steps_ = 0, start_steps_ = 0;
-  float last_h_ = 0;  // the last substep (pin_force)
+  float last_h_ = 0;          // the last substep (pin_force)
+  bool xpbd_forces_ = false;  // moved_sum_ is the committed last step's (not a trial's, nor before a restore)
   Buffer<cl_float4> start_x_, start_v_;
 };
 
