@@ -14,6 +14,7 @@ option(SOAK_WERROR "Treat warnings as errors" OFF)
 option(SOAK_SANITIZE "Build host code with AddressSanitizer and UBSan" OFF)
 option(SOAK_KERNELS_FROM_DISK "Developer: read cl/*.cl from the source tree at run time" OFF)
 option(SOAK_BUILD_TESTS "Build the test suite" ON)
+option(SOAK_BUILD_BENCH "Build the benchmark programs (bench/)" ON)
 option(SOAK_FUZZ "Build the libFuzzer targets (tests/fuzz; clang only)" OFF)
 
 set(SOAK_WARNINGS -Wall -Wextra -Wpedantic)
@@ -38,7 +39,9 @@ find_package(Threads REQUIRED)
 
 add_subdirectory(lib)
 add_subdirectory(cli)
-add_subdirectory(bench)
+if(SOAK_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
 
 if(SOAK_BUILD_TESTS)
   enable_testing()
