@@ -6,9 +6,10 @@
 // 50 steps, and at the end, over the last `window` s: the mean pin force,
 // and the mean cloth shape against the static solution of the same spring
 // network under the mean load (the fluid's node forces + gravity), solved in
-// double (tests/spring_reference.hpp).
+// double (tests/spring_reference.hpp), the particles that left the sheet,
+// and with PROFILE=1 the centre line (mean z, static z, stretch).
 //   build/bench/soak_bench_light_hammock C END AREAL WINDOW
-//   e.g. build/bench/soak_bench_light_hammock 5 4.2 0.2 0.6  (docs/benchmarks.md)
+//   e.g. PROFILE=1 build/bench/soak_bench_light_hammock 50 1.5 0.2 0.3  (docs/benchmarks.md)
 #include "core/context.hpp"
 #include "pipeline/pipeline.hpp"
 #include "pipeline/scene.hpp"
@@ -78,10 +79,12 @@ int main(int argc, char** argv) {
           xm[i] += r.fluid.dt * Vec(x[i][0], x[i][1], x[i][2]), fm[i] += r.fluid.dt * Vec(fe[i][0], fe[i][1], fe[i][2]);
       }
       if (p.totals().steps % 50 == 0) {
-        std::printf("t %.3f  pins (mean of 50 steps) %.4f N  %+.2f %%  fastest node %.3f, water %.3f m/s, %.1f density "
-                    "iterations a step\n",
-                    p.time(), sum / tsum, 100 * (sum / tsum / weight - 1), r.cloth_max_speed, r.fluid.max_speed,
-                    double(p.totals().density_iterations_sum) / double(p.totals().steps));
+        double sag_now = 0;
+        for (const Point& q : cloth.positions()) sag_now = std::max(sag_now, 0.2 - double(q[2]));
+        std::printf("t %.3f  pins (mean of 50 steps) %.4f N  %+.2f %%  sag %.1f mm, strain %.3f, fastest node %.3f, "
+                    "water %.3f m/s, %.1f density iterations a step\n",
+                    p.time(), sum / tsum, 100 * (sum / tsum / weight - 1), 1e3 * sag_now, r.cloth_max_strain,
+                    r.cloth_max_speed, r.fluid.max_speed, double(p.totals().density_iterations_sum) / double(p.totals().steps));
         std::fflush(stdout);
         sum = tsum = 0;
       }
@@ -102,6 +105,23 @@ int main(int argc, char** argv) {
       sag_static = std::max(sag_static, rest_z - st.x[i].z());
       worst = std::max(worst, (xm[i] - st.x[i]).norm());
     }
+    if (std::getenv("PROFILE")) {  // the centre line y = 0 (row 15): mean and static z, and the stretch of each spring
+      const std::vector<Spring>& sp = cloth.springs();
+      for (int i = 0; i < 31; ++i) {
+        const size_t a = size_t(15) * 31 + size_t(i);
+        double ks = 0;
+        for (const Spring& q : sp)
+          if (q.kind == SpringKind::Stretch && ((q.a == a && q.b == a + 1) || (q.b == a && q.a == a + 1)))
+            ks = (xm[q.a] - xm[q.b]).norm() / q.rest - 1;
+        std::printf("  node %2d  x %+.3f  z %.4f  static z %.4f  strain to the next %.4f  load %.2e N\n", i, xm[a].x(),
+                    xm[a].z(), st.x[a].z(), ks, load[a].z());
+      }
+    }
+    size_t off = 0;  // water that left the sheet: below its lowest node by more than a particle
+    double low = 1e9;
+    for (const Point& q : cloth.positions()) low = std::min(low, double(q[2]));
+    for (const Point& q : p.fluid()->positions()) off += double(q[2]) < low - 2 * s.fluid.radius;
+    std::printf("at the end %zu of %zu particles are below the sheet (off it)\n", off, p.fluid()->positions().size());
     std::printf("over the last %.2f s: pins %.4f N of %.4f N (%+.3f %%); sag %.2f mm, static solution %.2f mm (%+.2f %%), "
                 "largest node distance %.2f mm (static residual %.1e N); %llu steps in %.0f s, %llu removed\n",
                 window, wsum / wt, weight, 100 * (wsum / wt / weight - 1), 1e3 * sag, 1e3 * sag_static,

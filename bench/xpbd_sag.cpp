@@ -7,7 +7,8 @@
 // its weight as a force on those nodes (as the coupled hammock's load).  Printed per
 // iteration count: the largest sag against the static solution of the same
 // network (double, sparse Newton: tests/spring_reference.hpp), the pins'
-// force against the weight, the fastest node.
+// force against the weight, the fastest node.  DASHPOT=c sets spring
+// dashpots (N s/m), SUBSTEPS=n the substeps of each 1 ms step (default 10).
 //   build/bench/soak_bench_xpbd_sag N ITERATIONS...
 //   e.g. AREAL=5 build/bench/soak_bench_xpbd_sag 31 20 80
 //        AREAL=0.2 CENTRE=0.79 build/bench/soak_bench_xpbd_sag 31 20 80
@@ -41,7 +42,8 @@ int main(int argc, char** argv) {
       p.areal_density = float(std::getenv("AREAL") ? std::atof(std::getenv("AREAL")) : 78.0);
       p.k_stretch = 1000, p.k_shear = 100, p.k_bend = 1;
       p.air_damping = 8.0f;
-      p.substeps = 10;
+      p.substeps = std::getenv("SUBSTEPS") ? uint32_t(std::atoi(std::getenv("SUBSTEPS"))) : 10u;
+      if (std::getenv("DASHPOT")) p.spring_damping = float(std::atof(std::getenv("DASHPOT")));
       std::vector<float> nm;
       if (std::getenv("CENTRE")) {
         const Cloth plain(ctx, mesh, p, pins);

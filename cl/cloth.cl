@@ -68,7 +68,8 @@ __kernel void cloth_health(__global const float4* x, __global const float4* v, _
 /* XPBD (Macklin, Mueller & Chentanez 2016) with Jacobi iterations: each spring is the
  * constraint C = |x_a - x_b| - L with compliance 1/k.  Substep: predict, iterate
  * (springs compute their own multiplier update, nodes gather their springs'
- * corrections), then v = (x - x_prev) / h.  Unconditionally stable in h; too few
+ * corrections), then v = (x - x_prev) / h, then the dashpots' velocity pass (with spring
+ * damping).  Unconditionally stable in h; too few
  * iterations make the cloth softer, never unstable. */
 
 /* x, v, pinned, f_ext, inverse mass -> x_prev = x, v += h (g + w f_ext - air v), x += h v
@@ -91,18 +92,16 @@ __kernel void cloth_xpbd_predict(__global float4* x, __global float4* v, __globa
   x[i] = xi + h * vi;
 }
 
-/* x, x_prev, springs (a, b, rest, compliance), inverse masses, lambda, dashpot c -> for spring s:
- * dl = (-C - at lambda_s - gamma grad C . (x - x_prev)) / ((1 + gamma)(w_a + w_b) + at) with
- * at = compliance / h^2 and gamma = c compliance / h (XPBD's constraint damping, Macklin et al.
- * 2016 eq. 26: a dashpot c, N s/m, in parallel with the spring), scaled by beta_s (1 / the larger
- * spring count of its ends: under-relaxed Jacobi, same fixed point); lambda_s += dl,
- * corr_s = dl * (x_a - x_b) / |x_a - x_b|, moved_s += corr_s (the substep's sum: its force on
- * end a is moved_s / h^2, the pins' measure). */
-__kernel void cloth_xpbd_springs(__global const float4* x, __global const float4* x_prev,
-                                 __global const uint2* ends, __global const float* rest,
+/* x, springs (a, b, rest, compliance), inverse masses, lambda -> for spring s:
+ * dl = (-C - at lambda_s) / (w_a + w_b + at) with at = compliance / h^2 (XPBD, Macklin et al.
+ * 2016 eq. 18), scaled by beta_s (1 / the larger spring count of its ends: under-relaxed
+ * Jacobi, same fixed point); lambda_s += dl, corr_s = dl * (x_a - x_b) / |x_a - x_b|,
+ * moved_s += corr_s (the substep's sum: its force on end a is moved_s / h^2, the pins'
+ * measure).  The dashpots are not here (cloth_xpbd_dashpots). */
+__kernel void cloth_xpbd_springs(__global const float4* x, __global const uint2* ends, __global const float* rest,
                                  __global const float* compliance, __global const float* beta,
                                  __global const float* inv_mass, __global float* lambda, __global float4* corr,
-                                 __global float4* moved_sum, uint springs, float h, float dashpot) {
+                                 __global float4* moved_sum, uint springs, float h) {
   uint s = get_global_id(0);
   if (s >= springs) return;
   uint2 e = ends[s];
@@ -120,17 +119,46 @@ __kernel void cloth_xpbd_springs(__global const float4* x, __global const float4
     return;
   }
   float4 n = d / len;
-  float gamma = dashpot * compliance[s] / h;
-  float4 moved = (x[e.x] - x_prev[e.x]) - (x[e.y] - x_prev[e.y]);
-  float rate = n.x * moved.x + n.y * moved.y + n.z * moved.z; /* grad C . (x - x_prev) */
-  float dl = beta[s] * (-(len - rest[s]) - at * lambda[s] - gamma * rate) / ((1.0f + gamma) * wsum + at);
+  float dl = beta[s] * (-(len - rest[s]) - at * lambda[s]) / (wsum + at);
   lambda[s] += dl;
   corr[s] = dl * n;
   moved_sum[s] += dl * n;
 }
 
+/* x, v (after the position solve), springs, inverse masses, dashpot c -> for spring s the
+ * impulse on end a along n = (x_a - x_b) / |x_a - x_b| of a dashpot c in parallel with it,
+ * backward Euler over the substep (the closing rate r = n . (v_a - v_b) becomes
+ * r / (1 + h c (w_a + w_b))): J = -beta_s h c r / (1 + h c (w_a + w_b)); corr_s = J n (the
+ * gather adds w_i J to v_i), moved_s += h J n (force J / h on end a, in the pins' measure).
+ * A velocity pass after the spring solve rather than XPBD's constraint damping (Macklin et
+ * al. 2016 eq. 26): that divides each iteration's step by 1 + c compliance / h, so a sheet
+ * with few iterations sagged up to 3.6 times deeper than its springs (docs/benchmarks.md). */
+__kernel void cloth_xpbd_dashpots(__global const float4* x, __global const float4* v, __global const uint2* ends,
+                                  __global const float* compliance, __global const float* beta,
+                                  __global const float* inv_mass, __global float4* corr,
+                                  __global float4* moved_sum, uint springs, float h, float dashpot) {
+  uint s = get_global_id(0);
+  if (s >= springs) return;
+  uint2 e = ends[s];
+  float4 d = x[e.x] - x[e.y];
+  float len = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+  float wsum = inv_mass[e.x] + inv_mass[e.y];
+  if (len <= 0.0f || wsum <= 0.0f || isinf(compliance[s])) { /* k = 0 springs carry no dashpot */
+    corr[s] = (float4)(0.0f);
+    return;
+  }
+  float4 n = d / len;
+  float4 dv = v[e.x] - v[e.y];
+  float r = n.x * dv.x + n.y * dv.y + n.z * dv.z;
+  float hc = h * dashpot;
+  float J = -beta[s] * hc * r / (1.0f + hc * wsum);
+  corr[s] = J * n;
+  moved_sum[s] += (h * J) * n;
+}
+
 /* corr (per spring), node -> spring CSR (node_spring, with the node at end a or b) ->
- * x_i += w_i * sum of its springs' corrections (+ at end a, - at end b). */
+ * x_i += w_i * sum of its springs' corrections (+ at end a, - at end b); with v for x, the
+ * dashpots' impulses. */
 __kernel void cloth_xpbd_gather(__global float4* x, __global const uint* adj_off,
                                 __global const uint* adj_spring, __global const uint2* ends,
                                 __global const float4* corr, __global const float* inv_mass, uint n) {

@@ -145,12 +145,15 @@ TEST_F(ClothTest, ChainSagsAsTheStaticSolutionAndTwiceWhenWet) {
 // dashpot adds to the undamped run's (0 explicit, XPBD's own numerical
 // damping, omega^2 h / 2, otherwise) is c / 2m, at damping ratios 0.05 and
 // 0.2.  Five times critical, the node creeps back without overshoot.  The
-// spring sits at the origin: XPBD's velocity (x - x_prev) / h is quantized at
-// ulp(x) / h (7e-5 m/s at 0.1 m for h = 0.1 ms), which blurs a slow creep.
+// free node rests at the origin: XPBD's velocity (x - x_prev) / h is quantized
+// at ulp(x) / h (9e-6 m/s at 0.01 m for h = 0.1 ms), and once the ring-down's
+// velocity is 1e-3 m/s a dashpot's 0.4 % a substep falls below that and is
+// rounded away (the fit read -3.6 % with the node at -0.01 m; float rounding,
+// not the method: the same scheme in double reads +0.02 %).
 TEST_F(ClothTest, SpringDashpotsDampAsTheirCoefficientSays) {
   const double m = 0.01, k = 100, A = 2e-3;
   ClothMesh mesh;
-  mesh.vertices = {{0, 0, 0.01f}, {0, 0, -0.01f}};
+  mesh.vertices = {{0, 0, 0.02f}, {0, 0, 0}};
   const std::vector<Spring> spring = {{0, 1, 0.02f, SpringKind::Stretch}};
   auto decay = [&](ClothIntegrator integ, double c, double* overshoot) {
     ClothParams p;
@@ -165,7 +168,7 @@ TEST_F(ClothTest, SpringDashpotsDampAsTheirCoefficientSays) {
     x[1][2] -= float(A);
     cl.set_state(x, v);
     std::vector<double> z;  // from the rest position
-    for (int s = 0; s < 600; ++s) cl.step(1e-3f), z.push_back(double(cl.positions()[1][2]) + 0.01);
+    for (int s = 0; s < 600; ++s) cl.step(1e-3f), z.push_back(double(cl.positions()[1][2]));
     if (overshoot) *overshoot = *std::max_element(z.begin(), z.end());
     // the peaks of |z| above 1 % of the pull; a least-squares line through their logs
     double n = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
@@ -194,6 +197,74 @@ TEST_F(ClothTest, SpringDashpotsDampAsTheirCoefficientSays) {
                 over, A);
     EXPECT_LT(over, 1e-4 * A) << name << ": overdamped, it must not overshoot";
   }
+}
+
+// XPBD's dashpots are a velocity pass after the spring solve
+// (cloth_xpbd_dashpots): they must carry no static load, and the pins must
+// count what they carry in motion.  Macklin et al.'s constraint damping
+// instead divided each iteration's step by 1 + c / (k h): a light 31 x 31
+// sheet at 20 iterations with c = 5 N s/m settled 3.6 times deeper than its
+// springs (docs/benchmarks.md).  Here, an 11 x 11 sheet of 0.2 kg/m^2 at 5
+// iterations under a force of 7.75 N on its centre: (1) the settled sag with
+// c = 5 is the one without; (2) one substep a step, with c = 5 and no air,
+// while the sheet falls: the momentum's change over a step is dt times the
+// load and the pins' force.
+TEST_F(ClothTest, XpbdDashpotsCarryNoStaticLoadAndThePinsCountThem) {
+  const float o[3] = {-0.15f, -0.15f, 0}, u[3] = {0.3f, 0, 0}, v[3] = {0, 0.3f, 0};
+  const ClothMesh mesh = make_grid_mesh(o, u, v, 11, 11);
+  const std::vector<uint32_t> pins = pin_preset(mesh, "all_edges");
+  std::vector<cl_float4> f(mesh.vertices.size(), cl_float4{{0, 0, 0, 0}});
+  size_t loaded = 0;
+  for (const Point& q : mesh.vertices) loaded += std::fabs(q[0]) <= 0.06f && std::fabs(q[1]) <= 0.06f;
+  double load_z = 0;
+  for (size_t i = 0; i < f.size(); ++i)
+    if (std::fabs(mesh.vertices[i][0]) <= 0.06f && std::fabs(mesh.vertices[i][1]) <= 0.06f)
+      f[i].s[2] = float(-9.81 * 0.79 / double(loaded)), load_z += f[i].s[2];
+  auto make = [&](float c, uint32_t substeps, float air) {
+    ClothParams p;
+    p.integrator = ClothIntegrator::Xpbd;
+    p.xpbd_iterations = 5;
+    p.areal_density = 0.2f;
+    p.k_stretch = 1000, p.k_shear = 100, p.k_bend = 1;
+    p.spring_damping = c, p.air_damping = air, p.substeps = substeps;
+    auto cl = std::make_unique<Cloth>(ctx(), mesh, p, pins);
+    cl->external_force().write(f);
+    return cl;
+  };
+  double sag[2];
+  for (int k = 0; k < 2; ++k) {
+    auto cl = make(k ? 5.0f : 0.0f, 10, 8.0f);
+    for (int s = 0; s < 1500; ++s) cl->step(1e-3f);
+    sag[k] = 0;
+    for (const Point& q : cl->positions()) sag[k] = std::max(sag[k], -double(q[2]));
+  }
+  std::printf("settled sag: %.3f mm without dashpots, %.3f mm with c = 5 N s/m (%+.2e)\n", 1e3 * sag[0], 1e3 * sag[1],
+              sag[1] / sag[0] - 1);
+  EXPECT_NEAR(sag[1] / sag[0], 1.0, 1e-3);
+
+  auto cl = make(5.0f, 1, 0.0f);
+  const std::vector<float> m = cl->masses();
+  double weight = 0;
+  for (float q : m) weight += 9.81 * q;
+  auto momentum = [&] {
+    double pz = 0;
+    const std::vector<Point> vel = cl->velocities();
+    for (size_t i = 0; i < m.size(); ++i) pz += double(m[i]) * vel[i][2];
+    return pz;
+  };
+  const float dt = 1e-4f;
+  double worst = 0, p0 = momentum(), fastest = 0;
+  for (int s = 0; s < 300; ++s) {
+    const ClothStepStats st = cl->step(dt);
+    const double p1 = momentum(), want = double(dt) * (load_z - weight + cl->pin_force()[2]);
+    worst = std::max(worst, std::fabs(p1 - p0 - want) / (double(dt) * (weight - load_z)));
+    fastest = std::max(fastest, st.max_speed);
+    p0 = p1;
+  }
+  std::printf("falling with dashpots: momentum change against dt (load + pins) within %.2e of the load; fastest node "
+              "%.2f m/s\n", worst, fastest);
+  EXPECT_GT(fastest, 0.1);  // it moved: the dashpots worked
+  EXPECT_LT(worst, 1e-3);
 }
 
 TEST_F(ClothTest, PinnedSheetSettlesAtTheNewtonEquilibrium) {

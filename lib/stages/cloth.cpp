@@ -280,6 +280,7 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
     xpbd_springs_ = Kernel(ctx, "cloth", "cloth_xpbd_springs");
     xpbd_gather_ = Kernel(ctx, "cloth", "cloth_xpbd_gather");
     xpbd_velocity_ = Kernel(ctx, "cloth", "cloth_xpbd_velocity");
+    if (p.spring_damping > 0) xpbd_dashpots_ = Kernel(ctx, "cloth", "cloth_xpbd_dashpots");
     const size_t S = springs_.size();
     std::vector<cl_uint2> ends(S);
     std::vector<cl_float> srest(S), comp(S), beta(S);
@@ -454,12 +455,16 @@ void Cloth::integrate(float dt, const Buffer<cl_float4>& f) {
     lambda_.fill(0.0f, std::max<size_t>(S, 1));
     moved_sum_.fill(cl_float4{}, std::max<size_t>(S, 1));
     for (uint32_t it = 0; it < p_.xpbd_iterations; ++it) {
-      xpbd_springs_.args(x_, x2_, ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, moved_sum_, S,
-                         h, p_.spring_damping)
+      xpbd_springs_.args(x_, ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, moved_sum_, S, h)
           .run(S);
       xpbd_gather_.args(x_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_)).run(n_);
     }
     xpbd_velocity_.args(x_, x2_, v_, cl_uint(n_), h).run(n_);
+    if (p_.spring_damping > 0 && S > 0) {  // the dashpots: one velocity pass (cloth_xpbd_dashpots)
+      xpbd_dashpots_.args(x_, v_, ends_, compliance_, beta_, inv_mass_, corr_, moved_sum_, S, h, p_.spring_damping)
+          .run(S);
+      xpbd_gather_.args(v_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_)).run(n_);
+    }
     collide();
     self_collide();
   }

@@ -192,6 +192,7 @@ class Cloth : public Stage {
   bool self_lists_ = false;
   ClothStepStats health(float dt);    // the step's checks (one readback)
   Kernel predict_, xpbd_springs_, xpbd_gather_, xpbd_velocity_;  // XPBD only
+  Kernel xpbd_dashpots_;                                         // XPBD with dashpots only
   Kernel collide_;                                               // with shapes only
   Kernel collide_mesh_;                                          // with triangles only
   Buffer<cl_float4> tri_;
