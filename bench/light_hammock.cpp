@@ -7,7 +7,8 @@
 // and the mean cloth shape against the static solution of the same spring
 // network under the mean load (the fluid's node forces + gravity), solved in
 // double (tests/spring_reference.hpp), the particles that left the sheet,
-// and with PROFILE=1 the centre line (mean z, static z, stretch).
+// and with PROFILE=1 the centre line (mean z, static z, stretch);
+// ITERATIONS=n sets the XPBD iterations (default 20).
 //   build/bench/soak_bench_light_hammock C END AREAL WINDOW
 //   e.g. PROFILE=1 build/bench/soak_bench_light_hammock 50 1.5 0.2 0.3  (docs/benchmarks.md)
 #include "core/context.hpp"
@@ -56,6 +57,7 @@ int main(int argc, char** argv) {
     cl.k_stretch = 1000, cl.k_shear = 100, cl.k_bend = 1;
     cl.air_damping = 0.5f;
     cl.spring_damping = c;
+    if (std::getenv("ITERATIONS")) cl.xpbd_iterations = uint32_t(std::atoi(std::getenv("ITERATIONS")));
     s.cloths.push_back(cl);
     Pipeline p(ctx, s);
     const Cloth& cloth = p.cloth(0);
