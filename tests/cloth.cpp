@@ -632,11 +632,12 @@ TEST_F(ClothTest, SelfCollisionKeepsALayerFromPassingThroughAnother) {
 
 TEST_F(ClothTest, SmallXpbdRunWithEveryShapeAndSelfCollision) {
   // every cloth kernel in a few steps, small enough for the oclgrind run:
-  // XPBD, the four shape kinds, self-collision; nodes stay finite and outside
+  // XPBD with its dashpots, the four shape kinds, self-collision; nodes stay finite and outside
   const float o[3] = {-0.1f, -0.1f, 0.3f}, u[3] = {0.2f, 0, 0}, v[3] = {0, 0.2f, 0};
   ClothMesh mesh = make_grid_mesh(o, u, v, 5, 5);
   ClothParams p;
   p.integrator = ClothIntegrator::Xpbd;
+  p.spring_damping = 0.1f;
   p.substeps = 2;
   p.xpbd_iterations = 3;
   p.self_distance = 0.04f;
