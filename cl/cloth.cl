@@ -101,28 +101,37 @@ __kernel void cloth_xpbd_predict(__global float4* x, __global float4* v, __globa
 __kernel void cloth_xpbd_springs(__global const float4* x, __global const uint2* ends, __global const float* rest,
                                  __global const float* compliance, __global const float* beta,
                                  __global const float* inv_mass, __global float* lambda, __global float4* corr,
-                                 __global float4* moved_sum, uint springs, float h) {
+                                 __global float4* moved_sum, uint springs, float h, uint cheb, float omega,
+                                 __global float* lambda_km1, __global float4* moved_km1) {
   uint s = get_global_id(0);
   if (s >= springs) return;
   uint2 e = ends[s];
   float4 d = x[e.x] - x[e.y];
   float len = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
   float wsum = inv_mass[e.x] + inv_mass[e.y];
-  if (len <= 0.0f || wsum <= 0.0f) {
-    corr[s] = (float4)(0.0f);
-    return;
-  }
   float at = compliance[s] / (h * h);
   /* k = 0 (compliance inf), or 1/k over h^2 beyond a float: no constraint (inf * 0 would be NaN) */
-  if (isinf(at)) {
+  if (len <= 0.0f || wsum <= 0.0f || isinf(at)) {
     corr[s] = (float4)(0.0f);
+    if (cheb) lambda_km1[s] = lambda[s], moved_km1[s] = moved_sum[s];
     return;
   }
   float4 n = d / len;
   float dl = beta[s] * (-(len - rest[s]) - at * lambda[s]) / (wsum + at);
-  lambda[s] += dl;
   corr[s] = dl * n;
-  moved_sum[s] += dl * n;
+  if (!cheb) {
+    lambda[s] += dl;
+    moved_sum[s] += dl * n;
+    return;
+  }
+  /* Chebyshev (cloth_xpbd_gather): the multipliers and the pins' sums are extrapolated as the
+   * positions are, so x = x~ + W sum(moved) holds at every iteration */
+  float lk = lambda[s], lo = lambda_km1[s];
+  float4 mk = moved_sum[s], mo = moved_km1[s];
+  lambda_km1[s] = lk;
+  moved_km1[s] = mk;
+  lambda[s] = omega == 1.0f ? lk + dl : omega * (lk + dl - lo) + lo;
+  moved_sum[s] = omega == 1.0f ? mk + dl * n : omega * (mk + dl * n - mo) + mo;
 }
 
 /* x, v (after the position solve), springs, inverse masses, dashpot c -> for spring s the
@@ -161,7 +170,8 @@ __kernel void cloth_xpbd_dashpots(__global const float4* x, __global const float
  * dashpots' impulses. */
 __kernel void cloth_xpbd_gather(__global float4* x, __global const uint* adj_off,
                                 __global const uint* adj_spring, __global const uint2* ends,
-                                __global const float4* corr, __global const float* inv_mass, uint n) {
+                                __global const float4* corr, __global const float* inv_mass, uint n, uint cheb,
+                                float omega, __global float4* x_km1) {
   uint i = get_global_id(0);
   if (i >= n) return;
   float w = inv_mass[i];
@@ -172,7 +182,14 @@ __kernel void cloth_xpbd_gather(__global float4* x, __global const uint* adj_off
     dx += ends[s].x == i ? corr[s] : -corr[s];
   }
   dx.w = 0.0f;
-  x[i] += w * dx;
+  if (!cheb) {
+    x[i] += w * dx;
+    return;
+  }
+  /* Chebyshev semi-iteration (Wang 2015): x_k+1 = omega (x_k + w dx - x_k-1) + x_k-1 */
+  float4 xk = x[i], xo = x_km1[i];
+  x_km1[i] = xk;
+  x[i] = omega == 1.0f ? xk + w * dx : omega * (xk + w * dx - xo) + xo;
 }
 
 /* x, x_prev -> v = (x - x_prev) / h. */

@@ -445,6 +445,19 @@ void Cloth::build_self_lists() {
   self_lists_ = true;
 }
 
+// XPBD's Jacobi iterations are Chebyshev-accelerated (Wang 2015, "A Chebyshev semi-iterative
+// approach for accelerating projective and position-based dynamics"): omega_1 = 1,
+// omega_2 = 2 / (2 - rho^2), omega_k+1 = 4 / (4 - rho^2 omega_k).  Safe for any rho in (0, 1)
+// here: the Jacobi step's iteration matrix has its eigenvalues in [0, 1) (Gershgorin, with
+// beta = 1 / M), where the scaled Chebyshev polynomial p stays within (-1, 1): no mode grows, and
+// a mode is at most 1 + 1 / T_n(1 / rho) times as stiff as converged (1.02 at 10 Chebyshev
+// iterations), never unstable.  A 0.2 kg/m^2 sheet under 7.75 N
+// on its centre, 20 iterations (bench/xpbd_sag.cpp): 11 x 11 +8.0 % sag beyond its springs
+// without, +0.2 % at 0.9; 31 x 31 +18.6 % without, +3.4 % at 0.9, -0.3 % at 0.97, +1.7 % at 0.99
+// (nodes still moving at 8e-3 m/s).  0.9: the largest gain that leaves a resting sheet quiet.
+constexpr float kXpbdChebyshevRho = 0.9f;
+constexpr uint32_t kXpbdChebyshevStart = 2;
+
 void Cloth::integrate(float dt, const Buffer<cl_float4>& f) {
   const float h = dt / float(p_.substeps);
   last_h_ = h;
@@ -454,16 +467,32 @@ void Cloth::integrate(float dt, const Buffer<cl_float4>& f) {
     predict_.args(x_, v_, x2_, pinned_, f, inv_mass_, cl_uint(n_), g, p_.air_damping, h).run(n_);
     lambda_.fill(0.0f, std::max<size_t>(S, 1));
     moved_sum_.fill(cl_float4{}, std::max<size_t>(S, 1));
+    const float rho = kXpbdChebyshevRho;
+    const cl_uint cheb = rho > 0 ? 1u : 0u;
+    if (cheb && km1_x_.size() != n_) {
+      km1_x_ = Buffer<cl_float4>(ctx_, n_, "cloth.xpbd_x_km1");
+      km1_lambda_ = Buffer<cl_float>(ctx_, std::max<size_t>(S, 1), "cloth.xpbd_lambda_km1");
+      km1_moved_ = Buffer<cl_float4>(ctx_, std::max<size_t>(S, 1), "cloth.xpbd_moved_km1");
+    }
+    Buffer<cl_float4>& xk = cheb ? km1_x_ : corr_;  // unread without Chebyshev
+    Buffer<cl_float>& lk = cheb ? km1_lambda_ : lambda_;
+    Buffer<cl_float4>& mk = cheb ? km1_moved_ : moved_sum_;
+    float omega = 1.0f;
     for (uint32_t it = 0; it < p_.xpbd_iterations; ++it) {
-      xpbd_springs_.args(x_, ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, moved_sum_, S, h)
+      // plain Jacobi for the first kXpbdChebyshevStart iterations (a single spring's mode is then
+      // converged, and extrapolating from the start would undo that), Chebyshev after
+      const uint32_t k = it < kXpbdChebyshevStart ? 0u : it - kXpbdChebyshevStart;
+      omega = k == 0 ? 1.0f : k == 1 ? 2.0f / (2.0f - rho * rho) : 4.0f / (4.0f - rho * rho * omega);
+      xpbd_springs_.args(x_, ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, moved_sum_, S, h,
+                         cheb, omega, lk, mk)
           .run(S);
-      xpbd_gather_.args(x_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_)).run(n_);
+      xpbd_gather_.args(x_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_), cheb, omega, xk).run(n_);
     }
     xpbd_velocity_.args(x_, x2_, v_, cl_uint(n_), h).run(n_);
     if (p_.spring_damping > 0 && S > 0) {  // the dashpots: one velocity pass (cloth_xpbd_dashpots)
       xpbd_dashpots_.args(x_, v_, ends_, compliance_, beta_, inv_mass_, corr_, moved_sum_, S, h, p_.spring_damping)
           .run(S);
-      xpbd_gather_.args(v_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_)).run(n_);
+      xpbd_gather_.args(v_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_), 0u, 1.0f, v_).run(n_);
     }
     collide();
     self_collide();

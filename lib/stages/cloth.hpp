@@ -193,6 +193,8 @@ class Cloth : public Stage {
   ClothStepStats health(float dt);    // the step's checks (one readback)
   Kernel predict_, xpbd_springs_, xpbd_gather_, xpbd_velocity_;  // XPBD only
   Kernel xpbd_dashpots_;                                         // XPBD with dashpots only
+  Buffer<cl_float4> km1_x_, km1_moved_;                          // XPBD with Chebyshev only
+  Buffer<cl_float> km1_lambda_;
   Kernel collide_;                                               // with shapes only
   Kernel collide_mesh_;                                          // with triangles only
   Buffer<cl_float4> tri_;
