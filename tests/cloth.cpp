@@ -267,6 +267,47 @@ TEST_F(ClothTest, XpbdDashpotsCarryNoStaticLoadAndThePinsCountThem) {
   EXPECT_LT(worst, 1e-3);
 }
 
+// The Chebyshev-accelerated XPBD iterations (Cloth::integrate): a light
+// 11 x 11 sheet (0.2 kg/m^2, k = 1000 / 100 / 1) pinned on all edges, 7.75 N on
+// its central 0.12 m square, 20 iterations, settles within 1 % of its spring
+// network's static solution (double, Newton).  Measured +0.3 %; plain Jacobi
+// read +8.0 % (docs/benchmarks.md).
+TEST_F(ClothTest, LightXpbdSheetSettlesAtItsStaticSolutionIn20Iterations) {
+  const float o[3] = {-0.15f, -0.15f, 0}, u[3] = {0.3f, 0, 0}, v[3] = {0, 0.3f, 0};
+  const ClothMesh mesh = make_grid_mesh(o, u, v, 11, 11);
+  const std::vector<uint32_t> pins = pin_preset(mesh, "all_edges");
+  ClothParams p;
+  p.integrator = ClothIntegrator::Xpbd;
+  p.xpbd_iterations = 20;
+  p.areal_density = 0.2f;
+  p.k_stretch = 1000, p.k_shear = 100, p.k_bend = 1;
+  p.air_damping = 8.0f, p.substeps = 10;
+  Cloth c(ctx(), mesh, p, pins);
+  std::vector<cl_float4> f(mesh.vertices.size(), cl_float4{{0, 0, 0, 0}});
+  std::vector<Vec> load(f.size());
+  std::vector<size_t> in;
+  for (size_t i = 0; i < f.size(); ++i)
+    if (std::fabs(mesh.vertices[i][0]) <= 0.06f && std::fabs(mesh.vertices[i][1]) <= 0.06f) in.push_back(i);
+  for (size_t i : in) f[i].s[2] = float(-9.81 * 0.79 / double(in.size()));
+  c.external_force().write(f);
+  for (int s = 0; s < 2000; ++s) c.step(1e-3f);
+  const std::vector<Point> x = c.positions();
+  const std::vector<float> m = c.masses();
+  std::vector<bool> pinned(x.size());
+  std::vector<Vec> X(x.size());
+  for (size_t i = 0; i < x.size(); ++i) {
+    pinned[i] = c.pinned()[i] != 0;
+    X[i] = vec(x[i]);
+    load[i] = Vec(0, 0, -9.81 * m[i] + f[i].s[2]);
+  }
+  const soak_test::StaticSolution st = soak_test::static_equilibrium(c.springs(), p, pinned, X, load);
+  double sag = 0, sag_static = 0;
+  for (size_t i = 0; i < x.size(); ++i) sag = std::max(sag, -X[i].z()), sag_static = std::max(sag_static, -st.x[i].z());
+  std::printf("light sheet, 20 XPBD iterations: sag %.3f mm, static %.3f mm (%+.2f %%)\n", 1e3 * sag, 1e3 * sag_static,
+              100 * (sag / sag_static - 1));
+  EXPECT_NEAR(sag / sag_static, 1.0, 0.01);
+}
+
 TEST_F(ClothTest, PinnedSheetSettlesAtTheNewtonEquilibrium) {
   // a 0.5 m sheet of 11 x 11 nodes pinned on all edges sags under its weight;
   // the same spring network solved statically in double (Newton, from the
