@@ -68,7 +68,7 @@ __kernel void cloth_health(__global const float4* x, __global const float4* v, _
 /* XPBD (Macklin, Mueller & Chentanez 2016) with Jacobi iterations: each spring is the
  * constraint C = |x_a - x_b| - L with compliance 1/k.  Substep: predict, iterate
  * (springs compute their own multiplier update, nodes gather their springs'
- * corrections), then v = (x - x_prev) / h, then the dashpots' velocity pass (with spring
+ * corrections), then v = (x - x_prev) / h, then the dashpots' velocity solve (with spring
  * damping).  Unconditionally stable in h; too few
  * iterations make the cloth softer, never unstable. */
 
@@ -134,18 +134,21 @@ __kernel void cloth_xpbd_springs(__global const float4* x, __global const uint2*
   moved_sum[s] = omega == 1.0f ? mk + dl * n : omega * (mk + dl * n - mo) + mo;
 }
 
-/* x, v (after the position solve), springs, inverse masses, dashpot c -> for spring s the
- * impulse on end a along n = (x_a - x_b) / |x_a - x_b| of a dashpot c in parallel with it,
- * backward Euler over the substep (the closing rate r = n . (v_a - v_b) becomes
- * r / (1 + h c (w_a + w_b))): J = -beta_s h c r / (1 + h c (w_a + w_b)); corr_s = J n (the
- * gather adds w_i J to v_i), moved_s += h J n (force J / h on end a, in the pins' measure).
- * A velocity pass after the spring solve rather than XPBD's constraint damping (Macklin et
- * al. 2016 eq. 26): that divides each iteration's step by 1 + c compliance / h, so a sheet
- * with few iterations sagged up to 3.6 times deeper than its springs (docs/benchmarks.md). */
+/* x, v, springs, inverse masses, dashpot c, J (the substep's impulse so far) -> one Jacobi
+ * iteration of the dashpots' backward-Euler solve, each a dashpot c in parallel with its spring:
+ * J_s + h c r_s(v) = 0 with r = n . (v_a - v_b), n = (x_a - x_b) / |x_a - x_b|, the impulse on
+ * end a: dJ = -beta_s (h c r + J_s) / (1 + h c (w_a + w_b)); corr_s = dJ n (the gather adds
+ * w_i dJ to v_i).  Chebyshev as the springs (cloth_xpbd_springs), on J and v.  In the last
+ * iteration moved_s += h J n (force J / h on end a, the pins' measure).  A velocity solve after
+ * the springs' rather than XPBD's constraint damping (Macklin et al. 2016 eq. 26): that divides
+ * each iteration's step by 1 + c compliance / h, so a sheet with few iterations sagged up to
+ * 3.6 times deeper than its springs (docs/benchmarks.md). */
 __kernel void cloth_xpbd_dashpots(__global const float4* x, __global const float4* v, __global const uint2* ends,
                                   __global const float* compliance, __global const float* beta,
                                   __global const float* inv_mass, __global float4* corr,
-                                  __global float4* moved_sum, uint springs, float h, float dashpot) {
+                                  __global float4* moved_sum, uint springs, float h, float dashpot,
+                                  __global float* jsum, __global float* jsum_km1, uint first, uint last,
+                                  uint cheb, float omega) {
   uint s = get_global_id(0);
   if (s >= springs) return;
   uint2 e = ends[s];
@@ -154,15 +157,21 @@ __kernel void cloth_xpbd_dashpots(__global const float4* x, __global const float
   float wsum = inv_mass[e.x] + inv_mass[e.y];
   if (len <= 0.0f || wsum <= 0.0f || isinf(compliance[s])) { /* k = 0 springs carry no dashpot */
     corr[s] = (float4)(0.0f);
+    jsum[s] = 0.0f;
+    jsum_km1[s] = 0.0f;
     return;
   }
   float4 n = d / len;
   float4 dv = v[e.x] - v[e.y];
   float r = n.x * dv.x + n.y * dv.y + n.z * dv.z;
   float hc = h * dashpot;
-  float J = -beta[s] * hc * r / (1.0f + hc * wsum);
-  corr[s] = J * n;
-  moved_sum[s] += (h * J) * n;
+  float jk = first ? 0.0f : jsum[s], jo = first ? 0.0f : jsum_km1[s];
+  float dJ = -beta[s] * (hc * r + jk) / (1.0f + hc * wsum);
+  corr[s] = dJ * n;
+  float jn = (!cheb || omega == 1.0f) ? jk + dJ : omega * (jk + dJ - jo) + jo;
+  jsum_km1[s] = jk;
+  jsum[s] = jn;
+  if (last) moved_sum[s] += (h * jn) * n;
 }
 
 /* corr (per spring), node -> spring CSR (node_spring, with the node at end a or b) ->

@@ -199,7 +199,7 @@ TEST_F(ClothTest, SpringDashpotsDampAsTheirCoefficientSays) {
   }
 }
 
-// XPBD's dashpots are a velocity pass after the spring solve
+// XPBD's dashpots are a velocity solve after the spring solve
 // (cloth_xpbd_dashpots): they must carry no static load, and the pins must
 // count what they carry in motion.  Macklin et al.'s constraint damping
 // instead divided each iteration's step by 1 + c / (k h): a light 31 x 31

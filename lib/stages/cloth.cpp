@@ -282,6 +282,11 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
     xpbd_velocity_ = Kernel(ctx, "cloth", "cloth_xpbd_velocity");
     if (p.spring_damping > 0) xpbd_dashpots_ = Kernel(ctx, "cloth", "cloth_xpbd_dashpots");
     const size_t S = springs_.size();
+    if (p.spring_damping > 0) {
+      jsum_ = Buffer<cl_float>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_dashpot_impulse");
+      jsum_km1_ = Buffer<cl_float>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_dashpot_impulse_km1");
+      km1_v_ = Buffer<cl_float4>(ctx, n_, "cloth.xpbd_v_km1");
+    }
     std::vector<cl_uint2> ends(S);
     std::vector<cl_float> srest(S), comp(S), beta(S);
     for (size_t k = 0; k < S; ++k) {
@@ -489,10 +494,15 @@ void Cloth::integrate(float dt, const Buffer<cl_float4>& f) {
       xpbd_gather_.args(x_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_), cheb, omega, xk).run(n_);
     }
     xpbd_velocity_.args(x_, x2_, v_, cl_uint(n_), h).run(n_);
-    if (p_.spring_damping > 0 && S > 0) {  // the dashpots: one velocity pass (cloth_xpbd_dashpots)
-      xpbd_dashpots_.args(x_, v_, ends_, compliance_, beta_, inv_mass_, corr_, moved_sum_, S, h, p_.spring_damping)
+    // the dashpots: their backward-Euler solve on the velocities, as many iterations as the springs'
+    for (uint32_t it = 0; p_.spring_damping > 0 && S > 0 && it < p_.xpbd_iterations; ++it) {
+      const uint32_t k = it < kXpbdChebyshevStart ? 0u : it - kXpbdChebyshevStart;
+      omega = k == 0 ? 1.0f : k == 1 ? 2.0f / (2.0f - rho * rho) : 4.0f / (4.0f - rho * rho * omega);
+      xpbd_dashpots_.args(x_, v_, ends_, compliance_, beta_, inv_mass_, corr_, moved_sum_, S, h, p_.spring_damping,
+                          jsum_, jsum_km1_, cl_uint(it == 0), cl_uint(it + 1 == p_.xpbd_iterations), cheb, omega)
           .run(S);
-      xpbd_gather_.args(v_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_), 0u, 1.0f, v_).run(n_);
+      xpbd_gather_.args(v_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_), cheb, omega, km1_v_)
+          .run(n_);
     }
     collide();
     self_collide();

@@ -195,6 +195,8 @@ class Cloth : public Stage {
   Kernel xpbd_dashpots_;                                         // XPBD with dashpots only
   Buffer<cl_float4> km1_x_, km1_moved_;                          // XPBD with Chebyshev only
   Buffer<cl_float> km1_lambda_;
+  Buffer<cl_float> jsum_, jsum_km1_;                             // XPBD with dashpots only
+  Buffer<cl_float4> km1_v_;
   Kernel collide_;                                               // with shapes only
   Kernel collide_mesh_;                                          // with triangles only
   Buffer<cl_float4> tri_;
