@@ -456,10 +456,10 @@ void Cloth::build_self_lists() {
 // here: the Jacobi step's iteration matrix has its eigenvalues in [0, 1) (Gershgorin, with
 // beta = 1 / M), where the scaled Chebyshev polynomial p stays within (-1, 1): no mode grows, and
 // a mode is at most 1 + 1 / T_n(1 / rho) times as stiff as converged (1.02 at 10 Chebyshev
-// iterations), never unstable.  A 0.2 kg/m^2 sheet under 7.75 N
-// on its centre, 20 iterations (bench/xpbd_sag.cpp): 11 x 11 +8.0 % sag beyond its springs
-// without, +0.2 % at 0.9; 31 x 31 +18.6 % without, +3.4 % at 0.9, -0.3 % at 0.97, +1.7 % at 0.99
-// (nodes still moving at 8e-3 m/s).  0.9: the largest gain that leaves a resting sheet quiet.
+// iterations), never unstable.  A 0.2 kg/m^2 sheet under 7.75 N on its centre, 20 iterations
+// (bench/xpbd_sag.cpp): 11 x 11 +8.0 % sag beyond its springs without, +0.3 % with; 31 x 31
+// +18.6 % without, +4.0 % with.  Chebyshev from the first iteration on 31 x 31: +3.4 % at rho 0.9,
+// -0.3 % at 0.97, +1.7 % at 0.99 (nodes still moving at 8e-3 m/s): 0.9 leaves a resting sheet quiet.
 constexpr float kXpbdChebyshevRho = 0.9f;
 constexpr uint32_t kXpbdChebyshevStart = 2;
 
