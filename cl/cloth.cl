@@ -92,6 +92,21 @@ __kernel void cloth_xpbd_predict(__global float4* x, __global float4* v, __globa
   x[i] = xi + h * vi;
 }
 
+/* Spring s's ends e, unit direction n (from b to a) and inverse-mass sum: false where it carries
+ * nothing (coincident ends, both ends pinned, or k = 0: compliance inf, or 1/k over h^2 beyond a
+ * float; inf * 0 would be NaN). */
+inline bool cloth_spring_geometry(__global const float4* x, __global const uint2* ends,
+                                  __global const float* inv_mass, float at, uint s, float4* n, float* len,
+                                  float* wsum) {
+  uint2 e = ends[s];
+  float4 d = x[e.x] - x[e.y];
+  *len = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+  *wsum = inv_mass[e.x] + inv_mass[e.y];
+  if (*len <= 0.0f || *wsum <= 0.0f || isinf(at)) return false;
+  *n = d / *len;
+  return true;
+}
+
 /* x, springs (a, b, rest, compliance), inverse masses, lambda -> for spring s:
  * dl = (-C - at lambda_s) / (w_a + w_b + at) with at = compliance / h^2 (XPBD, Macklin et al.
  * 2016 eq. 18), scaled by beta_s (1 / the larger spring count of its ends: under-relaxed
@@ -101,35 +116,25 @@ __kernel void cloth_xpbd_predict(__global float4* x, __global float4* v, __globa
 __kernel void cloth_xpbd_springs(__global const float4* x, __global const uint2* ends, __global const float* rest,
                                  __global const float* compliance, __global const float* beta,
                                  __global const float* inv_mass, __global float* lambda, __global float4* corr,
-                                 __global float4* moved_sum, uint springs, float h, uint cheb, float omega,
+                                 __global float4* moved_sum, uint springs, float h, float omega,
                                  __global float* lambda_km1, __global float4* moved_km1) {
   uint s = get_global_id(0);
   if (s >= springs) return;
-  uint2 e = ends[s];
-  float4 d = x[e.x] - x[e.y];
-  float len = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
-  float wsum = inv_mass[e.x] + inv_mass[e.y];
   float at = compliance[s] / (h * h);
-  /* k = 0 (compliance inf), or 1/k over h^2 beyond a float: no constraint (inf * 0 would be NaN) */
-  if (len <= 0.0f || wsum <= 0.0f || isinf(at)) {
-    corr[s] = (float4)(0.0f);
-    if (cheb) lambda_km1[s] = lambda[s], moved_km1[s] = moved_sum[s];
-    return;
-  }
-  float4 n = d / len;
-  float dl = beta[s] * (-(len - rest[s]) - at * lambda[s]) / (wsum + at);
-  corr[s] = dl * n;
-  if (!cheb) {
-    lambda[s] += dl;
-    moved_sum[s] += dl * n;
-    return;
-  }
-  /* Chebyshev (cloth_xpbd_gather): the multipliers and the pins' sums are extrapolated as the
-   * positions are, so x = x~ + W sum(moved) holds at every iteration */
+  float4 n;
+  float len, wsum;
   float lk = lambda[s], lo = lambda_km1[s];
   float4 mk = moved_sum[s], mo = moved_km1[s];
   lambda_km1[s] = lk;
   moved_km1[s] = mk;
+  if (!cloth_spring_geometry(x, ends, inv_mass, at, s, &n, &len, &wsum)) {
+    corr[s] = (float4)(0.0f);
+    return;
+  }
+  float dl = beta[s] * (-(len - rest[s]) - at * lk) / (wsum + at);
+  corr[s] = dl * n;
+  /* Chebyshev (cloth_xpbd_gather): the multipliers and the pins' sums are extrapolated as the
+   * positions are, so x = x~ + W sum(moved) holds at every iteration */
   lambda[s] = omega == 1.0f ? lk + dl : omega * (lk + dl - lo) + lo;
   moved_sum[s] = omega == 1.0f ? mk + dl * n : omega * (mk + dl * n - mo) + mo;
 }
@@ -148,27 +153,25 @@ __kernel void cloth_xpbd_dashpots(__global const float4* x, __global const float
                                   __global const float* inv_mass, __global float4* corr,
                                   __global float4* moved_sum, uint springs, float h, float dashpot,
                                   __global float* jsum, __global float* jsum_km1, uint first, uint last,
-                                  uint cheb, float omega) {
+                                  float omega) {
   uint s = get_global_id(0);
   if (s >= springs) return;
-  uint2 e = ends[s];
-  float4 d = x[e.x] - x[e.y];
-  float len = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
-  float wsum = inv_mass[e.x] + inv_mass[e.y];
-  if (len <= 0.0f || wsum <= 0.0f || isinf(compliance[s])) { /* k = 0 springs carry no dashpot */
-    corr[s] = (float4)(0.0f);
+  float4 n;
+  float len, wsum;
+  if (!cloth_spring_geometry(x, ends, inv_mass, compliance[s], s, &n, &len, &wsum)) {
+    corr[s] = (float4)(0.0f); /* k = 0 springs carry no dashpot */
     jsum[s] = 0.0f;
     jsum_km1[s] = 0.0f;
     return;
   }
-  float4 n = d / len;
+  uint2 e = ends[s];
   float4 dv = v[e.x] - v[e.y];
   float r = n.x * dv.x + n.y * dv.y + n.z * dv.z;
   float hc = h * dashpot;
   float jk = first ? 0.0f : jsum[s], jo = first ? 0.0f : jsum_km1[s];
   float dJ = -beta[s] * (hc * r + jk) / (1.0f + hc * wsum);
   corr[s] = dJ * n;
-  float jn = (!cheb || omega == 1.0f) ? jk + dJ : omega * (jk + dJ - jo) + jo;
+  float jn = omega == 1.0f ? jk + dJ : omega * (jk + dJ - jo) + jo;
   jsum_km1[s] = jk;
   jsum[s] = jn;
   if (last) moved_sum[s] += (h * jn) * n;
@@ -179,7 +182,7 @@ __kernel void cloth_xpbd_dashpots(__global const float4* x, __global const float
  * dashpots' impulses. */
 __kernel void cloth_xpbd_gather(__global float4* x, __global const uint* adj_off,
                                 __global const uint* adj_spring, __global const uint2* ends,
-                                __global const float4* corr, __global const float* inv_mass, uint n, uint cheb,
+                                __global const float4* corr, __global const float* inv_mass, uint n,
                                 float omega, __global float4* x_km1) {
   uint i = get_global_id(0);
   if (i >= n) return;
@@ -191,10 +194,6 @@ __kernel void cloth_xpbd_gather(__global float4* x, __global const uint* adj_off
     dx += ends[s].x == i ? corr[s] : -corr[s];
   }
   dx.w = 0.0f;
-  if (!cheb) {
-    x[i] += w * dx;
-    return;
-  }
   /* Chebyshev semi-iteration (Wang 2015): x_k+1 = omega (x_k + w dx - x_k-1) + x_k-1 */
   float4 xk = x[i], xo = x_km1[i];
   x_km1[i] = xk;

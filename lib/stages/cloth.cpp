@@ -282,6 +282,9 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
     xpbd_velocity_ = Kernel(ctx, "cloth", "cloth_xpbd_velocity");
     if (p.spring_damping > 0) xpbd_dashpots_ = Kernel(ctx, "cloth", "cloth_xpbd_dashpots");
     const size_t S = springs_.size();
+    km1_x_ = Buffer<cl_float4>(ctx, n_, "cloth.xpbd_x_km1");  // Chebyshev: the iteration before
+    km1_lambda_ = Buffer<cl_float>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_lambda_km1");
+    km1_moved_ = Buffer<cl_float4>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_moved_km1");
     if (p.spring_damping > 0) {
       jsum_ = Buffer<cl_float>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_dashpot_impulse");
       jsum_km1_ = Buffer<cl_float>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_dashpot_impulse_km1");
@@ -473,15 +476,6 @@ void Cloth::integrate(float dt, const Buffer<cl_float4>& f) {
     lambda_.fill(0.0f, std::max<size_t>(S, 1));
     moved_sum_.fill(cl_float4{}, std::max<size_t>(S, 1));
     const float rho = kXpbdChebyshevRho;
-    const cl_uint cheb = rho > 0 ? 1u : 0u;
-    if (cheb && km1_x_.size() != n_) {
-      km1_x_ = Buffer<cl_float4>(ctx_, n_, "cloth.xpbd_x_km1");
-      km1_lambda_ = Buffer<cl_float>(ctx_, std::max<size_t>(S, 1), "cloth.xpbd_lambda_km1");
-      km1_moved_ = Buffer<cl_float4>(ctx_, std::max<size_t>(S, 1), "cloth.xpbd_moved_km1");
-    }
-    Buffer<cl_float4>& xk = cheb ? km1_x_ : corr_;  // unread without Chebyshev
-    Buffer<cl_float>& lk = cheb ? km1_lambda_ : lambda_;
-    Buffer<cl_float4>& mk = cheb ? km1_moved_ : moved_sum_;
     float omega = 1.0f;
     for (uint32_t it = 0; it < p_.xpbd_iterations; ++it) {
       // plain Jacobi for the first kXpbdChebyshevStart iterations (a single spring's mode is then
@@ -489,9 +483,9 @@ void Cloth::integrate(float dt, const Buffer<cl_float4>& f) {
       const uint32_t k = it < kXpbdChebyshevStart ? 0u : it - kXpbdChebyshevStart;
       omega = k == 0 ? 1.0f : k == 1 ? 2.0f / (2.0f - rho * rho) : 4.0f / (4.0f - rho * rho * omega);
       xpbd_springs_.args(x_, ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, moved_sum_, S, h,
-                         cheb, omega, lk, mk)
+                         omega, km1_lambda_, km1_moved_)
           .run(S);
-      xpbd_gather_.args(x_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_), cheb, omega, xk).run(n_);
+      xpbd_gather_.args(x_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_), omega, km1_x_).run(n_);
     }
     xpbd_velocity_.args(x_, x2_, v_, cl_uint(n_), h).run(n_);
     // the dashpots: their backward-Euler solve on the velocities, as many iterations as the springs'
@@ -499,9 +493,9 @@ void Cloth::integrate(float dt, const Buffer<cl_float4>& f) {
       const uint32_t k = it < kXpbdChebyshevStart ? 0u : it - kXpbdChebyshevStart;
       omega = k == 0 ? 1.0f : k == 1 ? 2.0f / (2.0f - rho * rho) : 4.0f / (4.0f - rho * rho * omega);
       xpbd_dashpots_.args(x_, v_, ends_, compliance_, beta_, inv_mass_, corr_, moved_sum_, S, h, p_.spring_damping,
-                          jsum_, jsum_km1_, cl_uint(it == 0), cl_uint(it + 1 == p_.xpbd_iterations), cheb, omega)
+                          jsum_, jsum_km1_, cl_uint(it == 0), cl_uint(it + 1 == p_.xpbd_iterations), omega)
           .run(S);
-      xpbd_gather_.args(v_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_), cheb, omega, km1_v_)
+      xpbd_gather_.args(v_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_), omega, km1_v_)
           .run(n_);
     }
     collide();

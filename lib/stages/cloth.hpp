@@ -193,7 +193,7 @@ class Cloth : public Stage {
   ClothStepStats health(float dt);    // the step's checks (one readback)
   Kernel predict_, xpbd_springs_, xpbd_gather_, xpbd_velocity_;  // XPBD only
   Kernel xpbd_dashpots_;                                         // XPBD with dashpots only
-  Buffer<cl_float4> km1_x_, km1_moved_;                          // XPBD with Chebyshev only
+  Buffer<cl_float4> km1_x_, km1_moved_;                          // XPBD only (Chebyshev)
   Buffer<cl_float> km1_lambda_;
   Buffer<cl_float> jsum_, jsum_km1_;                             // XPBD with dashpots only
   Buffer<cl_float4> km1_v_;
