@@ -7,6 +7,7 @@ particles (rest density x 2r), at several particle radii, for the weak
   bench/coupling_stability.py [--soak build/cli/soak] [--coupling weak|strong|auto]
                               [--csv docs/coupling_stability.csv]
                               [--png docs/coupling_stability.png] [--end 0.6]
+                              [--spring-damping C] [--plot-only]
 
 Runs bench/scenes/coupling_hammock.json (water resting on a pinned cloth)
 with `soak run --set --json` and records the run's status, the largest cloth
@@ -25,20 +26,38 @@ RADII = [0.003, 0.004, 0.006]
 RATIOS = [0.015625, 0.0625, 0.125, 0.25, 0.5, 1.0]
 
 
-def run(soak, r, ratio, end, out, coupling):
+def run(soak, r, ratio, end, out, coupling, spring_damping):
     areal = ratio * 1000.0 * 2 * r
     cmd = [soak, "run", os.path.join(HERE, "scenes", "coupling_hammock.json"), "--out", out, "--quiet", "--json",
            "--end", str(end), "--set", f"fluid.particle_radius={r}", "--set", f"cloths[0].areal_density={areal}",
-           "--set", f"cloths[0].coupling={coupling}"]
+           "--set", f"cloths[0].coupling={coupling}", "--set", f"cloths[0].damping.spring={spring_damping}"]
     p = subprocess.run(cmd, capture_output=True, text=True)
     d = json.loads(p.stdout) if p.stdout.strip() else {"status": "no output", "max_speed": float("nan")}
     node_speed = d.get("cloth_max_speed", float("nan"))  # over every step of the run
-    return {"coupling": coupling, "r": r, "ratio": ratio, "areal_density": areal, "status": d["status"],
+    return {"coupling": coupling, "spring_damping": spring_damping, "r": r, "ratio": ratio, "areal_density": areal, "status": d["status"],
             "sim_time": d.get("sim_time", 0),
             "fluid_max_speed": d.get("max_speed", float("nan")), "cloth_max_speed": node_speed,
             "wall_s": d.get("wall_s", 0), "steps": d.get("steps", 0),
             "density_iterations_avg": d.get("iterations", {}).get("density_avg", float("nan")),
             "error": d.get("error", "")}
+
+
+def measure(a):
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in RADII:
+            for ratio in RATIOS:
+                row = run(a.soak, r, ratio, a.end, os.path.join(tmp, f"r{r}_{ratio}"), a.coupling,
+                          a.spring_damping)
+                print(f"r = {r * 1000:.0f} mm, areal density {row['areal_density']:.2f} kg/m^2 ({ratio} of a layer): "
+                      f"{row['status']} at t = {row['sim_time']:.3f} s, cloth max {row['cloth_max_speed']:.2f} m/s, "
+                      f"fluid max {row['fluid_max_speed']:.2f} m/s, {row['wall_s']:.0f} s", flush=True)
+                rows.append(row)
+    with open(a.csv, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
+        w.writeheader()
+        w.writerows(rows)
+    return rows
 
 
 def main():
@@ -48,20 +67,15 @@ def main():
     p.add_argument("--png", default=os.path.join(HERE, "..", "docs", "coupling_stability.png"))
     p.add_argument("--end", type=float, default=0.6)
     p.add_argument("--coupling", default="weak", choices=["weak", "strong", "auto"])
+    p.add_argument("--spring-damping", type=float, default=0.0, help="the cloth's spring dashpots, N s/m")
+    p.add_argument("--plot-only", action="store_true", help="redraw --png from --csv without running")
     a = p.parse_args()
-    rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for r in RADII:
-            for ratio in RATIOS:
-                row = run(a.soak, r, ratio, a.end, os.path.join(tmp, f"r{r}_{ratio}"), a.coupling)
-                print(f"r = {r * 1000:.0f} mm, areal density {row['areal_density']:.2f} kg/m^2 ({ratio} of a layer): "
-                      f"{row['status']} at t = {row['sim_time']:.3f} s, cloth max {row['cloth_max_speed']:.2f} m/s, "
-                      f"fluid max {row['fluid_max_speed']:.2f} m/s, {row['wall_s']:.0f} s", flush=True)
-                rows.append(row)
-    with open(a.csv, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
-        w.writeheader()
-        w.writerows(rows)
+    if a.plot_only:
+        with open(a.csv, newline="") as f:
+            rows = [{k: (v if k in ("coupling", "status", "error") else float(v or "nan")) for k, v in x.items()}
+                    for x in csv.DictReader(f)]
+    else:
+        rows = measure(a)
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -78,7 +92,10 @@ def main():
     ax.set_yscale("log")
     ax.set_xlabel("cloth areal density / (rest density x 2r)")
     ax.set_ylabel("largest cloth node speed (m/s)")
-    ax.set_title(f"Water resting in a hammock, {a.coupling} coupling: x = run failed (reported)", fontsize=9)
+    damped = f", dashpots {a.spring_damping:g} N s/m" if a.spring_damping else ""
+    ax.set_title(f"Water in a hammock, {a.coupling} coupling{damped}: x = failed (reported)", fontsize=9)
+    top = max([x["cloth_max_speed"] for x in rows if x["cloth_max_speed"] == x["cloth_max_speed"]] + [1.0])
+    ax.set_ylim(0.3, max(30.0, 1.5 * top))
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

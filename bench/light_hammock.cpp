@@ -8,7 +8,7 @@
 // network under the mean load (the fluid's node forces + gravity), solved in
 // double (tests/spring_reference.hpp), the particles that left the sheet,
 // and with PROFILE=1 the centre line (mean z, static z, stretch);
-// ITERATIONS=n sets the XPBD iterations (default 20).
+// ITERATIONS=n sets the XPBD iterations (default 20), DROP=d the drop (m).
 //   build/bench/soak_bench_light_hammock C END AREAL WINDOW
 //   e.g. PROFILE=1 build/bench/soak_bench_light_hammock 50 1.5 0.2 0.3  (docs/benchmarks.md)
 #include "core/context.hpp"
@@ -43,7 +43,9 @@ int main(int argc, char** argv) {
     s.fluid.radius = 0.004f;
     s.fluid.xsph = 0.1f;
     BlockSpec b;
-    b.min = {-0.06f, -0.06f, 0.215f}, b.max = {0.06f, 0.06f, 0.27f};
+    // DROP=d (m) sets the gap under the water's lowest particle centres (default 1.5 cm)
+    const float drop = std::getenv("DROP") ? float(std::atof(std::getenv("DROP"))) : 0.015f;
+    b.min = {-0.06f, -0.06f, 0.2f + drop}, b.max = {0.06f, 0.06f, 0.2f + drop + 0.055f};
     b.label = "fluid.blocks[0]";
     s.blocks.push_back(b);
     ClothSpec cl;
