@@ -7,9 +7,11 @@
 #include "fixture.hpp"
 #include "pipeline/pipeline.hpp"
 #include "sph_reference.hpp"
+#include "spring_reference.hpp"
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 
 using namespace soak;
@@ -383,7 +385,178 @@ TEST_F(CouplingTest, TheLightClothHoldsUnderTheStrongCoupling) {
   EXPECT_TRUE(p.ledger().report().exact);
 }
 
-// The same hammock, porous and absorbing: the pins carry the dry cloth, the
+// Runs p to t_end and time-averages over its last `window` s what a settled
+// cloth is judged by: the pins' vertical force, the node positions and the
+// fluid's forces on the nodes (dt-weighted), and the fastest node there.
+struct SettledCloth {
+  double cloth_mass = 0, pins = 0, fastest_node = 0;
+  std::vector<Eigen::Vector3d> x, f;
+};
+SettledCloth run_and_average(Pipeline& p, double t_end, double window) {
+  const Cloth& cloth = p.cloth(0);
+  const size_t n = cloth.nodes();
+  SettledCloth out;
+  for (float q : cloth.masses()) out.cloth_mass += q;
+  out.x.assign(n, Eigen::Vector3d::Zero()), out.f.assign(n, Eigen::Vector3d::Zero());
+  double tsum = 0;
+  while (p.time() < t_end) {
+    const StepReport rep = p.step();
+    if (p.time() <= t_end - window) continue;
+    const double dt = rep.fluid.dt;
+    out.pins += cloth.pin_force()[2] * dt, tsum += dt;
+    out.fastest_node = std::max(out.fastest_node, rep.cloth_max_speed);
+    const std::vector<Point> x = cloth.positions(), fe = cloth.external_forces();
+    for (size_t i = 0; i < n; ++i)
+      out.x[i] += dt * Eigen::Vector3d(x[i][0], x[i][1], x[i][2]), out.f[i] += dt * Eigen::Vector3d(fe[i][0], fe[i][1], fe[i][2]);
+  }
+  out.pins /= tsum;
+  for (size_t i = 0; i < n; ++i) out.x[i] /= tsum, out.f[i] /= tsum;
+  return out;
+}
+
+// A shirt-weight hammock catching water (issue 11): 0.2 kg/m^2 (1/40 of a
+// fluid layer at r = 4 mm, strongly coupled) of soft fabric (k = 100 N/m: it
+// sags 4 cm, a bowl that keeps the water; a taut k = 1000 sheet throws a
+// dropped load off over its edges, docs/benchmarks.md), with spring dashpots.
+// 0.15 kg of water dropped 1 cm.  Settled, the pins carry cloth + water, and
+// the sheet's mean shape is the static solution of its own spring network
+// under the mean load it carries (the fluid's node forces + gravity, solved
+// in double, tests/spring_reference.hpp).
+TEST_F(CouplingTest, ALightHammockCatchesWaterSettlesAndCarriesIt) {
+  const float r = 0.004f;
+  SceneSpec s = water_scene({-0.04f, -0.04f, 0.01f}, {0.04f, 0.04f, 0.04f});
+  s.fluid.xsph = 0.1f;
+  ClothSpec c = square_cloth(0.1f, 0, 21, 0.2f, 1, 4);  // pinned on all edges
+  c.k_stretch = 100, c.k_shear = 10, c.k_bend = 0.1f;
+  c.air_damping = 0.5f;
+  c.spring_damping = 3;  // N s/m: the sheet + water mode is damped within ~0.5 s
+  c.xpbd_iterations = 20;
+  c.substeps = 5;
+  s.cloths.push_back(c);
+  Pipeline p(ctx(), s);
+  const Cloth& cloth = p.cloth(0);
+  const size_t n = cloth.nodes();
+  const double window = 0.2;
+  const SettledCloth avg = run_and_average(p, 1.0, window);
+  const double mc = avg.cloth_mass, water = p.fluid()->total_mass(), weight = (mc + water) * 9.81, pins = avg.pins;
+  const std::vector<Eigen::Vector3d>& xm = avg.x;
+  std::vector<bool> pinned(n);
+  std::vector<Eigen::Vector3d> load(n);
+  const std::vector<float> m = cloth.masses();
+  for (size_t i = 0; i < n; ++i) {
+    pinned[i] = cloth.pinned()[i] != 0;
+    load[i] = avg.f[i] + m[i] * Eigen::Vector3d(0, 0, -9.81);
+  }
+  const soak_test::StaticSolution st = soak_test::static_equilibrium(cloth.springs(), cloth.params(), pinned, xm, load);
+  double sag = 0, sag_static = 0;
+  for (size_t i = 0; i < n; ++i) sag = std::max(sag, -xm[i].z()), sag_static = std::max(sag_static, -st.x[i].z());
+  size_t off = 0;
+  for (const Point& q : p.fluid()->positions()) off += std::fabs(q[0]) > 0.1f || std::fabs(q[1]) > 0.1f || q[2] < -sag - 2 * r;
+  std::printf("light hammock: cloth %.4f kg, water %.4f kg (%zu particles, %zu off the sheet): pins %.4f N of %.4f N "
+              "(%+.3f %%) over the last %.1f s; sag %.2f mm, static %.2f mm (%+.2f %%, residual %.1e N); fastest node "
+              "over the window %.3f m/s; %llu steps, %.1f density iterations and %.1f trial cloth steps a step\n",
+              mc, water, p.fluid()->positions().size(), off, pins, weight, 100 * (pins / weight - 1), window, 1e3 * sag,
+              1e3 * sag_static, 100 * (sag / sag_static - 1), st.residual, avg.fastest_node,
+              (unsigned long long)p.totals().steps, double(p.totals().density_iterations_sum) / double(p.totals().steps),
+              double(p.totals().coupling_trials) / double(p.totals().steps));
+  // measured on pocl: pins -0.06 %, sag +1.24 % (20 XPBD iterations; +0.01 % at 40), all 300 particles on it
+  EXPECT_EQ(off, 0u);
+  EXPECT_NEAR(pins / weight, 1.0, 0.01);       // issue 11's bound
+  EXPECT_NEAR(sag / sag_static, 1.0, 0.03);    // issue 11's bound
+  EXPECT_TRUE(p.ledger().report().exact);
+}
+
+// A light membrane as the floor of a water column (issue 11): a 0.1 m square
+// tank of four walls (planes) whose floor is a 0.2 kg/m^2 sheet pinned on
+// the walls, 5 cm of water on it, strongly coupled.  Settled, the pins carry
+// cloth + water (the walls, through the membrane's level, carry no vertical
+// load), and the sheet's deflection is the static solution of its network
+// under the hydrostatic pressure rho0 g (H - z) on each node's dual area,
+// along its normal (follower load, iterated in double), with H from the
+// water's volume over the deflected floor.
+TEST_F(CouplingTest, ALightMembraneUnderAWaterColumnTakesTheHydrostaticLoad) {
+  const float r = 0.004f, half = 0.05f, depth = 0.05f;
+  const uint32_t nodes = 11;  // 1 cm: k h^2 / m = 0.2 per substep (5 mm nodes, 4x lighter, leave XPBD unconverged)
+  SceneSpec s = water_scene({-half + 1.2f * r, -half + 1.2f * r, 1.2f * r}, {half - 1.2f * r, half - 1.2f * r, depth});
+  s.fluid.xsph = 0.1f;
+  const float zlo = -0.04f, zhi = depth + 0.03f;
+  auto wall = [&](Vec3f o, Vec3f u) {
+    BoundarySpec b;
+    b.shape = Shape::Plane;
+    b.origin = o, b.u = u, b.v = {0, 0, zhi - zlo};
+    b.label = "boundaries[" + std::to_string(s.boundaries.size()) + "]";
+    s.boundaries.push_back(b);
+  };
+  wall({-half, -half, zlo}, {2 * half, 0, 0});
+  wall({-half, half, zlo}, {2 * half, 0, 0});
+  wall({-half, -half, zlo}, {0, 2 * half, 0});
+  wall({half, -half, zlo}, {0, 2 * half, 0});
+  ClothSpec c = square_cloth(half, 0, nodes, 0.2f, 1, 4);  // pinned on all edges, on the walls
+  c.k_stretch = 100, c.k_shear = 0.1f * c.k_stretch, c.k_bend = 0.1f;
+  c.air_damping = 0.5f;
+  c.spring_damping = 3;
+  c.xpbd_iterations = 30;
+  c.substeps = 5;
+  c.thickness = 0.002f;
+  s.cloths.push_back(c);
+  Pipeline p(ctx(), s);
+  const Cloth& cloth = p.cloth(0);
+  const size_t n = cloth.nodes();
+  const double window = 0.3;
+  const SettledCloth avg = run_and_average(p, 1.1, window);
+  const std::vector<Eigen::Vector3d>& xm = avg.x;
+  const double rho0 = 1000, g = 9.81, mc = avg.cloth_mass, water = p.fluid()->total_mass(), weight = (mc + water) * g,
+               pins = avg.pins;
+  std::vector<bool> pinned(n);
+  const std::vector<float> m = cloth.masses();
+  for (size_t i = 0; i < n; ++i) pinned[i] = cloth.pinned()[i] != 0;
+  // the hydrostatic load on a shape x: H from V = m / rho0 = sum over the floor of (H - z) dA (trapezoidal),
+  // each free node's dual area vector from central differences of the grid, pressure along it (downward)
+  const double h = 2 * half / (nodes - 1);
+  auto at = [&](const std::vector<Eigen::Vector3d>& x, int i, int j) { return x[size_t(j) * nodes + size_t(i)]; };
+  auto hydrostatic = [&](const std::vector<Eigen::Vector3d>& x) {
+    double zint = 0;
+    for (int j = 0; j < int(nodes); ++j)
+      for (int i = 0; i < int(nodes); ++i)
+        zint += at(x, i, j).z() * h * h * (i == 0 || i == int(nodes) - 1 ? 0.5 : 1) * (j == 0 || j == int(nodes) - 1 ? 0.5 : 1);
+    const double area = 4.0 * half * half, H = (water / rho0 + zint) / area;
+    std::vector<Eigen::Vector3d> load(n, Eigen::Vector3d::Zero());
+    for (int j = 1; j + 1 < int(nodes); ++j)
+      for (int i = 1; i + 1 < int(nodes); ++i) {
+        const Eigen::Vector3d a = (at(x, i + 1, j) - at(x, i - 1, j)).cross(at(x, i, j + 1) - at(x, i, j - 1)) / 4;
+        const size_t k = size_t(j) * nodes + size_t(i);
+        load[k] = -rho0 * g * (H - x[k].z()) * a + m[k] * Eigen::Vector3d(0, 0, -g);
+      }
+    return load;
+  };
+  std::vector<Eigen::Vector3d> xs = xm;
+  soak_test::StaticSolution st;
+  for (int it = 0; it < 30; ++it) {
+    st = soak_test::static_equilibrium(cloth.springs(), cloth.params(), pinned, xs, hydrostatic(xs));
+    double move = 0;
+    for (size_t i = 0; i < n; ++i) move = std::max(move, (st.x[i] - xs[i]).norm());
+    xs = st.x;
+    if (move < 1e-9) break;
+  }
+  const size_t centre = size_t(nodes / 2) * nodes + nodes / 2;
+  const double sag = -xm[centre].z(), sag_static = -xs[centre].z();
+  std::printf("membrane under %.0f mm of water: cloth %.4f kg, water %.4f kg (%zu particles): pins %.4f N of %.4f N "
+              "(%+.3f %%) over the last %.1f s; centre deflection %.2f mm, hydrostatic static %.2f mm (%+.2f %%); "
+              "%llu steps, %.1f density iterations and %.1f trial cloth steps a step\n",
+              1e3 * depth, mc, water, p.fluid()->positions().size(), pins, weight, 100 * (pins / weight - 1), window,
+              1e3 * sag, 1e3 * sag_static, 100 * (sag / sag_static - 1), (unsigned long long)p.totals().steps,
+              double(p.totals().density_iterations_sum) / double(p.totals().steps),
+              double(p.totals().coupling_trials) / double(p.totals().steps));
+  // measured on pocl (1.1 s, the last 0.3): pins +0.03 %, deflection +0.96 % (+2.05 % at 20 iterations, +21 %
+  // with k = 1000: under-iterated XPBD is soft where k h^2 / m >> 1, docs/benchmarks.md)
+  EXPECT_EQ(p.totals().removed, 0u);
+  EXPECT_NEAR(pins / weight, 1.0, 0.02);     // issue 11's bound
+  EXPECT_NEAR(sag / sag_static, 1.0, 0.02);  // issue 11's bound
+  EXPECT_TRUE(p.ledger().report().exact);
+}
+
+// The hammock of CouplingTest.HammockPinsCarryClothAndWater, porous and
+// absorbing: the pins carry the dry cloth, the
 // liquid it soaked up (node mass = dry + liquid, in the integrator) and the
 // water still on it; the liquid's share is large enough that leaving it out
 // would miss by far more than the tolerance.
