@@ -62,7 +62,9 @@ target_link_libraries(test_pipeline_ledger PRIVATE soak_internal)
 soak_gtest(test_boundary boundary.cpp fixture.cpp)
 target_link_libraries(test_boundary PRIVATE soak_internal)
 if(OCLGRIND)
-  soak_oclgrind(boundary test_boundary "*")
+  # not the rest-density placement check: 57 of the binary's 61 s under
+  # oclgrind, through kernels PsiMatchesDoubleReference and test_dfsph cover
+  soak_oclgrind(boundary test_boundary "*:-*FluidPlaced2_2rFromAkinciWallsStartsAtRestDensity")
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -109,7 +111,8 @@ if(PVPYTHON)
   set_tests_properties(paraview.default_scene PROPERTIES LABELS paraview TIMEOUT 600 ENVIRONMENT "${SOAK_TEST_ENV}")
 endif()
 if(OCLGRIND)
-  soak_oclgrind(akinci_forces test_akinci_forces "*")
+  # not the momentum check (15 s under oclgrind; the reference tests run its kernels)
+  soak_oclgrind(akinci_forces test_akinci_forces "*:-*SurfaceTensionConservesMomentumWithEqualMasses")
   soak_oclgrind(lifecycle test_lifecycle "*")
 endif()
 
