@@ -17,3 +17,8 @@ if(TARGET Eigen3::Eigen)
 else()
   message(STATUS "Eigen3 not found: soak_bench_light_hammock and soak_bench_xpbd_sag are not built")
 endif()
+
+# a scene file step by step through the C API (soak_io parses it)
+add_executable(soak_bench_scene_steps scene_steps.cpp)
+target_link_libraries(soak_bench_scene_steps PRIVATE soak soak_io)
+target_compile_options(soak_bench_scene_steps PRIVATE ${SOAK_WARNINGS})

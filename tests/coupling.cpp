@@ -747,12 +747,34 @@ TEST_F(CouplingTest, StepsBeyondTheNoLeakReachAreRedoneWithTheCflLimit) {
   s.dt = 2e-3f;
   s.blocks[0].velocity = {0, 0, -6.0f};
   Pipeline p(ctx(), s);
-  while (p.time() < 0.06) p.step();
+  // after a redone step the dt that held is a ceiling that grows back by 2 % a step
+  double ceiling = 0;
+  std::vector<uint8_t> saved;  // right after the first redone step
+  std::vector<double> next_dts;
+  while (p.time() < 0.06) {
+    const StepReport r = p.step();
+    if (ceiling > 0) {
+      EXPECT_LE(r.fluid.dt, ceiling * (1 + 1e-6)) << "step " << p.totals().steps;
+    }
+    if (saved.size() && next_dts.size() < 5) next_dts.push_back(r.fluid.dt);
+    if (r.redos) {
+      ceiling = r.fluid.dt * Pipeline::kDtRegrowth;
+      if (saved.empty()) saved = p.save();
+    } else if (ceiling > 0) {
+      ceiling *= Pipeline::kDtRegrowth;
+    }
+  }
   const RunTotals& t = p.totals();
   std::printf("%llu steps, %llu redone (%llu redos), smallest dt %.3g s\n", (unsigned long long)t.steps,
               (unsigned long long)t.retried_steps, (unsigned long long)t.step_redos, t.dt_min);
   EXPECT_GT(t.retried_steps, 0u);
   EXPECT_GE(t.step_redos, t.retried_steps);
+  // the ceiling is in the checkpoint: a run resumed there takes the same steps
+  ASSERT_FALSE(saved.empty());
+  ASSERT_EQ(next_dts.size(), 5u);
+  Pipeline q(ctx(), s);
+  q.load(saved.data(), saved.size());
+  for (double want : next_dts) EXPECT_EQ(q.step().fluid.dt, want);
   // nothing below the sheet (the nodes' lowest point less r)
   double lowest = 1e9;
   for (const Point& q : p.cloth(0).positions()) lowest = std::min<double>(lowest, q[2]);

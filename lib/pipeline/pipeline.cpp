@@ -201,7 +201,7 @@ StepReport Pipeline::step() {
     };
     StepReport rep;
     uint32_t redos = 0;
-    double cap = 0;
+    double cap = adaptive ? dt_ceiling_ : 0;
     for (;;) {
       // a capped density solve is redone twice at most (then accepted, as a fixed step is)
       const bool refuse_capped = adaptive && redos < 2;
@@ -227,6 +227,12 @@ StepReport Pipeline::step() {
     }
     if (fluid_) fluid_->cap_dt(0), fluid_->refuse_capped(false);
     const double dt = rep.fluid.dt;
+    if (redos) {
+      dt_ceiling_ = dt;
+    } else if (dt_ceiling_ > 0) {
+      dt_ceiling_ *= kDtRegrowth;
+      if (dt_ceiling_ >= double(scene_.dt)) dt_ceiling_ = 0;
+    }
     cloth_speed_ = rep.cloth_max_speed;
     if (lifecycle_) {
       double removed_mass = 0;  // float masses summed; the budget books the exact quanta instead
@@ -404,6 +410,7 @@ std::vector<uint8_t> Pipeline::save() const {
   put(out, time_);
   put(out, totals_);
   put(out, cloth_speed_);
+  put(out, dt_ceiling_);
   put(out, clock_.seconds());
   end_section(out, at);
   at = begin_section(out, tag("LEDG"), Ledger::kSectionVersion);
@@ -445,10 +452,13 @@ void Pipeline::load_unchecked(const uint8_t* data, size_t size) {
   take(p, sec, tot);
   double cloth_speed = 0;
   take(p, sec, cloth_speed);
+  double ceiling = 0;
+  take(p, sec, ceiling);
   take(p, sec, secs);
   close_section(p, sec, "PIPE");
   check_value(finite(t) && t >= 0, "time");
   check_value(finite(cloth_speed) && cloth_speed >= 0, "cloth speed");
+  check_value(finite(ceiling) && ceiling >= 0, "dt ceiling");
   check_value(finite(tot.mass_initial) && finite(tot.mass_emitted) && finite(tot.mass_left_domain) &&
                   tot.mass_initial >= 0 && tot.mass_emitted >= 0 && tot.mass_left_domain >= 0,
               "mass totals");
@@ -474,6 +484,7 @@ void Pipeline::load_unchecked(const uint8_t* data, size_t size) {
   time_ = t;
   totals_ = tot;
   cloth_speed_ = cloth_speed;
+  dt_ceiling_ = ceiling;
   clock_.set(secs);
 }
 

@@ -96,7 +96,8 @@ class Pipeline {
   Absorption* absorption_stage() { return absorption_.get(); }  // tests: one more absorption pass
   // PIPE section: time, totals, cloth speed, stage times (2: the porous stage's time, absorbed totals;
   // 3: the strong coupling's trial steps)
-  static constexpr uint32_t kPipeSectionVersion = 3;
+  static constexpr uint32_t kPipeSectionVersion = 4;
+  static constexpr double kDtRegrowth = 1.02;  // a step, of the dt ceiling after a redone step
   StageClock<kStageCount>& clock() { return clock_; }
   uint64_t device_bytes() const;
 
@@ -131,6 +132,10 @@ class Pipeline {
   std::unique_ptr<Coupling> coupling_;
   std::unique_ptr<Absorption> absorption_;  // into the coupled cloth, when porous
   double cloth_speed_ = 0;  // the last step's, for the fluid's CFL step
+  // After a redone step, the CFL step is held below the dt that held and grows
+  // back by kDtRegrowth a step (0: no ceiling): a step redone at dt is likely
+  // redone at dt again next step, and a refused try costs a capped solve.
+  double dt_ceiling_ = 0;
   StageClock<kStageCount> clock_;
   double time_ = 0;
   RunTotals totals_;
