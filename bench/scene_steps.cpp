@@ -3,7 +3,8 @@
 //   build/bench/soak_bench_scene_steps SCENE END EVERY [key.path=value ...]
 // prints every EVERY-th step (and every step that retried or warned): t, dt,
 // density and divergence iterations, trial cloth steps, redos, the fluid's and
-// the cloth's fastest speed so far, and wall ms per step over the lines' span.
+// the cloth's fastest speed so far, wall ms per step over the lines' span, and
+// the fluid's centre of mass: height and vertical speed (thrown up, or caught).
 #include "io/scene_file.hpp"
 #include "soak/soak.h"
 
@@ -40,7 +41,19 @@ int main(int argc, char** argv) {
     soak_solver_stats prev, now;
     soak_solver_stats_init(&prev), soak_solver_stats_init(&now);
     soak_solver_get_stats(sv, &prev);
-    std::printf("# step t dt density_it divergence_it trials redos fluid_max cloth_max_run ms_per_step\n");
+    std::printf("# step t dt density_it divergence_it trials redos fluid_max cloth_max_run ms_per_step com_z com_vz\n");
+    std::vector<float> x, v;
+    auto centre = [&](double& z, double& vz) {  // the fluid's centre of mass (masses equal up to absorption)
+      soak_particles q;
+      soak_particles_init(&q);
+      soak_solver_get_particles(sv, &q);  // the count
+      x.resize(3 * size_t(q.count)), v.resize(3 * size_t(q.count));
+      q.capacity = q.count, q.positions = x.data(), q.velocities = v.data();
+      soak_solver_get_particles(sv, &q);
+      z = vz = 0;
+      for (uint32_t i = 0; i < q.count; ++i) z += x[3 * size_t(i) + 2], vz += v[3 * size_t(i) + 2];
+      if (q.count) z /= q.count, vz /= q.count;
+    };
     auto t0 = std::chrono::steady_clock::now();
     uint64_t last_line = 0;
     for (;;) {
@@ -61,9 +74,11 @@ int main(int argc, char** argv) {
         const auto t1 = std::chrono::steady_clock::now();
         const double ms = 1e3 * std::chrono::duration<double>(t1 - t0).count() / double(info.step - last_line);
         t0 = t1, last_line = info.step;
-        std::printf("%llu %.5f %.3e %u %u %llu %llu %.3f %.3f %.1f%s\n", (unsigned long long)info.step, info.time,
-                    info.dt, info.density_iterations, info.divergence_iterations, (unsigned long long)trials,
-                    (unsigned long long)redos, info.max_speed, now.cloth_max_speed, ms,
+        double z = 0, vz = 0;
+        centre(z, vz);
+        std::printf("%llu %.5f %.3e %u %u %llu %llu %.3f %.3f %.1f %.4f %+.3f%s\n", (unsigned long long)info.step,
+                    info.time, info.dt, info.density_iterations, info.divergence_iterations, (unsigned long long)trials,
+                    (unsigned long long)redos, info.max_speed, now.cloth_max_speed, ms, z, vz,
                     s > 0 ? "  (not converged)" : "");
         std::fflush(stdout);
       }
