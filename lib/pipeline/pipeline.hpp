@@ -94,8 +94,8 @@ class Pipeline {
     return cloth < reservoirs_.size() ? reservoirs_[cloth].get() : nullptr;
   }
   Absorption* absorption_stage() { return absorption_.get(); }  // tests: one more absorption pass
-  // PIPE section: time, totals, cloth speed, stage times (2: the porous stage's time, absorbed totals;
-  // 3: the strong coupling's trial steps)
+  // PIPE section: time, totals, cloth speed, dt ceiling, stage times (2: the porous stage's time,
+  // absorbed totals; 3: the strong coupling's trial steps; 4: the dt ceiling after a redone step)
   static constexpr uint32_t kPipeSectionVersion = 4;
   static constexpr double kDtRegrowth = 1.02;  // a step, of the dt ceiling after a redone step
   StageClock<kStageCount>& clock() { return clock_; }
