@@ -182,8 +182,8 @@ TEST_F(ClothTest, SpringDashpotsDampAsTheirCoefficientSays) {
     return n > 2 ? -(n * sxy - sx * sy) / (n * sxx - sx * sx) : 0.0;
   };
   const double crit = 2 * std::sqrt(k * m);  // 2 N s/m
-  for (ClothIntegrator integ : {ClothIntegrator::Explicit, ClothIntegrator::Xpbd}) {
-    const char* name = integ == ClothIntegrator::Xpbd ? "XPBD" : "explicit";
+  for (ClothIntegrator integ : {ClothIntegrator::Explicit, ClothIntegrator::Xpbd, ClothIntegrator::Implicit}) {
+    const char* name = integ == ClothIntegrator::Xpbd ? "XPBD" : integ == ClothIntegrator::Implicit ? "implicit" : "explicit";
     const double base = decay(integ, 0, nullptr);
     for (double zeta : {0.05, 0.2}) {
       const double c = zeta * crit, got = decay(integ, c, nullptr) - base, want = c / (2 * m);
@@ -354,7 +354,7 @@ TEST_F(ClothTest, PinsCarryTheWeightHoweverFewTheXpbdIterations) {
   const std::vector<uint32_t> pins = pin_preset(mesh, "all_edges");
   struct Case { ClothIntegrator integ; uint32_t iterations; };
   for (const Case& k : {Case{ClothIntegrator::Explicit, 0}, Case{ClothIntegrator::Xpbd, 2}, Case{ClothIntegrator::Xpbd, 5},
-                        Case{ClothIntegrator::Xpbd, 40}}) {
+                        Case{ClothIntegrator::Xpbd, 40}, Case{ClothIntegrator::Implicit, 5}}) {
     ClothParams p;
     p.areal_density = 5.0f;
     p.k_stretch = 200, p.k_shear = 20, p.k_bend = 2;
@@ -380,7 +380,8 @@ TEST_F(ClothTest, PinsCarryTheWeightHoweverFewTheXpbdIterations) {
       if (c.pinned()[i]) ks += 9.81 * c.masses()[i];
     std::printf("%s %u iterations: pins carry %.6f N of %.6f N (%+.2e; sideways %.1e, %.1e); k * stretch says "
                 "%+.2f %%\n",
-                k.integ == ClothIntegrator::Xpbd ? "XPBD" : "explicit", k.iterations, f[2], weight,
+                k.integ == ClothIntegrator::Xpbd ? "XPBD" : k.integ == ClothIntegrator::Implicit ? "implicit" : "explicit",
+                k.iterations, f[2], weight,
                 f[2] / weight - 1, f[0] / weight, f[1] / weight, 100 * (ks / weight - 1));
     // measured within 1.6e-4 (z) and 2.2e-3 of the weight (x, y: the edges' tensions, several times
     // the weight, cancel) on pocl: XPBD's corrections of ~1e-5 m round on float coordinates of 0.5 m

@@ -906,7 +906,7 @@ TEST_F(SceneFileTest, EveryBadSceneNamesTheFileAndTheKeyPath) {
       {"bad_boundary_type.json", "boundaries[0].type",
        "expected \"box\", \"sphere\", \"plane\" or \"mesh\", found the string \"cone\"", SOAK_ERROR_SCENE},
       {"bad_cloth_integrator.json", "cloths[0].integrator",
-       "expected \"explicit\" or \"xpbd\", found the string \"implicit\"", SOAK_ERROR_SCENE},
+       "expected \"explicit\", \"xpbd\" or \"implicit\", found the string \"verlet\"", SOAK_ERROR_SCENE},
       {"bad_cloth_nodes.json", "cloths[0].grid.nodes[1]",
        "expected a whole number >= 2 (a side has at least 2 nodes), found the number 1", SOAK_ERROR_SCENE},
       {"bad_cloth_grid_and_mesh.json", "cloths[1]", "has both \"grid\" and \"mesh\": give exactly one",

@@ -564,7 +564,10 @@ SOAK_API soak_status soak_solver_load_checkpoint(soak_solver* solver, const void
 typedef uint32_t soak_cloth_integrator;
 enum {
   SOAK_CLOTH_EXPLICIT = 0, /* semi-implicit Euler substeps: stable below 2/omega_max only (reported beyond) */
-  SOAK_CLOTH_XPBD = 1      /* XPBD, Jacobi iterations: stable at any substep, softer when under-iterated */
+  SOAK_CLOTH_XPBD = 1,     /* XPBD, Jacobi iterations: stable at any substep, softer when under-iterated */
+  SOAK_CLOTH_IMPLICIT = 2  /* backward Euler, one Newton step per substep solved by preconditioned conjugate
+                              gradients (xpbd_iterations of them): stable at any substep, springs and dashpots
+                              solved across the whole sheet (fabric weight in water) */
 };
 
 typedef uint32_t soak_cloth_coupling;
@@ -604,7 +607,7 @@ typedef struct soak_cloth_desc {
                                          spring k is critically damped at 2 sqrt(k m)) */
   float air_damping;                  /* 1/s */
   uint32_t substeps;                  /* per fluid step; _init(): 10 */
-  uint32_t xpbd_iterations;           /* per substep; _init(): 20 */
+  uint32_t xpbd_iterations;           /* per substep: XPBD's Jacobi or IMPLICIT's CG iterations; _init(): 20 */
   float thickness;                    /* m kept from shapes; _init(): 0.005 */
   float friction;                     /* Coulomb coefficient; _init(): 0.3 */
   float self_distance;                /* m: nodes that were > 2x apart at rest keep this apart (self-collision); 0: off */

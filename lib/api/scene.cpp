@@ -253,7 +253,7 @@ soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc)
     const std::string w = label_or(d.label, "cloth " + std::to_string(scene->spec.cloths.size()));
     ClothSpec c;
     c.label = w;
-    if (d.integrator != SOAK_CLOTH_EXPLICIT && d.integrator != SOAK_CLOTH_XPBD)
+    if (d.integrator != SOAK_CLOTH_EXPLICIT && d.integrator != SOAK_CLOTH_XPBD && d.integrator != SOAK_CLOTH_IMPLICIT)
       bad(w, "unknown integrator " + std::to_string(d.integrator));
     c.integrator = d.integrator;
     if (d.coupling != SOAK_CLOTH_COUPLING_WEAK && d.coupling != SOAK_CLOTH_COUPLING_STRONG &&

@@ -569,7 +569,7 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
   soak_cloth_desc& d = x.desc;
   soak_cloth_desc_init(&d);
   get(c, cp, "integrator", [&](const json& j, const std::string& p) {
-    d.integrator = choice(j, p, {"explicit", "xpbd"}) == 0 ? SOAK_CLOTH_EXPLICIT : SOAK_CLOTH_XPBD;
+    d.integrator = soak_cloth_integrator(choice(j, p, {"explicit", "xpbd", "implicit"}));  // 0, 1, 2: the enum's values
   });
   get(c, cp, "coupling", [&](const json& j, const std::string& p) {
     static const soak_cloth_coupling modes[] = {SOAK_CLOTH_COUPLING_WEAK, SOAK_CLOTH_COUPLING_STRONG,

@@ -66,7 +66,7 @@ struct PorousSpec {
 };
 
 struct ClothSpec {
-  uint32_t integrator = 0;  // 0 explicit, 1 XPBD
+  uint32_t integrator = 0;  // 0 explicit, 1 XPBD, 2 implicit (soak_cloth_integrator)
   bool grid = true;
   Vec3f origin{}, u{}, v{};
   uint32_t nu = 0, nv = 0;

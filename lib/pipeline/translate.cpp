@@ -66,7 +66,7 @@ DfsphParams dfsph_params(const SceneSpec& scene, const BoundarySpec* container, 
 
 ClothParams cloth_params(const SceneSpec& scene, const ClothSpec& c) {
   ClothParams p;
-  p.integrator = c.integrator == 1 ? ClothIntegrator::Xpbd : ClothIntegrator::Explicit;
+  p.integrator = c.integrator == 2 ? ClothIntegrator::Implicit : c.integrator == 1 ? ClothIntegrator::Xpbd : ClothIntegrator::Explicit;
   p.xpbd_iterations = c.xpbd_iterations;
   p.areal_density = c.areal_density;
   p.k_stretch = c.k_stretch, p.k_shear = c.k_shear, p.k_bend = c.k_bend;

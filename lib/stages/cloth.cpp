@@ -313,6 +313,10 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
   } else {
     inv_mass_ = Buffer<cl_float>(ctx, 1, "cloth.inv_mass_unused");
   }
+  if (p.integrator == ClothIntegrator::Implicit) {
+    if (p.xpbd_iterations < 1) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: the implicit solve needs >= 1 iteration");
+    implicit_ = std::make_unique<ClothImplicit>(ctx, n_, p.xpbd_iterations);
+  }
   liquid_mass_ = Kernel(ctx, "cloth", "cloth_liquid_mass");
   liquid_changed();
 }
@@ -501,6 +505,13 @@ void Cloth::integrate(float dt, const Buffer<cl_float4>& f) {
     collide();
     self_collide();
   }
+  if (implicit_) implicit_->begin_step();
+  for (uint32_t s = 0; s < p_.substeps && implicit_; ++s) {
+    const ClothImplicitArgs a{&x_, &v_, &m_solid_, &m_liquid_, &adj_off_, &adj_node_, &adj_rest_, &adj_k_, &pinned_};
+    implicit_->substep(a, f, g, p_.spring_damping, p_.air_damping, h);
+    collide();
+    self_collide();
+  }
   for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Explicit; ++s) {
     substep_.args(x_, v_, m_solid_, m_liquid_, adj_off_, adj_node_, adj_rest_, adj_k_, pinned_, f, cl_uint(n_), g,
                   p_.spring_damping, p_.air_damping, h, x2_, v2_)
@@ -519,6 +530,7 @@ ClothStepStats Cloth::health(float dt) {
   if (partial_.size() < W) partial_ = Buffer<cl_float4>(ctx_, W, "cloth.health");
   health_.args(x_, v_, adj_off_, adj_node_, adj_rest_, cl_uint(n_), chunk, W, partial_).run(W);
   ClothStepStats st;
+  if (implicit_) st.residual = implicit_->residual();
   double bad = 0;
   for (const cl_float4& q : partial_.to_vector(W)) {
     st.max_speed = std::max<double>(st.max_speed, q.s[0]);
@@ -537,6 +549,19 @@ ClothStepStats Cloth::health(float dt) {
                                                   : "a node beyond max_speed",
                   double(h), p_.xpbd_iterations);
     fail_step("cloth: XPBD health", msg);
+  }
+  if ((bad > 0 || st.max_strain > p_.max_strain || st.max_speed > p_.max_speed) && implicit_) {
+    char msg[400];
+    std::snprintf(msg, sizeof msg,
+                  "cloth: step %llu failed (%s) with the implicit integrator (substep %.3g s, %u CG iterations, "
+                  "relative residual %.3g); a collision shape or the pins may be pulling it apart: check them, "
+                  "or raise the iterations",
+                  (unsigned long long)steps_,
+                  bad > 0 ? "non-finite nodes"
+                  : st.max_strain > p_.max_strain ? "a spring strained beyond max_strain"
+                                                  : "a node beyond max_speed",
+                  double(h), p_.xpbd_iterations, st.residual);
+    fail_step("cloth: implicit health", msg);
   }
   if (bad > 0 || st.max_strain > p_.max_strain || st.max_speed > p_.max_speed) {
     char msg[400];

@@ -13,6 +13,7 @@
 #include "core/kernel.hpp"
 #include "core/scan.hpp"
 #include "stages/boundary.hpp"
+#include "stages/cloth_implicit.hpp"
 #include "stages/neighbor_search.hpp"
 
 #include <memory>
@@ -55,12 +56,13 @@ std::vector<Spring> build_springs(const ClothMesh& mesh);
 
 enum class ClothIntegrator : uint32_t {
   Explicit = 0,  // semi-implicit Euler substeps: stable below 2/omega_max only
-  Xpbd = 1       // XPBD with Jacobi iterations: stable at any step (softer when under-iterated)
+  Xpbd = 1,      // XPBD with Jacobi iterations: stable at any step (softer when under-iterated)
+  Implicit = 2   // backward Euler, conjugate gradients (stages/cloth_implicit): stable at any step, damping global
 };
 
 struct ClothParams {
   ClothIntegrator integrator = ClothIntegrator::Explicit;
-  uint32_t xpbd_iterations = 20;  // per substep
+  uint32_t xpbd_iterations = 20;  // per substep: XPBD's Jacobi iterations, or Implicit's CG iterations
   float areal_density = 0.2f;  // kg/m^2
   float k_stretch = 1000.0f, k_shear = 100.0f, k_bend = 10.0f;  // N/m
   // N s/m: a dashpot in parallel with each spring (Kelvin-Voigt: the fabric's
@@ -92,6 +94,7 @@ struct ClothParams {
 
 struct ClothStepStats {
   double max_speed = 0, max_strain = 0;
+  double residual = 0;  // Implicit: the substeps' largest relative CG residual (0 otherwise)
 };
 
 class Cloth : public Stage {
@@ -197,6 +200,7 @@ class Cloth : public Stage {
   Buffer<cl_float> km1_lambda_;
   Buffer<cl_float> jsum_, jsum_km1_;                             // XPBD with dashpots only
   Buffer<cl_float4> km1_v_;
+  std::unique_ptr<ClothImplicit> implicit_;                      // Implicit only
   Kernel collide_;                                               // with shapes only
   Kernel collide_mesh_;                                          // with triangles only
   Buffer<cl_float4> tri_;
