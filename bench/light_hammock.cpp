@@ -8,7 +8,8 @@
 // network under the mean load (the fluid's node forces + gravity), solved in
 // double (tests/spring_reference.hpp), the particles that left the sheet,
 // and with PROFILE=1 the centre line (mean z, static z, stretch);
-// ITERATIONS=n sets the XPBD iterations (default 20), DROP=d the drop (m).
+// ITERATIONS=n sets the XPBD (or CG) iterations (default 20), DROP=d the drop (m),
+// INTEGRATOR=implicit the implicit integrator (SUBSTEPS=n, default 1).
 //   build/bench/soak_bench_light_hammock C END AREAL WINDOW
 //   e.g. PROFILE=1 build/bench/soak_bench_light_hammock 50 1.5 0.2 0.3  (docs/benchmarks.md)
 #include "core/context.hpp"
@@ -19,6 +20,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <string>
 
 using namespace soak;
 using Vec = Eigen::Vector3d;
@@ -49,7 +51,10 @@ int main(int argc, char** argv) {
     b.label = "fluid.blocks[0]";
     s.blocks.push_back(b);
     ClothSpec cl;
-    cl.integrator = 1;
+    // INTEGRATOR=implicit: the implicit integrator with SUBSTEPS (default 1) substeps
+    const bool implicit = std::getenv("INTEGRATOR") && std::string(std::getenv("INTEGRATOR")) == "implicit";
+    cl.integrator = implicit ? 2 : 1;
+    if (implicit) cl.substeps = std::getenv("SUBSTEPS") ? uint32_t(std::atoi(std::getenv("SUBSTEPS"))) : 1u;
     cl.origin = {-0.15f, -0.15f, 0.2f};
     cl.u = {0.3f, 0, 0}, cl.v = {0, 0.3f, 0};
     cl.nu = cl.nv = 31;

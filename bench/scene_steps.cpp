@@ -4,11 +4,14 @@
 // prints every EVERY-th step (and every step that retried or warned): t, dt,
 // density and divergence iterations, trial cloth steps, redos, the fluid's and
 // the cloth's fastest speed so far, wall ms per step over the lines' span, and
-// the fluid's centre of mass: height and vertical speed (thrown up, or caught).
+// the fluid's centre of mass: height and vertical speed (thrown up, or caught),
+// cloth 0's lowest node and the fluid particles below it (spilt or leaked).
 #include "io/scene_file.hpp"
 #include "soak/soak.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -41,7 +44,8 @@ int main(int argc, char** argv) {
     soak_solver_stats prev, now;
     soak_solver_stats_init(&prev), soak_solver_stats_init(&now);
     soak_solver_get_stats(sv, &prev);
-    std::printf("# step t dt density_it divergence_it trials redos fluid_max cloth_max_run ms_per_step com_z com_vz\n");
+    std::printf("# step t dt density_it divergence_it trials redos fluid_max cloth_max_run ms_per_step com_z com_vz "
+                "cloth_min_z below_cloth\n");
     std::vector<float> x, v;
     auto centre = [&](double& z, double& vz) {  // the fluid's centre of mass (masses equal up to absorption)
       soak_particles q;
@@ -53,6 +57,24 @@ int main(int argc, char** argv) {
       z = vz = 0;
       for (uint32_t i = 0; i < q.count; ++i) z += x[3 * size_t(i) + 2], vz += v[3 * size_t(i) + 2];
       if (q.count) z /= q.count, vz /= q.count;
+    };
+    std::vector<float> cx;
+    auto below = [&](double& zmin) {  // cloth 0's lowest node, and the fluid particles below it (spilt or leaked)
+      uint32_t nc = 0;
+      soak_solver_cloth_count(sv, &nc);
+      zmin = NAN;
+      if (nc == 0) return 0u;
+      soak_cloth_state cs;
+      soak_cloth_state_init(&cs);
+      soak_solver_get_cloth(sv, 0, &cs);
+      cx.resize(3 * size_t(cs.node_count));
+      cs.capacity = cs.node_count, cs.positions = cx.data();
+      soak_solver_get_cloth(sv, 0, &cs);
+      zmin = INFINITY;
+      for (uint32_t i = 0; i < cs.node_count; ++i) zmin = std::min<double>(zmin, cx[3 * size_t(i) + 2]);
+      uint32_t k = 0;
+      for (size_t i = 0; i + 2 < x.size(); i += 3) k += x[i + 2] < zmin;
+      return k;
     };
     auto t0 = std::chrono::steady_clock::now();
     uint64_t last_line = 0;
@@ -76,9 +98,11 @@ int main(int argc, char** argv) {
         t0 = t1, last_line = info.step;
         double z = 0, vz = 0;
         centre(z, vz);
-        std::printf("%llu %.5f %.3e %u %u %llu %llu %.3f %.3f %.1f %.4f %+.3f%s\n", (unsigned long long)info.step,
+        double zmin = 0;
+        const uint32_t under = below(zmin);
+        std::printf("%llu %.5f %.3e %u %u %llu %llu %.3f %.3f %.1f %.4f %+.3f %.4f %u%s\n", (unsigned long long)info.step,
                     info.time, info.dt, info.density_iterations, info.divergence_iterations, (unsigned long long)trials,
-                    (unsigned long long)redos, info.max_speed, now.cloth_max_speed, ms, z, vz,
+                    (unsigned long long)redos, info.max_speed, now.cloth_max_speed, ms, z, vz, zmin, under,
                     s > 0 ? "  (not converged)" : "");
         std::fflush(stdout);
       }

@@ -474,9 +474,14 @@ TEST_F(CouplingTest, ALightHammockCatchesWaterSettlesAndCarriesIt) {
 // under the hydrostatic pressure rho0 g (H - z) on each node's dual area,
 // along its normal (follower load, iterated in double), with H from the
 // water's volume over the deflected floor.
-TEST_F(CouplingTest, ALightMembraneUnderAWaterColumnTakesTheHydrostaticLoad) {
+struct MembraneRun {
+  double pins = 0, sag = 0;  // against the weight and the hydrostatic static solution
+  uint64_t removed = 0;
+  bool exact = false;
+};
+MembraneRun membrane_under_a_column(Context& ctx, uint32_t nodes, float k, uint32_t integrator, uint32_t iterations,
+                                    uint32_t substeps) {
   const float r = 0.004f, half = 0.05f, depth = 0.05f;
-  const uint32_t nodes = 11;  // 1 cm: k h^2 / m = 0.2 per substep (5 mm nodes, 4x lighter, leave XPBD unconverged)
   SceneSpec s = water_scene({-half + 1.2f * r, -half + 1.2f * r, 1.2f * r}, {half - 1.2f * r, half - 1.2f * r, depth});
   s.fluid.xsph = 0.1f;
   const float zlo = -0.04f, zhi = depth + 0.03f;
@@ -491,15 +496,15 @@ TEST_F(CouplingTest, ALightMembraneUnderAWaterColumnTakesTheHydrostaticLoad) {
   wall({-half, half, zlo}, {2 * half, 0, 0});
   wall({-half, -half, zlo}, {0, 2 * half, 0});
   wall({half, -half, zlo}, {0, 2 * half, 0});
-  ClothSpec c = square_cloth(half, 0, nodes, 0.2f, 1, 4);  // pinned on all edges, on the walls
-  c.k_stretch = 100, c.k_shear = 0.1f * c.k_stretch, c.k_bend = 0.1f;
+  ClothSpec c = square_cloth(half, 0, nodes, 0.2f, integrator, 4);  // pinned on all edges, on the walls
+  c.k_stretch = k, c.k_shear = 0.1f * c.k_stretch, c.k_bend = 0.1f;
   c.air_damping = 0.5f;
   c.spring_damping = 3;
-  c.xpbd_iterations = 30;
-  c.substeps = 5;
+  c.xpbd_iterations = iterations;
+  c.substeps = substeps;
   c.thickness = 0.002f;
   s.cloths.push_back(c);
-  Pipeline p(ctx(), s);
+  Pipeline p(ctx, s);
   const Cloth& cloth = p.cloth(0);
   const size_t n = cloth.nodes();
   const double window = 0.3;
@@ -540,19 +545,39 @@ TEST_F(CouplingTest, ALightMembraneUnderAWaterColumnTakesTheHydrostaticLoad) {
   }
   const size_t centre = size_t(nodes / 2) * nodes + nodes / 2;
   const double sag = -xm[centre].z(), sag_static = -xs[centre].z();
-  std::printf("membrane under %.0f mm of water: cloth %.4f kg, water %.4f kg (%zu particles): pins %.4f N of %.4f N "
+  std::printf("membrane (%u x %u, k = %.0f, %s %u x %u) under %.0f mm of water: cloth %.4f kg, water %.4f kg (%zu particles): pins %.4f N of %.4f N "
               "(%+.3f %%) over the last %.1f s; centre deflection %.2f mm, hydrostatic static %.2f mm (%+.2f %%); "
               "%llu steps, %.1f density iterations and %.1f trial cloth steps a step\n",
-              1e3 * depth, mc, water, p.fluid()->positions().size(), pins, weight, 100 * (pins / weight - 1), window,
+              nodes, nodes, double(k), integrator == 2 ? "implicit" : "XPBD", substeps, iterations, 1e3 * depth, mc, water, p.fluid()->positions().size(), pins, weight, 100 * (pins / weight - 1), window,
               1e3 * sag, 1e3 * sag_static, 100 * (sag / sag_static - 1), (unsigned long long)p.totals().steps,
               double(p.totals().density_iterations_sum) / double(p.totals().steps),
               double(p.totals().coupling_trials) / double(p.totals().steps));
+  MembraneRun out;
+  out.pins = pins / weight, out.sag = sag / sag_static, out.removed = p.totals().removed;
+  out.exact = p.ledger().report().exact;
+  return out;
+}
+
+TEST_F(CouplingTest, ALightMembraneUnderAWaterColumnTakesTheHydrostaticLoad) {
+  // 1 cm nodes: k h^2 / m = 0.2 per substep (5 mm nodes, 4x lighter, leave XPBD unconverged)
+  const MembraneRun m = membrane_under_a_column(ctx(), 11, 100.0f, 1, 30, 5);
   // measured on pocl (1.1 s, the last 0.3): pins +0.03 %, deflection +0.96 % (+2.05 % at 20 iterations, +21 %
   // with k = 1000: under-iterated XPBD is soft where k h^2 / m >> 1, docs/benchmarks.md)
-  EXPECT_EQ(p.totals().removed, 0u);
-  EXPECT_NEAR(pins / weight, 1.0, 0.02);     // issue 11's bound
-  EXPECT_NEAR(sag / sag_static, 1.0, 0.02);  // issue 11's bound
-  EXPECT_TRUE(p.ledger().report().exact);
+  EXPECT_EQ(m.removed, 0u);
+  EXPECT_NEAR(m.pins, 1.0, 0.02);  // issue 11's bound
+  EXPECT_NEAR(m.sag, 1.0, 0.02);   // issue 11's bound
+  EXPECT_TRUE(m.exact);
+}
+
+// The stiff, fine membrane XPBD could not hold to its springs (21 x 21 nodes,
+// k = 1000 N/m: k h^2 / m = 8 a substep, +60 % at 5 x 20 iterations) with the
+// implicit integrator, one substep of 20 CG iterations a step.
+TEST_F(CouplingTest, AStiffFineMembraneUnderAWaterColumnWithTheImplicitIntegrator) {
+  const MembraneRun m = membrane_under_a_column(ctx(), 21, 1000.0f, 2, 20, 1);
+  EXPECT_EQ(m.removed, 0u);
+  EXPECT_NEAR(m.pins, 1.0, 0.02);  // issue 11's bound
+  EXPECT_NEAR(m.sag, 1.0, 0.02);   // issue 11's bound
+  EXPECT_TRUE(m.exact);
 }
 
 // The hammock of CouplingTest.HammockPinsCarryClothAndWater, porous and
