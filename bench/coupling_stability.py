@@ -7,10 +7,13 @@ particles (rest density x 2r), at several particle radii, for the weak
   bench/coupling_stability.py [--soak build/cli/soak] [--coupling weak|strong|auto]
                               [--csv docs/coupling_stability.csv]
                               [--png docs/coupling_stability.png] [--end 0.6]
-                              [--spring-damping C] [--plot-only]
+                              [--spring-damping C] [--integrator xpbd|implicit]
+                              [--substeps N] [--iterations N] [--plot-only]
 
 Runs bench/scenes/coupling_hammock.json (water resting on a pinned cloth)
-with `soak run --set --json` and records the run's status, the largest cloth
+with `soak run --set --json` (the cloth's integrator, substeps and iterations
+set explicitly: XPBD, 10 x 20 unless given, as the maps in docs/ were made,
+whatever the scene ships) and records the run's status, the largest cloth
 node speed over every step (`cloth_max_speed`) and the largest fluid speed.  Water settling 5 cm moves at about 1 m/s: a cloth node
 far faster than that is being shaken by the exchange.
 """
@@ -26,15 +29,17 @@ RADII = [0.003, 0.004, 0.006]
 RATIOS = [0.015625, 0.0625, 0.125, 0.25, 0.5, 1.0]
 
 
-def run(soak, r, ratio, end, out, coupling, spring_damping):
+def run(soak, r, ratio, end, out, coupling, spring_damping, integrator="xpbd", substeps=10, iterations=20):
     areal = ratio * 1000.0 * 2 * r
     cmd = [soak, "run", os.path.join(HERE, "scenes", "coupling_hammock.json"), "--out", out, "--quiet", "--json",
            "--end", str(end), "--set", f"fluid.particle_radius={r}", "--set", f"cloths[0].areal_density={areal}",
-           "--set", f"cloths[0].coupling={coupling}", "--set", f"cloths[0].damping.spring={spring_damping}"]
+           "--set", f"cloths[0].coupling={coupling}", "--set", f"cloths[0].damping.spring={spring_damping}",
+           "--set", f"cloths[0].integrator={integrator}", "--set", f"cloths[0].substeps={substeps}",
+           "--set", f"cloths[0].xpbd_iterations={iterations}"]
     p = subprocess.run(cmd, capture_output=True, text=True)
     d = json.loads(p.stdout) if p.stdout.strip() else {"status": "no output", "max_speed": float("nan")}
     node_speed = d.get("cloth_max_speed", float("nan"))  # over every step of the run
-    return {"coupling": coupling, "spring_damping": spring_damping, "r": r, "ratio": ratio, "areal_density": areal, "status": d["status"],
+    return {"coupling": coupling, "spring_damping": spring_damping, "integrator": integrator, "r": r, "ratio": ratio, "areal_density": areal, "status": d["status"],
             "sim_time": d.get("sim_time", 0),
             "fluid_max_speed": d.get("max_speed", float("nan")), "cloth_max_speed": node_speed,
             "wall_s": d.get("wall_s", 0), "steps": d.get("steps", 0),
@@ -48,7 +53,7 @@ def measure(a):
         for r in RADII:
             for ratio in RATIOS:
                 row = run(a.soak, r, ratio, a.end, os.path.join(tmp, f"r{r}_{ratio}"), a.coupling,
-                          a.spring_damping)
+                          a.spring_damping, a.integrator, a.substeps, a.iterations)
                 print(f"r = {r * 1000:.0f} mm, areal density {row['areal_density']:.2f} kg/m^2 ({ratio} of a layer): "
                       f"{row['status']} at t = {row['sim_time']:.3f} s, cloth max {row['cloth_max_speed']:.2f} m/s, "
                       f"fluid max {row['fluid_max_speed']:.2f} m/s, {row['wall_s']:.0f} s", flush=True)
@@ -68,6 +73,9 @@ def main():
     p.add_argument("--end", type=float, default=0.6)
     p.add_argument("--coupling", default="weak", choices=["weak", "strong", "auto"])
     p.add_argument("--spring-damping", type=float, default=0.0, help="the cloth's spring dashpots, N s/m")
+    p.add_argument("--integrator", default="xpbd", choices=["xpbd", "implicit"])
+    p.add_argument("--substeps", type=int, default=10)
+    p.add_argument("--iterations", type=int, default=20, help="XPBD's or the implicit CG's, per substep")
     p.add_argument("--plot-only", action="store_true", help="redraw --png from --csv without running")
     a = p.parse_args()
     if a.plot_only:

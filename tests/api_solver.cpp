@@ -759,6 +759,38 @@ TEST_F(SolverTest, TheClothStateSaysWhatThePinsCarry) {
   EXPECT_EQ(old.node_count, 121u);
 }
 
+// The implicit integrator through the ABI: the same settled sheet's pins
+// carry its weight (the springs and dashpots at the state after the step);
+// an integrator value beyond the enum is refused, naming the cloth.
+TEST_F(SolverTest, TheImplicitIntegratorThroughTheAbi) {
+  soak_scene* s = scene(1e-2f, 0.0f);
+  const float o[3] = {-0.15f, -0.15f, 0}, u[3] = {0.3f, 0, 0}, vv[3] = {0, 0.3f, 0};
+  soak_cloth_desc c = sheet_11x11(o, u, vv);
+  {
+    Expect e;
+    c.integrator = SOAK_CLOTH_IMPLICIT + 1;
+    EXPECT_EQ(soak_scene_add_cloth(s, &c), SOAK_ERROR_INVALID_ARGUMENT);
+    EXPECT_NE(std::string(err()).find("unknown integrator 3"), std::string::npos) << err();
+  }
+  c.integrator = SOAK_CLOTH_IMPLICIT;
+  c.pin_preset = SOAK_CLOTH_PIN_ALL_EDGES;
+  c.areal_density = 2.0f;
+  c.air_damping = 8.0f;
+  c.substeps = 1;
+  ASSERT_EQ(soak_scene_add_cloth(s, &c), SOAK_OK) << err();
+  soak_solver* v = solver(s);
+  std::vector<float> m(121);
+  soak_cloth_state cs;
+  soak_cloth_state_init(&cs);
+  cs.capacity = 121, cs.masses = m.data();
+  for (int k = 0; k < 300; ++k) ASSERT_EQ(soak_solver_step(v, nullptr), SOAK_OK) << err();
+  ASSERT_EQ(soak_solver_get_cloth(v, 0, &cs), SOAK_OK) << err();
+  double weight = 0;
+  for (float q : m) weight += 9.81 * q;
+  std::printf("implicit: pins carry %.6f N of %.6f N\n", cs.pin_force[2], weight);
+  EXPECT_NEAR(cs.pin_force[2], weight, 1e-4 * weight);
+}
+
 // The coupling mode of a cloth: _init() gives AUTO; a value outside the enum
 // is refused by name.
 TEST_F(SolverTest, ACouplingModeOutsideTheEnumIsRefused) {

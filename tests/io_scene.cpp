@@ -698,7 +698,7 @@ TEST_F(SceneFileTest, BadClothValuesNameTheirKey) {
            {"cloths[0].grid.nodes=[10000, 10000]", "cloths[0].grid.nodes", "more than 2^26 nodes (10000 x 10000)"},
            {"cloths[0].grid.u=[0, 0, 0]", "cloths[0].grid.u", "must be non-zero"},
            {"cloths[0].grid.v=[2, 0, 0]", "cloths[0].grid", "are parallel: the grid has no area"},
-           {"cloths[0].integrator=1", "cloths[0].integrator", "expected \"explicit\" or \"xpbd\", found the number 1"},
+           {"cloths[0].integrator=1", "cloths[0].integrator", "expected \"explicit\", \"xpbd\" or \"implicit\", found the number 1"},
            {"cloths[0].coupling=tight", "cloths[0].coupling",
             "expected \"weak\", \"strong\" or \"auto\", found the string \"tight\""},
            {"cloths[0].areal_density=0", "cloths[0].areal_density", "must be > 0, found 0"},
