@@ -1,10 +1,11 @@
 """Renders a porous cloth coloured by saturation, with the fluid as points,
 from a `soak run` output (ParaView's own XDMF reader; docs/output-format.md).
 
-  pvpython bench/render_saturation.py OUT/SCENE.xdmf PNG [--time T]
+  pvpython bench/render_saturation.py OUT/SCENE.xdmf PNG [--time T] [--side]
   (headless: xvfb-run -a pvpython ...)
 
-The last frame unless --time is given.
+The last frame unless --time is given; --side looks along +y from just above the cloth's
+edge (a hammock's sag) instead of from a corner.
 """
 import argparse
 
@@ -16,6 +17,7 @@ def main():
     p.add_argument("xdmf")
     p.add_argument("png")
     p.add_argument("--time", type=float, default=None)
+    p.add_argument("--side", action="store_true")
     a = p.parse_args()
     reader = XDMFReader(FileNames=[a.xdmf])
     reader.UpdatePipelineInformation()
@@ -45,7 +47,7 @@ def main():
     bar.Title = "saturation"
     bar.ComponentTitle = ""
     bar.TitleColor = bar.LabelColor = [0, 0, 0]
-    view.CameraPosition = [0.9, -1.1, 0.7]
+    view.CameraPosition = [0.0, -1.5, 0.3] if a.side else [0.9, -1.1, 0.7]
     view.CameraFocalPoint = [0, 0, -0.02]
     view.CameraViewUp = [0, 0, 1]
     view.ResetCamera(False)
