@@ -80,7 +80,7 @@ def main():
     a = p.parse_args()
     if a.plot_only:
         with open(a.csv, newline="") as f:
-            rows = [{k: (v if k in ("coupling", "status", "error") else float(v or "nan")) for k, v in x.items()}
+            rows = [{k: (v if k in ("coupling", "integrator", "status", "error") else float(v or "nan")) for k, v in x.items()}
                     for x in csv.DictReader(f)]
     else:
         rows = measure(a)
@@ -101,7 +101,8 @@ def main():
     ax.set_xlabel("cloth areal density / (rest density x 2r)")
     ax.set_ylabel("largest cloth node speed (m/s)")
     damped = f", dashpots {a.spring_damping:g} N s/m" if a.spring_damping else ""
-    ax.set_title(f"Water in a hammock, {a.coupling} coupling{damped}: x = failed (reported)", fontsize=9)
+    integ = "" if a.integrator == "xpbd" else f", {a.integrator} cloth"
+    ax.set_title(f"Water in a hammock, {a.coupling} coupling{damped}{integ}: x = failed (reported)", fontsize=9)
     top = max([x["cloth_max_speed"] for x in rows if x["cloth_max_speed"] == x["cloth_max_speed"]] + [1.0])
     ax.set_ylim(0.3, max(30.0, 1.5 * top))
     ax.grid(True, which="both", alpha=0.3)
