@@ -11,12 +11,14 @@
  * products are summed by one work-group in a fixed order (bitwise reproducible). */
 #include "common.h"
 
-/* scalars: 0 rz, 1 alpha, 2 beta, 3 rz at the start, 4 the substeps' largest sqrt(rz / rz0) */
+/* scalars: 0 rz, 1 alpha, 2 beta, 3 rz at the start, 4 the substeps' largest sqrt(rz / rz0),
+ * 5-7 the momentum shift (cloth_implicit_momentum) */
 #define CG_RZ 0
 #define CG_ALPHA 1
 #define CG_BETA 2
 #define CG_RZ0 3
 #define CG_RES 4
+#define CG_SHIFT 5
 
 /* B p for one spring of node i: (h c + h^2 k (1 - a)) (e . p) e + h^2 k a p, the block that
  * couples i and j (A_ij = -B, A_ii = m (1 + h air) I + sum B). */
@@ -155,10 +157,32 @@ __kernel void cloth_implicit_direction(__global const float* s, __global const f
   p[i] = z[i] + s[CG_BETA] * p[i];
 }
 
-/* dv, pinned -> v += dv, x += h v (pinned nodes stay, at rest); work-item 0 keeps the substeps'
- * largest relative residual sqrt(rz / rz0) in s. */
+/* r, masses (a cloth without pins) -> s[5..7] = sum r / sum m (1 + h air): the uniform velocity
+ * shift that makes sum (A dv) = sum b, i.e. the cloth's momentum change exactly h (its weight + the
+ * external forces - air), however few the iterations (a uniform shift stretches no spring, so the
+ * spring blocks of A annihilate it). One work-group, fixed order. */
+__kernel void cloth_implicit_momentum(__global const float4* r, __global const float* m_solid,
+                                      __global const float* m_liquid, uint n, float h, float air_damping,
+                                      __global float* s, __local float4* tmp) {
+  uint lid = get_local_id(0), L = get_local_size(0);
+  float4 acc = (float4)(0.0f);
+  for (uint i = lid; i < n; i += L) {
+    float4 ri = r[i];
+    ri.w = (m_solid[i] + m_liquid[i]) * (1.0f + h * air_damping);
+    acc += ri;
+  }
+  tmp[lid] = acc;
+  barrier(CLK_LOCAL_MEM_FENCE);
+  if (lid != 0) return;
+  float4 t = (float4)(0.0f);
+  for (uint q = 0; q < L; ++q) t += tmp[q];
+  s[CG_SHIFT] = t.x / t.w, s[CG_SHIFT + 1] = t.y / t.w, s[CG_SHIFT + 2] = t.z / t.w;
+}
+
+/* dv, pinned (, the momentum shift when `shift`) -> v += dv, x += h v (pinned nodes stay, at rest);
+ * work-item 0 keeps the substeps' largest relative residual sqrt(rz / rz0) in s. */
 __kernel void cloth_implicit_commit(__global const float4* dv, __global const uint* pinned, uint n, float h,
-                                    __global float4* x, __global float4* v, __global float* s) {
+                                    uint shift, __global float4* x, __global float4* v, __global float* s) {
   uint i = get_global_id(0);
   if (i >= n) return;
   if (i == 0u) {
@@ -171,6 +195,7 @@ __kernel void cloth_implicit_commit(__global const float4* dv, __global const ui
     return;
   }
   float4 vi = v[i] + dv[i];
+  if (shift) vi += (float4)(s[CG_SHIFT], s[CG_SHIFT + 1], s[CG_SHIFT + 2], 0.0f);
   vi.w = 0.0f;
   v[i] = vi;
   x[i] += h * vi;

@@ -135,6 +135,59 @@ TEST_F(ClothImplicitTest, OneSubstepMatchesTheDoubleNewtonStep) {
   EXPECT_LT(st.residual, 1e-4);
 }
 
+// A free sheet (no pins) keeps its momentum exact however few the CG
+// iterations: after the solve a uniform velocity shift (which stretches no
+// spring) zeroes the residual's sum, so each step changes the momentum by
+// exactly h (weight + external forces - air drag).  3 iterations on a moving,
+// perturbed 11 x 11 sheet with dashpots, 20 steps.
+TEST_F(ClothImplicitTest, AFreeSheetsMomentumIsExactAtThreeIterations) {
+  const float o[3] = {0, 0, 0}, u[3] = {0.3f, 0, 0}, vv[3] = {0, 0.3f, 0};
+  const ClothMesh mesh = make_grid_mesh(o, u, vv, 11, 11);
+  ClothParams p;
+  p.integrator = ClothIntegrator::Implicit;
+  p.xpbd_iterations = 3;
+  p.substeps = 1;
+  p.areal_density = 0.2f;
+  p.spring_damping = 2.0f, p.air_damping = 0.5f;
+  Cloth c(ctx(), mesh, p, {});
+  const size_t N = mesh.vertices.size();
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> jit(-0.003f, 0.003f), vel(-0.3f, 0.3f), frc(-1e-3f, 1e-3f);
+  std::vector<Point> x0 = mesh.vertices, v0(N);
+  for (size_t i = 0; i < N; ++i)
+    for (int a = 0; a < 3; ++a) x0[i][a] += jit(rng), v0[i][a] = vel(rng);
+  c.set_state(x0, v0);
+  std::vector<cl_float4> f(N);
+  Vec F = Vec::Zero();
+  for (cl_float4& q : f) q = {{frc(rng), frc(rng), frc(rng), 0.0f}}, F += Vec(q.s[0], q.s[1], q.s[2]);
+  c.external_force().write(f);
+  const std::vector<float> m = c.masses();
+  auto momentum = [&] {
+    Vec P = Vec::Zero();
+    const std::vector<Point> v = c.velocities();
+    for (size_t i = 0; i < N; ++i) P += double(m[i]) * vec(v[i]);
+    return P;
+  };
+  double M = 0;
+  for (float q : m) M += q;
+  const double h = 1e-3;
+  double worst = 0, residual = 0;
+  Vec P0 = momentum();
+  for (int k = 0; k < 20; ++k) {
+    const ClothStepStats st = c.step(float(h));
+    residual = std::max(residual, st.residual);
+    const Vec P1 = momentum();
+    // backward Euler's air drag acts on the new velocity: m dv = h (F + m g - air m v1)
+    const Vec want = h * (F + M * Vec(0, 0, -9.81) - p.air_damping * P1);
+    worst = std::max(worst, (P1 - P0 - want).norm() / want.norm());
+    P0 = P1;
+  }
+  std::printf("free sheet, 3 CG iterations (relative residual up to %.2e): momentum change against h (forces) within "
+              "%.2e\n", residual, worst);
+  EXPECT_GT(residual, 1e-3) << "the solve converged: not a test of the shift";
+  EXPECT_LT(worst, 2e-4);  // measured 6.5e-5 (float sums; without the shift the residual's 29 % goes astray)
+}
+
 namespace {
 
 // A 0.2 m fabric-weight sheet (0.2 kg/m^2, 21 x 21 nodes) pinned on all

@@ -284,9 +284,16 @@ TEST_F(CouplingTest, StrongCouplingsPartsMatchTheirDefinitions) {
 }
 
 TEST_F(CouplingTest, MomentumIsExchangedEqualAndOppositeEveryStep) {
+  // a 5 kg/m^2 explicit sheet (the weak exchange), and a 0.2 kg/m^2 implicit one with dashpots (the strong
+  // coupling and its trial steps)
+  struct Sheet { float density; uint32_t integrator; float c; };
+  for (const Sheet& sh : {Sheet{5.0f, 0, 0.0f}, Sheet{0.2f, 2, 5.0f}}) {
   SceneSpec s = water_scene({-0.04f, -0.04f, 0.0095f}, {0.04f, 0.04f, 0.04f}, {0.2f, 0, -1.0f});
   s.fluid.xsph = 0;  // XSPH moves momentum between unequal densities
-  s.cloths.push_back(square_cloth(0.1f, 0, 21, 5.0f, 0, 0));  // free
+  ClothSpec cs = square_cloth(0.1f, 0, 21, sh.density, sh.integrator, 0);  // free
+  cs.spring_damping = sh.c;
+  if (sh.integrator == 2) cs.substeps = 1;
+  s.cloths.push_back(cs);
   Pipeline p(ctx(), s);
   auto momentum = [&] {
     soak_test::Vec P = soak_test::Vec::Zero();
@@ -314,12 +321,17 @@ TEST_F(CouplingTest, MomentumIsExchangedEqualAndOppositeEveryStep) {
     const double residual = (P1 - P0 - mass * g * r.fluid.dt).norm();
     if (J > 0) worst = std::max(worst, residual / J);
     exchanged += J;
-    // measured: at most 1.22e-5 of the exchange (pocl); 3x that
+    // measured: at most 1.22e-5 of the exchange (pocl); 3x that (the light sheet's steps exchange less:
+    // 8.5e-5 of theirs, within the 1e-7 N s floor)
     EXPECT_LT(residual, 4e-5 * J + 1e-7) << "step " << k << ": exchanged " << J << " N s";
     P0 = P1;
   }
-  EXPECT_GT(exchanged, 0.01);  // the water was stopped: about its momentum, 0.5 kg m/s
-  std::printf("momentum exchanged %.4f N s over 40 steps, worst step residual / exchange %.2e\n", exchanged, worst);
+  // the heavy sheet stops the water (about its momentum, 0.5 kg m/s); the light one is carried along and
+  // takes less (measured 0.074 and 0.0072 N s)
+  EXPECT_GT(exchanged, sh.density > 1.0f ? 0.01 : 0.003);
+  std::printf("%.1f kg/m^2 (%s): momentum exchanged %.4f N s over 40 steps, worst step residual / exchange %.2e\n",
+              double(sh.density), p.totals().strong_coupling ? "strong" : "weak", exchanged, worst);
+  }
 }
 
 // Water resting in a hammock pinned on all four edges: once it settles the
@@ -668,9 +680,12 @@ TEST_F(CouplingTest, JetsDoNotLeakThroughThePinnedSheet) {
   // and says so (CouplingTest.StepsBeyondTheNoLeakReachAreRefused), and the
   // check itself is tested alone (CouplingTest.NoLeakCheckPutsCrossersBack);
   // at the sheet's weight and at a shirt's 0.2 kg/m^2 (1/30 of a fluid layer
-  // at r = 3 mm: auto couples it strongly)
-  for (float density : {kSheetDensity, 0.2f})
+  // at r = 3 mm: auto couples it strongly), with XPBD and with the implicit
+  // integrator and dashpots (the shipped coupled scenes' cloth)
+  struct Sheet { float density; uint32_t integrator; float c; };
+  for (const Sheet& sh : {Sheet{kSheetDensity, 1, 0.0f}, Sheet{0.2f, 1, 0.0f}, Sheet{0.2f, 2, 5.0f}})
   for (float speed : {1.0f, 2.0f, 3.5f, 5.0f}) {
+    const float density = sh.density;
     SceneSpec s;
     s.has_fluid = true;
     s.dt = 2e-3f;
@@ -687,8 +702,10 @@ TEST_F(CouplingTest, JetsDoNotLeakThroughThePinnedSheet) {
     e.end = 0.04f;
     e.label = "fluid.emitters[0]";
     s.emitters.push_back(e);
-    ClothSpec c = square_cloth(0.1f, 0, 21, density, 1, 4);  // pinned on all edges
+    ClothSpec c = square_cloth(0.1f, 0, 21, density, sh.integrator, 4);  // pinned on all edges
     c.air_damping = 0.5f;
+    c.spring_damping = sh.c;
+    if (sh.integrator == 2) c.substeps = 1;
     s.cloths.push_back(c);
     Pipeline p(ctx(), s);
     uint64_t crossed = 0;
@@ -713,9 +730,10 @@ TEST_F(CouplingTest, JetsDoNotLeakThroughThePinnedSheet) {
       if (q[2] < zs - 0.5f * r) ++below;
       else ++over;
     }
-    std::printf("jet %.1f m/s into %.1f kg/m^2 (%s): %zu particles on the sheet, %zu below it, %llu put back by the "
-                "no-leak check, fastest node %.2f m/s\n",
-                speed, density, p.totals().strong_coupling ? "strong" : "weak", over, below,
+    std::printf("jet %.1f m/s into %.1f kg/m^2 (%s, %s, c = %g): %zu particles on the sheet, %zu below it, %llu put "
+                "back by the no-leak check, fastest node %.2f m/s\n",
+                speed, density, p.totals().strong_coupling ? "strong" : "weak", sh.integrator == 2 ? "implicit" : "XPBD",
+                double(sh.c), over, below,
                 (unsigned long long)crossed, node_max);
     std::printf("  of %zu: %zu near the edges or beyond, %zu of them above 3 cm (thrown back up)\n", x.size(), edge,
                 edge_up);
@@ -888,7 +906,10 @@ TEST_F(CouplingTest, CheckpointedCoupledRunContinuesBitwise) {
   tank.max = {0.05f, 0.05f, 0.2f};
   tank.label = "boundaries[0]";
   s.boundaries.push_back(tank);
-  s.cloths.push_back(square_cloth(0.03f, 0.15f, 7, 8.0f, 1, 0));  // free
+  // an 8 kg/m^2 XPBD sheet (weak), and a 0.2 kg/m^2 implicit one (strong, its trial steps in each solve)
+  for (int light = 0; light < 2; ++light) {
+  s.cloths.assign(1, square_cloth(0.03f, 0.15f, 7, light ? 0.2f : 8.0f, light ? 2 : 1, 0));  // free
+  if (light) s.cloths[0].substeps = 1, s.cloths[0].spring_damping = 1;
   Pipeline a(ctx(), s);
   double cloth_speed = 0;
   for (int k = 0; k < 25; ++k) cloth_speed = a.step().cloth_max_speed;
@@ -903,7 +924,9 @@ TEST_F(CouplingTest, CheckpointedCoupledRunContinuesBitwise) {
   ASSERT_EQ(xa.size(), xb.size());
   EXPECT_EQ(0, std::memcmp(xa.data(), xb.data(), xa.size() * sizeof(Point)));
   const std::vector<Point> ca = a.cloth(0).positions(), cb = b.cloth(0).positions();
-  EXPECT_EQ(0, std::memcmp(ca.data(), cb.data(), ca.size() * sizeof(Point)));
+  EXPECT_EQ(0, std::memcmp(ca.data(), cb.data(), ca.size() * sizeof(Point))) << (light ? "implicit" : "XPBD");
+  EXPECT_EQ(a.totals().strong_coupling, light ? 1u : 0u);
+  }
 }
 
 // With a given domain, a cloth reaching outside it is refused by name.

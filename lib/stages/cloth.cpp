@@ -316,6 +316,7 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
   if (p.integrator == ClothIntegrator::Implicit) {
     if (p.xpbd_iterations < 1) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: the implicit solve needs >= 1 iteration");
     implicit_ = std::make_unique<ClothImplicit>(ctx, n_, p.xpbd_iterations);
+    any_pinned_ = std::find(pin.begin(), pin.end(), 1u) != pin.end();
   }
   liquid_mass_ = Kernel(ctx, "cloth", "cloth_liquid_mass");
   liquid_changed();
@@ -508,7 +509,7 @@ void Cloth::integrate(float dt, const Buffer<cl_float4>& f) {
   if (implicit_) implicit_->begin_step();
   for (uint32_t s = 0; s < p_.substeps && implicit_; ++s) {
     const ClothImplicitArgs a{&x_, &v_, &m_solid_, &m_liquid_, &adj_off_, &adj_node_, &adj_rest_, &adj_k_, &pinned_};
-    implicit_->substep(a, f, g, p_.spring_damping, p_.air_damping, h);
+    implicit_->substep(a, f, g, p_.spring_damping, p_.air_damping, h, !any_pinned_);
     collide();
     self_collide();
   }

@@ -201,6 +201,7 @@ class Cloth : public Stage {
   Buffer<cl_float> jsum_, jsum_km1_;                             // XPBD with dashpots only
   Buffer<cl_float4> km1_v_;
   std::unique_ptr<ClothImplicit> implicit_;                      // Implicit only
+  bool any_pinned_ = false;                                      // Implicit: no momentum shift with pins
   Kernel collide_;                                               // with shapes only
   Kernel collide_mesh_;                                          // with triangles only
   Buffer<cl_float4> tri_;

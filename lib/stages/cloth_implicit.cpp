@@ -11,6 +11,7 @@ ClothImplicit::ClothImplicit(Context& ctx, size_t nodes, uint32_t iterations)
       update_(ctx, "cloth_implicit", "cloth_implicit_update"),
       direction_(ctx, "cloth_implicit", "cloth_implicit_direction"),
       commit_(ctx, "cloth_implicit", "cloth_implicit_commit"),
+      momentum_(ctx, "cloth_implicit", "cloth_implicit_momentum", 256),
       r_(ctx, nodes, "cloth.cg_r"),
       z_(ctx, nodes, "cloth.cg_z"),
       p_(ctx, nodes, "cloth.cg_p"),
@@ -25,7 +26,7 @@ ClothImplicit::ClothImplicit(Context& ctx, size_t nodes, uint32_t iterations)
 void ClothImplicit::begin_step() { s_.fill(0.0f, 8); }
 
 void ClothImplicit::substep(const ClothImplicitArgs& a, const Buffer<cl_float4>& f, cl_float4 g,
-                            float spring_damping, float air_damping, float h) {
+                            float spring_damping, float air_damping, float h, bool free_cloth) {
   const cl_uint n = cl_uint(n_);
   const LocalMem tmp{reduce_.local() * sizeof(cl_float)};
   setup_.args(*a.x, *a.v, *a.m_solid, *a.m_liquid, *a.adj_off, *a.adj_node, *a.adj_rest, *a.adj_k, *a.pinned, f, n,
@@ -44,7 +45,10 @@ void ClothImplicit::substep(const ClothImplicitArgs& a, const Buffer<cl_float4>&
   }
   // the residual after the last update (mode 2 also stores rz; its beta is unused)
   reduce_.args(r_, z_, n, cl_uint(2), kTolerance, s_, tmp).run_one_group();
-  commit_.args(dv_, *a.pinned, n, h, *a.x, *a.v, s_).run(n_);
+  if (free_cloth)
+    momentum_.args(r_, *a.m_solid, *a.m_liquid, n, h, air_damping, s_, LocalMem{momentum_.local() * sizeof(cl_float4)})
+        .run_one_group();
+  commit_.args(dv_, *a.pinned, n, h, cl_uint(free_cloth ? 1 : 0), *a.x, *a.v, s_).run(n_);
 }
 
 double ClothImplicit::residual() const { return s_.to_vector(8)[4]; }

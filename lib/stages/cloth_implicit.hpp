@@ -34,9 +34,11 @@ class ClothImplicit {
   ClothImplicit(Context& ctx, size_t nodes, uint32_t iterations);
   // Resets the step's largest residual.
   void begin_step();
-  // One substep of h under node forces f and gravity g: x, v advanced.
+  // One substep of h under node forces f and gravity g: x, v advanced.  A
+  // cloth without pins (`free_cloth`) then takes the uniform velocity shift
+  // that makes its momentum change exact, whatever the CG residual left.
   void substep(const ClothImplicitArgs& a, const Buffer<cl_float4>& f, cl_float4 g, float spring_damping,
-               float air_damping, float h);
+               float air_damping, float h, bool free_cloth);
   // The largest relative residual sqrt(r.Pr / r0.Pr0) of the substeps since
   // begin_step() (a readback).
   double residual() const;
@@ -44,7 +46,7 @@ class ClothImplicit {
  private:
   size_t n_ = 0;
   uint32_t iterations_ = 0;
-  Kernel setup_, reduce_, matvec_, update_, direction_, commit_;
+  Kernel setup_, reduce_, matvec_, update_, direction_, commit_, momentum_;
   Buffer<cl_float4> r_, z_, p_, ap_, dv_, pd_, po_;
   Buffer<cl_float> s_;
 };
