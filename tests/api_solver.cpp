@@ -110,6 +110,18 @@ class SolverTest : public ::testing::Test {
     c.label = "cloths[0]";
     return c;
   }
+  // A 0.3 m, 11 x 11 sheet of 2 kg/m^2 pinned on all edges with 8/s of air damping: it settles in 3 s.
+  static soak_cloth_desc pinned_sheet(soak_cloth_integrator integrator, uint32_t substeps) {
+    const float o[3] = {-0.15f, -0.15f, 0}, u[3] = {0.3f, 0, 0}, v[3] = {0, 0.3f, 0};
+    soak_cloth_desc c = sheet_11x11(o, u, v);
+    c.integrator = integrator;
+    c.pin_preset = SOAK_CLOTH_PIN_ALL_EDGES;
+    c.areal_density = 2.0f;
+    c.air_damping = 8.0f;
+    c.substeps = substeps;
+    return c;
+  }
+
   soak_solver* solver(soak_scene* s) {
     soak_solver* v = nullptr;
     EXPECT_EQ(soak_solver_create(ctx_, s, &v), SOAK_OK) << err();
@@ -725,13 +737,7 @@ TEST_F(SolverTest, APorousClothHoldsItsLiquidAndLetsItDrift) {
 // written, not that.
 TEST_F(SolverTest, TheClothStateSaysWhatThePinsCarry) {
   soak_scene* s = scene(1e-2f, 0.0f);
-  const float o[3] = {-0.15f, -0.15f, 0}, u[3] = {0.3f, 0, 0}, vv[3] = {0, 0.3f, 0};
-  soak_cloth_desc c = sheet_11x11(o, u, vv);
-  c.integrator = SOAK_CLOTH_XPBD;
-  c.pin_preset = SOAK_CLOTH_PIN_ALL_EDGES;
-  c.areal_density = 2.0f;
-  c.air_damping = 8.0f;
-  c.substeps = 5;
+  soak_cloth_desc c = pinned_sheet(SOAK_CLOTH_XPBD, 5);
   ASSERT_EQ(soak_scene_add_cloth(s, &c), SOAK_OK) << err();
   soak_solver* v = solver(s);
   std::vector<float> m(121);
@@ -764,19 +770,13 @@ TEST_F(SolverTest, TheClothStateSaysWhatThePinsCarry) {
 // an integrator value beyond the enum is refused, naming the cloth.
 TEST_F(SolverTest, TheImplicitIntegratorThroughTheAbi) {
   soak_scene* s = scene(1e-2f, 0.0f);
-  const float o[3] = {-0.15f, -0.15f, 0}, u[3] = {0.3f, 0, 0}, vv[3] = {0, 0.3f, 0};
-  soak_cloth_desc c = sheet_11x11(o, u, vv);
+  soak_cloth_desc c = pinned_sheet(SOAK_CLOTH_IMPLICIT + 1, 1);
   {
     Expect e;
-    c.integrator = SOAK_CLOTH_IMPLICIT + 1;
     EXPECT_EQ(soak_scene_add_cloth(s, &c), SOAK_ERROR_INVALID_ARGUMENT);
     EXPECT_NE(std::string(err()).find("unknown integrator 3"), std::string::npos) << err();
   }
   c.integrator = SOAK_CLOTH_IMPLICIT;
-  c.pin_preset = SOAK_CLOTH_PIN_ALL_EDGES;
-  c.areal_density = 2.0f;
-  c.air_damping = 8.0f;
-  c.substeps = 1;
   ASSERT_EQ(soak_scene_add_cloth(s, &c), SOAK_OK) << err();
   soak_solver* v = solver(s);
   std::vector<float> m(121);
