@@ -132,7 +132,7 @@ target_link_libraries(test_cloth_porous PRIVATE soak_internal Eigen3::Eigen)
 if(OCLGRIND)
   soak_oclgrind(cloth test_cloth "*Reference*:*FreeFall*:*BadMeshes*:*SmallXpbdRun*")
   soak_oclgrind(cloth_porous test_cloth_porous "*")
-  soak_oclgrind(cloth_implicit test_cloth_implicit "*DoubleNewtonStep*")
+  soak_oclgrind(cloth_implicit test_cloth_implicit "*DoubleNewtonStep*:*AFreeSheetsMomentum*")
 endif()
 
 soak_gtest(test_coupling coupling.cpp fixture.cpp)
