@@ -33,19 +33,20 @@ inline float4 cg_spring_block(float4 xi, float4 xj, float L, float k, float c, f
 }
 
 /* x, v, masses, springs, pinned, f_ext, g -> b (the right-hand side), the block-Jacobi inverse
- * (pd: xx, yy, zz; po: xy, xz, yz), r = b, z = P b, p = z, dv = 0; pinned nodes all 0. */
+ * (pd: xx, yy, zz; po: xy, xz, yz), r = b, z = P b, p = z, dv = 0 (kept as it is when `warm`:
+ * cloth_implicit_warm then starts from it); pinned nodes all 0. */
 __kernel void cloth_implicit_setup(__global const float4* x, __global const float4* v,
                                    __global const float* m_solid, __global const float* m_liquid,
                                    __global const uint* adj_off, __global const uint* adj_node,
                                    __global const float* adj_rest, __global const float* adj_k,
                                    __global const uint* pinned, __global const float4* f_ext, uint n, float4 g,
-                                   float spring_damping, float air_damping, float h, __global float4* r,
-                                   __global float4* z, __global float4* p, __global float4* dv,
-                                   __global float4* pd, __global float4* po) {
+                                   float spring_damping, float air_damping, float h, uint warm,
+                                   __global float4* r, __global float4* z, __global float4* p,
+                                   __global float4* dv, __global float4* pd, __global float4* po) {
   uint i = get_global_id(0);
   if (i >= n) return;
   float4 zero = (float4)(0.0f);
-  dv[i] = zero;
+  if (!warm || pinned[i]) dv[i] = zero;
   if (pinned[i]) {
     r[i] = zero, z[i] = zero, p[i] = zero, pd[i] = zero, po[i] = zero;
     return;
@@ -147,6 +148,22 @@ __kernel void cloth_implicit_update(__global const float* s, __global const floa
   float4 Pd = pd[i], Po = po[i];
   z[i] = (float4)(Pd.x * ri.x + Po.x * ri.y + Po.y * ri.z, Po.x * ri.x + Pd.y * ri.y + Po.z * ri.z,
                   Po.y * ri.x + Po.z * ri.y + Pd.z * ri.z, 0.0f);
+}
+
+/* b (in r), A dv (Ap), the preconditioner -> r = b - A dv, z = P r, p = z: CG from the last solve's
+ * dv (a trial step of the same substep start under slightly other forces). */
+__kernel void cloth_implicit_warm(__global const float4* Ap, __global const float4* pd, __global const float4* po,
+                                  uint n, __global float4* r, __global float4* z, __global float4* p) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float4 ri = r[i] - Ap[i];
+  ri.w = 0.0f;
+  r[i] = ri;
+  float4 Pd = pd[i], Po = po[i];
+  float4 zi = (float4)(Pd.x * ri.x + Po.x * ri.y + Po.y * ri.z, Po.x * ri.x + Pd.y * ri.y + Po.z * ri.z,
+                       Po.y * ri.x + Po.z * ri.y + Pd.z * ri.z, 0.0f);
+  z[i] = zi;
+  p[i] = zi;
 }
 
 /* beta (s), z -> p = z + beta p. */

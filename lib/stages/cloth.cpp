@@ -432,6 +432,7 @@ ClothStepStats Cloth::step(float dt) {
   ++steps_;
   build_self_lists();
   integrate(dt, f_ext_);
+  implicit_warm_ = false;  // the state moved on: the next solve starts cold
   xpbd_forces_ = true;
   return health(dt);
 }
@@ -444,7 +445,10 @@ void Cloth::trial_velocity(float dt, const Buffer<cl_float4>& f, Buffer<cl_float
   if (self_ns_ && !self_lists_) build_self_lists();  // else the last step's pairs (within d + skin)
   trial_x_.copy_from(x_, n_);
   trial_v_.copy_from(v_, n_);
-  integrate(dt, f);
+  integrate(dt, f, true);
+  // the implicit solve's velocity change is the next solve's start: the next trial and the step itself
+  // start from this x, v under nearby forces (one substep only: later substeps start elsewhere)
+  implicit_warm_ = implicit_ && p_.substeps == 1;
   xpbd_forces_ = false;  // the multipliers are the trial's, not the state's
   v_out.copy_from(v_, n_);
   x_.copy_from(trial_x_, n_);
@@ -471,7 +475,7 @@ void Cloth::build_self_lists() {
 constexpr float kXpbdChebyshevRho = 0.9f;
 constexpr uint32_t kXpbdChebyshevStart = 2;
 
-void Cloth::integrate(float dt, const Buffer<cl_float4>& f) {
+void Cloth::integrate(float dt, const Buffer<cl_float4>& f, bool trial) {
   const float h = dt / float(p_.substeps);
   last_h_ = h;
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
@@ -509,7 +513,9 @@ void Cloth::integrate(float dt, const Buffer<cl_float4>& f) {
   if (implicit_) implicit_->begin_step();
   for (uint32_t s = 0; s < p_.substeps && implicit_; ++s) {
     const ClothImplicitArgs a{&x_, &v_, &m_solid_, &m_liquid_, &adj_off_, &adj_node_, &adj_rest_, &adj_k_, &pinned_};
-    implicit_->substep(a, f, g, p_.spring_damping, p_.air_damping, h, !any_pinned_);
+    // warm-started trials take a quarter of the iterations; a cold solve and the committed step all of them
+    const uint32_t its = implicit_warm_ && trial ? std::max(1u, p_.xpbd_iterations / kImplicitTrialFraction) : 0u;
+    implicit_->substep(a, f, g, p_.spring_damping, p_.air_damping, h, !any_pinned_, implicit_warm_, its);
     collide();
     self_collide();
   }
@@ -672,6 +678,7 @@ void Cloth::mark_start() {
 void Cloth::restore_start() {
   if (start_x_.size() != n_) fail(SOAK_ERROR_INTERNAL, "cloth: no step start to restore");
   xpbd_forces_ = false;
+  implicit_warm_ = false;
   x_.copy_from(start_x_, n_);
   v_.copy_from(start_v_, n_);
   liquid_quanta_.copy_from(start_quanta_, n_);
@@ -682,6 +689,7 @@ void Cloth::restore_start() {
 void Cloth::set_state(const std::vector<Point>& x, const std::vector<Point>& v) {
   if (x.size() != n_ || v.size() != n_) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: state and nodes differ in count");
   xpbd_forces_ = false;
+  implicit_warm_ = false;
   std::vector<cl_float4> hx(n_), hv(n_);
   for (size_t i = 0; i < n_; ++i) {
     hx[i] = {{x[i][0], x[i][1], x[i][2], 0.0f}};

@@ -190,7 +190,12 @@ class Cloth : public Stage {
   std::vector<float> adj_k_host_;
   Kernel substep_, health_;
   Buffer<cl_float4> trial_x_, trial_v_;
-  void integrate(float dt, const Buffer<cl_float4>& f);  // the substeps of a step under node forces f, no checks
+  // the substeps of a step under node forces f, no checks (`trial`: a strong coupling's trial step)
+  void integrate(float dt, const Buffer<cl_float4>& f, bool trial = false);
+  // Implicit: a warm-started trial step's share of the CG iterations (the first trial of a step and the
+  // committed step take all of them)
+  static constexpr uint32_t kImplicitTrialFraction = 4;
+  bool implicit_warm_ = false;  // Implicit: the last solve was from the current x, v (a trial's)
   void build_self_lists();            // self-collision pairs, once a step
   bool self_lists_ = false;
   ClothStepStats health(float dt);    // the step's checks (one readback)

@@ -37,8 +37,11 @@ class ClothImplicit {
   // One substep of h under node forces f and gravity g: x, v advanced.  A
   // cloth without pins (`free_cloth`) then takes the uniform velocity shift
   // that makes its momentum change exact, whatever the CG residual left.
+  // `warm`: CG starts from the last solve's velocity change (valid when that
+  // solve was from the same x, v: a strong coupling's trial steps), and
+  // `iterations` (0: the constructor's) bounds this solve.
   void substep(const ClothImplicitArgs& a, const Buffer<cl_float4>& f, cl_float4 g, float spring_damping,
-               float air_damping, float h, bool free_cloth);
+               float air_damping, float h, bool free_cloth, bool warm = false, uint32_t iterations = 0);
   // The largest relative residual sqrt(r.Pr / r0.Pr0) of the substeps since
   // begin_step() (a readback).
   double residual() const;
@@ -46,7 +49,7 @@ class ClothImplicit {
  private:
   size_t n_ = 0;
   uint32_t iterations_ = 0;
-  Kernel setup_, reduce_, matvec_, update_, direction_, commit_, momentum_;
+  Kernel setup_, reduce_, matvec_, update_, direction_, commit_, momentum_, warm_;
   Buffer<cl_float4> r_, z_, p_, ap_, dv_, pd_, po_;
   Buffer<cl_float> s_;
 };
