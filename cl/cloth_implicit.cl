@@ -32,6 +32,12 @@ inline float4 cg_spring_block(float4 xi, float4 xj, float L, float k, float c, f
   return (h * c + h * h * k * (1.0f - a)) * dot(e, p) * e + h * h * k * a * p;
 }
 
+/* P r for the symmetric 3 x 3 block P (Pd: xx, yy, zz; Po: xy, xz, yz). */
+inline float4 cg_precondition(float4 Pd, float4 Po, float4 r) {
+  return (float4)(Pd.x * r.x + Po.x * r.y + Po.y * r.z, Po.x * r.x + Pd.y * r.y + Po.z * r.z,
+                  Po.y * r.x + Po.z * r.y + Pd.z * r.z, 0.0f);
+}
+
 /* x, v, masses, springs, pinned, f_ext, g -> b (the right-hand side), the block-Jacobi inverse
  * (pd: xx, yy, zz; po: xy, xz, yz), r = b, z = P b, p = z, dv = 0 (kept as it is when `warm`:
  * cloth_implicit_warm then starts from it); pinned nodes all 0. */
@@ -82,8 +88,7 @@ __kernel void cloth_implicit_setup(__global const float4* x, __global const floa
   float id = 1.0f / det;
   float4 Pd = (float4)(cxx * id, cyy * id, czz * id, 0.0f), Po = (float4)(cxy * id, cxz * id, cyz * id, 0.0f);
   pd[i] = Pd, po[i] = Po;
-  float4 zi = (float4)(Pd.x * b.x + Po.x * b.y + Po.y * b.z, Po.x * b.x + Pd.y * b.y + Po.z * b.z,
-                       Po.y * b.x + Po.z * b.y + Pd.z * b.z, 0.0f);
+  float4 zi = cg_precondition(Pd, Po, b);
   r[i] = b, z[i] = zi, p[i] = zi;
 }
 
@@ -145,9 +150,7 @@ __kernel void cloth_implicit_update(__global const float* s, __global const floa
   dv[i] += alpha * p[i];
   float4 ri = r[i] - alpha * Ap[i];
   r[i] = ri;
-  float4 Pd = pd[i], Po = po[i];
-  z[i] = (float4)(Pd.x * ri.x + Po.x * ri.y + Po.y * ri.z, Po.x * ri.x + Pd.y * ri.y + Po.z * ri.z,
-                  Po.y * ri.x + Po.z * ri.y + Pd.z * ri.z, 0.0f);
+  z[i] = cg_precondition(pd[i], po[i], ri);
 }
 
 /* b (in r), A dv (Ap), the preconditioner -> r = b - A dv, z = P r, p = z: CG from the last solve's
@@ -159,9 +162,7 @@ __kernel void cloth_implicit_warm(__global const float4* Ap, __global const floa
   float4 ri = r[i] - Ap[i];
   ri.w = 0.0f;
   r[i] = ri;
-  float4 Pd = pd[i], Po = po[i];
-  float4 zi = (float4)(Pd.x * ri.x + Po.x * ri.y + Po.y * ri.z, Po.x * ri.x + Pd.y * ri.y + Po.z * ri.z,
-                       Po.y * ri.x + Po.z * ri.y + Pd.z * ri.z, 0.0f);
+  float4 zi = cg_precondition(pd[i], po[i], ri);
   z[i] = zi;
   p[i] = zi;
 }
