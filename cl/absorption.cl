@@ -84,10 +84,12 @@ __kernel void absorption_porous_state(__global const uint* node_q, __global cons
   flow_s[k] = a / (length(a.xyz) + eps);
 }
 
-/* fluid x, quanta; porous state; fp lists -> per fluid particle: a_i = sum_k omega (s* - s)+,
+/* fluid x, quanta, fresh; porous state; fp lists -> per fluid particle: a_i = sum_k omega (s* - s)+
+ * (0 for a particle emitted within the last N_b steps, has_fresh: the refractory window),
  * take_i = quanta_i (1 - exp(-k_a dt a_i)) (the rate per second, exact for a constant a_i),
  * whole_i = 1 when the rest would fall below m_min (then the whole particle is asked for). */
-__kernel void absorption_request(__global const float4* x, __global const uint* quanta, uint n,
+__kernel void absorption_request(__global const float4* x, __global const uint* quanta,
+                                 __global const uint* fresh, uint has_fresh, uint n,
                                  __global const uint* fp_off, __global const uint* fp_idx,
                                  __global const float4* xp, __global const uint* perm_p, __global const float* s_s,
                                  __global const float4* flow_s, __global const float* vol_s, float h, float c_norm,
@@ -97,7 +99,8 @@ __kernel void absorption_request(__global const float4* x, __global const uint* 
   if (i >= n) return;
   float4 xi = x[i];
   float a = 0.0f;
-  for (uint o = fp_off[i]; o < fp_off[i + 1u]; ++o) {
+  uint refractory = has_fresh && fresh[i] > 0u;
+  for (uint o = fp_off[i]; o < fp_off[i + 1u] && !refractory; ++o) {
     uint k = fp_idx[o];
     a += absorption_pair(xi, xp[perm_p[k]], flow_s[k], s_s[k], vol_s[k], h, c_norm, s_max, side);
   }

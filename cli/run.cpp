@@ -374,8 +374,9 @@ int run_scene(const RunOptions& o) {
 
   soak_solver_stats st = stats();
   const double expected = st.mass_initial + st.mass_from_nozzles - st.mass_left_domain;
-  // the fluid's budget in kg, with what the cloths absorbed from it
-  const double drift = expected > 0 ? (st.mass_active + st.mass_absorbed - expected) / expected : 0.0;
+  // the fluid's budget in kg, with what the cloths absorbed from it and released back
+  const double drift =
+      expected > 0 ? (st.mass_active + st.mass_absorbed - st.mass_released - expected) / expected : 0.0;
   const bool stable = code == 0;
   json stage = json::object();
   for (uint32_t i = 0; i < soak_stage_count(); ++i) stage[soak_stage_name(i)] = st.stage_seconds[i];
@@ -416,7 +417,9 @@ int run_scene(const RunOptions& o) {
                 {"ledger_exact", st.ledger_exact != 0}}},
       {"porous", {{"nodes", st.porous_nodes}, {"saturation_avg", st.saturation_avg},
                   {"saturation_max", st.saturation_max}, {"in_cloth", st.mass_in_cloth},
-                  {"absorbed", st.mass_absorbed}, {"absorbed_particles", st.absorbed_particles}}},
+                  {"absorbed", st.mass_absorbed}, {"absorbed_particles", st.absorbed_particles},
+                  {"released", st.mass_released}, {"particles_from_cloth", st.particles_from_cloth},
+                  {"in_drops", st.mass_in_drops}}},
       {"density_error", {{"avg", st.density_error_avg}, {"max", st.density_error_max}}},
       {"iterations", {{"density_avg", st.density_iterations_avg}, {"density_max", st.density_iterations_max},
                       {"divergence_avg", st.divergence_iterations_avg},

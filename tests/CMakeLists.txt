@@ -163,6 +163,13 @@ if(OCLGRIND)
   soak_oclgrind(absorption test_absorption "*MatchesTheDoubleReference*")
 endif()
 
+# Emission of a porous cloth's excess: eqs. 9-10 reference, coalescing drops, bucket, drip rate, resume.
+soak_gtest(test_emission emission.cpp fixture.cpp)
+target_link_libraries(test_emission PRIVATE soak_internal)
+if(OCLGRIND)
+  soak_oclgrind(emission test_emission "*EachNodeGivesItsExcess*")
+endif()
+
 # Reservoirs: held nodes of a porous cloth; horizontal wicking through the pipeline.
 soak_gtest(test_reservoir reservoir.cpp fixture.cpp)
 target_link_libraries(test_reservoir PRIVATE soak_internal)

@@ -723,7 +723,14 @@ TEST_F(SceneFileTest, BadClothValuesNameTheirKey) {
            {"cloths[0].porous={\"drift_speed\": -1}", "cloths[0].porous.drift_speed", "must be >= 0, found -1"},
            {"cloths[0].porous={\"wick\": 1}", "cloths[0].porous.wick",
             "unknown key (cloths[0].porous takes thickness, pore_fraction, diffusivity, drift_speed, initial_saturation, "
-            "absorption_rate, s_max, pressure_coefficient, min_mass_fraction, absorb_side, capacity, reservoirs)"},
+            "absorption_rate, s_max, pressure_coefficient, min_mass_fraction, absorb_side, capacity, reservoirs, "
+            "emission)"},
+           {"cloths[0].porous={\"emission\": {\"cone\": 1}}", "cloths[0].porous.emission.cone",
+            "unknown key (cloths[0].porous.emission takes cone_angle, max_mass_fraction, fresh_steps)"},
+           {"cloths[0].porous={\"emission\": {\"cone_angle\": 95}}", "cloths[0].porous.emission.cone_angle",
+            "cone_angle must be in (0, 90) degrees"},
+           {"cloths[0].porous={\"emission\": {\"max_mass_fraction\": 1.5}}",
+            "cloths[0].porous.emission.max_mass_fraction", "max_mass_fraction must be in (0, 1]"},
            {"cloths[0].porous={\"reservoirs\": {}}", "cloths[0].porous.reservoirs", "expected an array, found an object"},
            {"cloths[0].porous={\"reservoirs\": [{\"saturation\": 1}]}", "cloths[0].porous.reservoirs[0].box",
             "required key missing"},

@@ -514,6 +514,12 @@ typedef struct soak_solver_stats {
   uint32_t strong_coupling;         /* 1: the coupled cloth is in the fluid's pressure solve (soak_cloth_coupling) */
   uint32_t reserved1;
   uint64_t coupling_trial_steps;    /* strong coupling: trial cloth steps inside the pressure solves, over the run */
+  /* Emission (soak_emission_desc): over the run, the fluid particles it made
+   * and the liquid it released into the fluid (merged and made); the drops
+   * hanging on the cloth now (part of mass_in_cloth and ledger_in_cloth). */
+  uint64_t particles_from_cloth;
+  double mass_released;             /* kg */
+  double mass_in_drops;             /* kg */
 } soak_solver_stats;
 
 static inline void soak_solver_stats_init(soak_solver_stats* s) {
@@ -720,6 +726,37 @@ static inline void soak_reservoir_desc_init(soak_reservoir_desc* d) {
 }
 
 SOAK_API soak_status soak_scene_add_cloth_reservoir(soak_scene* scene, uint32_t cloth, const soak_reservoir_desc* desc);
+
+/* Emission (docs/porous.md "Emission"; the seed paper's eqs. 9-10): a porous
+ * coupled cloth gives the liquid it holds beyond saturation 1 back to the
+ * fluid, along the pore-flow direction within a cone of cone_angle.  It is
+ * merged first into the fluid particles in the cone (up to max_mass_fraction
+ * of a full particle each); what is left hangs on the cloth as a drop, is
+ * forwarded along the cloth where a part of it lies in the cone (a slope), and
+ * falls as a new particle of min_mass_fraction (the porous desc's) to
+ * max_mass_fraction once it is heavy enough, unless a wall lies in the cone.
+ * A new particle is "fresh" for fresh_steps steps: not absorbed, and no
+ * faster than its birth speed plus what gravity adds.  The cloth needs a
+ * soak_porous_desc and must be the cloth coupled to the fluid (cloth 0 of a
+ * scene with fluid): SOAK_ERROR_SCENE at solver creation otherwise.  Off
+ * unless this is called; with s_max = 1 nothing ever exceeds saturation 1, so
+ * nothing is emitted (a bucket). */
+typedef struct soak_emission_desc {
+  uint32_t struct_size;
+  uint32_t fresh_steps;       /* >= 1 (10): the refractory and speed-limit window of a new particle, in steps */
+  float cone_angle;           /* degrees, (0, 90) (the paper's 80) */
+  float max_mass_fraction;    /* [min_mass_fraction, 1] (1): merges fill a fluid particle to it; a new one is at most it */
+} soak_emission_desc;
+
+static inline void soak_emission_desc_init(soak_emission_desc* d) {
+  memset(d, 0, sizeof(*d));
+  d->struct_size = (uint32_t)sizeof(*d);
+  d->fresh_steps = 10;
+  d->cone_angle = 80.0f;
+  d->max_mass_fraction = 1.0f;
+}
+
+SOAK_API soak_status soak_scene_set_cloth_emission(soak_scene* scene, uint32_t cloth, const soak_emission_desc* desc);
 
 /* Cloth `index` (in the order added): its triangles (written once) and its
  * nodes now.  Any pointer may be NULL; SOAK_TRUNCATED when capacity is short. */

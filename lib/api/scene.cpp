@@ -347,6 +347,26 @@ soak_status soak_scene_set_cloth_porous(soak_scene* scene, uint32_t cloth, const
   });
 }
 
+soak_status soak_scene_set_cloth_emission(soak_scene* scene, uint32_t cloth, const soak_emission_desc* desc) {
+  return guard(scene ? scene->ctx : nullptr, "soak_scene_set_cloth_emission", [&] {
+    soak_emission_desc d = copy_in(desc, soak_emission_desc_init, "desc");
+    if (cloth >= scene->spec.cloths.size())
+      bad("cloth " + std::to_string(cloth), "no such cloth (the scene has " +
+                                                std::to_string(scene->spec.cloths.size()) + "; add it first)");
+    ClothSpec& c = scene->spec.cloths[cloth];
+    const std::string w = c.label + ".porous.emission";
+    if (!(d.cone_angle > 0.0f && d.cone_angle < 90.0f))
+      bad(w, "cone_angle must be in (0, 90) degrees (got " + std::to_string(d.cone_angle) + ")");
+    if (!(d.max_mass_fraction > 0.0f && d.max_mass_fraction <= 1.0f))
+      bad(w, "max_mass_fraction must be in (0, 1] (got " + std::to_string(d.max_mass_fraction) + ")");
+    if (d.fresh_steps < 1) bad(w, "fresh_steps must be at least 1");
+    c.porous.emission = true;
+    c.porous.cone_angle = d.cone_angle, c.porous.max_mass = d.max_mass_fraction;
+    c.porous.fresh_steps = d.fresh_steps;
+    return soak_status(SOAK_OK);
+  });
+}
+
 soak_status soak_scene_add_cloth_reservoir(soak_scene* scene, uint32_t cloth, const soak_reservoir_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_add_cloth_reservoir", [&] {
     soak_reservoir_desc d = copy_in(desc, soak_reservoir_desc_init, "desc");

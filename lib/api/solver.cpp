@@ -161,6 +161,9 @@ soak_status soak_solver_get_stats(const soak_solver* solver, soak_solver_stats* 
     o.saturation_max = top;
     o.absorbed_particles = t.absorbed;
     o.mass_absorbed = double(t.absorbed_quanta) * l.quantum;
+    o.particles_from_cloth = t.spawned;
+    o.mass_released = double(t.released_quanta) * l.quantum;
+    o.mass_in_drops = p.emission() ? double(p.emission()->drop_quanta()) * l.quantum : 0.0;
     copy_out(stats, o, "stats");
     return soak_status(SOAK_OK);
   });

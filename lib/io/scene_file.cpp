@@ -318,6 +318,8 @@ class Parser {
     soak_porous_desc porous_desc;
     std::vector<std::pair<std::string, std::string>> porous_fields;
     std::vector<Labeled<soak_reservoir_desc>> reservoirs;  // porous.reservoirs
+    bool emission = false;  // porous.emission given (soak_scene_set_cloth_emission)
+    soak_emission_desc emission_desc;
   };
   soak_scene_desc scene_{};
   bool has_fluid_ = false;
@@ -565,7 +567,7 @@ size_t Parser::choice(const json& j, const std::string& path, std::initializer_l
 void Parser::parse_cloth(const json& c, const std::string& cp) {
   object(c, cp, {"integrator", "coupling", "grid", "mesh", "areal_density", "stiffness", "damping", "substeps", "xpbd_iterations",
                  "thickness", "friction", "self_collision", "pins", "porous"});
-  Cloth x{cp, {}, {}, {}, {}, false, {}, {}, {}};
+  Cloth x{cp, {}, {}, {}, {}, false, {}, {}, {}, false, {}};
   soak_cloth_desc& d = x.desc;
   soak_cloth_desc_init(&d);
   get(c, cp, "integrator", [&](const json& j, const std::string& p) {
@@ -721,7 +723,7 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
   get(c, cp, "porous", [&](const json& j, const std::string& pp) {
     object(j, pp, {"thickness", "pore_fraction", "diffusivity", "drift_speed", "initial_saturation",
                    "absorption_rate", "s_max", "pressure_coefficient", "min_mass_fraction", "absorb_side",
-                   "capacity", "reservoirs"});
+                   "capacity", "reservoirs", "emission"});
     soak_porous_desc& q = x.porous_desc;
     soak_porous_desc_init(&q);
     x.porous = true;
@@ -753,6 +755,16 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
         q.capacity_mode = SOAK_POROUS_CAPACITY_PAPER;
       else
         fail(p, "must be \"physical\" or \"paper\", found \"" + mode + "\"");
+    });
+    get(j, pp, "emission", [&](const json& e, const std::string& ep) {
+      object(e, ep, {"cone_angle", "max_mass_fraction", "fresh_steps"});
+      soak_emission_desc& d = x.emission_desc;
+      soak_emission_desc_init(&d);
+      x.emission = true;
+      get(e, ep, "cone_angle", [&](const json& v, const std::string& p) { d.cone_angle = positive(v, p); });
+      get(e, ep, "max_mass_fraction",
+          [&](const json& v, const std::string& p) { d.max_mass_fraction = positive(v, p); });
+      get(e, ep, "fresh_steps", [&](const json& v, const std::string& p) { d.fresh_steps = count(v, p); });
     });
     get(j, pp, "reservoirs", [&](const json& arr, const std::string& ap) {
       for (size_t i = 0; i < array(arr, ap).size(); ++i) {
@@ -911,6 +923,13 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
     if (c.porous)
       check(soak_scene_set_cloth_porous(out.scene, uint32_t(&c - cloths_.data()), &c.porous_desc), c.label + ".porous",
             c.porous_fields);
+    if (c.emission) {
+      const std::string ep = c.label + ".porous.emission";
+      check(soak_scene_set_cloth_emission(out.scene, uint32_t(&c - cloths_.data()), &c.emission_desc), ep,
+            {{"cone_angle", sub(ep, "cone_angle")},
+             {"max_mass_fraction", sub(ep, "max_mass_fraction")},
+             {"fresh_steps", sub(ep, "fresh_steps")}});
+    }
     for (const auto& r : c.reservoirs)
       check(soak_scene_add_cloth_reservoir(out.scene, uint32_t(&c - cloths_.data()), &r.desc), r.label,
             {{"box_min", sub(sub(r.label, "box"), "min")},

@@ -150,6 +150,10 @@ void check_budget(const SceneSpec& s, uint64_t device_bytes) {
 uint64_t fluid_capacity(const SceneSpec& s, size_t initial) {
   const uint64_t emitted_max = Lifecycle::max_emitted(s.emitters, s.fluid.radius, s.dt);
   uint64_t cap = s.fluid.capacity ? s.fluid.capacity : initial + emitted_max;
+  // a cloth's emission makes particles of at least m_min from liquid it absorbed: room for as
+  // many again (when it is full, drops wait on the cloth and a warning says so)
+  const bool emits = std::any_of(s.cloths.begin(), s.cloths.end(), [](const ClothSpec& c) { return c.porous.emission; });
+  if (emits && !s.fluid.capacity) cap = 2 * (initial + emitted_max) + 4096;
   if (cap < initial)
     fail(SOAK_ERROR_SCENE, "fluid.capacity (" + std::to_string(cap) + ") is below the " + std::to_string(initial) +
                                " particles the blocks hold");

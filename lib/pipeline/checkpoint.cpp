@@ -75,6 +75,8 @@ uint64_t fingerprint(const SceneSpec& s) {
       f.pod(v);
     f.pod(q.absorb_side), f.pod(q.capacity_mode);
     for (const ReservoirSpec& r : q.reservoirs) f.pod(r.min), f.pod(r.max), f.pod(r.saturation);
+    // only when on: a scene without emission keeps the fingerprint it had before emission existed
+    if (q.emission) f.pod(q.emission), f.pod(q.cone_angle), f.pod(q.max_mass), f.pod(q.fresh_steps);
   }
   return f.h;
 }

@@ -53,6 +53,7 @@ void Pipeline::list_stages() {
       case StageId::ClothPorous: st = porous_.get(); break;
       case StageId::Coupling: st = coupling_.get(); break;
       case StageId::Absorption: st = absorption_.get(); break;
+      case StageId::Emission: st = emission_.get(); break;
       case StageId::Diffusion: st = at(diffusions_, s.cloth); break;
       case StageId::Lifecycle: st = lifecycle_.get(); break;
       case StageId::Reservoir: st = at(reservoirs_, s.cloth); break;
@@ -67,6 +68,7 @@ void Pipeline::list_stages() {
 uint64_t Pipeline::cloth_quanta() {
   uint64_t q = 0;
   for (auto& c : cloths_) q += c->total_liquid_quanta();
+  if (emission_) q += emission_->drop_quanta();  // drops hanging on the cloth are its liquid
   return q;
 }
 
@@ -125,6 +127,13 @@ void Pipeline::build_cloth(uint32_t i) {
       return std::make_unique<Absorption>(ctx_, *ns_, *fluid_, boundary_.get(), cloth, *porous_, cap, fs.radius,
                                           particle_mass(fs), absorption_params(scene_, c.porous));
     });
+  if (plan_.has(StageId::Emission, i)) {
+    emission_ = named(c.label + ".porous.emission", [&] {
+      return std::make_unique<Emission>(ctx_, *ns_, *fluid_, boundary_.get(), cloth, *porous_, cap, fs.radius,
+                                        particle_mass(fs), emission_params(scene_, c.porous), emission_attrs_);
+    });
+    if (absorption_) absorption_->set_emission(&emission_->fresh());
+  }
 }
 
 void Pipeline::build_reservoir(uint32_t i, const ClothMesh& mesh, const std::vector<float>& cap) {
@@ -172,6 +181,7 @@ void Pipeline::build_fluid(const SceneSpec& scene) {
   if (plan_.has(StageId::Boundary)) boundary_ = std::make_unique<Boundary>(ctx_, *ns_, fs.rest_density);
   const bool open = plan_.has(StageId::Lifecycle);
   fluid_ = std::make_unique<Dfsph>(ctx_, *ns_, boundary_.get(), dfsph_params(scene, samples.container, open));
+  if (plan_.has(StageId::Emission)) emission_attrs_ = Emission::register_attributes(fluid_->state().attributes);
   if (boundary_) boundary_->set_points(boundary_points_);
   const uint64_t cap = fluid_capacity(scene, x.size());
   fluid_->set_particles(x, sites.v, std::vector<float>(x.size(), m0), size_t(cap));
@@ -190,12 +200,14 @@ StepReport Pipeline::step() {
     // (StepTooLarge) redoes it from here with half the dt, down to the floor.
     if (fluid_) fluid_->mark_start();
     for (auto& c : cloths_) c->mark_start();
+    if (emission_) emission_->mark_start();
     const double cloth_speed0 = cloth_speed_;
     const bool adaptive = scene_.cfl > 0;
     const double floor = min_dt();
     auto restore = [&] {
       if (fluid_) fluid_->restore_start();
       for (auto& c : cloths_) c->restore_start();
+      if (emission_) emission_->restore_start();
       if (porous_) porous_->interpolate(cloths_.front()->x(), cloths_.front()->v());
       cloth_speed_ = cloth_speed0;
     };
@@ -280,6 +292,8 @@ StepReport Pipeline::step() {
     t.crossed += rep.crossed;
     t.absorbed += rep.absorbed;
     t.absorbed_quanta += rep.absorbed_quanta;
+    t.released_quanta += rep.released_quanta;
+    t.spawned += rep.spawned;
     t.coupling_trials += rep.coupling_trials;
     t.cloth_max_speed = std::max(t.cloth_max_speed, rep.cloth_max_speed);
     return rep;
@@ -389,6 +403,7 @@ void Pipeline::step_coupled(StepReport& rep) {
   if (fluid)  // with this step's cloth
     coupling_->check_reach(rep.fluid.max_speed, cs.max_speed, rep.fluid.dt, cs.max_strain, totals_.steps + 1);
   if (fluid) {
+    if (emission_) emission_->limit_fresh(float(rep.fluid.dt));  // new particles' speed caps
     fluid_->advect();
     rep.crossed = coupling_->resolve().crossed;
     clock_.lap(kCoupling);
@@ -401,6 +416,12 @@ void Pipeline::step_coupled(StepReport& rep) {
       porous_->interpolate(cloth.x(), cloth.v());
       clock_.lap(kPorous);
     }
+  }
+  if (emission_) {  // the excess back out, on the step's lists (stages/emission.hpp)
+    const EmissionStepStats e = emission_->step(float(rep.fluid.dt), rep.absorbed > 0);
+    rep.released_quanta = e.merged + e.spawned_quanta;
+    rep.spawned = e.spawned;
+    clock_.lap(kPorous);
   }
 }
 

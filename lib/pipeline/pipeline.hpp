@@ -18,6 +18,7 @@
 #include "stages/coupling.hpp"
 #include "stages/dfsph.hpp"
 #include "stages/diffusion.hpp"
+#include "stages/emission.hpp"
 #include "stages/reservoir.hpp"
 #include "stages/lifecycle.hpp"
 #include "stages/neighbor_search.hpp"
@@ -38,6 +39,8 @@ struct StepReport {
   uint32_t absorbed = 0;         // fluid particles a porous cloth absorbed whole
   uint64_t absorbed_quanta = 0;  // liquid moved into the cloth (ledger quanta)
   uint32_t coupling_trials = 0;  // strong coupling: trial cloth steps inside the pressure solves
+  uint32_t spawned = 0;          // fluid particles a porous cloth's emission made
+  uint64_t released_quanta = 0;  // liquid emission moved from the cloth into the fluid (merged and spawned)
 };
 
 struct ClothTopology {
@@ -59,6 +62,7 @@ struct RunTotals {
   uint64_t absorbed = 0, absorbed_quanta = 0;  // particles absorbed whole, quanta absorbed
   uint64_t coupling_trials = 0;                // strong coupling: trial cloth steps over the run
   uint32_t strong_coupling = 0;                // 1: the coupled cloth is in the pressure solve
+  uint64_t spawned = 0, released_quanta = 0;   // emission: particles made, quanta released into the fluid
 };
 
 class Pipeline {
@@ -94,9 +98,11 @@ class Pipeline {
     return cloth < reservoirs_.size() ? reservoirs_[cloth].get() : nullptr;
   }
   Absorption* absorption_stage() { return absorption_.get(); }  // tests: one more absorption pass
+  const Emission* emission() const { return emission_.get(); }  // null without porous.emission
   // PIPE section: time, totals, cloth speed, dt ceiling, stage times (2: the porous stage's time,
-  // absorbed totals; 3: the strong coupling's trial steps; 4: the dt ceiling after a redone step)
-  static constexpr uint32_t kPipeSectionVersion = 4;
+  // absorbed totals; 3: the strong coupling's trial steps; 4: the dt ceiling after a redone step;
+  // 5: emission's totals)
+  static constexpr uint32_t kPipeSectionVersion = 5;
   static constexpr double kDtRegrowth = 1.02;  // a step, of the dt ceiling after a redone step
   StageClock<kStageCount>& clock() { return clock_; }
   uint64_t device_bytes() const;
@@ -131,6 +137,8 @@ class Pipeline {
   std::unique_ptr<ClothPorous> porous_;  // of cloth 0, with fluid
   std::unique_ptr<Coupling> coupling_;
   std::unique_ptr<Absorption> absorption_;  // into the coupled cloth, when porous
+  std::unique_ptr<Emission> emission_;      // out of it, with porous.emission
+  EmissionAttributes emission_attrs_;
   double cloth_speed_ = 0;  // the last step's, for the fluid's CFL step
   // After a redone step, the CFL step is held below the dt that held and grows
   // back by kDtRegrowth a step (0: no ceiling): a step redone at dt is likely

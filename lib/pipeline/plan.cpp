@@ -19,6 +19,7 @@ const char* stage_name(StageId id) {
     case StageId::ClothPorous: return "cloth_porous";
     case StageId::Coupling: return "coupling";
     case StageId::Absorption: return "absorption";
+    case StageId::Emission: return "emission";
     case StageId::Diffusion: return "diffusion";
     case StageId::Lifecycle: return "lifecycle";
     case StageId::Reservoir: return "reservoir";
@@ -41,7 +42,7 @@ std::string Plan::describe() const {
     if (!out.empty()) out += ", ";
     out += stage_name(s.id);
     if (s.id == StageId::Cloth || s.id == StageId::ClothPorous || s.id == StageId::Coupling ||
-        s.id == StageId::Absorption || s.id == StageId::Diffusion || s.id == StageId::Reservoir)
+        s.id == StageId::Absorption || s.id == StageId::Emission || s.id == StageId::Diffusion || s.id == StageId::Reservoir)
       out += "[" + std::to_string(s.cloth) + "]";
   }
   return out;
@@ -69,7 +70,14 @@ Plan plan(const SceneSpec& scene) {
     add(StageId::Coupling, 0);
     // a porous coupled cloth soaks the fluid up (unless its rate is 0)
     if (scene.cloths[0].porous.on && scene.cloths[0].porous.k_a > 0) add(StageId::Absorption, 0);
+    // and gives its excess back (the paper's order: absorption, emission, diffusion)
+    if (scene.cloths[0].porous.on && scene.cloths[0].porous.emission) add(StageId::Emission, 0);
   }
+  for (uint32_t i = 0; i < scene.cloths.size(); ++i)
+    if (scene.cloths[i].porous.emission && (!fluid || i > 0))
+      fail(SOAK_ERROR_SCENE, scene.cloths[i].label + ".porous.emission: a cloth gives liquid back to a fluid it is "
+                                                     "coupled to, and " + scene.cloths[i].label +
+                                 (fluid ? " is not the coupled cloth (cloth 0)" : " has no fluid in its scene"));
   // a dry cloth builds no porous stage
   for (uint32_t i = 0; i < scene.cloths.size(); ++i) {
     const PorousSpec& q = scene.cloths[i].porous;

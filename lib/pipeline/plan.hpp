@@ -1,7 +1,7 @@
 // Which stages a scene builds, decided from the scene alone (no device, no
 // sampling), in the order a step runs them: neighbour search, boundary,
 // fluid, Akinci forces, each cloth, the coupled cloth's porous particles and
-// the coupling, absorption into it, diffusion in each porous cloth, lifecycle.  With a coupled cloth the fluid, coupling and
+// the coupling, absorption into it, emission out of it, diffusion in each porous cloth, lifecycle.  With a coupled cloth the fluid, coupling and
 // cloth interleave within the step (stages/coupling.hpp); the list keeps
 // this order.  The Pipeline builds what the plan names and nothing else.
 #pragma once
@@ -23,6 +23,7 @@ enum class StageId : uint8_t {
   ClothPorous,     // the coupled cloth's porous particles: fluid and a cloth
   Coupling,        // the fluid-cloth exchange, with them
   Absorption,      // fluid into the coupled cloth: with a porous desc and absorption_rate > 0
+  Emission,        // the coupled cloth's excess liquid back into the fluid: with porous.emission
   Diffusion,       // liquid spreading inside a cloth: one per cloth with a porous desc
   Lifecycle,       // outflow and nozzles: fluid with emitters or an open domain (no container)
   Reservoir,       // nodes held at a saturation: one per porous cloth with reservoirs
@@ -32,7 +33,7 @@ const char* stage_name(StageId id);  // "neighbor_search", "boundary", ...
 
 struct PlannedStage {
   StageId id;
-  uint32_t cloth = 0;  // Cloth, ClothPorous, Coupling, Absorption, Diffusion, Reservoir: the cloth's index
+  uint32_t cloth = 0;  // Cloth, ClothPorous, Coupling, Absorption, Emission, Diffusion, Reservoir: the cloth's index
 };
 
 struct Plan {

@@ -62,6 +62,10 @@ struct PorousSpec {
   float k_a = 10.0f, s_max = 1.18f, k_p = 16.8f, min_mass = 0.25f;
   uint32_t absorb_side = 0;
   uint32_t capacity_mode = 0;  // 0 physical, 1 the paper's (eq. 1; needs a fluid)
+  // emission (soak_emission_desc, stages/emission.hpp): off unless set
+  bool emission = false;
+  float cone_angle = 80.0f, max_mass = 1.0f;
+  uint32_t fresh_steps = 10;
   std::vector<ReservoirSpec> reservoirs;
 };
 

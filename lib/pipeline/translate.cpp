@@ -147,6 +147,17 @@ AbsorptionParams absorption_params(const SceneSpec& scene, const PorousSpec& p) 
   return a;
 }
 
+EmissionParams emission_params(const SceneSpec& scene, const PorousSpec& p) {
+  EmissionParams e;
+  e.cone_angle = p.cone_angle;
+  e.min_mass = p.min_mass;
+  e.max_mass = p.max_mass;
+  e.fresh_steps = p.fresh_steps;
+  e.k_p = p.k_p;
+  for (int k = 0; k < 3; ++k) e.gravity[k] = scene.gravity[k];
+  return e;
+}
+
 }  // namespace soak
 
 namespace soak {

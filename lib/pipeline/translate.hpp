@@ -4,6 +4,7 @@
 
 #include "pipeline/scene.hpp"
 #include "stages/absorption.hpp"
+#include "stages/emission.hpp"
 #include "stages/cloth.hpp"
 #include "stages/coupling.hpp"
 #include "stages/diffusion.hpp"
@@ -39,6 +40,7 @@ CouplingParams coupling_params(const FluidSpec& fs, const ClothSpec& c);
 double porous_kg_per_area(const PorousSpec& p, float rho0);
 DiffusionParams diffusion_params(const SceneSpec& scene, const PorousSpec& p);
 AbsorptionParams absorption_params(const SceneSpec& scene, const PorousSpec& p);
+EmissionParams emission_params(const SceneSpec& scene, const PorousSpec& p);
 // A porous cloth's node capacities (kg at s = 1) in its mode: physical
 // (rest density x pore fraction x thickness x rest area) or the paper's
 // (eq. 1: the porous particles' Akinci volumes; SOAK_ERROR_SCENE without fluid).

@@ -157,7 +157,7 @@ AbsorptionStepStats Absorption::step(float dt) {
             cl_uint(walls ? 1 : 0), q, rho0_, h_, p_.k_p, g, s_s_, flow_s_, room_s_, vol_s_)
       .run(np);
   request_
-      .args(f.x, f.quanta, cl_uint(n), fp.offsets, fp.indices, porous_.positions(), perm, s_s_, flow_s_, vol_s_, h_,
+      .args(f.x, f.quanta, fresh_ ? *fresh_ : no_off_, cl_uint(fresh_ ? 1 : 0), cl_uint(n), fp.offsets, fp.indices, porous_.positions(), perm, s_s_, flow_s_, vol_s_, h_,
             norm, p_.s_max, side, p_.k_a, dt, q_min_, a_, take_amount_, whole_)
       .run(n);
   limit_
@@ -184,7 +184,9 @@ AbsorptionStepStats Absorption::step(float dt) {
     fail(SOAK_ERROR_INTERNAL, "porous: absorption broke a bound (a node beyond s*_max or a particle below m_min) at " +
                                   std::to_string(bad) + " places; " + fluid_.setting());
   const uint64_t kept = scan_.sum64(keep_, n);
-  if (kept < n) {
+  if (kept < n && fresh_) {
+    st.removed = uint32_t(n - kept);  // emission removes them, after it used the lists
+  } else if (kept < n) {
     scan_.exclusive(keep_, dst_, n);
     f.attributes.compact(keep_, dst_, n);
     fluid_.set_count(size_t(kept));

@@ -66,6 +66,11 @@ class Absorption : public Stage {
   // (the step's lists are still those of its start).  Three small
   // readbacks: what moved, the bounds and the particles kept.
   AbsorptionStepStats step(float dt);
+  // With emission (stages/emission.hpp): particles emitted within the last
+  // N_b steps are not absorbed (`fresh` > 0, a refractory window), and the
+  // particles absorbed whole keep their slot with 0 quanta until emission,
+  // which uses the same lists, removes them.
+  void set_emission(const Buffer<cl_uint>* fresh) { fresh_ = fresh; }
 
   // The largest saturation any pair can target: s_max + (s_max - 1).
   float s_star_max() const { return 2.0f * p_.s_max - 1.0f; }
@@ -98,6 +103,7 @@ class Absorption : public Stage {
   Buffer<cl_uint> no_off_;
   Buffer<cl_float4> no_x_;
   Buffer<cl_float> no_psi_;
+  const Buffer<cl_uint>* fresh_ = nullptr;
   void ensure_fluid(size_t cap, size_t pairs);
 };
 

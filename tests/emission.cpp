@@ -1,0 +1,291 @@
+// Emission of a porous cloth's excess liquid (stages/emission.hpp): each
+// node's excess over saturation 1 offered by eqs. 9-10 against a double
+// reference; small drops coalescing and falling as particles within the mass
+// bounds, never overlapping; a bucket (s_max = 1) passing nothing; the drip
+// rate rising with s_max; the ledger exact throughout; a checkpoint resuming
+// bitwise; a scene the stage cannot serve refused by name.
+#include "stages/emission.hpp"
+
+#include "core/error.hpp"
+#include "fixture.hpp"
+#include "pipeline/pipeline.hpp"
+#include "pipeline/plan.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <map>
+
+using namespace soak;
+
+namespace {
+
+class EmissionTest : public soak_test::SoakTest {};
+
+constexpr float kR = 0.004f;  // fluid radius; h = 4r
+constexpr float kZ = 0.2f;    // the sheet's height
+
+// A porous sheet of side 0.1 m at z = kZ, pinned on all edges, with a fluid
+// block (lo, hi), emission on, the liquid's inflow side driving saturation
+// past 1 (absorb_side = inflow: the model's pass-through, docs/porous.md).
+SceneSpec sheet_scene(const Vec3f& lo, const Vec3f& hi, float s_max, float thickness) {
+  SceneSpec s;
+  s.has_fluid = true;
+  s.gravity = {0, 0, -9.81f};
+  s.dt = 1e-3f;
+  s.fluid.radius = kR;
+  BlockSpec b;
+  b.min = lo, b.max = hi;
+  b.label = "fluid.blocks[0]";
+  s.blocks.push_back(b);
+  ClothSpec c;
+  c.integrator = 1;
+  c.origin = {-0.05f, -0.05f, kZ};
+  c.u = {0.1f, 0, 0};
+  c.v = {0, 0.1f, 0};
+  c.nu = c.nv = 21;
+  c.areal_density = 5.0f;
+  c.k_stretch = 1000, c.k_shear = 100, c.k_bend = 1;
+  c.pin_preset = 4;  // all edges
+  c.label = "cloths[0]";
+  c.porous.on = true;
+  c.porous.thickness = thickness;
+  c.porous.k_d = 0, c.porous.drift_speed = 0;
+  c.porous.s_max = s_max;
+  c.porous.absorb_side = 1;
+  c.porous.emission = true;
+  s.cloths.push_back(c);
+  return s;
+}
+
+// A pool resting on the sheet: 8 x 8 x 4 particles of 4 mm (0.26 kg) on a
+// thin sheet (0.5 mm, 0.3 kg/m^2 at s = 1: 3 g).
+SceneSpec pool(float s_max) {
+  const float z0 = kZ + 1.2f * kR;
+  return sheet_scene({-0.032f, -0.032f, z0}, {0.032f, 0.032f, z0 + 0.032f}, s_max, 0.0005f);
+}
+
+// A fluid block well away from the sheet (it falls beside it) and a thick
+// sheet (1 cm, 6 kg/m^2 at s = 1) filled to s0 > 1: what the nodes give is
+// eq. 10 alone, with no fluid in reach to merge into.
+SceneSpec oversaturated(float s0) {
+  SceneSpec s = sheet_scene({0.2f, 0.2f, kZ}, {0.216f, 0.216f, kZ + 0.016f}, 1.18f, 0.01f);
+  s.cloths[0].porous.initial_saturation = s0;
+  return s;
+}
+
+double radius_of(double m, double m0) { return kR * std::cbrt(m / m0); }
+
+// The closest pair among the fluid particles, as a fraction of r_i + r_j (radii from the masses).
+double closest_pair(const Dfsph& f, double m0) {
+  const std::vector<Point> x = f.positions();
+  const std::vector<float> m = f.masses();
+  double worst = 1e9;
+  for (size_t i = 0; i < x.size(); ++i)
+    for (size_t j = i + 1; j < x.size(); ++j) {
+      double d2 = 0;
+      for (int a = 0; a < 3; ++a) d2 += (double(x[i][a]) - x[j][a]) * (double(x[i][a]) - x[j][a]);
+      worst = std::min(worst, std::sqrt(d2) / (radius_of(m[i], m0) + radius_of(m[j], m0)));
+    }
+  return worst;
+}
+
+// The height of the sheet (21 x 21 grid, sheet_scene) over (x, y), through the
+// triangle of its current state that covers it; NaN off the sheet.
+double sheet_height(const std::vector<Point>& c, double x, double y) {
+  const uint32_t nu = 21;
+  for (uint32_t j = 0; j + 1 < nu; ++j)
+    for (uint32_t i = 0; i + 1 < nu; ++i) {
+      const uint32_t p = j * nu + i;
+      for (const std::array<uint32_t, 3>& t : {std::array<uint32_t, 3>{p, p + 1, p + nu + 1},
+                                               std::array<uint32_t, 3>{p, p + nu + 1, p + nu}}) {
+        const Point &a = c[t[0]], &b = c[t[1]], &d = c[t[2]];
+        const double det = (double(b[0]) - a[0]) * (double(d[1]) - a[1]) - (double(d[0]) - a[0]) * (double(b[1]) - a[1]);
+        if (det == 0) continue;
+        const double l1 = ((x - a[0]) * (double(d[1]) - a[1]) - (double(d[0]) - a[0]) * (y - a[1])) / det;
+        const double l2 = ((double(b[0]) - a[0]) * (y - a[1]) - (x - a[0]) * (double(b[1]) - a[1])) / det;
+        if (l1 < 0 || l2 < 0 || l1 + l2 > 1) continue;
+        return (1 - l1 - l2) * a[2] + l1 * b[2] + l2 * d[2];
+      }
+    }
+  return std::nan("");
+}
+
+}  // namespace
+
+// Eqs. 9-10: after one step every node holds its capacity (s = 1) to within
+// the shares' floors, what it gave is on the cloth's particles as drops (or
+// fell), and the ledger closes exactly.  Double reference: the excess
+// q_n - floor(cap_n / quantum), from the nodes before the step.
+TEST_F(EmissionTest, EachNodeGivesItsExcessOverSaturationOne) {
+  Pipeline p(ctx(), oversaturated(1.2f));
+  ASSERT_TRUE(p.plan().has(StageId::Emission));
+  const Cloth& c = p.cloth(0);
+  const double q = c.quantum();
+  const std::vector<cl_uint> before = c.liquid_quanta().to_vector(c.nodes());
+  const std::vector<float>& cap = p.diffusion(0)->capacity();
+  p.step();
+  const std::vector<cl_uint> after = c.liquid_quanta().to_vector(c.nodes());
+  const std::vector<uint32_t>& off = p.porous()->map_offsets();
+  double excess = 0, worst = 0;
+  for (size_t n = 0; n < c.nodes(); ++n) {
+    const double cq = std::floor(double(cap[n]) / q), ex = double(before[n]) - cq;
+    ASSERT_GT(ex, 0) << "node " << n << " starts at s > 1";
+    excess += ex;
+    // each of its particles' shares is floored, a little under w/w' (2^-24 x 64): below 1e-5 of the excess
+    // plus a quantum a particle
+    const double left = double(after[n]) - cq;
+    EXPECT_GE(left, 0) << "node " << n << " gave more than its excess";
+    EXPECT_LE(left, 1e-5 * ex + (off[n + 1] - off[n]) + 1) << "node " << n;
+    worst = std::max(worst, left / ex);
+  }
+  uint64_t drops = 0;
+  for (cl_uint d : p.emission()->drops()) drops += d;
+  const uint64_t fell = p.totals().released_quanta;
+  std::printf("excess %.4g kg; left in the nodes at most %.2g of theirs; %.4g kg in drops, %.4g kg fell\n",
+              excess * q, worst, double(drops) * q, double(fell) * q);
+  EXPECT_NEAR(double(drops + fell), excess, 1e-5 * excess + double(off.back()) + c.nodes());
+  EXPECT_TRUE(p.ledger().report().exact);
+}
+
+// The drops coalesce (a drop below m_min joins the largest within h) and
+// fall as new particles: masses within [m_min, m_max], never closer than
+// 0.8 (r_i + r_j) to any particle, below the sheet; within the blend window
+// they are not re-absorbed, and after it their density is at most 1.05 rho0.
+TEST_F(EmissionTest, DropsCoalesceAndFallAsParticlesThatDoNotOverlap) {
+  const SceneSpec s = oversaturated(1.2f);
+  Pipeline p(ctx(), s);
+  const size_t n0 = p.fluid()->count();
+  const double m0 = s.fluid.rest_density * std::pow(2.0 * kR, 3);
+  const double m_min = s.cloths[0].porous.min_mass * m0, q = p.cloth(0).quantum();
+  double closest = 1e9, lowest = 1e9, highest = 0, top_z = -1e9, dense = 0;
+  uint64_t spawned = 0;
+  std::map<uint32_t, float> born;  // the new particles' masses, the last step
+  for (int k = 0; k < 150; ++k) {
+    p.step();
+    const Dfsph& f = *p.fluid();
+    const std::vector<uint32_t> id = f.ids();
+    const std::vector<float> m = f.masses();
+    const std::vector<Point> x = f.positions();
+    const std::vector<cl_uint> fresh = p.emission()->fresh_by_id();
+    const std::vector<float> rho = f.densities();
+    for (size_t i = 0; i < id.size(); ++i) {
+      if (id[i] < n0) continue;  // the block's
+      if (fresh[i] > 0 && fresh[i] < s.cloths[0].porous.fresh_steps && born.count(id[i])) {
+        EXPECT_GE(m[i], born[id[i]]) << "particle " << id[i] << " lost mass within its window";
+      }
+      born[id[i]] = m[i];
+      lowest = std::min(lowest, double(m[i])), highest = std::max(highest, double(m[i]));
+      if (fresh[i] == s.cloths[0].porous.fresh_steps) top_z = std::max(top_z, double(x[i][2]));  // born this step
+      if (fresh[i] == 0) dense = std::max(dense, double(rho[i]) / s.fluid.rest_density);
+    }
+    if (p.totals().spawned > spawned) closest = std::min(closest, closest_pair(f, m0));
+    spawned = p.totals().spawned;
+    ASSERT_TRUE(p.ledger().report().exact) << "step " << k;
+  }
+  uint64_t drops = 0;
+  for (cl_uint d : p.emission()->drops()) drops += d;
+  std::printf("%llu particles from the cloth (%.4g kg; %.4g kg still in drops), masses %.3f to %.3f m0, "
+              "closest pair %.3f (r_i + r_j), highest birth %.4f m below the sheet, density %.3f rho0 at most "
+              "after the window\n",
+              (unsigned long long)spawned, double(p.totals().released_quanta) * q, double(drops) * q, lowest / m0,
+              highest / m0, closest, top_z > -1e9 ? kZ - top_z : 0.0, dense);
+  ASSERT_GT(spawned, 10u);
+  EXPECT_GE(lowest, m_min * (1 - 1e-6));
+  EXPECT_LE(highest, m0 * (s.cloths[0].porous.max_mass + 1e-6));
+  EXPECT_GE(closest, 0.8);
+  EXPECT_LT(top_z, kZ);
+  EXPECT_LE(dense, 1.05);
+}
+
+// s_max = 1 (a bucket): nothing ever exceeds saturation 1, so nothing is
+// emitted and no fluid gets below the cloth.
+TEST_F(EmissionTest, ABucketPassesNothing) {
+  Pipeline p(ctx(), pool(1.0f));
+  double lowest = 1e9;
+  for (int k = 0; k < 250; ++k) {
+    p.step();
+    const std::vector<Point> c = p.cloth(0).positions();
+    for (const Point& x : p.fluid()->positions()) {
+      const double zc = sheet_height(c, x[0], x[1]);
+      if (std::isnan(zc)) continue;  // off the sheet: it would have to pass its pinned edge
+      ASSERT_GT(x[2], zc) << "step " << k << ": fluid below the cloth at " << x[0] << ", " << x[1];
+      lowest = std::min(lowest, double(x[2]) - zc);
+    }
+  }
+  const std::vector<float> sat = p.absorption()->saturations();
+  std::printf("bucket: absorbed %.4g kg, saturation at most %.6f, %llu particles from the cloth, the lowest "
+              "fluid %.2f r above the cloth\n",
+              double(p.totals().absorbed_quanta) * p.cloth(0).quantum(), *std::max_element(sat.begin(), sat.end()),
+              (unsigned long long)p.totals().spawned, lowest / kR);
+  EXPECT_GT(p.totals().absorbed_quanta, 0u);
+  EXPECT_EQ(p.totals().spawned, 0u);
+  EXPECT_EQ(p.totals().released_quanta, 0u);
+  EXPECT_TRUE(p.ledger().report().exact);
+}
+
+// Pass-through: a pool on the sheet drips through once the cloth under it is
+// saturated, and the more s_max exceeds 1 the faster (the model's only rate
+// control; it has no head dependence, docs/porous.md).
+TEST_F(EmissionTest, TheDripRateRisesWithSMax) {
+  double last = -1;
+  for (float smax : {1.05f, 1.1f, 1.18f, 1.3f}) {
+    Pipeline p(ctx(), pool(smax));
+    const std::vector<float>& cap = p.diffusion(0)->capacity();
+    double onset_s = -1;
+    for (int k = 0; k < 300; ++k) {
+      p.step();
+      if (onset_s < 0 && p.totals().released_quanta > 0) {
+        const std::vector<float> m = p.cloth(0).liquid_mass();
+        onset_s = 0;
+        for (size_t n = 0; n < m.size(); ++n) onset_s = std::max(onset_s, double(m[n]) / cap[n]);
+      }
+    }
+    const double released = double(p.totals().released_quanta) * p.cloth(0).quantum();
+    std::printf("s_max %.2f: %.4g kg released (%llu particles) in 0.3 s; saturation %.4f where it began\n", smax,
+                released, (unsigned long long)p.totals().spawned, onset_s);
+    EXPECT_TRUE(p.ledger().report().exact);
+    // the nodes keep floor(cap / quantum) quanta: s = 1 to the float rounding of one quantum (~1e-8)
+    EXPECT_GE(onset_s, 1.0 - 1e-6) << "liquid left before any node was saturated";
+    EXPECT_GT(released, last) << "s_max " << smax;
+    last = released;
+  }
+}
+
+// A checkpoint in the middle of dripping resumes bitwise: the fluid, the
+// cloth's liquid and the hanging drops.
+TEST_F(EmissionTest, ACheckpointResumesBitwise) {
+  const SceneSpec s = oversaturated(1.2f);
+  Pipeline a(ctx(), s);
+  for (int k = 0; k < 40; ++k) a.step();
+  const std::vector<uint8_t> blob = a.save();
+  for (int k = 0; k < 30; ++k) a.step();
+  Pipeline b(ctx(), s);
+  b.load(blob.data(), blob.size());
+  for (int k = 0; k < 30; ++k) b.step();
+  ASSERT_GT(a.totals().spawned, 0u);
+  EXPECT_EQ(a.totals().spawned, b.totals().spawned);
+  EXPECT_EQ(a.emission()->drops(), b.emission()->drops());
+  EXPECT_EQ(a.cloth(0).liquid_quanta().to_vector(a.cloth(0).nodes()),
+            b.cloth(0).liquid_quanta().to_vector(b.cloth(0).nodes()));
+  const std::vector<Point> xa = a.fluid()->positions(), xb = b.fluid()->positions();
+  ASSERT_EQ(xa.size(), xb.size());
+  EXPECT_EQ(std::memcmp(xa.data(), xb.data(), xa.size() * sizeof(Point)), 0);
+  EXPECT_EQ(a.fluid()->ids(), b.fluid()->ids());
+}
+
+// Emission needs the fluid the cloth is coupled to.
+TEST_F(EmissionTest, AClothWithoutFluidIsRefusedByName) {
+  SceneSpec s = oversaturated(1.2f);
+  s.has_fluid = false;
+  s.blocks.clear();
+  try {
+    plan(s);
+    ADD_FAILURE() << "emission without fluid was planned";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_SCENE);
+    EXPECT_EQ(std::string(e.what()).rfind("cloths[0].porous.emission: ", 0), 0u) << e.what();
+  }
+}
