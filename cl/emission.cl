@@ -15,6 +15,13 @@
 
 #define EMISSION_NONE 0xFFFFFFFFu
 
+/* max(a - b, 0) for uints, in signed 64 bits and a mask: oclgrind lacks the saturating
+ * subtraction (llvm.usub.sat) clang makes of `a > b ? a - b : 0` */
+inline uint emission_sub0(uint a, uint b) {
+  long d = (long)a - (long)b;
+  return (uint)(d & ~(d >> 63));
+}
+
 /* cos of the angle between d and the unit-ish flow f (0 when either is zero) */
 inline float emission_cos(float4 d, float4 f) {
   float a = length(d.xyz), b = length(f.xyz);
@@ -41,9 +48,9 @@ __kernel void emission_offer(__global const uint* node_q, __global const uint* c
   }
   uint p = perm_p[k];
   uint4 c = corner[p], f = share[p];
-  ulong e0 = node_q[c.x] > cap_q[c.x] ? node_q[c.x] - cap_q[c.x] : 0u;
-  ulong e1 = node_q[c.y] > cap_q[c.y] ? node_q[c.y] - cap_q[c.y] : 0u;
-  ulong e2 = node_q[c.z] > cap_q[c.z] ? node_q[c.z] - cap_q[c.z] : 0u;
+  ulong e0 = emission_sub0(node_q[c.x], cap_q[c.x]);
+  ulong e1 = emission_sub0(node_q[c.y], cap_q[c.y]);
+  ulong e2 = emission_sub0(node_q[c.z], cap_q[c.z]);
   uint o0 = (uint)((e0 * f.x) >> 24), o1 = (uint)((e1 * f.y) >> 24), o2 = (uint)((e2 * f.z) >> 24);
   ulong sum = (ulong)o0 + o1 + o2;
   uint o = (uint)min(sum, (ulong)0x7FFFFFFFu);
@@ -258,14 +265,14 @@ __kernel void emission_place(__global const float4* xp, __global const uint* per
   uint off = offer[p].w, d = drop[p];
   merged_s[k] = merged;
   if (blocked_s[k]) { /* a wall in the cone: only merges leave; they draw on the drop first */
-    give_s[k] = merged > d ? merged - d : 0u;
-    uint rest = d > merged ? d - merged : 0u;
+    give_s[k] = emission_sub0(merged, d);
+    uint rest = emission_sub0(d, merged);
     rest_s[k] = rest;
     if (rest > 0u && rest < q_min) gather_s[k] = emission_gather(k, off + d, xp, perm_p, offer, drop, pp_off, pp_idx, h);
     return;
   }
   give_s[k] = off;
-  uint rest = off + d > merged ? off + d - merged : 0u;
+  uint rest = emission_sub0(off + d, merged);
   rest_s[k] = rest;
   /* a porous particle in the cone forwards the drop instead (emission_resolve), unless the two
    * point at each other; a drop too small to fall joins a larger one nearby */

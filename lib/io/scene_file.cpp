@@ -761,9 +761,14 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
       soak_emission_desc& d = x.emission_desc;
       soak_emission_desc_init(&d);
       x.emission = true;
-      get(e, ep, "cone_angle", [&](const json& v, const std::string& p) { d.cone_angle = positive(v, p); });
-      get(e, ep, "max_mass_fraction",
-          [&](const json& v, const std::string& p) { d.max_mass_fraction = positive(v, p); });
+      get(e, ep, "cone_angle", [&](const json& v, const std::string& p) {
+        d.cone_angle = positive(v, p);
+        if (!(d.cone_angle < 90.0f)) fail(p, "must be < 90 degrees, found " + v.dump());
+      });
+      get(e, ep, "max_mass_fraction", [&](const json& v, const std::string& p) {
+        d.max_mass_fraction = positive(v, p);
+        if (!(d.max_mass_fraction <= 1.0f)) fail(p, "must be <= 1, found " + v.dump());
+      });
       get(e, ep, "fresh_steps", [&](const json& v, const std::string& p) { d.fresh_steps = count(v, p); });
     });
     get(j, pp, "reservoirs", [&](const json& arr, const std::string& ap) {
