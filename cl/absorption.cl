@@ -64,24 +64,7 @@ __kernel void absorption_porous_state(__global const uint* node_q, __global cons
   float r2 = ((float)q_max[c.z] - (float)node_q[c.z] - 1024.0f) * inv_wsum[c.z];
   room_s[k] = fmax(fmin(r0, fmin(r1, r2)) - 256.0f, 0.0f);
   vol_s[k] = psi_s[k] / rho0;
-  float4 pv = (float4)(0.0f);
-  for (uint o = pf_off[k]; o < pf_off[k + 1u]; ++o) {
-    uint i = pf_idx[o];
-    float4 d = xk - x[i];
-    d.w = 0.0f;
-    pv += (m[i] / rho0) * soak_cubic_grad(d, length(d), h);
-  }
-  if (has_boundary)
-    for (uint o = pb_off[k]; o < pb_off[k + 1u]; ++o) {
-      uint b = pb_idx[o];
-      float4 d = xk - xb[b];
-      d.w = 0.0f;
-      pv += (psi_b[b] / rho0) * soak_cubic_grad(d, length(d), h);
-    }
-  float4 a = -k_p * pv + g;
-  a.w = 0.0f;
-  float eps = 1e-3f * length(g.xyz) + 1e-6f;
-  flow_s[k] = a / (length(a.xyz) + eps);
+  flow_s[k] = soak_pore_flow(xk, k, x, m, pf_off, pf_idx, xb, psi_b, pb_off, pb_idx, has_boundary, rho0, h, k_p, g);
 }
 
 /* fluid x, quanta, fresh; porous state; fp lists -> per fluid particle: a_i = sum_k omega (s* - s)+

@@ -66,4 +66,31 @@ inline float4 soak_cubic_grad(float4 d, float r, float h) {
   return g;
 }
 
+/* The pore-flow direction at porous particle k (seed paper eqs. 5-6, docs/porous.md):
+ * P' = -k_p sum V gradW over the fluid (V = m / rho0, pf list) and the rigid walls
+ * (V = psi / rho0, pb list), v = (P' + g) / (|P' + g| + eps), eps = 1e-3 |g| + 1e-6. */
+inline float4 soak_pore_flow(float4 xk, uint k, __global const float4* x, __global const float* m,
+                             __global const uint* pf_off, __global const uint* pf_idx, __global const float4* xb,
+                             __global const float* psi_b, __global const uint* pb_off, __global const uint* pb_idx,
+                             uint has_boundary, float rho0, float h, float k_p, float4 g) {
+  float4 pv = (float4)(0.0f);
+  for (uint o = pf_off[k]; o < pf_off[k + 1u]; ++o) {
+    uint i = pf_idx[o];
+    float4 d = xk - x[i];
+    d.w = 0.0f;
+    pv += (m[i] / rho0) * soak_cubic_grad(d, length(d), h);
+  }
+  if (has_boundary)
+    for (uint o = pb_off[k]; o < pb_off[k + 1u]; ++o) {
+      uint b = pb_idx[o];
+      float4 d = xk - xb[b];
+      d.w = 0.0f;
+      pv += (psi_b[b] / rho0) * soak_cubic_grad(d, length(d), h);
+    }
+  float4 a = -k_p * pv + g;
+  a.w = 0.0f;
+  float eps = 1e-3f * length(g.xyz) + 1e-6f;
+  return a / (length(a.xyz) + eps);
+}
+
 #endif

@@ -85,24 +85,7 @@ __kernel void emission_direction(__global const float4* xp, __global const uint*
   room_s[k] = 0.0f;
   if (!active_s[k]) return;
   float4 xk = xp[perm_p[k]];
-  float4 pv = (float4)(0.0f);
-  for (uint o = pf_off[k]; o < pf_off[k + 1u]; ++o) {
-    uint i = pf_idx[o];
-    float4 d = xk - x[i];
-    d.w = 0.0f;
-    pv += (m[i] / rho0) * soak_cubic_grad(d, length(d), h);
-  }
-  if (has_boundary)
-    for (uint o = pb_off[k]; o < pb_off[k + 1u]; ++o) {
-      uint b = pb_idx[o];
-      float4 d = xk - xb[b];
-      d.w = 0.0f;
-      pv += (psi_b[b] / rho0) * soak_cubic_grad(d, length(d), h);
-    }
-  float4 a = -k_p * pv + g;
-  a.w = 0.0f;
-  float eps = 1e-3f * length(g.xyz) + 1e-6f;
-  float4 fl = a / (length(a.xyz) + eps);
+  float4 fl = soak_pore_flow(xk, k, x, m, pf_off, pf_idx, xb, psi_b, pb_off, pb_idx, has_boundary, rho0, h, k_p, g);
   flow_s[k] = fl;
   uint blocked = 0u;
   if (has_boundary)
