@@ -195,7 +195,7 @@ int run_scene(const RunOptions& o) {
   soak_particles pd;
   soak_particles_init(&pd);
   std::vector<soak::io::Vec3> x, v;
-  std::vector<float> rho, m;
+  std::vector<float> rho, m, radius;
   std::vector<uint32_t> id;
   uint64_t not_converged = 0;
   std::string status_name = "SOAK_OK", error_msg;
@@ -235,18 +235,19 @@ int run_scene(const RunOptions& o) {
   auto write_frame = [&]() {
     soak_solver_stats st = stats();
     const size_t n = st.particles_active;
-    x.resize(n), v.resize(n), rho.resize(n), m.resize(n), id.resize(n);
+    x.resize(n), v.resize(n), rho.resize(n), m.resize(n), id.resize(n), radius.resize(n);
     pd.capacity = uint32_t(n);
     pd.positions = x.empty() ? nullptr : x[0].data();
     pd.velocities = v.empty() ? nullptr : v[0].data();
     pd.densities = rho.data();
     pd.masses = m.data();
     pd.ids = id.data();
+    pd.radii = radius.data();
     soak_status r = soak_solver_get_particles(sv.s, &pd);
     if (r < 0) throw std::runtime_error(soak_context_last_error(c.ctx));
     soak::io::ParticleFrame f;
     f.time = st.time;
-    f.position = &x, f.velocity = &v, f.density = &rho, f.mass = &m, f.id = &id;
+    f.position = &x, f.velocity = &v, f.density = &rho, f.mass = &m, f.id = &id, f.radius = &radius;
     for (uint32_t k = 0; k < n_cloth; ++k) {
       read_cloth(k, false);
       f.meshes.push_back(

@@ -269,6 +269,26 @@ TEST_F(SolverTest, ParticlesComeInIdOrderAndTruncationIsAWarning) {
   EXPECT_EQ(few[2], 2u);
 }
 
+// Radii for a renderer: r (m / m0)^(1/3), so r for the tank's full particles;
+// a caller of the layout before radii (a smaller struct_size) still works.
+TEST_F(SolverTest, EachParticleHasTheRadiusOfItsMass) {
+  soak_solver* v = solver(tank());
+  ASSERT_EQ(soak_solver_step(v, nullptr), SOAK_OK) << err();
+  const size_t n = state(v).id.size();
+  std::vector<float> r(n, -1.0f), m(n);
+  soak_particles p;
+  soak_particles_init(&p);
+  p.capacity = uint32_t(n), p.radii = r.data(), p.masses = m.data();
+  ASSERT_EQ(soak_solver_get_particles(v, &p), SOAK_OK) << err();
+  const double r0 = 0.005, m0 = 1000.0 * std::pow(2 * r0, 3);
+  for (size_t i = 0; i < n; ++i) ASSERT_NEAR(r[i], r0 * std::cbrt(m[i] / m0), 1e-6 * r0) << "particle " << i;
+  soak_particles old;
+  soak_particles_init(&old);
+  old.struct_size = uint32_t(offsetof(soak_particles, radii));
+  old.capacity = uint32_t(n), old.masses = m.data();
+  EXPECT_EQ(soak_solver_get_particles(v, &old), SOAK_OK) << err();
+}
+
 TEST_F(SolverTest, SameSceneTwiceIsBitwiseIdentical) {
   soak_solver* a = solver(tank());
   soak_solver* b = solver(tank());

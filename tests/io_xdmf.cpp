@@ -83,11 +83,13 @@ TEST(IoXdmf, FramesReadBackExactlyAndTheIndexNamesThem) {
     f.density = &rho;
     f.mass = &m;
     f.id = &id;
+    f.radius = &rho;  // any floats: written as given
     f.attributes = {{"mass_total", 0.006}, {"mass_left_domain", 0.0}};
     fs::path file = w.write_frame(f);
     EXPECT_EQ(read<float>(file, "position", H5T_NATIVE_FLOAT, 9)[0], 0.1f * float(k));
     EXPECT_EQ(read<uint32_t>(file, "id", H5T_NATIVE_UINT32, 3), id);
     EXPECT_EQ(read<float>(file, "density", H5T_NATIVE_FLOAT, 3), rho);
+    EXPECT_EQ(read<float>(file, "radius", H5T_NATIVE_FLOAT, 3), rho);
     EXPECT_DOUBLE_EQ(attribute(file, "time"), 0.01 * (k + 1));
     EXPECT_DOUBLE_EQ(attribute(file, "mass_total"), 0.006);
   }
@@ -95,6 +97,7 @@ TEST(IoXdmf, FramesReadBackExactlyAndTheIndexNamesThem) {
   EXPECT_EQ(count(xdmf, "<Time Value="), 3u);
   EXPECT_EQ(count(xdmf, "TopologyType=\"Polyvertex\""), 6u);  // 3 frames, each with the boundary
   EXPECT_NE(xdmf.find("frames/frame_000003.h5:/velocity"), std::string::npos);
+  EXPECT_NE(xdmf.find("frames/frame_000003.h5:/radius"), std::string::npos);
   EXPECT_NE(xdmf.find("boundary.h5:/position"), std::string::npos);
   EXPECT_EQ(count(xdmf, "CollectionType=\"Temporal\""), 1u);  // one top-level grid: the Xdmf3 readers read only that
   EXPECT_EQ(count(xdmf, "CollectionType=\"Spatial\""), 3u);

@@ -236,4 +236,52 @@ TEST_F(LedgerPipelineTest, WaterPouredOntoAPorousClothInAClosedBoxKeepsTheBooks)
   EXPECT_GT(a.totals().absorbed_quanta, 0u);
 }
 
+// Issue 12's test: pour -> absorb -> saturate -> emit -> drip in a closed box
+// over 10^4 steps (absorption on the inflow side, emission on, diffusion and
+// drift): the books close every step with the hanging drops counted in the
+// cloth, and liquid leaves the cloth as new particles.
+TEST_F(LedgerPipelineTest, PouredWaterSoaksThroughAndDripsWithTheBooksExact) {
+  SceneSpec s;
+  s.has_fluid = true;
+  s.dt = 2e-3f, s.cfl = 0.4f;
+  s.fluid.radius = 0.004f;
+  BoundarySpec box;
+  box.container = true;
+  box.min = {-0.06f, -0.06f, 0.1f}, box.max = {0.06f, 0.06f, 0.32f};
+  box.label = "boundaries[0]";
+  s.boundaries.push_back(box);
+  EmitterSpec e;
+  e.position = {0.01f, 0, 0.3f};
+  e.direction = {0, 0, -1};
+  e.radius = 0.02f, e.speed = 0.5f, e.start = 0, e.end = 0.2f;
+  e.label = "fluid.emitters[0]";
+  s.emitters.push_back(e);
+  ClothSpec c = porous_sheet(0.1f, 0.0005f);  // 0.3 kg/m^2: 3 g at s = 1, saturated under the stream at once
+  c.porous.k_d = 1e-4f, c.porous.drift_speed = 1e-3f;
+  c.porous.absorb_side = 1;  // the pool's side drives it past 1 (docs/porous.md)
+  c.porous.emission = true;
+  s.cloths.push_back(c);
+  Pipeline p(ctx(), s);
+  ASSERT_TRUE(p.plan().has(StageId::Emission));
+  uint64_t most_drops = 0;
+  for (int k = 1; k <= 10000; ++k) {
+    p.step();
+    const Ledger::Report r = p.ledger().report();
+    ASSERT_TRUE(r.exact) << "step " << k;
+    ASSERT_EQ(r.fluid_quanta + r.in_cloth_quanta, r.initial_quanta + r.nozzle_quanta) << "step " << k;
+    ASSERT_EQ(r.left_quanta, 0u) << "a closed box";
+    if (k % 500 == 0) most_drops = std::max(most_drops, p.emission()->drop_quanta());
+  }
+  const Ledger::Report r = p.ledger().report();
+  const double q = r.quantum;
+  std::printf("10^4 steps (%.1f s): %llu particles poured, %llu absorbed whole, %llu made by the cloth, %.3g kg "
+              "released, %.3g kg in the cloth (%.3g kg in drops at most)\n",
+              p.time(), (unsigned long long)p.totals().emitted, (unsigned long long)p.totals().absorbed,
+              (unsigned long long)p.totals().spawned, double(p.totals().released_quanta) * q, r.in_cloth,
+              double(most_drops) * q);
+  EXPECT_GT(p.totals().emitted, 50u);
+  EXPECT_GT(p.totals().spawned, 10u) << "the cloth drips";
+  EXPECT_GT(p.totals().released_quanta, 0u);
+}
+
 }  // namespace

@@ -543,6 +543,11 @@ typedef struct soak_particles {
   float* densities;
   float* masses;
   uint32_t* ids;
+  /* appended (a smaller struct_size leaves it out): each particle's radius,
+   * r (m_i / m0)^(1/3) with m0 = rest_density (2r)^3 the rest mass: what a
+   * renderer sizes a particle by (absorption shrinks particles, emission
+   * makes them between min_mass_fraction and max_mass_fraction of m0) */
+  float* radii;
 } soak_particles;
 
 static inline void soak_particles_init(soak_particles* p) {

@@ -188,6 +188,11 @@ soak_status soak_solver_get_particles(const soak_solver* solver, soak_particles*
     if (d.densities) std::copy_n(f.densities().begin(), k, d.densities);
     if (d.masses) std::copy_n(f.masses().begin(), k, d.masses);
     if (d.ids) std::copy_n(f.ids().begin(), k, d.ids);
+    if (d.radii) {  // r (q / 2^24)^(1/3): m0 is 2^24 quanta (Dfsph::quantum), as the kernels size particles
+      const std::vector<cl_uint> q = f.quanta_by_id();
+      const double r = double(f.support()) / 4.0;
+      for (size_t i = 0; i < k; ++i) d.radii[i] = float(r * std::cbrt(double(q[i]) / 16777216.0));
+    }
     if (d.capacity < n)
       return solver->ctx->record("soak_solver_get_particles", SOAK_TRUNCATED,
                                  "capacity " + std::to_string(d.capacity) + " < " + std::to_string(n) + " particles");

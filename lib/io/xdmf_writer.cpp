@@ -167,6 +167,7 @@ std::string XdmfWriter::write_frame(const ParticleFrame& fr) {
   check(fr.density, "density");
   check(fr.mass, "mass");
   check(fr.id, "id");
+  check(fr.radius, "radius");
   if (fr.meshes.size() != meshes_.size())
     fail(SOAK_ERROR_INVALID_ARGUMENT, "output frame: " + std::to_string(fr.meshes.size()) + " meshes, " +
                                           std::to_string(meshes_.size()) + " registered");
@@ -190,6 +191,7 @@ std::string XdmfWriter::write_frame(const ParticleFrame& fr) {
   optional(fr.density, "density", H5T_NATIVE_FLOAT, 1);
   optional(fr.mass, "mass", H5T_NATIVE_FLOAT, 1);
   optional(fr.id, "id", H5T_NATIVE_UINT32, 1);
+  optional(fr.radius, "radius", H5T_NATIVE_FLOAT, 1);
   for (const MeshFrame& m : fr.meshes) {
     f.dataset((m.name + "_position").c_str(), H5T_NATIVE_FLOAT, m.position->data(), m.position->size(), 3);
     f.dataset((m.name + "_velocity").c_str(), H5T_NATIVE_FLOAT, m.velocity->data(), m.velocity->size(), 3);
@@ -201,7 +203,7 @@ std::string XdmfWriter::write_frame(const ParticleFrame& fr) {
   for (const auto& [k, v] : fr.attributes) f.attribute(k, v);
   publish(path, f.image());  // the frame is complete on disk before the index names it
   frames_.push_back({fr.time, rel, n, fr.velocity != nullptr, fr.density != nullptr, fr.mass != nullptr,
-                     fr.id != nullptr});
+                     fr.id != nullptr, fr.radius != nullptr});
   write_index();
   return path.string();
 }
@@ -218,7 +220,7 @@ void XdmfWriter::resume(const std::vector<std::pair<double, size_t>>& frames) {
     const std::string rel = frame_file(kept.size() + 1);
     if (!fs::exists(fs::path(dir_) / rel))
       fail(SOAK_ERROR_IO, "resume: frame file " + (fs::path(dir_) / rel).string() + " is missing");
-    kept.push_back({t, rel, n, true, true, true, true});
+    kept.push_back({t, rel, n, true, true, true, true, true});
   }
   frames_ = std::move(kept);
   write_index();
@@ -265,6 +267,7 @@ void XdmfWriter::write_index() const {
       if (e.density) attr(e.file, "density", "density", e.count, 1, "Float");
       if (e.mass) attr(e.file, "mass", "mass", e.count, 1, "Float");
       if (e.id) attr(e.file, "id", "id", e.count, 1, "UInt");
+      if (e.radius) attr(e.file, "radius", "radius", e.count, 1, "Float");
       x << "</Grid>\n";
     }
     for (const MeshSeries& m : meshes_) {

@@ -33,6 +33,7 @@ struct ParticleFrame {
   const std::vector<float>* density = nullptr;
   const std::vector<float>* mass = nullptr;
   const std::vector<uint32_t>* id = nullptr;
+  const std::vector<float>* radius = nullptr;   // m: each particle's, from its mass (soak_particles.radii)
   std::vector<std::pair<std::string, double>> attributes;  // e.g. mass budget, stored on the frame
   std::vector<MeshFrame> meshes;  // every registered mesh series, every frame
 };
@@ -73,7 +74,7 @@ class XdmfWriter {
     double time;
     std::string file;
     size_t count;
-    bool velocity, density, mass, id;
+    bool velocity, density, mass, id, radius;
   };
   void write_index() const;
 
