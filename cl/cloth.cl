@@ -219,6 +219,21 @@ inline float4 cloth_contact_filter(float4 vi, float4 nrm, float mu) {
   return keep * vt;
 }
 
+/* A node's wet contact (docs/porous.md "Wet contact"): its saturation s = m_liquid / capacity
+ * (0 without a capacity: dry) gives .x = mu(s) = mu + (mu_wet - mu) L(s), L Chen et al. 2012's
+ * logistic of slope 10 about s_half rescaled to 0 at s = 0 and 1 at s = 1 (so mu(0) = mu, the
+ * dry one, and mu(1) = mu_wet), and .y = the capillary pull toward a shape within reach,
+ * p_adh min(s, 1) A / m (m/s^2; A the node's rest area, m its mass with the liquid). */
+inline float2 cloth_wet(uint i, uint wet, __global const float* m_liq, __global const float* m_solid,
+                        __global const float* cap, __global const float* area, float mu, float mu_wet,
+                        float s_half, float p_adh) {
+  if (!wet || !(cap[i] > 0.0f)) return (float2)(mu, 0.0f);
+  float s = clamp(m_liq[i] / cap[i], 0.0f, 1.0f);
+  float l0 = 1.0f / (1.0f + exp(10.0f * s_half)), l1 = 1.0f / (1.0f + exp(-10.0f * (1.0f - s_half)));
+  float l = (1.0f / (1.0f + exp(-10.0f * (s - s_half))) - l0) / (l1 - l0);
+  return (float2)(mu + (mu_wet - mu) * l, p_adh * s * area[i] / (m_solid[i] + m_liq[i]));
+}
+
 /* x, v, pinned, shapes -> nodes closer than `thickness` to a static shape (two float4
  * each: (a.xyz, kind), (b.xyz, 0); kind 1 box [a, b], 2 sphere centre a radius b.x,
  * 3 half-space through a with outward normal b, 4 the inside of box [a, b], a container)
@@ -226,10 +241,17 @@ inline float4 cloth_contact_filter(float4 vi, float4 nrm, float mu) {
  * velocity loses its inward normal part dv_n and, Coulomb, up to mu |dv_n| of its
  * tangential part (Bridson et al. 2002, the velocity filter of section 7.2). */
 __kernel void cloth_collide(__global float4* x, __global float4* v, __global const uint* pinned, uint n,
-                            __global const float4* shapes, uint n_shapes, float thickness, float mu) {
+                            __global const float4* shapes, uint n_shapes, float thickness, float mu0, uint wet,
+                            __global const float* m_liq, __global const float* m_solid, __global const float* cap,
+                            __global const float* area, float mu_wet, float s_half, float p_adh, float reach,
+                            float h) {
   uint i = get_global_id(0);
   if (i >= n || pinned[i]) return;
   float4 xi = x[i], vi = v[i];
+  /* wet: friction mu(s), and within `reach` beyond the thickness a pull of a h toward the shape */
+  float2 w = cloth_wet(i, wet, m_liq, m_solid, cap, area, mu0, mu_wet, s_half, p_adh);
+  float mu = w.x, pull = w.y > 0.0f ? w.y * h : 0.0f;
+  float r = pull > 0.0f ? reach : 0.0f;
   for (uint s = 0u; s < n_shapes; ++s) {
     float4 a = shapes[2u * s], b = shapes[2u * s + 1u];
     float4 nrm = (float4)(0.0f);
@@ -243,14 +265,14 @@ __kernel void cloth_collide(__global float4* x, __global float4* v, __global con
       nrm = (float4)(b.xyz, 0.0f);
       depth = thickness - dot((float4)(xi.xyz - a.xyz, 0.0f), nrm);
     } else if (a.w == 1.0f) {
-      /* inside the box grown by thickness: out through the nearest face */
-      float4 lo = (float4)(a.xyz - thickness, 0.0f), hi = (float4)(b.xyz + thickness, 0.0f);
+      /* inside the box grown by thickness (and the pull's reach): out through the nearest face */
+      float4 lo = (float4)(a.xyz - thickness - r, 0.0f), hi = (float4)(b.xyz + thickness + r, 0.0f);
       if (xi.x > lo.x && xi.y > lo.y && xi.z > lo.z && xi.x < hi.x && xi.y < hi.y && xi.z < hi.z) {
         float dd[6] = {xi.x - lo.x, hi.x - xi.x, xi.y - lo.y, hi.y - xi.y, xi.z - lo.z, hi.z - xi.z};
         uint best = 0u;
         for (uint k = 1u; k < 6u; ++k)
           if (dd[k] < dd[best]) best = k;
-        depth = dd[best];
+        depth = dd[best] - r;
         float sign = (best & 1u) ? 1.0f : -1.0f;
         nrm = (float4)(best / 2u == 0u ? sign : 0.0f, best / 2u == 1u ? sign : 0.0f, best / 2u == 2u ? sign : 0.0f, 0.0f);
       }
@@ -265,6 +287,7 @@ __kernel void cloth_collide(__global float4* x, __global float4* v, __global con
       float sign = (best & 1u) ? -1.0f : 1.0f;
       nrm = (float4)(best / 2u == 0u ? sign : 0.0f, best / 2u == 1u ? sign : 0.0f, best / 2u == 2u ? sign : 0.0f, 0.0f);
     }
+    if (depth > -r && depth <= 0.0f) vi -= pull * nrm; /* wet, near: the capillary pull */
     if (depth <= 0.0f) continue;
     xi += depth * nrm;
     vi = cloth_contact_filter(vi, nrm, mu);
@@ -337,10 +360,13 @@ inline float4 cloth_closest_on_triangle(float4 p, float4 a, float4 b, float4 c) 
 __kernel void cloth_collide_mesh(__global float4* x, __global float4* v, __global const uint* pinned, uint n,
                                  __global const float4* tri, __global const uint* cell_off,
                                  __global const uint* cell_tri, float4 origin, float cell, uint4 dims,
-                                 float thickness, float mu) {
+                                 float thickness, float mu0, uint wet, __global const float* m_liq,
+                                 __global const float* m_solid, __global const float* cap,
+                                 __global const float* area, float mu_wet, float s_half) {
   uint i = get_global_id(0);
   if (i >= n || pinned[i]) return;
   float4 xi = x[i], vi = v[i];
+  float mu = cloth_wet(i, wet, m_liq, m_solid, cap, area, mu0, mu_wet, s_half, 0.0f).x; /* wet friction */
   float4 g = (xi - origin) / cell;
   /* written so that a NaN coordinate fails it too */
   if (!(g.x >= 0.0f && g.y >= 0.0f && g.z >= 0.0f && g.x < (float)dims.x && g.y < (float)dims.y && g.z < (float)dims.z))

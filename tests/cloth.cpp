@@ -762,3 +762,81 @@ TEST_F(ClothTest, XpbdZeroStiffnessIsNoConstraintAtTinySubsteps) {
               1e3 * free_fall);
   EXPECT_NEAR(drop, free_fall, 0.01 * free_fall);  // measured 0.25 %
 }
+
+namespace {
+
+// A 0.2 m sheet (11 x 11 nodes, 0.2 kg/m^2, XPBD) resting on a static shape,
+// porous (capacity 0.3 kg/m^2, s = 1 or dry) with wet contact; the centre
+// node's path after `t` s (docs/porous.md "Wet contact").
+struct WetRun {
+  double moved;  // m, the centre node's displacement
+};
+WetRun wet_run(soak::Context& ctx, const float o[3], const float u[3], const float v[3], std::vector<cl_float4> shapes,
+               float mu_dry, float mu_wet, float adhesion, float saturation, double t) {
+  ClothMesh mesh = make_grid_mesh(o, u, v, 11, 11);
+  ClothParams p;
+  p.integrator = ClothIntegrator::Xpbd;
+  p.k_stretch = 500, p.k_shear = 50, p.k_bend = 1;
+  p.substeps = 10;
+  p.thickness = 0.005f;
+  p.friction = mu_dry, p.friction_wet = mu_wet, p.adhesion = adhesion;
+  p.shapes = std::move(shapes);
+  Cloth c(ctx, mesh, p, {});
+  std::vector<float> cap(c.nodes(), 0.0f);
+  for (const auto& tri : mesh.triangles) {
+    const Point &a = mesh.vertices[tri[0]], &b = mesh.vertices[tri[1]], &d = mesh.vertices[tri[2]];
+    const double e1[3] = {double(b[0]) - a[0], double(b[1]) - a[1], double(b[2]) - a[2]};
+    const double e2[3] = {double(d[0]) - a[0], double(d[1]) - a[1], double(d[2]) - a[2]};
+    const double cx = e1[1] * e2[2] - e1[2] * e2[1], cy = e1[2] * e2[0] - e1[0] * e2[2], cz = e1[0] * e2[1] - e1[1] * e2[0];
+    for (uint32_t k : tri) cap[k] += float(0.3 * 0.5 * std::sqrt(cx * cx + cy * cy + cz * cz) / 3.0);
+  }
+  c.set_capacity(cap);
+  std::vector<float> liquid(cap);
+  for (float& l : liquid) l *= saturation;
+  c.set_liquid_mass(liquid);
+  const Point start = c.positions()[60];
+  for (int s = 0; s < int(std::lround(t / 1e-3)); ++s) c.step(1e-3f);
+  const Point end = c.positions()[60];
+  return {std::sqrt(std::pow(double(end[0]) - start[0], 2) + std::pow(double(end[1]) - start[1], 2) +
+                    std::pow(double(end[2]) - start[2], 2))};
+}
+
+}  // namespace
+
+// Wet friction: on a 20-degree slope (tan = 0.364) a sheet with mu = 0.2
+// slides (Coulomb: a = g (sin - mu cos) = 1.51 m/s^2, 0.19 m in 0.5 s); wet
+// (s = 1, friction_wet 0.6) it holds; wet with friction_wet unset (the dry
+// one) it slides as dry.
+TEST_F(ClothTest, AWetSheetHoldsOnASlopeWhereTheDryOneSlides) {
+  const double al = 20.0 * 3.14159265358979323846 / 180.0, ca = std::cos(al), sa = std::sin(al);
+  // the plane through the origin with outward normal (-sin, 0, cos); the sheet on it at the thickness
+  const float n[3] = {float(-sa), 0.0f, float(ca)};
+  const float o[3] = {float(-0.1 * ca + 0.005 * n[0]), -0.1f, float(-0.1 * sa + 0.005 * n[2])};
+  const float u[3] = {float(0.2 * ca), 0, float(0.2 * sa)}, v[3] = {0, 0.2f, 0};
+  const std::vector<cl_float4> plane = {cl_float4{{0, 0, 0, 3.0f}}, cl_float4{{n[0], 0, n[2], 0}}};
+  const WetRun dry = wet_run(ctx(), o, u, v, plane, 0.2f, 0.6f, 0.0f, 0.0f, 0.5);
+  const WetRun wet = wet_run(ctx(), o, u, v, plane, 0.2f, 0.6f, 0.0f, 1.0f, 0.5);
+  const WetRun unset = wet_run(ctx(), o, u, v, plane, 0.2f, -1.0f, 0.0f, 1.0f, 0.5);
+  const double coulomb = 0.5 * 9.81 * (sa - 0.2 * ca) * 0.25;
+  std::printf("on the slope for 0.5 s: dry %.4f m (Coulomb %.4f), wet %.5f m, wet without friction_wet %.4f m\n",
+              dry.moved, coulomb, wet.moved, unset.moved);
+  EXPECT_NEAR(dry.moved, coulomb, 0.15 * coulomb);  // measured +4.9 %
+  EXPECT_LT(wet.moved, 0.01 * coulomb);
+  EXPECT_NEAR(unset.moved, dry.moved, 0.05 * dry.moved);
+}
+
+// Capillary adhesion: a sheet under a ceiling (the half-space above z = 0.5)
+// is held where adhesion x s exceeds its weight per area, (0.2 + 0.3 s)
+// kg/m^2 x g = 4.9 Pa at s = 1: at 6 Pa it stays, at 4 Pa and dry it falls.
+TEST_F(ClothTest, AWetSheetClingsToACeilingWhenAdhesionBeatsItsWeight) {
+  const float o[3] = {-0.1f, -0.1f, 0.495f}, u[3] = {0.2f, 0, 0}, v[3] = {0, 0.2f, 0};
+  const std::vector<cl_float4> ceiling = {cl_float4{{0, 0, 0.5f, 3.0f}}, cl_float4{{0, 0, -1, 0}}};
+  const WetRun holds = wet_run(ctx(), o, u, v, ceiling, 0.3f, -1.0f, 6.0f, 1.0f, 0.3);
+  const WetRun weak = wet_run(ctx(), o, u, v, ceiling, 0.3f, -1.0f, 4.0f, 1.0f, 0.3);
+  const WetRun dry = wet_run(ctx(), o, u, v, ceiling, 0.3f, -1.0f, 6.0f, 0.0f, 0.3);
+  std::printf("under the ceiling for 0.3 s: 6 Pa wet %.5f m, 4 Pa wet %.4f m, 6 Pa dry %.4f m (free fall 0.441)\n",
+              holds.moved, weak.moved, dry.moved);
+  EXPECT_LT(holds.moved, 1e-3);
+  EXPECT_GT(weak.moved, 0.05);
+  EXPECT_GT(dry.moved, 0.3);
+}

@@ -724,7 +724,11 @@ TEST_F(SceneFileTest, BadClothValuesNameTheirKey) {
            {"cloths[0].porous={\"wick\": 1}", "cloths[0].porous.wick",
             "unknown key (cloths[0].porous takes thickness, pore_fraction, diffusivity, drift_speed, initial_saturation, "
             "absorption_rate, s_max, pressure_coefficient, min_mass_fraction, absorb_side, capacity, reservoirs, "
-            "emission)"},
+            "emission, wet_contact)"},
+           {"cloths[0].porous={\"wet_contact\": {\"saturation_half\": 1}}", "cloths[0].porous.wet_contact.saturation_half",
+            "must be < 1, found 1"},
+           {"cloths[0].porous={\"wet_contact\": {\"adhesion_pressure\": -1}}",
+            "cloths[0].porous.wet_contact.adhesion_pressure", "must be >= 0, found -1"},
            {"cloths[0].porous={\"emission\": {\"cone\": 1}}", "cloths[0].porous.emission.cone",
             "unknown key (cloths[0].porous.emission takes cone_angle, max_mass_fraction, fresh_steps)"},
            {"cloths[0].porous={\"emission\": {\"cone_angle\": 95}}", "cloths[0].porous.emission.cone_angle",

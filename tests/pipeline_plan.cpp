@@ -154,6 +154,15 @@ TEST(PipelinePlanTest, ScenesThePipelineCannotBuildAreRefused) {
     EXPECT_EQ(e.status(), SOAK_ERROR_SCENE);
     EXPECT_NE(std::string(e.what()).find("nothing to simulate"), std::string::npos) << e.what();
   }
+  SceneSpec dry_wet = dry_cloth();  // wet contact on a cloth with no liquid to be wet with
+  dry_wet.cloths[0].porous.wet_contact = true;
+  try {
+    plan(dry_wet);
+    ADD_FAILURE() << "wet contact on a dry cloth was planned";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_SCENE);
+    EXPECT_EQ(std::string(e.what()).rfind(dry_wet.cloths[0].label + ".porous.wet_contact: ", 0), 0u) << e.what();
+  }
   SceneSpec two = tank();
   two.cloths = {sheet(0.07f), sheet(0.08f)};
   two.cloths[1].label = "cloths[1]";

@@ -763,6 +763,33 @@ static inline void soak_emission_desc_init(soak_emission_desc* d) {
 
 SOAK_API soak_status soak_scene_set_cloth_emission(soak_scene* scene, uint32_t cloth, const soak_emission_desc* desc);
 
+/* Wet contact (docs/porous.md "Wet contact"): a porous cloth's contact with
+ * the scene's static shapes depends on its nodes' saturation s (0..1).  Its
+ * Coulomb friction goes from soak_cloth_desc.friction (dry) to friction_wet
+ * at s = 1 along Chen et al. 2012's logistic about saturation_half; a wet
+ * node within adhesion_reach beyond the thickness of a box, sphere, plane
+ * (half-space) or container is pulled toward it by adhesion_pressure x s x
+ * its rest area (capillary adhesion; not mesh shapes, not cloth on cloth).
+ * Off unless this is called; the cloth needs a soak_porous_desc
+ * (SOAK_ERROR_SCENE at solver creation otherwise). */
+typedef struct soak_wet_contact_desc {
+  uint32_t struct_size;
+  float friction_wet;       /* Coulomb coefficient at s = 1, >= 0; < 0 (-1): the dry one */
+  float saturation_half;    /* (0, 1) (0.5): where friction is halfway */
+  float adhesion_pressure;  /* Pa at s = 1, >= 0 (0: none); a film's capillary pressure 2 gamma / gap is ~100-300 Pa */
+  float adhesion_reach;     /* m beyond the thickness, >= 0 (0: the thickness) */
+} soak_wet_contact_desc;
+
+static inline void soak_wet_contact_desc_init(soak_wet_contact_desc* d) {
+  memset(d, 0, sizeof(*d));
+  d->struct_size = (uint32_t)sizeof(*d);
+  d->friction_wet = -1.0f;
+  d->saturation_half = 0.5f;
+}
+
+SOAK_API soak_status soak_scene_set_cloth_wet_contact(soak_scene* scene, uint32_t cloth,
+                                                      const soak_wet_contact_desc* desc);
+
 /* Cloth `index` (in the order added): its triangles (written once) and its
  * nodes now.  Any pointer may be NULL; SOAK_TRUNCATED when capacity is short. */
 typedef struct soak_cloth_state {

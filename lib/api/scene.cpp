@@ -367,6 +367,27 @@ soak_status soak_scene_set_cloth_emission(soak_scene* scene, uint32_t cloth, con
   });
 }
 
+soak_status soak_scene_set_cloth_wet_contact(soak_scene* scene, uint32_t cloth, const soak_wet_contact_desc* desc) {
+  return guard(scene ? scene->ctx : nullptr, "soak_scene_set_cloth_wet_contact", [&] {
+    soak_wet_contact_desc d = copy_in(desc, soak_wet_contact_desc_init, "desc");
+    if (cloth >= scene->spec.cloths.size())
+      bad("cloth " + std::to_string(cloth), "no such cloth (the scene has " +
+                                                std::to_string(scene->spec.cloths.size()) + "; add it first)");
+    ClothSpec& c = scene->spec.cloths[cloth];
+    const std::string w = c.label + ".porous.wet_contact";
+    if (!std::isfinite(d.friction_wet)) bad(w, "friction_wet must be finite");
+    if (!(d.saturation_half > 0.0f && d.saturation_half < 1.0f))
+      bad(w, "saturation_half must be in (0, 1) (got " + std::to_string(d.saturation_half) + ")");
+    if (!(d.adhesion_pressure >= 0.0f) || !std::isfinite(d.adhesion_pressure))
+      bad(w, "adhesion_pressure must be finite and >= 0");
+    if (!(d.adhesion_reach >= 0.0f) || !std::isfinite(d.adhesion_reach)) bad(w, "adhesion_reach must be finite and >= 0");
+    c.porous.wet_contact = true;
+    c.porous.friction_wet = d.friction_wet, c.porous.wet_half = d.saturation_half;
+    c.porous.adhesion = d.adhesion_pressure, c.porous.adhesion_reach = d.adhesion_reach;
+    return soak_status(SOAK_OK);
+  });
+}
+
 soak_status soak_scene_add_cloth_reservoir(soak_scene* scene, uint32_t cloth, const soak_reservoir_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_add_cloth_reservoir", [&] {
     soak_reservoir_desc d = copy_in(desc, soak_reservoir_desc_init, "desc");

@@ -320,6 +320,8 @@ class Parser {
     std::vector<Labeled<soak_reservoir_desc>> reservoirs;  // porous.reservoirs
     bool emission = false;  // porous.emission given (soak_scene_set_cloth_emission)
     soak_emission_desc emission_desc;
+    bool wet = false;  // porous.wet_contact given (soak_scene_set_cloth_wet_contact)
+    soak_wet_contact_desc wet_desc;
   };
   soak_scene_desc scene_{};
   bool has_fluid_ = false;
@@ -567,7 +569,7 @@ size_t Parser::choice(const json& j, const std::string& path, std::initializer_l
 void Parser::parse_cloth(const json& c, const std::string& cp) {
   object(c, cp, {"integrator", "coupling", "grid", "mesh", "areal_density", "stiffness", "damping", "substeps", "xpbd_iterations",
                  "thickness", "friction", "self_collision", "pins", "porous"});
-  Cloth x{cp, {}, {}, {}, {}, false, {}, {}, {}, false, {}};
+  Cloth x{cp, {}, {}, {}, {}, false, {}, {}, {}, false, {}, false, {}};
   soak_cloth_desc& d = x.desc;
   soak_cloth_desc_init(&d);
   get(c, cp, "integrator", [&](const json& j, const std::string& p) {
@@ -723,7 +725,7 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
   get(c, cp, "porous", [&](const json& j, const std::string& pp) {
     object(j, pp, {"thickness", "pore_fraction", "diffusivity", "drift_speed", "initial_saturation",
                    "absorption_rate", "s_max", "pressure_coefficient", "min_mass_fraction", "absorb_side",
-                   "capacity", "reservoirs", "emission"});
+                   "capacity", "reservoirs", "emission", "wet_contact"});
     soak_porous_desc& q = x.porous_desc;
     soak_porous_desc_init(&q);
     x.porous = true;
@@ -770,6 +772,20 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
         if (!(d.max_mass_fraction <= 1.0f)) fail(p, "must be <= 1, found " + v.dump());
       });
       get(e, ep, "fresh_steps", [&](const json& v, const std::string& p) { d.fresh_steps = count(v, p); });
+    });
+    get(j, pp, "wet_contact", [&](const json& e, const std::string& ep) {
+      object(e, ep, {"friction", "saturation_half", "adhesion_pressure", "adhesion_reach"});
+      soak_wet_contact_desc& d = x.wet_desc;
+      soak_wet_contact_desc_init(&d);
+      x.wet = true;
+      get(e, ep, "friction", [&](const json& v, const std::string& p) { d.friction_wet = nonnegative(v, p); });
+      get(e, ep, "saturation_half", [&](const json& v, const std::string& p) {
+        d.saturation_half = positive(v, p);
+        if (!(d.saturation_half < 1.0f)) fail(p, "must be < 1, found " + v.dump());
+      });
+      get(e, ep, "adhesion_pressure",
+          [&](const json& v, const std::string& p) { d.adhesion_pressure = nonnegative(v, p); });
+      get(e, ep, "adhesion_reach", [&](const json& v, const std::string& p) { d.adhesion_reach = nonnegative(v, p); });
     });
     get(j, pp, "reservoirs", [&](const json& arr, const std::string& ap) {
       for (size_t i = 0; i < array(arr, ap).size(); ++i) {
@@ -934,6 +950,14 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
             {{"cone_angle", sub(ep, "cone_angle")},
              {"max_mass_fraction", sub(ep, "max_mass_fraction")},
              {"fresh_steps", sub(ep, "fresh_steps")}});
+    }
+    if (c.wet) {
+      const std::string wp = c.label + ".porous.wet_contact";
+      check(soak_scene_set_cloth_wet_contact(out.scene, uint32_t(&c - cloths_.data()), &c.wet_desc), wp,
+            {{"friction_wet", sub(wp, "friction")},
+             {"saturation_half", sub(wp, "saturation_half")},
+             {"adhesion_pressure", sub(wp, "adhesion_pressure")},
+             {"adhesion_reach", sub(wp, "adhesion_reach")}});
     }
     for (const auto& r : c.reservoirs)
       check(soak_scene_add_cloth_reservoir(out.scene, uint32_t(&c - cloths_.data()), &r.desc), r.label,

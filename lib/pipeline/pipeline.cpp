@@ -94,6 +94,7 @@ void Pipeline::build_cloth(uint32_t i) {
     diffusions_.back() = named(c.label + ".porous", [&] {
       return std::make_unique<Diffusion>(ctx_, built, mesh, cap, diffusion_params(scene_, c.porous));
     });
+    if (c.porous.wet_contact) built.set_capacity(cap);  // wet friction and adhesion read the saturation
     if (c.porous.initial_saturation > 0) {
       std::vector<float> m(cap.size());
       for (size_t k = 0; k < cap.size(); ++k) m[k] = c.porous.initial_saturation * cap[k];

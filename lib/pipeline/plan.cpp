@@ -6,6 +6,7 @@
 #include "stages/akinci_forces.hpp"
 
 #include <algorithm>
+#include <utility>
 
 namespace soak {
 
@@ -84,6 +85,10 @@ Plan plan(const SceneSpec& scene) {
     if (!q.on && !q.reservoirs.empty())
       fail(SOAK_ERROR_SCENE, q.reservoirs[0].label + ": a reservoir holds liquid in a porous cloth, and " +
                                  scene.cloths[i].label + " has no porous description");
+    for (auto [set, key] : {std::pair<bool, const char*>{q.emission, "emission"}, {q.wet_contact, "wet_contact"}})
+      if (!q.on && set)
+        fail(SOAK_ERROR_SCENE, scene.cloths[i].label + ".porous." + key + ": it acts on the liquid a porous cloth "
+                               "holds, and " + scene.cloths[i].label + " has no porous description");
     if (q.on) add(StageId::Diffusion, i);
   }
   // an open domain (no container walls) lets fluid out; nozzles let it in

@@ -74,6 +74,9 @@ ClothParams cloth_params(const SceneSpec& scene, const ClothSpec& c) {
   for (int a = 0; a < 3; ++a) p.gravity[a] = scene.gravity[a];
   p.substeps = c.substeps;
   p.thickness = c.thickness, p.friction = c.friction;
+  if (c.porous.on && c.porous.wet_contact)
+    p.friction_wet = c.porous.friction_wet, p.wet_half = c.porous.wet_half, p.adhesion = c.porous.adhesion,
+    p.adhesion_reach = c.porous.adhesion_reach;
   p.self_distance = c.self_distance;
   // the scene's analytic shapes, as the cloth's collision shapes
   for (const BoundarySpec& b : scene.boundaries) {

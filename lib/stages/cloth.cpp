@@ -169,6 +169,7 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
     if (sp.a >= n_ || sp.b >= n_ || sp.a == sp.b || !(sp.rest > 0.0f))
       fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: a spring joins missing or equal nodes, or has no rest length");
   solid_.assign(n_, 0.0f);
+  std::vector<float> area(n_, 0.0f);  // a third of each triangle's rest area to each corner (wet contact)
   if (!node_mass.empty()) {
     if (node_mass.size() != n_) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: node masses and nodes differ in count");
     solid_ = node_mass;
@@ -179,8 +180,8 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
       const double e2[3] = {double(c[0]) - a[0], double(c[1]) - a[1], double(c[2]) - a[2]};
       const double cr[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
                             e1[0] * e2[1] - e1[1] * e2[0]};
-      const double area = 0.5 * std::sqrt(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]);
-      for (uint32_t k : t) solid_[k] += float(area * p.areal_density / 3.0);
+      const double ta = 0.5 * std::sqrt(cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]);
+      for (uint32_t k : t) solid_[k] += float(ta * p.areal_density / 3.0), area[k] += float(ta / 3.0);
     }
   }
   for (size_t i = 0; i < n_; ++i)
@@ -226,6 +227,9 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
   up1(m_solid_, solid_, "cloth.m_solid");
   m_liquid_ = Buffer<cl_float>(ctx, n_, "cloth.m_liquid");
   m_liquid_.fill(0.0f, n_);
+  up1(area_, area, "cloth.area");
+  cap_ = Buffer<cl_float>(ctx, n_, "cloth.capacity");
+  cap_.fill(0.0f, n_);
   liquid_quanta_ = Buffer<cl_uint>(ctx, n_, "cloth.liquid_quanta");
   liquid_quanta_.fill(0u, n_);
   up1(adj_rest_, rest, "cloth.adj_rest");
@@ -337,14 +341,26 @@ void Cloth::set_quantum(double q) {
 
 uint64_t Cloth::total_liquid_quanta() { return scan_.sum64(liquid_quanta_, n_); }
 
+void Cloth::set_capacity(const std::vector<float>& capacity) {
+  if (capacity.size() != n_) fail(SOAK_ERROR_INTERNAL, "cloth: one capacity per node");
+  cap_.write(capacity);
+  wet_ = p_.friction_wet >= 0.0f || p_.adhesion > 0.0f;
+}
+
 void Cloth::collide() {
+  const float mu_wet = p_.friction_wet >= 0.0f ? p_.friction_wet : p_.friction;
+  const float reach = p_.adhesion_reach > 0.0f ? p_.adhesion_reach : p_.thickness;
   if (!p_.shapes.empty())
-    collide_.args(x_, v_, pinned_, cl_uint(n_), shapes_, cl_uint(p_.shapes.size() / 2), p_.thickness, p_.friction)
+    collide_
+        .args(x_, v_, pinned_, cl_uint(n_), shapes_, cl_uint(p_.shapes.size() / 2), p_.thickness, p_.friction,
+              cl_uint(wet_ ? 1 : 0), m_liquid_, m_solid_, cap_, area_, mu_wet, p_.wet_half, p_.adhesion, reach,
+              last_h_)
         .run(n_);
   if (!p_.triangles.empty())
     collide_mesh_
         .args(x_, v_, pinned_, cl_uint(n_), tri_, tri_cell_off_, tri_cell_idx_, tri_origin_, tri_cell_, tri_dims_,
-              p_.thickness, p_.friction)
+              p_.thickness, p_.friction, cl_uint(wet_ ? 1 : 0), m_liquid_, m_solid_, cap_, area_, mu_wet,
+              p_.wet_half)
         .run(n_);
 }
 

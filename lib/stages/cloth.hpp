@@ -79,6 +79,12 @@ struct ClothParams {
   // from them; `friction` is the Coulomb coefficient.
   std::vector<cl_float4> shapes;
   float thickness = 0.005f, friction = 0.3f;
+  // Wet contact (set_capacity; docs/porous.md "Wet contact"): friction_wet
+  // at saturation 1 (< 0: the dry one), reached along Chen et al. 2012's
+  // logistic about wet_half; a capillary pull of adhesion (Pa) x s x the
+  // node's area toward an analytic shape within adhesion_reach (m) beyond
+  // the thickness.
+  float friction_wet = -1.0f, wet_half = 0.5f, adhesion = 0.0f, adhesion_reach = 0.0f;
   // Static triangles (planes, meshes) the nodes keep `thickness` from, on
   // either side (a two-sided shell), with the same friction.
   std::vector<std::array<Point, 3>> triangles;
@@ -163,6 +169,8 @@ class Cloth : public Stage {
   uint64_t total_liquid_quanta();  // one device sum
   // Host masses converted to whole quanta (rounded): tests, initial saturation.
   void set_liquid_mass(const std::vector<float>& m);
+  // A porous cloth's node capacities (kg at s = 1), for wet contact (a dry cloth has none).
+  void set_capacity(const std::vector<float>& capacity);
   std::vector<float> liquid_mass() const;  // a readback
   void set_state(const std::vector<Point>& x, const std::vector<Point>& v);
   // The start of a step, kept on the device, for a redo with a smaller dt
@@ -185,6 +193,8 @@ class Cloth : public Stage {
   std::vector<float> solid_;
   double quantum_ = kDefaultQuantum;
   Buffer<cl_uint> liquid_quanta_, start_quanta_;
+  Buffer<cl_float> cap_, area_;  // wet contact: capacities (set_capacity) and rest areas per node
+  bool wet_ = false;
   Kernel liquid_mass_;
   std::vector<uint32_t> adj_off_host_;
   std::vector<float> adj_k_host_;
