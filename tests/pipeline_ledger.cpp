@@ -184,7 +184,9 @@ TEST_F(LedgerPipelineTest, AbsorptionKeepsTheBooksOverTenThousandSteps) {
 // closed box (absorption, diffusion and drift on) for 10^4 steps: the books
 // close every step with what the nozzle added; a checkpoint taken half-way
 // goes on bitwise.
-TEST_F(LedgerPipelineTest, WaterPouredOntoAPorousClothInAClosedBoxKeepsTheBooks) {
+// A nozzle pouring (radius 2 cm, 0.5 m/s, until `end`) onto a porous sheet
+// of `thickness` in a closed box (diffusion 1e-4 m^2/s, drift 1 mm/s).
+SceneSpec poured_box(float end, float thickness) {
   SceneSpec s;
   s.has_fluid = true;
   s.dt = 2e-3f, s.cfl = 0.4f;
@@ -197,12 +199,17 @@ TEST_F(LedgerPipelineTest, WaterPouredOntoAPorousClothInAClosedBoxKeepsTheBooks)
   EmitterSpec e;
   e.position = {0.01f, 0, 0.3f};
   e.direction = {0, 0, -1};
-  e.radius = 0.02f, e.speed = 0.5f, e.start = 0, e.end = 0.3f;
+  e.radius = 0.02f, e.speed = 0.5f, e.start = 0, e.end = end;
   e.label = "fluid.emitters[0]";
   s.emitters.push_back(e);
-  ClothSpec c = porous_sheet(0.1f, 0.001f);  // 0.6 kg/m^2: it fills and the rest runs off its edges
+  ClothSpec c = porous_sheet(0.1f, thickness);
   c.porous.k_d = 1e-4f, c.porous.drift_speed = 1e-3f;
   s.cloths.push_back(c);
+  return s;
+}
+
+TEST_F(LedgerPipelineTest, WaterPouredOntoAPorousClothInAClosedBoxKeepsTheBooks) {
+  const SceneSpec s = poured_box(0.3f, 0.001f);  // 0.6 kg/m^2: it fills and the rest runs off its edges
   Pipeline p(ctx(), s);
   std::vector<uint8_t> blob;
   std::vector<Point> x500;
@@ -241,26 +248,9 @@ TEST_F(LedgerPipelineTest, WaterPouredOntoAPorousClothInAClosedBoxKeepsTheBooks)
 // drift): the books close every step with the hanging drops counted in the
 // cloth, and liquid leaves the cloth as new particles.
 TEST_F(LedgerPipelineTest, PouredWaterSoaksThroughAndDripsWithTheBooksExact) {
-  SceneSpec s;
-  s.has_fluid = true;
-  s.dt = 2e-3f, s.cfl = 0.4f;
-  s.fluid.radius = 0.004f;
-  BoundarySpec box;
-  box.container = true;
-  box.min = {-0.06f, -0.06f, 0.1f}, box.max = {0.06f, 0.06f, 0.32f};
-  box.label = "boundaries[0]";
-  s.boundaries.push_back(box);
-  EmitterSpec e;
-  e.position = {0.01f, 0, 0.3f};
-  e.direction = {0, 0, -1};
-  e.radius = 0.02f, e.speed = 0.5f, e.start = 0, e.end = 0.2f;
-  e.label = "fluid.emitters[0]";
-  s.emitters.push_back(e);
-  ClothSpec c = porous_sheet(0.1f, 0.0005f);  // 0.3 kg/m^2: 3 g at s = 1, saturated under the stream at once
-  c.porous.k_d = 1e-4f, c.porous.drift_speed = 1e-3f;
-  c.porous.absorb_side = 1;  // the pool's side drives it past 1 (docs/porous.md)
-  c.porous.emission = true;
-  s.cloths.push_back(c);
+  SceneSpec s = poured_box(0.2f, 0.0005f);  // 0.3 kg/m^2: 3 g at s = 1, saturated under the stream at once
+  s.cloths[0].porous.absorb_side = 1;       // the pool's side drives it past 1 (docs/porous.md)
+  s.cloths[0].porous.emission = true;
   Pipeline p(ctx(), s);
   ASSERT_TRUE(p.plan().has(StageId::Emission));
   uint64_t most_drops = 0;
