@@ -60,7 +60,7 @@ SceneSpec sheet_scene(const Vec3f& lo, const Vec3f& hi, float s_max, float thick
   return s;
 }
 
-// A pool resting on the sheet: 8 x 8 x 4 particles of 4 mm (0.26 kg) on a
+// A pool resting on the sheet: 8 x 8 x 4 particles of 4 mm (0.13 kg) on a
 // thin sheet (0.5 mm, 0.3 kg/m^2 at s = 1: 3 g).
 SceneSpec pool(float s_max) {
   const float z0 = kZ + 1.2f * kR;
