@@ -30,12 +30,12 @@ constexpr float kZ = 0.2f;    // the sheet's height
 // A porous sheet of side 0.1 m at z = kZ, pinned on all edges, with a fluid
 // block (lo, hi), emission on, the liquid's inflow side driving saturation
 // past 1 (absorb_side = inflow: the model's pass-through, docs/porous.md).
-SceneSpec sheet_scene(const Vec3f& lo, const Vec3f& hi, float s_max, float thickness) {
+SceneSpec sheet_scene(const Vec3f& lo, const Vec3f& hi, float s_max, float thickness, float r = kR) {
   SceneSpec s;
   s.has_fluid = true;
   s.gravity = {0, 0, -9.81f};
   s.dt = 1e-3f;
-  s.fluid.radius = kR;
+  s.fluid.radius = r;
   BlockSpec b;
   b.min = lo, b.max = hi;
   b.label = "fluid.blocks[0]";
@@ -62,9 +62,9 @@ SceneSpec sheet_scene(const Vec3f& lo, const Vec3f& hi, float s_max, float thick
 
 // A pool resting on the sheet: 8 x 8 x 4 particles of 4 mm (0.13 kg) on a
 // thin sheet (0.5 mm, 0.3 kg/m^2 at s = 1: 3 g).
-SceneSpec pool(float s_max) {
-  const float z0 = kZ + 1.2f * kR;
-  return sheet_scene({-0.032f, -0.032f, z0}, {0.032f, 0.032f, z0 + 0.032f}, s_max, 0.0005f);
+SceneSpec pool(float s_max, float r = kR) {
+  const float z0 = kZ + 1.2f * r;
+  return sheet_scene({-0.032f, -0.032f, z0}, {0.032f, 0.032f, z0 + 0.032f}, s_max, 0.0005f, r);
 }
 
 // A fluid block well away from the sheet (it falls beside it) and a thick
@@ -228,29 +228,32 @@ TEST_F(EmissionTest, ABucketPassesNothing) {
 
 // Pass-through: a pool on the sheet drips through once the cloth under it is
 // saturated, and the more s_max exceeds 1 the faster (the model's only rate
-// control; it has no head dependence, docs/porous.md).
+// control; it has no head dependence, docs/porous.md); at two resolutions
+// (r = 4 mm: 8 x 8 x 4 particles; 3.2 mm: 10 x 10 x 5, the same pool).
 TEST_F(EmissionTest, TheDripRateRisesWithSMax) {
-  double last = -1;
-  for (float smax : {1.05f, 1.1f, 1.18f, 1.3f}) {
-    Pipeline p(ctx(), pool(smax));
-    const std::vector<float>& cap = p.diffusion(0)->capacity();
-    double onset_s = -1;
-    for (int k = 0; k < 300; ++k) {
-      p.step();
-      if (onset_s < 0 && p.totals().released_quanta > 0) {
-        const std::vector<float> m = p.cloth(0).liquid_mass();
-        onset_s = 0;
-        for (size_t n = 0; n < m.size(); ++n) onset_s = std::max(onset_s, double(m[n]) / cap[n]);
+  for (float r : {kR, 0.0032f}) {
+    double last = -1;
+    for (float smax : {1.05f, 1.1f, 1.18f, 1.3f}) {
+      Pipeline p(ctx(), pool(smax, r));
+      const std::vector<float>& cap = p.diffusion(0)->capacity();
+      double onset_s = -1;
+      for (int k = 0; k < 300; ++k) {
+        p.step();
+        if (onset_s < 0 && p.totals().released_quanta > 0) {
+          const std::vector<float> m = p.cloth(0).liquid_mass();
+          onset_s = 0;
+          for (size_t n = 0; n < m.size(); ++n) onset_s = std::max(onset_s, double(m[n]) / cap[n]);
+        }
       }
+      const double released = double(p.totals().released_quanta) * p.cloth(0).quantum();
+      std::printf("r = %.1f mm, s_max %.2f: %.4g kg released (%llu particles) in 0.3 s; saturation %.4f where it "
+                  "began\n", 1e3 * r, smax, released, (unsigned long long)p.totals().spawned, onset_s);
+      EXPECT_TRUE(p.ledger().report().exact);
+      // the nodes keep floor(cap / quantum) quanta: s = 1 to the float rounding of one quantum (~1e-8)
+      EXPECT_GE(onset_s, 1.0 - 1e-6) << "liquid left before any node was saturated";
+      EXPECT_GT(released, last) << "r " << r << ", s_max " << smax;
+      last = released;
     }
-    const double released = double(p.totals().released_quanta) * p.cloth(0).quantum();
-    std::printf("s_max %.2f: %.4g kg released (%llu particles) in 0.3 s; saturation %.4f where it began\n", smax,
-                released, (unsigned long long)p.totals().spawned, onset_s);
-    EXPECT_TRUE(p.ledger().report().exact);
-    // the nodes keep floor(cap / quantum) quanta: s = 1 to the float rounding of one quantum (~1e-8)
-    EXPECT_GE(onset_s, 1.0 - 1e-6) << "liquid left before any node was saturated";
-    EXPECT_GT(released, last) << "s_max " << smax;
-    last = released;
   }
 }
 
