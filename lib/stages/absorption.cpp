@@ -105,8 +105,6 @@ Absorption::Absorption(Context& ctx, NeighborSearch& ns, Dfsph& fluid, const Bou
   gain_ = Buffer<cl_uint>(ctx, np, "absorption.gain");
   no_off_ = Buffer<cl_uint>(ctx, np + 1, "absorption.no_lists");
   no_off_.fill(0u, np + 1);
-  no_x_ = Buffer<cl_float4>(ctx, 1, "absorption.no_boundary");
-  no_psi_ = Buffer<cl_float>(ctx, 1, "absorption.no_psi");
   if (boundary_ && p_.k_p > 0) ns_.link(porous.set(), boundary_->set());
 }
 
@@ -138,23 +136,13 @@ AbsorptionStepStats Absorption::step(float dt) {
   const float norm = float(c_norm_);
   const cl_uint side = cl_uint(p_.side);
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
-  const bool walls = boundary_ && p_.k_p > 0;
-  const Buffer<cl_uint>* pb_off = &no_off_;
-  const Buffer<cl_uint>* pb_idx = &no_off_;
-  const Buffer<cl_float4>* xb = &no_x_;
-  const Buffer<cl_float>* psib = &no_psi_;
-  if (walls) {
-    // only for the porous particles with fluid near: the others' state is not read
-    const NeighborLists& pb = ns_.build_lists(ps, boundary_->set(), &pf.offsets);
-    pb_off = &pb.offsets, pb_idx = &pb.indices;
-    xb = &ns_.set(boundary_->set()).sorted_pos;
-    psib = &boundary_->psi();
-  }
+  // only for the porous particles with fluid near: the others' state is not read
+  const PorousWalls w = porous_.walls(boundary_, &pf.offsets, p_.k_p > 0);
   Buffer<cl_uint>& nq = cloth_.liquid_quanta();
   state_
       .args(nq, cap_, q_max_, inv_wsum_, porous_.corners(), porous_.positions(), perm,
-            porous_.psi_sorted(), cl_uint(np), f.x, f.m, pf.offsets, pf.indices, *xb, *psib, *pb_off, *pb_idx,
-            cl_uint(walls ? 1 : 0), q, rho0_, h_, p_.k_p, g, s_s_, flow_s_, room_s_, vol_s_)
+            porous_.psi_sorted(), cl_uint(np), f.x, f.m, pf.offsets, pf.indices, w.x, w.psi, w.offsets, w.indices,
+            cl_uint(w.on ? 1 : 0), q, rho0_, h_, p_.k_p, g, s_s_, flow_s_, room_s_, vol_s_)
       .run(np);
   request_
       .args(f.x, f.quanta, fresh_ ? *fresh_ : no_off_, cl_uint(fresh_ ? 1 : 0), cl_uint(n), fp.offsets, fp.indices, porous_.positions(), perm, s_s_, flow_s_, vol_s_, h_,

@@ -101,8 +101,6 @@ class Absorption : public Stage {
   Buffer<cl_float> a_, take_amount_;
   Buffer<cl_uint> whole_, keep_, dst_, bad_, pair_q_;
   Buffer<cl_uint> no_off_;
-  Buffer<cl_float4> no_x_;
-  Buffer<cl_float> no_psi_;
   const Buffer<cl_uint>* fresh_ = nullptr;
   void ensure_fluid(size_t cap, size_t pairs);
 };

@@ -1,6 +1,7 @@
 #include "stages/cloth_porous.hpp"
 
 #include "core/error.hpp"
+#include "stages/boundary.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -132,6 +133,12 @@ ClothPorous::ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh
       inverse_mass_(ctx, "cloth_porous", "porous_inverse_mass_sorted") {
   ns_.link(set_, set_);
   const size_t n = samples_.size();
+  no_lists_ = Buffer<cl_uint>(ctx, n + 1, "porous.no_wall_lists");
+  no_lists_.fill(0u, n + 1);
+  no_x_ = Buffer<cl_float4>(ctx, 1, "porous.no_wall_points");
+  no_x_.fill(cl_float4{{0, 0, 0, 0}}, 1);
+  no_psi_ = Buffer<cl_float>(ctx, 1, "porous.no_wall_psi");
+  no_psi_.fill(0.0f, 1);
   // node -> (particle, weight), particles in sampling order within a node
   std::vector<std::vector<std::pair<uint32_t, float>>> per(nodes_);
   std::vector<cl_uint4> corner(n);
@@ -224,6 +231,12 @@ void ClothPorous::inverse_masses_sorted(const Buffer<cl_float>& m_solid, const B
   const size_t n = samples_.size();
   if (n == 0) return;
   inverse_mass_.args(m_solid, m_liquid, pinned, wsum_, corner_, weight_, ns_.set(set_).perm, cl_uint(n), inv_m).run(n);
+}
+
+PorousWalls ClothPorous::walls(const Boundary* boundary, const Buffer<cl_uint>* mask, bool use) {
+  if (!boundary || !use) return {no_lists_, no_lists_, no_x_, no_psi_, false};
+  const NeighborLists& pb = ns_.build_lists(set_, boundary->set(), mask);
+  return {pb.offsets, pb.indices, ns_.set(boundary->set()).sorted_pos, boundary->psi(), true};
 }
 
 }  // namespace soak

@@ -15,6 +15,19 @@
 
 namespace soak {
 
+class Boundary;
+
+// The rigid walls as the porous stages read them (ClothPorous::walls): the
+// porous -> boundary lists with the boundary's sorted points and volumes, or
+// empty lists and one-element stand-ins when there are none (`on` false).
+struct PorousWalls {
+  const Buffer<cl_uint>& offsets;
+  const Buffer<cl_uint>& indices;
+  const Buffer<cl_float4>& x;
+  const Buffer<cl_float>& psi;
+  bool on;
+};
+
 struct PorousSample {
   uint32_t face;
   std::array<uint32_t, 3> corner;
@@ -66,6 +79,11 @@ class ClothPorous : public Stage {
   void inverse_masses_sorted(const Buffer<cl_float>& m_solid, const Buffer<cl_float>& m_liquid,
                              const Buffer<cl_uint>& pinned, Buffer<cl_float>& inv_m);
 
+  // The walls for the particles `mask` selects (another list's offsets, as
+  // NeighborSearch::build_lists), building their lists now; with no boundary
+  // (or `use` false) the stand-ins, which kernels loop over as no neighbours.
+  PorousWalls walls(const Boundary* boundary, const Buffer<cl_uint>* mask, bool use = true);
+
   size_t count() const { return samples_.size(); }
   double reach_margin() const { return margin_; }  // sample_porous's margin
   size_t set() const { return set_; }
@@ -100,6 +118,9 @@ class ClothPorous : public Stage {
   Buffer<cl_float4> weight_, x_, v_, v_sorted_;
   Buffer<cl_uint> map_off_, map_part_;
   Buffer<cl_float> map_w_, ones_, sum_, psi_sorted_, psi_, wsum_;
+  Buffer<cl_uint> no_lists_;  // walls(): stand-ins without a boundary
+  Buffer<cl_float4> no_x_;
+  Buffer<cl_float> no_psi_;
 };
 
 }  // namespace soak

@@ -103,10 +103,6 @@ Emission::Emission(Context& ctx, NeighborSearch& ns, Dfsph& fluid, const Boundar
   pair_q_ = Buffer<cl_uint>(ctx, 1, "emission.pair_quanta");
   no_off_ = Buffer<cl_uint>(ctx, np + 1, "emission.no_lists");
   no_off_.fill(0u, np + 1);
-  no_x_ = Buffer<cl_float4>(ctx, 1, "emission.no_points");
-  no_x_.fill(cl_float4{{0, 0, 0, 0}}, 1);
-  no_psi_ = Buffer<cl_float>(ctx, 1, "emission.no_psi");
-  no_psi_.fill(0.0f, 1);
   if (boundary_) ns_.link(porous.set(), boundary_->set());
 }
 
@@ -161,23 +157,13 @@ EmissionStepStats Emission::step(float dt, bool removal_pending) {
   const NeighborLists* fp = fluid ? &ns_.lists(fs, ps) : nullptr;
   const Buffer<cl_uint>& pf_off = fluid ? pf->offsets : no_off_;
   const Buffer<cl_uint>& pf_idx = fluid ? pf->indices : no_off_;
-  const Buffer<cl_uint>* pb_off = &no_off_;
-  const Buffer<cl_uint>* pb_idx = &no_off_;
-  const Buffer<cl_float4>* xb = &no_x_;
-  const Buffer<cl_float>* psib = &no_psi_;
-  if (boundary_) {
-    const NeighborLists& pb = ns_.build_lists(ps, boundary_->set(), &act_off_);
-    pb_off = &pb.offsets, pb_idx = &pb.indices;
-    xb = &ns_.set(boundary_->set()).sorted_pos;
-    psib = &boundary_->psi();
-  }
+  const PorousWalls w = porous_.walls(boundary_, &act_off_);  // the active particles' walls
   // every porous particle's neighbours: a forwarded drop's target gathers it
   const NeighborLists& pp = ns_.build_lists(ps, ps);
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
-  const cl_uint walls = boundary_ ? 1 : 0;
   direction_k_
-      .args(porous_.positions(), perm, cl_uint(np), active_s_, f.x, f.m, f.quanta, pf_off, pf_idx, *xb, *psib,
-            *pb_off, *pb_idx, walls, pp.offsets, pp.indices, rho0_, h_, p_.k_p, g, cos_e_, q_pmax_, flow_s_,
+      .args(porous_.positions(), perm, cl_uint(np), active_s_, f.x, f.m, f.quanta, pf_off, pf_idx, w.x, w.psi,
+            w.offsets, w.indices, cl_uint(w.on ? 1 : 0), pp.offsets, pp.indices, rho0_, h_, p_.k_p, g, cos_e_, q_pmax_, flow_s_,
             blocked_s_, target_s_, room_s_)
       .run(np);
   const float q = float(cloth_.quantum());

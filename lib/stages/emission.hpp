@@ -109,8 +109,6 @@ class Emission : public Stage {
   Buffer<cl_uint> spawn_flag_s_, spawn_dst_, spawn_q_s_, bad_;
   Buffer<cl_float> room_s_;
   Buffer<cl_uint> pair_q_, keep_, dst_, no_off_;
-  Buffer<cl_float4> no_x_;
-  Buffer<cl_float> no_psi_;
   void remove_empty(EmissionStepStats& st);
 };
 
