@@ -35,6 +35,94 @@ inline float absorption_pair(float4 xi, float4 xk, float4 flow_k, float s_k, flo
   return w * fmax(target - s_k, 0.0f);
 }
 
+/* Darcy's rate (docs/porous.md "Darcy"): ds = (n, share), n the face normal, share the quanta
+ * the giving side gives per unit kernel weight, signed: > 0 the side n points to, < 0 the other.
+ * A fluid particle on the giving side takes share W(r); elsewhere nothing. */
+inline float absorption_darcy_pair(float4 xi, float4 xk, float4 ds, float h) {
+  float4 d = xi - xk;
+  d.w = 0.0f;
+  float side = dot(d.xyz, ds.xyz);
+  if (!(side * ds.w > 0.0f)) return 0.0f;
+  return fabs(ds.w) * soak_cubic_w(length(d), h);
+}
+
+/* A pair's share of the fluid particle's request: eq. 7's (the paper's rate) or Darcy's (darcy 1). */
+inline float absorption_share(float4 xi, float4 xk, uint k, __global const float4* flow_s, __global const float* s_s,
+                              __global const float* vol_s, __global const float4* darcy_s, uint darcy, float h,
+                              float c_norm, float s_max, uint side) {
+  if (darcy) return absorption_darcy_pair(xi, xk, darcy_s[k], h);
+  return absorption_pair(xi, xk, flow_s[k], s_s[k], vol_s[k], h, c_norm, s_max, side);
+}
+
+/* What particle i asks of its pairs: all of itself when it goes whole and no limiter cuts it
+ * (whole_ok), else its rate's t, but never below m_min. */
+inline float absorption_ask(uint whole, uint whole_ok, float t, uint q, uint q_min) {
+  if (whole && whole_ok) return (float)q;
+  /* q - q_min in floats: no unsigned saturating subtraction (oclgrind lacks llvm.usub.sat) */
+  return whole ? fmin(t, fmax((float)q - (float)q_min, 0.0f)) : t;
+}
+
+/* Darcy's law through the fabric, per porous particle (sorted k): node x, corners, xp, perm_p, its
+ * rest area A and the fluid's force on it F (coupling, this step; sampling order); fluid x, m,
+ * pf lists; walls -> darcy_s[k] = (n, share) for absorption_darcy_pair, u_s[k] = u (m/s).
+ * The pressure difference across the cloth is the normal traction the fluid puts on it,
+ * P_+ - P_- = -F.n / A (n the face normal, + its side): the SPH pressure of the first layer
+ * at a wall reads ~30 % above hydrostatic (docs/porous.md "Darcy"), the force is the weight the
+ * cloth carries.  The flux through the layer of thickness L, from + to -, is
+ * u = (K / mu) ((P_+ - P_-) / L - f rho0 g.n) (Darcy; the falling head's (K rho g / mu)(H + L) / L),
+ * f = F_s / (F_s + B_s) on the giving side s (F_s = sum V_i W over the fluid, B_s over the rigid
+ * walls: the cloth under a tube's wall or without fluid has no gravity flux).  The giving side
+ * gives rho0 |u| A dt, shared by W over its fluid neighbours; none if it has none. */
+__kernel void absorption_darcy(__global const float4* node_x, __global const uint4* corner,
+                               __global const float4* xp, __global const uint* perm_p, __global const float* area,
+                               __global const float4* force, uint np, __global const float4* x,
+                               __global const float* m, __global const uint* pf_off,
+                               __global const uint* pf_idx, __global const float4* xb, __global const float* psi_b,
+                               __global const uint* pb_off, __global const uint* pb_idx, uint has_boundary,
+                               float k_over_mu, float inv_l, float rho0, float4 g, float h, float dt, float quantum,
+                               __global float4* darcy_s, __global float* u_s) {
+  uint k = get_global_id(0);
+  if (k >= np) return;
+  uint p = perm_p[k];
+  uint4 c = corner[p];
+  float4 xk = xp[p];
+  float3 nrm = cross(node_x[c.y].xyz - node_x[c.x].xyz, node_x[c.z].xyz - node_x[c.x].xyz);
+  float nl = length(nrm);
+  nrm = nl > 0.0f ? nrm / nl : (float3)(0.0f, 0.0f, 1.0f);
+  /* per side (+, -): kernel weight over the fluid, fluid volume sum F, wall volume sum B */
+  float wp = 0.0f, fp = 0.0f, wm = 0.0f, fm = 0.0f, bp = 0.0f, bm = 0.0f;
+  for (uint o = pf_off[k]; o < pf_off[k + 1u]; ++o) {
+    uint i = pf_idx[o];
+    float4 d = x[i] - xk;
+    d.w = 0.0f;
+    float w = soak_cubic_w(length(d), h);
+    if (dot(d.xyz, nrm) >= 0.0f)
+      wp += w, fp += m[i] / rho0 * w;
+    else
+      wm += w, fm += m[i] / rho0 * w;
+  }
+  for (uint o = pb_off[k]; has_boundary && o < pb_off[k + 1u]; ++o) {
+    uint b = pb_idx[o];
+    float4 d = xb[b] - xk;
+    d.w = 0.0f;
+    float vw = psi_b[b] / rho0 * soak_cubic_w(length(d), h);
+    if (dot(d.xyz, nrm) >= 0.0f)
+      bp += vw;
+    else
+      bm += vw;
+  }
+  float a = area[p];
+  float dp = a > 0.0f ? -dot(force[p].xyz, nrm) / a : 0.0f;
+  /* gravity's part on the side it draws from (-n when g.n < 0) */
+  float gn = dot(g.xyz, nrm);
+  float f = gn < 0.0f ? (fp > 0.0f ? fp / (fp + bp) : 0.0f) : (fm > 0.0f ? fm / (fm + bm) : 0.0f);
+  float u = k_over_mu * (dp * inv_l - f * rho0 * gn);
+  float wg = u > 0.0f ? wp : wm;
+  float share = wg > 0.0f ? rho0 * fabs(u) * a * dt / (quantum * wg) : 0.0f;
+  darcy_s[k] = (float4)(nrm, u > 0.0f ? share : -share);
+  u_s[k] = wg > 0.0f ? u : 0.0f;
+}
+
 /* node quanta, capacity (kg), room limit (quanta) and 1/sum of weights; porous corners,
  * weights, x (sampling order), psi_s; fluid x, m; boundary x_b, psi_b; pf, pb lists ->
  * per porous particle (sorted): s_s (its fullest node's saturation), flow_s (eqs. 5-6, with P' = -k_p sum V grad W:
@@ -75,7 +163,8 @@ __kernel void absorption_request(__global const float4* x, __global const uint* 
                                  __global const uint* fresh, uint has_fresh, uint n,
                                  __global const uint* fp_off, __global const uint* fp_idx,
                                  __global const float4* xp, __global const uint* perm_p, __global const float* s_s,
-                                 __global const float4* flow_s, __global const float* vol_s, float h, float c_norm,
+                                 __global const float4* flow_s, __global const float* vol_s,
+                                 __global const float4* darcy_s, uint darcy, float h, float c_norm,
                                  float s_max, uint side, float k_a, float dt, uint q_min, __global float* a_out,
                                  __global float* take, __global uint* whole) {
   uint i = get_global_id(0);
@@ -85,13 +174,14 @@ __kernel void absorption_request(__global const float4* x, __global const uint* 
   uint refractory = has_fresh && fresh[i] > 0u;
   for (uint o = fp_off[i]; o < fp_off[i + 1u] && !refractory; ++o) {
     uint k = fp_idx[o];
-    a += absorption_pair(xi, xp[perm_p[k]], flow_s[k], s_s[k], vol_s[k], h, c_norm, s_max, side);
+    a += absorption_share(xi, xp[perm_p[k]], k, flow_s, s_s, vol_s, darcy_s, darcy, h, c_norm, s_max, side);
   }
   float q = (float)quanta[i];
-  float t = a > 0.0f ? q * -expm1(-k_a * dt * a) : 0.0f;
+  /* Darcy's shares are quanta already (this step's); the paper's a rate, exact for a constant a */
+  float t = a > 0.0f ? (darcy ? fmin(a, q) : q * -expm1(-k_a * dt * a)) : 0.0f;
   uint all = (t > 0.0f && q - t < (float)q_min) ? 1u : 0u;
   a_out[i] = a;
-  take[i] = all ? q : t;
+  take[i] = t; /* a whole particle asks for all of itself (whole = 1), or, if cut, for t down to m_min */
   whole[i] = all;
 }
 
@@ -99,22 +189,50 @@ __kernel void absorption_request(__global const float4* x, __global const uint* 
  * porous side's limiter, so several particles absorbing at once cannot overfill its nodes
  * (a little below the room, so the fluid side's rounding stays inside it). */
 __kernel void absorption_limit(__global const float4* x, __global const float* a_in, __global const float* take,
+                               __global const uint* whole, __global const uint* quanta, uint q_min,
                                __global const float4* xp, __global const uint* perm_p, __global const float* s_s,
                                __global const float4* flow_s, __global const float* vol_s,
+                               __global const float4* darcy_s, uint darcy,
                                __global const float* room_s, uint np, __global const uint* pf_off,
                                __global const uint* pf_idx, float h, float c_norm, float s_max, uint side,
-                               __global float* lambda_s) {
+                               __global const float* debt, __global float* budget_s, __global float* lambda_s) {
   uint k = get_global_id(0);
   if (k >= np) return;
   float4 xk = xp[perm_p[k]];
-  float req = 0.0f;
+  /* the requests with every whole particle taken whole, and with them kept at m_min */
+  float req = 0.0f, req_kept = 0.0f, budget = 0.0f, req_whole = 0.0f;
   for (uint o = pf_off[k]; o < pf_off[k + 1u]; ++o) {
     uint i = pf_idx[o];
+    float sh = absorption_share(x[i], xk, k, flow_s, s_s, vol_s, darcy_s, darcy, h, c_norm, s_max, side);
+    budget += sh;
     if (a_in[i] <= 0.0f) continue;
-    req += take[i] * absorption_pair(x[i], xk, flow_s[k], s_s[k], vol_s[k], h, c_norm, s_max, side) / a_in[i];
+    float w = sh / a_in[i];
+    req += w * absorption_ask(whole[i], 1u, take[i], quanta[i], q_min);
+    req_kept += w * absorption_ask(whole[i], 0u, take[i], quanta[i], q_min);
+    if (whole[i]) req_whole += w * (float)quanta[i];
   }
   float room = 0.999f * room_s[k];
-  lambda_s[k] = req > room ? room / req : 1.0f;
+  /* lambda_s >= 0: whole particles go whole, the others take lambda of their request; < 0: whole
+   * particles are kept at m_min (a particle at m_min then asks nothing and does not crowd the
+   * others out), and the others take -lambda_s - 1 */
+  if (!darcy) {
+    lambda_s[k] = req <= room ? 1.0f : -1.0f - fmin(1.0f, room / fmax(req_kept, 1e-30f));
+    return;
+  }
+  /* Darcy's: over the steps the side gives the flux, whole particles included.  A whole particle
+   * goes at once where the room takes it (m_min is ~100 steps of one porous particle's flux), and
+   * what it gave beyond the flux is a debt the next steps' flux pays first; without it the last
+   * m_min of every particle passed on top of the flux (+33 % measured, docs/porous.md). */
+  budget_s[k] = budget;
+  float avail = fmax(budget - debt[perm_p[k]], 0.0f), others = req_kept;
+  if (req_whole <= room) {
+    float left = fmin(room - req_whole, fmax(avail - req_whole, 0.0f));
+    others = req - req_whole;
+    lambda_s[k] = others > left ? left / others : 1.0f;
+  } else {
+    float left = fmin(room, avail);
+    lambda_s[k] = -1.0f - (others > left ? left / others : 1.0f);
+  }
 }
 
 /* fluid x, v, quanta, m, a, take, whole; porous state, lambda_s; fp lists -> pair_q[o]: the
@@ -126,7 +244,8 @@ __kernel void absorption_take(__global const float4* x, __global uint* quanta, _
                               __global const float* a_in, __global const float* take, __global const uint* whole,
                               __global const uint* fp_off, __global const uint* fp_idx, __global const float4* xp,
                               __global const uint* perm_p, __global const float* s_s, __global const float4* flow_s,
-                              __global const float* vol_s, __global const float* lambda_s, float h, float c_norm,
+                              __global const float* vol_s, __global const float4* darcy_s, uint darcy,
+                              __global const float* lambda_s, float h, float c_norm,
                               float s_max, uint side, uint q_min, float quantum, __global uint* pair_q,
                               __global uint* keep, uint bad_at, __global uint* bad) {
   uint i = get_global_id(0);
@@ -141,15 +260,23 @@ __kernel void absorption_take(__global const float4* x, __global uint* quanta, _
     return;
   }
   float4 xi = x[i];
-  /* 1 - 1e-6: the sum of the floors stays below the particle's quanta */
-  float scale = take[i] * (1.0f - 1e-6f) / a;
-  ulong sum = 0;
   uint cut = 0u;
   for (uint o = o0; o < o1; ++o) {
     uint k = fp_idx[o];
-    float r = scale * absorption_pair(xi, xp[perm_p[k]], flow_s[k], s_s[k], vol_s[k], h, c_norm, s_max, side);
-    float l = lambda_s[k];
-    if (l < 1.0f) cut = 1u;
+    if (lambda_s[k] < 0.0f &&
+        absorption_share(xi, xp[perm_p[k]], k, flow_s, s_s, vol_s, darcy_s, darcy, h, c_norm, s_max, side) > 0.0f)
+      cut = 1u;
+  }
+  /* 1 - 1e-6: the sum of the floors stays below the particle's quanta */
+  float scale = absorption_ask(whole[i], !cut, take[i], qi, q_min) * (1.0f - 1e-6f) / a;
+  ulong sum = 0;
+  for (uint o = o0; o < o1; ++o) {
+    uint k = fp_idx[o];
+    float r = scale * absorption_share(xi, xp[perm_p[k]], k, flow_s, s_s, vol_s, darcy_s, darcy, h, c_norm, s_max,
+                                       side);
+    float lk = lambda_s[k];
+    /* a whole particle no limiter cut goes entirely; the others take their limiter's part */
+    float l = (whole[i] && !cut) ? 1.0f : (lk >= 0.0f ? lk : -lk - 1.0f);
     uint qo = (uint)fmin(floor(fmax(l * r, 0.0f)), (float)qi);
     pair_q[o] = qo;
     sum += qo;
@@ -197,7 +324,8 @@ __kernel void absorption_take(__global const float4* x, __global uint* quanta, _
  * keeps its momentum, perfectly inelastic). */
 __kernel void absorption_gain(__global const float4* v, __global const uint* pair_q, __global const uint* fp_off,
                               __global const uint* fp_idx, __global const uint* pf_off, __global const uint* pf_idx,
-                              __global const uint* perm_p, uint np, float quantum, __global uint* gain,
+                              __global const uint* perm_p, uint np, float quantum, uint darcy,
+                              __global const float* budget_s, __global float* debt, __global uint* gain,
                               __global float4* mom) {
   uint k = get_global_id(0);
   if (k >= np) return;
@@ -217,6 +345,8 @@ __kernel void absorption_gain(__global const float4* v, __global const uint* pai
   uint p = perm_p[k];
   gain[p] = g;
   mom[p] = pm;
+  /* Darcy's: what a whole particle gave beyond the flux is paid back by the next steps' flux */
+  if (darcy) debt[p] = fmax(debt[p] + (float)g - budget_s[k], 0.0f);
 }
 
 /* gain, mom (sampling order), fixed-point weights wq (w0, w1 in 2^-24), corners; node ->

@@ -69,14 +69,18 @@ __kernel void emission_offer(__global const uint* node_q, __global const uint* c
  * normalised), blocked_s (1: a wall particle within h in the cone theta_e around the flow, so
  * nothing leaves here but into fluid), target_s (the porous neighbour within h in the cone
  * nearest its axis, EMISSION_NONE if none: the drop is forwarded there, rule 3) and room_s
- * (the quanta the fluid particles in the cone may still take, to m_max). */
+ * (the quanta the fluid particles in the cone may still take, to m_max).  With Darcy's rate
+ * (darcy 1; absorption_darcy's (n, share)) the flow is Darcy's where it flows: out on the side
+ * away from the one that gave (the pore flow turns sideways at a wall, and merged the liquid back
+ * into the column it came from). */
 __kernel void emission_direction(__global const float4* xp, __global const uint* perm_p, uint np,
                                  __global const uint* active_s, __global const float4* x, __global const float* m,
                                  __global const uint* quanta, __global const uint* pf_off, __global const uint* pf_idx,
                                  __global const float4* xb, __global const float* psi_b, __global const uint* pb_off,
                                  __global const uint* pb_idx, uint has_boundary, __global const uint* pp_off,
                                  __global const uint* pp_idx, float rho0, float h, float k_p, float4 g,
-                                 float cos_e, uint q_pmax, __global float4* flow_s, __global uint* blocked_s,
+                                 float cos_e, uint q_pmax, __global const float4* darcy_s, uint darcy,
+                                 __global float4* flow_s, __global uint* blocked_s,
                                  __global uint* target_s, __global float* room_s) {
   uint k = get_global_id(0);
   if (k >= np) return;
@@ -86,6 +90,7 @@ __kernel void emission_direction(__global const float4* xp, __global const uint*
   if (!active_s[k]) return;
   float4 xk = xp[perm_p[k]];
   float4 fl = soak_pore_flow(xk, k, x, m, pf_off, pf_idx, xb, psi_b, pb_off, pb_idx, has_boundary, rho0, h, k_p, g);
+  if (darcy && darcy_s[k].w != 0.0f) fl = (float4)(darcy_s[k].w > 0.0f ? -darcy_s[k].xyz : darcy_s[k].xyz, 0.0f);
   flow_s[k] = fl;
   uint blocked = 0u;
   if (has_boundary)

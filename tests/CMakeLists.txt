@@ -160,7 +160,7 @@ target_link_libraries(test_pipeline_plan PRIVATE soak_internal)
 soak_gtest(test_absorption absorption.cpp fixture.cpp)
 target_link_libraries(test_absorption PRIVATE soak_internal)
 if(OCLGRIND)
-  soak_oclgrind(absorption test_absorption "*MatchesTheDoubleReference*")
+  soak_oclgrind(absorption test_absorption "*MatchesTheDoubleReference*")  # Darcy's too, smaller there
 endif()
 
 # Emission of a porous cloth's excess: eqs. 9-10 reference, coalescing drops, bucket, drip rate, resume.

@@ -14,6 +14,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <map>
 #include <random>
 
@@ -544,4 +545,191 @@ TEST_F(AbsorptionTest, LighterParticlesPackCloserAndTheColumnKeepsItsVolume) {
   EXPECT_NEAR(light.density, 1000.0, 45.0);
   EXPECT_NEAR(ratio, expect * 1000.0 / light.density, 0.09 * expect);
   EXPECT_LT(light.vmax, 3 * std::max(full.vmax, 0.02));
+}
+
+namespace {
+
+// A falling-head permeameter: a square tube of inner side 2a, its floor a
+// porous cloth pinned everywhere (1 mm thick, Darcy's rate with permeability
+// K), water H0 deep in it; what passes falls out of the domain below.
+SceneSpec falling_head(float a, float r, float h0, float k) {
+  SceneSpec s;
+  s.has_fluid = true;
+  s.gravity = {0, 0, -9.81f};
+  s.dt = 1e-3f;
+  s.cfl = 0.4f;
+  s.fluid.radius = r;
+  const float z = 0.1f, wall = 0.012f, top = z + h0 + 0.03f;
+  BlockSpec b;
+  b.min = {-a, -a, z}, b.max = {a, a, z + h0};
+  b.label = "fluid.blocks[0]";
+  s.blocks.push_back(b);
+  const Vec3f lo[4] = {{a, -a - wall, z + 0.5f * r}, {-a - wall, -a - wall, z + 0.5f * r}, {-a, a, z + 0.5f * r},
+                       {-a, -a - wall, z + 0.5f * r}};
+  const Vec3f hi[4] = {{a + wall, a + wall, top}, {-a, a + wall, top}, {a, a + wall, top}, {a, -a, top}};  // from just above the cloth: nothing in the outflow cone
+  for (int w = 0; w < 4; ++w) {
+    BoundarySpec bs;
+    bs.shape = Shape::Box;
+    bs.min = lo[w], bs.max = hi[w];
+    bs.label = "boundaries[" + std::to_string(w) + "]";
+    s.boundaries.push_back(bs);
+  }
+  ClothSpec c;
+  c.integrator = 1;
+  const float side = 2 * a + 2 * wall;
+  c.origin = {-a - wall, -a - wall, z};
+  c.u = {side, 0, 0};
+  c.v = {0, side, 0};
+  c.nu = c.nv = uint32_t(std::lround(side / (2 * r))) + 1;
+  c.areal_density = 0.2f;
+  c.pin_box = true;
+  c.pin_box_min = {-1, -1, -1}, c.pin_box_max = {1, 1, 1};
+  c.label = "cloths[0]";
+  c.porous.on = true;
+  c.porous.thickness = 1e-3f;
+  c.porous.k_d = 0, c.porous.drift_speed = 0;
+  c.porous.emission = true;
+  c.porous.permeability = k;
+  c.porous.s_max = 1.5f;  // room for a whole particle at m_min in a step (docs/porous.md "Darcy")
+  s.cloths.push_back(c);
+  s.domain_min = {-a - 0.03f, -a - 0.03f, z - 0.03f};
+  s.domain_max = {a + 0.03f, a + 0.03f, top + 0.02f};
+  return s;
+}
+
+}  // namespace
+
+// Darcy's rate (docs/porous.md "Darcy"): the column above the cloth drains as
+// H + L ~ exp(-t / tau), tau = mu L / (K rho g) (the falling-head
+// permeameter), at two tube sizes and resolutions.
+TEST_F(AbsorptionTest, DarcysRateDrainsAFallingHeadColumnWithItsTimeConstant) {
+  const float k = 1e-10f, L = 1e-3f, mu = 1e-3f;
+  const double tau = double(mu) * L / (double(k) * 1000.0 * 9.81);
+  for (auto [a, r] : {std::pair<float, float>{0.02f, 0.0025f}, {0.025f, 0.002f}}) {
+    const SceneSpec s = falling_head(a, r, 0.1f, k);
+    Pipeline p(ctx(), s);
+    const double area = 4.0 * double(a) * a, z = 0.1;
+    std::vector<double> t, y;
+    double t_now = 0;
+    for (int step = 0; t_now < 0.6; ++step) {
+      const StepReport rep = p.step();
+      t_now = rep.time;
+      double m = 0;
+      const std::vector<Point> x = p.fluid()->positions();
+      const std::vector<float> ms = p.fluid()->masses();
+      for (size_t i = 0; i < x.size(); ++i)
+        if (x[i][2] > z) m += ms[i];
+      const double hh = m / (1000.0 * area);
+      t.push_back(t_now), y.push_back(std::log(hh + L));
+      ASSERT_TRUE(p.ledger().report().exact);
+    }
+    // least squares of ln(H + L) against t over [0.1 s, end]
+    double st = 0, sy = 0, stt = 0, sty = 0, nn = 0;
+    for (size_t i = 0; i < t.size(); ++i)
+      if (t[i] >= 0.1) st += t[i], sy += y[i], stt += t[i] * t[i], sty += t[i] * y[i], nn += 1;
+    const double slope = (nn * sty - st * sy) / (nn * stt - st * st);
+    std::printf("a %.3f m, r %.1f mm: tau %.4f s fitted, %.4f s Darcy (%+.2f %%)\n", a, 1e3 * r, -1.0 / slope, tau,
+                100.0 * (-1.0 / slope / tau - 1.0));
+    EXPECT_NEAR(-1.0 / slope, tau, 0.05 * tau);
+  }
+}
+
+// Darcy's rate: a run resumed from a checkpoint (with the debt of whole
+// particles, section ABSD) continues bitwise; a cloth the fluid is not
+// coupled to, or one without a porous description, is refused by name.
+TEST_F(AbsorptionTest, DarcysRateResumesBitwiseAndNeedsTheCoupledPorousCloth) {
+  const SceneSpec s = falling_head(0.015f, 0.0025f, 0.04f, 1e-10f);
+  Pipeline a(ctx(), s);
+  for (int k = 0; k < 120; ++k) a.step();
+  const std::vector<uint8_t> blob = a.save();
+  for (int k = 0; k < 40; ++k) a.step();
+  Pipeline b(ctx(), s);
+  b.load(blob.data(), blob.size());
+  for (int k = 0; k < 40; ++k) b.step();
+  ASSERT_GT(a.totals().absorbed_quanta, 0u);
+  EXPECT_EQ(a.totals().absorbed_quanta, b.totals().absorbed_quanta);
+  EXPECT_EQ(a.cloth(0).liquid_quanta().to_vector(a.cloth(0).nodes()),
+            b.cloth(0).liquid_quanta().to_vector(b.cloth(0).nodes()));
+  const std::vector<Point> xa = a.fluid()->positions(), xb = b.fluid()->positions();
+  ASSERT_EQ(xa.size(), xb.size());
+  EXPECT_EQ(std::memcmp(xa.data(), xb.data(), xa.size() * sizeof(Point)), 0);
+  EXPECT_TRUE(b.ledger().report().exact);
+  for (int variant = 0; variant < 2; ++variant) {
+    SceneSpec bad = s;
+    if (variant == 0) bad.cloths[0].porous.on = false, bad.cloths[0].porous.emission = false;
+    if (variant == 1) bad.has_fluid = false, bad.blocks.clear(), bad.cloths[0].porous.emission = false;
+    try {
+      Pipeline p(ctx(), bad);
+      ADD_FAILURE() << "variant " << variant << " was built";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.status(), SOAK_ERROR_SCENE);
+      EXPECT_NE(std::string(e.what()).find("cloths[0].porous.darcy"), std::string::npos) << e.what();
+    }
+  }
+}
+
+// Darcy's flux per porous particle (absorption_darcy) against a double
+// reference from the same step's inputs: the face normal from the nodes, the
+// coupling's force on the particle, its rest area, the fluid on each side
+// (no walls: f = 1 where fluid lies on gravity's side).
+TEST_F(AbsorptionTest, DarcysFluxMatchesTheDoubleReference) {
+  // the first layer 2.2 r over the sheet, within h of it (a small pool: the oclgrind run)
+  SceneSpec s = wet_scene({-0.02f, -0.02f, 0.2048f}, {0.02f, 0.02f, 0.2208f}, -9.81f, 10.0f);
+  const double k = 1e-10, mu = 1e-3, L = 0.002;
+  s.cloths[0].porous.permeability = float(k);
+  s.cloths[0].porous.s_max = 1.5f;
+  s.cloths[0].porous.emission = true;
+  s.blocks[0].velocity = {0, 0, -0.3f};
+  // under oclgrind (small inputs) a 9 x 9 sheet and 3 steps: the kernel's paths, gravity's flux alone
+  const bool small = soak_test::small_inputs();
+  if (small) s.cloths[0].nu = s.cloths[0].nv = 9, s.blocks[0].min = {-0.012f, -0.012f, 0.2048f},
+             s.blocks[0].max = {0.012f, 0.012f, 0.2128f};
+  Pipeline p(ctx(), s);
+  for (int step = 0; step < (small ? 3 : 14); ++step) p.step();
+  const double h = p.fluid()->support(), rho0 = 1000.0;
+  const std::vector<Point> nodes = p.cloth(0).positions(), x = p.fluid()->positions();
+  const std::vector<float> m = p.fluid()->masses();
+  const std::vector<cl_float4> xp = p.porous()->positions().to_vector(p.porous()->count());
+  const std::vector<Point> force = p.coupling()->particle_forces();
+  const std::vector<float>& area = p.porous()->rest_areas();
+  const std::vector<float> u = p.absorption()->darcy_speeds();
+  double worst = 0, largest = 0;
+  size_t flowing = 0, edge = 0;
+  for (size_t q = 0; q < xp.size(); ++q) {
+    const PorousSample& ps = p.porous()->samples()[q];
+    const Point xq{xp[q].s[0], xp[q].s[1], xp[q].s[2]};
+    const V3 e1 = sub(nodes[ps.corner[1]], nodes[ps.corner[0]]), e2 = sub(nodes[ps.corner[2]], nodes[ps.corner[0]]);
+    V3 n{e1.y * e2.z - e1.z * e2.y, e1.z * e2.x - e1.x * e2.z, e1.x * e2.y - e1.y * e2.x};
+    const double nl = norm(n);
+    n = {n.x / nl, n.y / nl, n.z / nl};
+    double w_plus = 0, w_minus = 0;
+    for (size_t i = 0; i < x.size(); ++i) {
+      const V3 d = sub(x[i], xq);
+      const double w = cubic_w(norm(d), h) * m[i];
+      if (w <= 0) continue;
+      (d.x * n.x + d.y * n.y + d.z * n.z >= 0 ? w_plus : w_minus) += w;
+    }
+    const double gn = -9.81 * n.z, fn = force[q][0] * n.x + force[q][1] * n.y + force[q][2] * n.z;
+    // fluid only in the kernel's outer 1/16 (W < 1e-3 W(0)): the step's lists, built at its start, may
+    // not hold a particle that moved in during it (<= 1 mm at these speeds), and f jumps from 0 to 1
+    const double wg = gn < 0 ? w_plus : w_minus, edge_w = 1e-3 * cubic_w(0, h) * m[0];
+    if ((wg > 0 && wg < edge_w) || (w_plus > 0 && w_plus < edge_w) || (w_minus > 0 && w_minus < edge_w)) {
+      ++edge;
+      continue;
+    }
+    const double f = wg > 0 ? 1 : 0;
+    const double ur = k / mu * (-fn / area[q] / L - f * rho0 * gn);
+    const double ref = (ur > 0 ? w_plus : w_minus) > 0 ? ur : 0.0;
+    worst = std::max(worst, std::fabs(ref - u[q]));
+    largest = std::max(largest, std::fabs(ref));
+    flowing += ref != 0;
+  }
+  std::printf("Darcy's flux of %zu porous particles (%zu flowing, %zu with fluid only at the kernel's edge not "
+              "compared): largest %.4g m/s, worst difference %.3g m/s\n", xp.size(), flowing, edge, largest, worst);
+  ASSERT_GT(flowing, small ? 5u : 20u);
+  if (!small) {
+    ASSERT_GT(largest, 2 * k / mu * rho0 * 9.81) << "the pool does not press on the cloth yet";
+  }
+  EXPECT_LT(edge, small ? xp.size() / 4 : xp.size() / 10);  // most are compared
+  EXPECT_LE(worst, 1e-4 * largest);
 }

@@ -724,7 +724,12 @@ TEST_F(SceneFileTest, BadClothValuesNameTheirKey) {
            {"cloths[0].porous={\"wick\": 1}", "cloths[0].porous.wick",
             "unknown key (cloths[0].porous takes thickness, pore_fraction, diffusivity, drift_speed, initial_saturation, "
             "absorption_rate, s_max, pressure_coefficient, min_mass_fraction, absorb_side, capacity, reservoirs, "
-            "emission, wet_contact)"},
+            "emission, wet_contact, darcy)"},
+           {"cloths[0].porous={\"darcy\": {}}", "cloths[0].porous.darcy.permeability", "required key missing"},
+           {"cloths[0].porous={\"darcy\": {\"permeability\": 0}}", "cloths[0].porous.darcy.permeability",
+            "must be > 0, found 0"},
+           {"cloths[0].porous={\"darcy\": {\"permeability\": 1e-11, \"mu\": 1}}", "cloths[0].porous.darcy.mu",
+            "unknown key (cloths[0].porous.darcy takes permeability, viscosity)"},
            {"cloths[0].porous={\"wet_contact\": {\"saturation_half\": 1}}", "cloths[0].porous.wet_contact.saturation_half",
             "must be < 1, found 1"},
            {"cloths[0].porous={\"wet_contact\": {\"adhesion_pressure\": -1}}",

@@ -763,6 +763,32 @@ static inline void soak_emission_desc_init(soak_emission_desc* d) {
 
 SOAK_API soak_status soak_scene_set_cloth_emission(soak_scene* scene, uint32_t cloth, const soak_emission_desc* desc);
 
+/* Darcy's rate (docs/porous.md "Darcy"): instead of eq. 7's absorption rate,
+ * a porous coupled cloth passes fluid through at Darcy's flux
+ * u = (permeability / viscosity) (dP / thickness + rho0 g . n), dP the
+ * fluid's pressure difference across it (SPH pressure carried
+ * hydrostatically to the cloth, 0 on a side without fluid) and thickness the
+ * soak_porous_desc's.  The fluid on the high side gives rho0 |u| A dt through
+ * each area A of cloth; with emission the cloth gives it out on the other
+ * side.  The soak_porous_desc's s_max then only sets the room a step may fill
+ * (to 2 s_max - 1).  The cloth needs a soak_porous_desc and must be the cloth
+ * coupled to the fluid (SOAK_ERROR_SCENE at solver creation otherwise). */
+typedef struct soak_darcy_desc {
+  uint32_t struct_size;
+  uint32_t reserved0;
+  float permeability; /* K, m^2, > 0 (woven fabric through-plane ~1e-12 to 1e-10) */
+  float viscosity;    /* mu, Pa s, > 0 (water 1e-3) */
+} soak_darcy_desc;
+
+static inline void soak_darcy_desc_init(soak_darcy_desc* d) {
+  memset(d, 0, sizeof(*d));
+  d->struct_size = (uint32_t)sizeof(*d);
+  d->permeability = 1.0e-11f;
+  d->viscosity = 1.0e-3f;
+}
+
+SOAK_API soak_status soak_scene_set_cloth_darcy(soak_scene* scene, uint32_t cloth, const soak_darcy_desc* desc);
+
 /* Wet contact (docs/porous.md "Wet contact"): a porous cloth's contact with
  * the scene's static shapes depends on its nodes' saturation s (0..1).  Its
  * Coulomb friction goes from soak_cloth_desc.friction (dry) to friction_wet

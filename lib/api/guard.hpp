@@ -80,6 +80,7 @@ SOAK_FIRST_LAYOUT(soak_porous_desc, reserved1);
 SOAK_FIRST_LAYOUT(soak_reservoir_desc, reserved1);
 SOAK_FIRST_LAYOUT(soak_emission_desc, max_mass_fraction);
 SOAK_FIRST_LAYOUT(soak_wet_contact_desc, adhesion_reach);
+SOAK_FIRST_LAYOUT(soak_darcy_desc, viscosity);
 #undef SOAK_FIRST_LAYOUT
 
 // Copies a caller's input struct: struct_size from the first published layout

@@ -4,6 +4,7 @@
 #include "api/handles.hpp"
 
 #include <cmath>
+#include <cstdio>
 
 using namespace soak;
 using namespace soak::api;
@@ -363,6 +364,28 @@ soak_status soak_scene_set_cloth_emission(soak_scene* scene, uint32_t cloth, con
     c.porous.emission = true;
     c.porous.cone_angle = d.cone_angle, c.porous.max_mass = d.max_mass_fraction;
     c.porous.fresh_steps = d.fresh_steps;
+    return soak_status(SOAK_OK);
+  });
+}
+
+soak_status soak_scene_set_cloth_darcy(soak_scene* scene, uint32_t cloth, const soak_darcy_desc* desc) {
+  return guard(scene ? scene->ctx : nullptr, "soak_scene_set_cloth_darcy", [&] {
+    soak_darcy_desc d = copy_in(desc, soak_darcy_desc_init, "desc");
+    if (cloth >= scene->spec.cloths.size())
+      bad("cloth " + std::to_string(cloth), "no such cloth (the scene has " +
+                                                std::to_string(scene->spec.cloths.size()) + "; add it first)");
+    ClothSpec& c = scene->spec.cloths[cloth];
+    const std::string w = c.label + ".porous.darcy";
+    auto g = [](float v) {
+      char b[32];
+      std::snprintf(b, sizeof b, "%.3g", double(v));
+      return std::string(b);
+    };
+    if (!(d.permeability > 0.0f) || !std::isfinite(d.permeability))
+      bad(w, "permeability must be finite and > 0 m^2 (got " + g(d.permeability) + ")");
+    if (!(d.viscosity > 0.0f) || !std::isfinite(d.viscosity))
+      bad(w, "viscosity must be finite and > 0 Pa s (got " + g(d.viscosity) + ")");
+    c.porous.permeability = d.permeability, c.porous.viscosity = d.viscosity;
     return soak_status(SOAK_OK);
   });
 }

@@ -322,6 +322,8 @@ class Parser {
     soak_emission_desc emission_desc;
     bool wet = false;  // porous.wet_contact given (soak_scene_set_cloth_wet_contact)
     soak_wet_contact_desc wet_desc;
+    bool darcy = false;  // porous.darcy given (soak_scene_set_cloth_darcy)
+    soak_darcy_desc darcy_desc;
   };
   soak_scene_desc scene_{};
   bool has_fluid_ = false;
@@ -569,7 +571,7 @@ size_t Parser::choice(const json& j, const std::string& path, std::initializer_l
 void Parser::parse_cloth(const json& c, const std::string& cp) {
   object(c, cp, {"integrator", "coupling", "grid", "mesh", "areal_density", "stiffness", "damping", "substeps", "xpbd_iterations",
                  "thickness", "friction", "self_collision", "pins", "porous"});
-  Cloth x{cp, {}, {}, {}, {}, false, {}, {}, {}, false, {}, false, {}};
+  Cloth x{cp, {}, {}, {}, {}, false, {}, {}, {}, false, {}, false, {}, false, {}};
   soak_cloth_desc& d = x.desc;
   soak_cloth_desc_init(&d);
   get(c, cp, "integrator", [&](const json& j, const std::string& p) {
@@ -725,7 +727,7 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
   get(c, cp, "porous", [&](const json& j, const std::string& pp) {
     object(j, pp, {"thickness", "pore_fraction", "diffusivity", "drift_speed", "initial_saturation",
                    "absorption_rate", "s_max", "pressure_coefficient", "min_mass_fraction", "absorb_side",
-                   "capacity", "reservoirs", "emission", "wet_contact"});
+                   "capacity", "reservoirs", "emission", "wet_contact", "darcy"});
     soak_porous_desc& q = x.porous_desc;
     soak_porous_desc_init(&q);
     x.porous = true;
@@ -772,6 +774,15 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
         if (!(d.max_mass_fraction <= 1.0f)) fail(p, "must be <= 1, found " + v.dump());
       });
       get(e, ep, "fresh_steps", [&](const json& v, const std::string& p) { d.fresh_steps = count(v, p); });
+    });
+    get(j, pp, "darcy", [&](const json& e, const std::string& ep) {
+      object(e, ep, {"permeability", "viscosity"});
+      soak_darcy_desc& d = x.darcy_desc;
+      soak_darcy_desc_init(&d);
+      x.darcy = true;
+      req(e, ep, "permeability", "a number, m^2 (woven fabric ~1e-12 to 1e-10)");
+      get(e, ep, "permeability", [&](const json& v, const std::string& p) { d.permeability = positive(v, p); });
+      get(e, ep, "viscosity", [&](const json& v, const std::string& p) { d.viscosity = positive(v, p); });
     });
     get(j, pp, "wet_contact", [&](const json& e, const std::string& ep) {
       object(e, ep, {"friction", "saturation_half", "adhesion_pressure", "adhesion_reach"});
@@ -958,6 +969,11 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
              {"saturation_half", sub(wp, "saturation_half")},
              {"adhesion_pressure", sub(wp, "adhesion_pressure")},
              {"adhesion_reach", sub(wp, "adhesion_reach")}});
+    }
+    if (c.darcy) {
+      const std::string dp = c.label + ".porous.darcy";
+      check(soak_scene_set_cloth_darcy(out.scene, uint32_t(&c - cloths_.data()), &c.darcy_desc), dp,
+            {{"permeability", sub(dp, "permeability")}, {"viscosity", sub(dp, "viscosity")}});
     }
     for (const auto& r : c.reservoirs)
       check(soak_scene_add_cloth_reservoir(out.scene, uint32_t(&c - cloths_.data()), &r.desc), r.label,

@@ -77,6 +77,7 @@ uint64_t fingerprint(const SceneSpec& s) {
     for (const ReservoirSpec& r : q.reservoirs) f.pod(r.min), f.pod(r.max), f.pod(r.saturation);
     // only when on: a scene without emission keeps the fingerprint it had before emission existed
     if (q.emission) f.pod(q.emission), f.pod(q.cone_angle), f.pod(q.max_mass), f.pod(q.fresh_steps);
+    if (q.permeability > 0) f.pod(q.permeability), f.pod(q.viscosity);
     if (q.wet_contact)
       f.pod(q.wet_contact), f.pod(q.friction_wet), f.pod(q.wet_half), f.pod(q.adhesion), f.pod(q.adhesion_reach);
   }

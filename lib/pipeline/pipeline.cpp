@@ -128,12 +128,14 @@ void Pipeline::build_cloth(uint32_t i) {
       return std::make_unique<Absorption>(ctx_, *ns_, *fluid_, boundary_.get(), cloth, *porous_, cap, fs.radius,
                                           particle_mass(fs), absorption_params(scene_, c.porous));
     });
+  if (absorption_ && coupling_) absorption_->set_fluid_force(&coupling_->particle_force_buffer());
   if (plan_.has(StageId::Emission, i)) {
     emission_ = named(c.label + ".porous.emission", [&] {
       return std::make_unique<Emission>(ctx_, *ns_, *fluid_, boundary_.get(), cloth, *porous_, cap, fs.radius,
                                         particle_mass(fs), emission_params(scene_, c.porous), emission_attrs_);
     });
     if (absorption_) absorption_->set_emission(&emission_->fresh());
+    if (absorption_ && absorption_->darcy()) emission_->set_darcy(&absorption_->darcy_buffer());
   }
 }
 
@@ -202,6 +204,7 @@ StepReport Pipeline::step() {
     if (fluid_) fluid_->mark_start();
     for (auto& c : cloths_) c->mark_start();
     if (emission_) emission_->mark_start();
+    if (absorption_) absorption_->mark_start();
     const double cloth_speed0 = cloth_speed_;
     const bool adaptive = scene_.cfl > 0;
     const double floor = min_dt();
@@ -209,6 +212,7 @@ StepReport Pipeline::step() {
       if (fluid_) fluid_->restore_start();
       for (auto& c : cloths_) c->restore_start();
       if (emission_) emission_->restore_start();
+      if (absorption_) absorption_->restore_start();
       if (porous_) porous_->interpolate(cloths_.front()->x(), cloths_.front()->v());
       cloth_speed_ = cloth_speed0;
     };

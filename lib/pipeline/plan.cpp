@@ -70,22 +70,30 @@ Plan plan(const SceneSpec& scene) {
     add(StageId::ClothPorous, 0);
     add(StageId::Coupling, 0);
     // a porous coupled cloth soaks the fluid up (unless its rate is 0)
-    if (scene.cloths[0].porous.on && scene.cloths[0].porous.k_a > 0) add(StageId::Absorption, 0);
+    // (or Darcy's, with a permeability)
+    if (scene.cloths[0].porous.on && (scene.cloths[0].porous.k_a > 0 || scene.cloths[0].porous.permeability > 0))
+      add(StageId::Absorption, 0);
     // and gives its excess back (the paper's order: absorption, emission, diffusion)
     if (scene.cloths[0].porous.on && scene.cloths[0].porous.emission) add(StageId::Emission, 0);
   }
-  for (uint32_t i = 0; i < scene.cloths.size(); ++i)
+  for (uint32_t i = 0; i < scene.cloths.size(); ++i) {
     if (scene.cloths[i].porous.emission && (!fluid || i > 0))
       fail(SOAK_ERROR_SCENE, scene.cloths[i].label + ".porous.emission: a cloth gives liquid back to a fluid it is "
                                                      "coupled to, and " + scene.cloths[i].label +
                                  (fluid ? " is not the coupled cloth (cloth 0)" : " has no fluid in its scene"));
+    if (scene.cloths[i].porous.permeability > 0 && (!fluid || i > 0))
+      fail(SOAK_ERROR_SCENE, scene.cloths[i].label + ".porous.darcy: Darcy's law draws a fluid the cloth is "
+                                                     "coupled to through it, and " + scene.cloths[i].label +
+                                 (fluid ? " is not the coupled cloth (cloth 0)" : " has no fluid in its scene"));
+  }
   // a dry cloth builds no porous stage
   for (uint32_t i = 0; i < scene.cloths.size(); ++i) {
     const PorousSpec& q = scene.cloths[i].porous;
     if (!q.on && !q.reservoirs.empty())
       fail(SOAK_ERROR_SCENE, q.reservoirs[0].label + ": a reservoir holds liquid in a porous cloth, and " +
                                  scene.cloths[i].label + " has no porous description");
-    for (auto [set, key] : {std::pair<bool, const char*>{q.emission, "emission"}, {q.wet_contact, "wet_contact"}})
+    for (auto [set, key] : {std::pair<bool, const char*>{q.emission, "emission"}, {q.wet_contact, "wet_contact"},
+                            {q.permeability > 0, "darcy"}})
       if (!q.on && set)
         fail(SOAK_ERROR_SCENE, scene.cloths[i].label + ".porous." + key + ": it acts on the liquid a porous cloth "
                                "holds, and " + scene.cloths[i].label + " has no porous description");

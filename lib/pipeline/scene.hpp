@@ -66,6 +66,8 @@ struct PorousSpec {
   bool emission = false;
   float cone_angle = 80.0f, max_mass = 1.0f;
   uint32_t fresh_steps = 10;
+  // Darcy's rate instead of eq. 7's (soak_darcy_desc): permeability K (m^2, 0: off), viscosity mu (Pa s)
+  float permeability = 0.0f, viscosity = 1.0e-3f;
   // wet contact (soak_wet_contact_desc): off unless set
   bool wet_contact = false;
   float friction_wet = -1.0f, wet_half = 0.5f, adhesion = 0.0f, adhesion_reach = 0.0f;

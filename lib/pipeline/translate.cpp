@@ -146,6 +146,7 @@ AbsorptionParams absorption_params(const SceneSpec& scene, const PorousSpec& p) 
   a.k_p = p.k_p;
   a.min_mass = p.min_mass;
   a.side = AbsorbSide(p.absorb_side);
+  a.permeability = p.permeability, a.viscosity = p.viscosity, a.layer = p.thickness;
   for (int k = 0; k < 3; ++k) a.gravity[k] = scene.gravity[k];
   return a;
 }

@@ -139,6 +139,20 @@ ClothPorous::ClothPorous(Context& ctx, NeighborSearch& ns, const ClothMesh& mesh
   no_x_.fill(cl_float4{{0, 0, 0, 0}}, 1);
   no_psi_ = Buffer<cl_float>(ctx, 1, "porous.no_wall_psi");
   no_psi_.fill(0.0f, 1);
+  // each particle's share of the rest area: its face's area over the face's n^2 particles
+  {
+    std::vector<uint32_t> per_face(mesh.triangles.size(), 0);
+    for (const PorousSample& s : samples_) ++per_face[s.face];
+    area_.resize(n);
+    for (size_t p = 0; p < n; ++p) {
+      const std::array<uint32_t, 3>& t = mesh.triangles[samples_[p].face];
+      const Point &a = mesh.vertices[t[0]], &b = mesh.vertices[t[1]], &c = mesh.vertices[t[2]];
+      double u[3], v[3];
+      for (int k = 0; k < 3; ++k) u[k] = double(b[k]) - a[k], v[k] = double(c[k]) - a[k];
+      const double cx = u[1] * v[2] - u[2] * v[1], cy = u[2] * v[0] - u[0] * v[2], cz = u[0] * v[1] - u[1] * v[0];
+      area_[p] = float(0.5 * std::sqrt(cx * cx + cy * cy + cz * cz) / per_face[samples_[p].face]);
+    }
+  }
   // node -> (particle, weight), particles in sampling order within a node
   std::vector<std::vector<std::pair<uint32_t, float>>> per(nodes_);
   std::vector<cl_uint4> corner(n);

@@ -88,6 +88,8 @@ class ClothPorous : public Stage {
   double reach_margin() const { return margin_; }  // sample_porous's margin
   size_t set() const { return set_; }
   const std::vector<PorousSample>& samples() const { return samples_; }
+  // Each particle's share of the rest area (m^2, sampling order): its face's over the face's particles.
+  const std::vector<float>& rest_areas() const { return area_; }
   const Buffer<cl_float4>& positions() const { return x_; }  // sampling order
   const Buffer<cl_float4>& velocities() const { return v_; }
   std::vector<float> psi();  // sampling order (a readback)
@@ -111,6 +113,7 @@ class ClothPorous : public Stage {
   float rho0_;
   double margin_ = 0;
   std::vector<PorousSample> samples_;
+  std::vector<float> area_;
   std::vector<uint32_t> off_, part_;
   std::vector<float> w_;
   Kernel interpolate_, to_nodes_, psi_kernel_, velocity_sorted_, inverse_mass_;

@@ -163,8 +163,8 @@ EmissionStepStats Emission::step(float dt, bool removal_pending) {
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
   direction_k_
       .args(porous_.positions(), perm, cl_uint(np), active_s_, f.x, f.m, f.quanta, pf_off, pf_idx, w.x, w.psi,
-            w.offsets, w.indices, cl_uint(w.on ? 1 : 0), pp.offsets, pp.indices, rho0_, h_, p_.k_p, g, cos_e_, q_pmax_, flow_s_,
-            blocked_s_, target_s_, room_s_)
+            w.offsets, w.indices, cl_uint(w.on ? 1 : 0), pp.offsets, pp.indices, rho0_, h_, p_.k_p, g, cos_e_, q_pmax_,
+            darcy_ ? *darcy_ : flow_s_, cl_uint(darcy_ ? 1 : 0), flow_s_, blocked_s_, target_s_, room_s_)
       .run(np);
   const float q = float(cloth_.quantum());
   if (fluid) {

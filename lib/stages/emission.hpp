@@ -78,6 +78,9 @@ class Emission : public Stage {
   uint64_t drop_quanta() const;  // the hanging drops, one device sum
   std::vector<cl_uint> drops() const;  // sampling order (tests)
   const Buffer<cl_uint>& fresh() const { return *attrs_.fresh; }
+  // With Darcy's rate: absorption's (n, share) per porous particle (sorted), so the liquid
+  // leaves on the side away from the one that gave (Absorption::darcy_buffer).
+  void set_darcy(const Buffer<cl_float4>* darcy) { darcy_ = darcy; }
   std::vector<cl_uint> fresh_by_id() const;  // steps left in each particle's window, in id order (tests)
   void mark_start();
   void restore_start();
@@ -98,6 +101,7 @@ class Emission : public Stage {
   EmissionParams p_;
   EmissionAttributes attrs_;
   float r_, h_, rho0_, cos_e_, g_;
+  const Buffer<cl_float4>* darcy_ = nullptr;
   cl_uint q_min_, q_pmax_;
   bool warned_full_ = false;
   mutable Scan scan_;
