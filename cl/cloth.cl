@@ -302,16 +302,22 @@ __kernel void cloth_collide(__global float4* x, __global float4* v, __global con
  * neighbour search's node set (perm: sorted -> node): node i and each listed j
  * that were more than 2d apart at rest (not neighbours in the fabric) and are now
  * closer than d are pushed apart, half the overlap each, and lose their approaching
- * relative normal velocity, half each.  x, v (node order) -> x_out, v_out. */
+ * relative normal velocity, half each.  Wet (cloth-cloth capillary adhesion, Lin 2014's
+ * saturation-gated attraction): a node with partners in [d, d + reach) is pulled toward them
+ * by p_adh min(s_i, s_j) A_i / m_i h (averaged over them: one film's pull per node, as against
+ * a shape).  x, v (node order) -> x_out, v_out. */
 __kernel void cloth_self_repel(__global const float4* x, __global const float4* v, __global const float4* rest_x,
                                __global const uint* pinned, __global const uint* perm, __global const uint* off,
-                               __global const uint* idx, uint n, float d, __global float4* x_out,
-                               __global float4* v_out) {
+                               __global const uint* idx, uint n, float d, uint wet, __global const float* m_liq,
+                               __global const float* m_solid, __global const float* cap, __global const float* area,
+                               float p_adh, float reach, float h, __global float4* x_out, __global float4* v_out) {
   uint q = get_global_id(0);
   if (q >= n) return;
   uint i = perm[q];
   float4 xi = x[i], vi = v[i], ri = rest_x[i];
-  float4 dx = (float4)(0.0f), dv = (float4)(0.0f);
+  float4 dx = (float4)(0.0f), dv = (float4)(0.0f), pull = (float4)(0.0f);
+  uint films = 0u;
+  float si = (wet && p_adh > 0.0f && cap[i] > 0.0f) ? clamp(m_liq[i] / cap[i], 0.0f, 1.0f) : 0.0f;
   if (!pinned[i]) {
     for (uint o = off[q]; o < off[q + 1u]; ++o) {
       uint j = perm[idx[o]];
@@ -320,13 +326,22 @@ __kernel void cloth_self_repel(__global const float4* x, __global const float4* 
       if (dot(r0.xyz, r0.xyz) <= 4.0f * d * d) continue; /* fabric neighbours */
       float4 e = xi - x[j];
       float len = length(e.xyz);
-      if (len >= d || len <= 0.0f) continue;
+      if (len <= 0.0f) continue;
       float4 nrm = (float4)(e.xyz / len, 0.0f);
+      if (len >= d) {
+        if (si > 0.0f && len < d + reach) {
+          float sj = cap[j] > 0.0f ? clamp(m_liq[j] / cap[j], 0.0f, 1.0f) : 0.0f;
+          pull -= fmin(si, sj) * nrm;
+          ++films;
+        }
+        continue;
+      }
       dx += 0.5f * (d - len) * nrm;
       float vrel = dot(vi - v[j], nrm);
       if (vrel < 0.0f) dv -= 0.5f * vrel * nrm;
     }
   }
+  if (films > 0u) dv += pull * (p_adh * area[i] / ((m_solid[i] + m_liq[i]) * (float)films)) * h;
   x_out[i] = xi + dx;
   v_out[i] = vi + dv;
 }

@@ -674,7 +674,7 @@ TEST_F(ClothTest, SelfCollisionKeepsALayerFromPassingThroughAnother) {
 
 TEST_F(ClothTest, SmallXpbdRunWithEveryShapeAndSelfCollision) {
   // every cloth kernel in a few steps, small enough for the oclgrind run:
-  // XPBD with its dashpots, the four shape kinds, self-collision; nodes stay finite and outside
+  // XPBD with its dashpots, the four shape kinds, self-collision, wet; nodes stay finite and outside
   const float o[3] = {-0.1f, -0.1f, 0.3f}, u[3] = {0.2f, 0, 0}, v[3] = {0, 0.2f, 0};
   ClothMesh mesh = make_grid_mesh(o, u, v, 5, 5);
   ClothParams p;
@@ -683,11 +683,14 @@ TEST_F(ClothTest, SmallXpbdRunWithEveryShapeAndSelfCollision) {
   p.substeps = 2;
   p.xpbd_iterations = 3;
   p.self_distance = 0.04f;
+  p.adhesion = 3.0f;  // wet: the shapes' and the layers' adhesion paths too
   p.shapes = {cl_float4{{0, 0, 0.1f, 2.0f}}, cl_float4{{0.15f, 0, 0, 0}},         // sphere
               cl_float4{{0.3f, 0.3f, 0, 1.0f}}, cl_float4{{0.4f, 0.4f, 0.1f, 0}},  // box obstacle
               cl_float4{{0, 0, -0.05f, 3.0f}}, cl_float4{{0, 0, 1, 0}},            // floor
               cl_float4{{-1, -1, -1, 4.0f}}, cl_float4{{1, 1, 1, 0}}};             // container
   Cloth c(ctx(), mesh, p, {});
+  c.set_capacity(std::vector<float>(c.nodes(), 0.004f));
+  c.set_liquid_mass(std::vector<float>(c.nodes(), 0.003f));
   for (int s = 0; s < 5; ++s) c.step(0.02f);
   for (const Point& q : c.positions()) {
     for (int a = 0; a < 3; ++a) ASSERT_TRUE(std::isfinite(q[a]));
@@ -839,4 +842,72 @@ TEST_F(ClothTest, AWetSheetClingsToACeilingWhenAdhesionBeatsItsWeight) {
   EXPECT_LT(holds.moved, 1e-3);
   EXPECT_GT(weak.moved, 0.05);
   EXPECT_GT(dry.moved, 0.3);
+}
+
+namespace {
+
+// Two wet 11 x 11 sheets (0.2 m, 2 cm spacing, 0.2 kg/m^2 + 0.3 kg/m^2 of
+// water at s = 1), one mesh: the upper pinned, the lower 3d below it (so no
+// node pair counts as fabric neighbours), self-collision at d = 1.5 cm.
+// No gravity: a force on the lower sheet's nodes first presses it against the
+// upper one (0.2 s), then pulls it away with its wet weight (0.3 s).  Returns
+// how far the lower sheet's centre moved away after the press.
+double pull_apart(soak::Context& ctx, float adhesion, float saturation) {
+  const float d = 0.015f, a = 0.02f;
+  const float u[3] = {0.2f, 0, 0}, v[3] = {0, 0.2f, 0};
+  const float top[3] = {-0.1f, -0.1f, 0.5f}, low[3] = {-0.1f, -0.1f, 0.5f - 3 * d};
+  ClothMesh up = make_grid_mesh(top, u, v, 11, 11), down = make_grid_mesh(low, u, v, 11, 11);
+  ClothMesh mesh = up;
+  const uint32_t n0 = uint32_t(up.vertices.size());
+  mesh.vertices.insert(mesh.vertices.end(), down.vertices.begin(), down.vertices.end());
+  for (auto t : down.triangles) mesh.triangles.push_back({t[0] + n0, t[1] + n0, t[2] + n0});
+  mesh.nu = mesh.nv = 0;
+  ClothParams p;
+  p.integrator = ClothIntegrator::Xpbd;
+  p.k_stretch = 500, p.k_shear = 50, p.k_bend = 1;
+  p.substeps = 10;
+  p.thickness = 0.005f;
+  p.gravity[2] = 0;
+  p.self_distance = d;
+  p.adhesion = adhesion;
+  std::vector<uint32_t> pins(n0);
+  for (uint32_t k = 0; k < n0; ++k) pins[k] = k;
+  Cloth c(ctx, mesh, p, pins);
+  std::vector<float> cap(c.nodes(), 0.0f), area(c.nodes(), 0.0f);
+  for (const auto& tri : mesh.triangles)
+    for (uint32_t k : tri) area[k] += a * a / 2 / 3;
+  for (size_t k = 0; k < cap.size(); ++k) cap[k] = 0.3f * area[k];
+  c.set_capacity(cap);
+  std::vector<float> liquid(cap);
+  for (float& l : liquid) l *= saturation;
+  c.set_liquid_mass(liquid);
+  auto push = [&](float sign) {
+    std::vector<cl_float4> f(c.nodes(), cl_float4{{0, 0, 0, 0}});
+    for (size_t k = n0; k < f.size(); ++k) f[k].s[2] = sign * (0.2f + 0.3f * saturation) * area[k] * 9.81f;
+    c.external_force().write(f);
+  };
+  const uint32_t centre = n0 + 60;
+  push(+1.0f);
+  for (int s = 0; s < 200; ++s) c.step(1e-3f);
+  const double pressed = c.positions()[centre][2];
+  EXPECT_NEAR(0.5 - pressed, d, 0.2 * d) << "the press did not bring the sheets together";
+  push(-1.0f);
+  for (int s = 0; s < 300; ++s) c.step(1e-3f);
+  return pressed - c.positions()[centre][2];
+}
+
+}  // namespace
+
+// Cloth-cloth wet adhesion: pulled by its own wet weight (4.9 Pa), a wet
+// sheet pressed under another stays with 6 Pa of adhesion, comes off with
+// 4 Pa or none; dry, it comes off even with 6 Pa (docs/porous.md "Wet contact").
+TEST_F(ClothTest, TwoWetSheetsStayTogetherWhereAdhesionBeatsTheirPull) {
+  const double holds = pull_apart(ctx(), 6.0f, 1.0f), weak = pull_apart(ctx(), 4.0f, 1.0f);
+  const double off = pull_apart(ctx(), 0.0f, 1.0f), dry = pull_apart(ctx(), 6.0f, 0.0f);
+  std::printf("pulled for 0.3 s after the press: 6 Pa wet %.5f m, 4 Pa wet %.4f m, no adhesion %.4f m, 6 Pa dry %.4f m "
+              "(free 0.441)\n", holds, weak, off, dry);
+  EXPECT_LT(holds, 1e-3);
+  EXPECT_GT(weak, 0.05);
+  EXPECT_GT(off, 0.3);
+  EXPECT_GT(dry, 0.3);
 }

@@ -795,7 +795,10 @@ SOAK_API soak_status soak_scene_set_cloth_darcy(soak_scene* scene, uint32_t clot
  * at s = 1 along Chen et al. 2012's logistic about saturation_half; a wet
  * node within adhesion_reach beyond the thickness of a box, sphere, plane
  * (half-space) or container is pulled toward it by adhesion_pressure x s x
- * its rest area (capillary adhesion; not mesh shapes, not cloth on cloth).
+ * its rest area (capillary adhesion; not mesh shapes), and with the cloth's
+ * self_distance set, a wet node within adhesion_reach beyond self_distance of
+ * another layer of the same cloth toward it by adhesion_pressure x the smaller
+ * saturation x its area (two wet layers stick).
  * Off unless this is called; the cloth needs a soak_porous_desc
  * (SOAK_ERROR_SCENE at solver creation otherwise). */
 typedef struct soak_wet_contact_desc {

@@ -260,6 +260,8 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
     if (!(p.self_distance > 0.0f) || !(p.self_skin >= 0.0f))
       fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: self_distance must be > 0 and self_skin >= 0");
     if (p_.self_skin == 0.0f) p_.self_skin = 0.5f * p.self_distance;
+    // cloth-cloth adhesion reaches its partners through the step's pairs
+    if (p_.adhesion > 0.0f) p_.self_skin = std::max(p_.self_skin, p_.adhesion_reach > 0.0f ? p_.adhesion_reach : p_.thickness);
     // a grid around the rest shape, grown generously; nodes that leave it
     // are clamped into its border cells, which stays exact
     float lo[3], hi[3];
@@ -424,8 +426,10 @@ void Cloth::build_triangle_grid() {
 void Cloth::self_collide() {
   if (!self_ns_) return;
   const NeighborLists& l = self_ns_->lists(self_set_, self_set_);
+  const float reach = p_.adhesion_reach > 0.0f ? p_.adhesion_reach : p_.thickness;
   self_.args(x_, v_, rest_x_, pinned_, self_ns_->set(self_set_).perm, l.offsets, l.indices, cl_uint(n_),
-             p_.self_distance, x2_, v2_)
+             p_.self_distance, cl_uint(wet_ ? 1 : 0), m_liquid_, m_solid_, cap_, area_, p_.adhesion, reach, last_h_,
+             x2_, v2_)
       .run(n_);
   x_.swap(x2_);
   v_.swap(v2_);
