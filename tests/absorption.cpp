@@ -590,7 +590,6 @@ SceneSpec falling_head(float a, float r, float h0, float k) {
   c.porous.k_d = 0, c.porous.drift_speed = 0;
   c.porous.emission = true;
   c.porous.permeability = k;
-  c.porous.s_max = 1.5f;  // room for a whole particle at m_min in a step (docs/porous.md "Darcy")
   s.cloths.push_back(c);
   s.domain_min = {-a - 0.03f, -a - 0.03f, z - 0.03f};
   s.domain_max = {a + 0.03f, a + 0.03f, top + 0.02f};

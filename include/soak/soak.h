@@ -765,13 +765,13 @@ SOAK_API soak_status soak_scene_set_cloth_emission(soak_scene* scene, uint32_t c
 
 /* Darcy's rate (docs/porous.md "Darcy"): instead of eq. 7's absorption rate,
  * a porous coupled cloth passes fluid through at Darcy's flux
- * u = (permeability / viscosity) (dP / thickness + rho0 g . n), dP the
- * fluid's pressure difference across it (SPH pressure carried
- * hydrostatically to the cloth, 0 on a side without fluid) and thickness the
- * soak_porous_desc's.  The fluid on the high side gives rho0 |u| A dt through
+ * u = (permeability / viscosity) (dP / thickness - rho0 g . n), dP the
+ * load the fluid puts on the cloth per area (its force on the cloth's porous
+ * particles, across the cloth's normal n) and thickness the
+ * soak_porous_desc's.  The fluid on the loaded side gives rho0 |u| A dt through
  * each area A of cloth; with emission the cloth gives it out on the other
- * side.  The soak_porous_desc's s_max then only sets the room a step may fill
- * (to 2 s_max - 1).  The cloth needs a soak_porous_desc and must be the cloth
+ * side.  The soak_porous_desc's absorption_rate, s_max and absorb_side then
+ * play no part in the rate.  The cloth needs a soak_porous_desc and must be the cloth
  * coupled to the fluid (SOAK_ERROR_SCENE at solver creation otherwise). */
 typedef struct soak_darcy_desc {
   uint32_t struct_size;
