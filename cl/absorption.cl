@@ -76,7 +76,8 @@ inline float absorption_ask(uint whole, uint whole_ok, float t, uint q, uint q_m
 __kernel void absorption_darcy(__global const float4* node_x, __global const uint4* corner,
                                __global const float4* xp, __global const uint* perm_p, __global const float* area,
                                __global const float4* force, uint np, __global const float4* x,
-                               __global const float* m, __global const uint* pf_off,
+                               __global const float* m, __global const uint* fresh, uint has_fresh,
+                               __global const uint* pf_off,
                                __global const uint* pf_idx, __global const float4* xb, __global const float* psi_b,
                                __global const uint* pb_off, __global const uint* pb_idx, uint has_boundary,
                                float k_over_mu, float inv_l, float rho0, float4 g, float h, float dt, float quantum,
@@ -96,10 +97,12 @@ __kernel void absorption_darcy(__global const float4* node_x, __global const uin
     float4 d = x[i] - xk;
     d.w = 0.0f;
     float w = soak_cubic_w(length(d), h);
-    if (dot(d.xyz, nrm) >= 0.0f)
-      wp += w, fp += m[i] / rho0 * w;
+    /* a particle in its refractory window gives nothing: the others share the flux */
+    float wt = (has_fresh && fresh[i] > 0u) ? 0.0f : w;
+    if (dot(d.xyz, nrm) > 0.0f)
+      wp += wt, fp += m[i] / rho0 * w;
     else
-      wm += w, fm += m[i] / rho0 * w;
+      wm += wt, fm += m[i] / rho0 * w;
   }
   for (uint o = pb_off[k]; has_boundary && o < pb_off[k + 1u]; ++o) {
     uint b = pb_idx[o];
@@ -204,8 +207,8 @@ __kernel void absorption_limit(__global const float4* x, __global const float* a
   for (uint o = pf_off[k]; o < pf_off[k + 1u]; ++o) {
     uint i = pf_idx[o];
     float sh = absorption_share(x[i], xk, k, flow_s, s_s, vol_s, darcy_s, darcy, h, c_norm, s_max, side);
+    if (a_in[i] <= 0.0f) continue; /* refractory: not in Darcy's share either (absorption_darcy) */
     budget += sh;
-    if (a_in[i] <= 0.0f) continue;
     float w = sh / a_in[i];
     req += w * absorption_ask(whole[i], 1u, take[i], quanta[i], q_min);
     req_kept += w * absorption_ask(whole[i], 0u, take[i], quanta[i], q_min);

@@ -329,7 +329,8 @@ __kernel void cloth_self_repel(__global const float4* x, __global const float4* 
       if (len <= 0.0f) continue;
       float4 nrm = (float4)(e.xyz / len, 0.0f);
       if (len >= d) {
-        if (si > 0.0f && len < d + reach) {
+        /* not within the same layer: a pull reaches to d + reach, so its partners were farther apart at rest */
+        if (si > 0.0f && len < d + reach && dot(r0.xyz, r0.xyz) > 4.0f * (d + reach) * (d + reach)) {
           float sj = cap[j] > 0.0f ? clamp(m_liq[j] / cap[j], 0.0f, 1.0f) : 0.0f;
           pull -= fmin(si, sj) * nrm;
           ++films;

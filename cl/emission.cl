@@ -198,21 +198,46 @@ __kernel void emission_merge(__global const float4* x, __global float4* v, __glo
  * quanta to place) joins the neighbour within h holding the most (ties: the lower index), if
  * that one holds more than k; a local largest keeps its drop and grows.  Real fabric holds far
  * less than one SPH particle per porous particle, so without this the excess would spread in
- * drops that never reach m_min.  EMISSION_NONE: k keeps it. */
+ * drops that never reach m_min.  A drop that may fall (k unblocked) does not join one a wall
+ * blocks (it would run back: a blocked drop escapes to its unblocked neighbours).  EMISSION_NONE:
+ * k keeps it. */
 inline uint emission_gather(uint k, uint own, __global const float4* xp, __global const uint* perm_p,
                             __global const uint4* offer, __global const uint* drop, __global const uint* pp_off,
-                            __global const uint* pp_idx, float h) {
+                            __global const uint* pp_idx, __global const uint* blocked_s, uint skip_blocked, float h) {
   float4 xk = xp[perm_p[k]];
   uint best = EMISSION_NONE, best_q = own;
   for (uint o = pp_off[k]; o < pp_off[k + 1u]; ++o) {
     uint j = pp_idx[o];
-    if (j == k) continue;
+    if (j == k || (skip_blocked && blocked_s[j])) continue;
     uint pj = perm_p[j];
     float4 d = xp[pj] - xk;
     d.w = 0.0f;
     if (length(d.xyz) >= h) continue;
     uint qj = (uint)min((ulong)offer[pj].w + drop[pj], (ulong)0xFFFFFFFFu);
     if (qj > best_q || (qj == best_q && j < (best == EMISSION_NONE ? k : best))) best_q = qj, best = j;
+  }
+  return best;
+}
+
+/* A drop where a wall blocks the cone (rule 3) runs to the active, unblocked neighbour within h
+ * holding the most (ties: the lower index), whatever its size: otherwise a blocked drop of m_min
+ * or more hung by a tube's wall for good (7 g of 0.0855 kg in the Darcy test's first tube).
+ * EMISSION_NONE: none there. */
+inline uint emission_escape(uint k, __global const float4* xp, __global const uint* perm_p,
+                            __global const uint* active_s, __global const uint* blocked_s,
+                            __global const uint4* offer, __global const uint* drop, __global const uint* pp_off,
+                            __global const uint* pp_idx, float h) {
+  float4 xk = xp[perm_p[k]];
+  uint best = EMISSION_NONE, best_q = 0u;
+  for (uint o = pp_off[k]; o < pp_off[k + 1u]; ++o) {
+    uint j = pp_idx[o];
+    if (j == k || !active_s[j] || blocked_s[j]) continue;
+    uint pj = perm_p[j];
+    float4 d = xp[pj] - xk;
+    d.w = 0.0f;
+    if (length(d.xyz) >= h) continue;
+    uint qj = (uint)min((ulong)offer[pj].w + drop[pj], (ulong)0xFFFFFFFFu);
+    if (best == EMISSION_NONE || qj > best_q || (qj == best_q && j < best)) best_q = qj, best = j;
   }
   return best;
 }
@@ -252,11 +277,22 @@ __kernel void emission_place(__global const float4* xp, __global const uint* per
     }
   uint off = offer[p].w, d = drop[p];
   merged_s[k] = merged;
-  if (blocked_s[k]) { /* a wall in the cone: only merges leave; they draw on the drop first */
+  if (blocked_s[k]) {
+    /* a wall in the cone: nothing falls here.  With an unblocked neighbour the excess runs to it
+     * inside the cloth (the node gives its offer, and drop and offer less the merged go there);
+     * without one only merges leave, drawing on the drop first */
+    uint e = emission_escape(k, xp, perm_p, active_s, blocked_s, offer, drop, pp_off, pp_idx, h);
+    if (e != EMISSION_NONE) {
+      give_s[k] = off;
+      rest_s[k] = emission_sub0(off + d, merged);
+      gather_s[k] = rest_s[k] > 0u ? e : EMISSION_NONE;
+      return;
+    }
     give_s[k] = emission_sub0(merged, d);
     uint rest = emission_sub0(d, merged);
     rest_s[k] = rest;
-    if (rest > 0u && rest < q_min) gather_s[k] = emission_gather(k, off + d, xp, perm_p, offer, drop, pp_off, pp_idx, h);
+    if (rest > 0u && rest < q_min)
+      gather_s[k] = emission_gather(k, off + d, xp, perm_p, offer, drop, pp_off, pp_idx, blocked_s, 0u, h);
     return;
   }
   give_s[k] = off;
@@ -267,7 +303,7 @@ __kernel void emission_place(__global const float4* xp, __global const uint* per
   uint t = target_s[k];
   if (t != EMISSION_NONE && target_s[t] != k) return;
   if (rest < q_min) {
-    if (rest > 0u) gather_s[k] = emission_gather(k, off + d, xp, perm_p, offer, drop, pp_off, pp_idx, h);
+    if (rest > 0u) gather_s[k] = emission_gather(k, off + d, xp, perm_p, offer, drop, pp_off, pp_idx, blocked_s, 1u, h);
     return;
   }
   uint s = min(rest, q_pmax);

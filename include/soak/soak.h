@@ -763,11 +763,12 @@ static inline void soak_emission_desc_init(soak_emission_desc* d) {
 
 SOAK_API soak_status soak_scene_set_cloth_emission(soak_scene* scene, uint32_t cloth, const soak_emission_desc* desc);
 
-/* Darcy's rate (docs/porous.md "Darcy"): instead of eq. 7's absorption rate,
+/* Darcy's rate (docs/porous.md "Darcy's rate"): instead of eq. 7's absorption rate,
  * a porous coupled cloth passes fluid through at Darcy's flux
- * u = (permeability / viscosity) (dP / thickness - rho0 g . n), dP the
+ * u = (permeability / viscosity) (dP / thickness - f rho0 g . n), dP the
  * load the fluid puts on the cloth per area (its force on the cloth's porous
- * particles, across the cloth's normal n) and thickness the
+ * particles, across the cloth's normal n), f the fluid's share (against
+ * rigid walls) of the side gravity draws from, and thickness the
  * soak_porous_desc's.  The fluid on the loaded side gives rho0 |u| A dt through
  * each area A of cloth; with emission the cloth gives it out on the other
  * side.  The soak_porous_desc's absorption_rate, s_max and absorb_side then

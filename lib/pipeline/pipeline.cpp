@@ -135,7 +135,6 @@ void Pipeline::build_cloth(uint32_t i) {
                                         particle_mass(fs), emission_params(scene_, c.porous), emission_attrs_);
     });
     if (absorption_) absorption_->set_emission(&emission_->fresh());
-    if (absorption_ && absorption_->darcy()) emission_->set_darcy(&absorption_->darcy_buffer());
   }
 }
 
@@ -407,6 +406,7 @@ void Pipeline::step_coupled(StepReport& rep) {
   clock_.lap(kCloth);
   if (fluid)  // with this step's cloth
     coupling_->check_reach(rep.fluid.max_speed, cs.max_speed, rep.fluid.dt, cs.max_strain, totals_.steps + 1);
+  bool darcy_now = false;  // Darcy's directions computed this step (emission follows them only then)
   if (fluid) {
     if (emission_) emission_->limit_fresh(float(rep.fluid.dt));  // new particles' speed caps
     fluid_->advect();
@@ -416,6 +416,7 @@ void Pipeline::step_coupled(StepReport& rep) {
       const AbsorptionStepStats a = absorption_->step(float(rep.fluid.dt));
       rep.absorbed_quanta = a.quanta;
       rep.absorbed = a.removed;
+      darcy_now = a.darcy;
       // the nodes took the liquid's momentum: the porous particles' velocities follow
       // (as a loaded checkpoint computes them)
       porous_->interpolate(cloth.x(), cloth.v());
@@ -423,6 +424,7 @@ void Pipeline::step_coupled(StepReport& rep) {
     }
   }
   if (emission_) {  // the excess back out, on the step's lists (stages/emission.hpp)
+    if (absorption_ && absorption_->darcy()) emission_->set_darcy(darcy_now ? &absorption_->darcy_buffer() : nullptr);
     const EmissionStepStats e = emission_->step(float(rep.fluid.dt), rep.absorbed > 0);
     rep.released_quanta = e.merged + e.spawned_quanta;
     rep.spawned = e.spawned;

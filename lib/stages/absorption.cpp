@@ -62,6 +62,9 @@ Absorption::Absorption(Context& ctx, NeighborSearch& ns, Dfsph& fluid, const Bou
     fail(SOAK_ERROR_INVALID_ARGUMENT, "porous.darcy.permeability must be >= 0");
   if (p.permeability > 0 && (!(p.viscosity > 0) || !std::isfinite(p.viscosity) || !(p.layer > 0)))
     fail(SOAK_ERROR_INVALID_ARGUMENT, "porous.darcy: viscosity and thickness must be > 0");
+  if (p.permeability > 0 && !(std::isfinite(p.permeability / p.viscosity) && p.permeability / p.viscosity < 1.0f))
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "porous.darcy: permeability / viscosity must be below 1 m^2 / (Pa s) (water "
+                                      "through fabric: ~1e-9 to 1e-7)");
   if (p.side != AbsorbSide::Literal && p.side != AbsorbSide::Inflow)
     fail(SOAK_ERROR_INVALID_ARGUMENT, "porous.absorb_side must be literal or inflow");
   const size_t nodes = cloth.nodes();
@@ -145,6 +148,7 @@ void Absorption::ensure_fluid(size_t cap, size_t pairs) {
 AbsorptionStepStats Absorption::step(float dt) {
   AbsorptionStepStats st;
   const size_t n = fluid_.count(), np = porous_.count(), nodes = cloth_.nodes();
+  if (darcy() && np) u_s_.fill(0.0f, np);  // no flux unless computed below (darcy_speeds)
   if (n == 0 || np == 0 || !(p_.k_a > 0 || darcy())) return st;
   const size_t fs = fluid_.set(), ps = porous_.set();
   const NeighborLists& fp = ns_.lists(fs, ps);
@@ -170,10 +174,11 @@ AbsorptionStepStats Absorption::step(float dt) {
   if (darcy_on)
     darcy_k_
         .args(cloth_.x(), porous_.corners(), porous_.positions(), perm, area_, *force_, cl_uint(np), f.x, f.m,
-              pf.offsets, pf.indices, w.x, w.psi, w.offsets, w.indices,
+              fresh_ ? *fresh_ : no_off_, cl_uint(fresh_ ? 1 : 0), pf.offsets, pf.indices, w.x, w.psi, w.offsets, w.indices,
               cl_uint(w.on ? 1 : 0), p_.permeability / p_.viscosity,
               1.0f / p_.layer, rho0_, g, h_, dt, q, darcy_s_, u_s_)
         .run(np);
+  st.darcy = darcy_on != 0;
   request_
       .args(f.x, f.quanta, fresh_ ? *fresh_ : no_off_, cl_uint(fresh_ ? 1 : 0), cl_uint(n), fp.offsets, fp.indices,
             porous_.positions(), perm, s_s_, flow_s_, vol_s_, darcy_s_, darcy_on, h_, norm, p_.s_max, side, p_.k_a, dt,
@@ -204,7 +209,8 @@ AbsorptionStepStats Absorption::step(float dt) {
   st.quanta = scan_.sum64(gain_, np);
   const uint64_t bad = scan_.sum64(bad_, nodes + n);
   if (bad)
-    fail(SOAK_ERROR_INTERNAL, "porous: absorption broke a bound (a node beyond s*_max or a particle below m_min) at " +
+    fail(SOAK_ERROR_INTERNAL, "porous: absorption broke a bound (a node beyond s*_max, with Darcy's rate s*_max plus "
+                              "a particle, or a particle below m_min) at " +
                                   std::to_string(bad) + " places; " + fluid_.setting());
   const uint64_t kept = scan_.sum64(keep_, n);
   if (kept < n && fresh_) {

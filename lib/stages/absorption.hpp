@@ -54,6 +54,7 @@ struct AbsorptionParams {
 struct AbsorptionStepStats {
   uint64_t quanta = 0;      // moved from the fluid into the cloth this step
   uint32_t removed = 0;     // particles absorbed whole
+  bool darcy = false;       // Darcy's fluxes and directions were computed this step (darcy_buffer)
 };
 
 // c_norm: the plane integral ratio that makes sum_p omega_ip = 1 for a particle
