@@ -1,11 +1,12 @@
 """Renders a porous cloth coloured by saturation, with the fluid as points,
 from a `soak run` output (ParaView's own XDMF reader; docs/output-format.md).
 
-  pvpython bench/render_saturation.py OUT/SCENE.xdmf PNG [--time T] [--side]
+  pvpython bench/render_saturation.py OUT/SCENE.xdmf PNG [--time T] [--side] [--no-walls]
   (headless: xvfb-run -a pvpython ...)
 
 The last frame unless --time is given; --side looks along +y from just above the cloth's
-edge (a hammock's sag) instead of from a corner.
+edge (a hammock's sag) instead of from a corner; --no-walls leaves out the boundary samples
+and shapes (a tank around the scene hides it otherwise).
 """
 import argparse
 
@@ -18,6 +19,7 @@ def main():
     p.add_argument("png")
     p.add_argument("--time", type=float, default=None)
     p.add_argument("--side", action="store_true")
+    p.add_argument("--no-walls", action="store_true")
     a = p.parse_args()
     reader = XDMFReader(FileNames=[a.xdmf])
     reader.UpdatePipelineInformation()
@@ -32,7 +34,18 @@ def main():
         pass
     # every grid of the frame: the cloth coloured by its nodes' saturation; the
     # fluid has no such array and takes the NaN colour (grey points)
-    d = Show(reader, view)
+    src = reader
+    if a.no_walls:  # only the fluid and the cloths: their blocks at t, by the names the hierarchy gives them
+        from paraview import servermanager
+        reader.UpdatePipeline(t)
+        data = servermanager.Fetch(reader)
+        keep = []
+        for i in range(data.GetNumberOfBlocks()):
+            name = data.GetMetaData(i).Get(data.NAME())  # "fluid[23]": the node is "fluid23"
+            if name.startswith("fluid") or name.startswith("cloth"):
+                keep.append("/Root/" + "".join(ch for ch in name if ch.isalnum() or ch == "_"))
+        src = ExtractBlock(Input=reader, Selectors=keep)
+    d = Show(src, view)
     ColorBy(d, ("POINTS", "saturation"))
     lut = GetColorTransferFunction("saturation")
     lut.ApplyPreset("Blues", True)

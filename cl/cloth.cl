@@ -5,7 +5,8 @@
 #include "common.h"
 
 /* x, v, mass (solid + liquid), springs of i: adj_off/adj_node/adj_rest/adj_k, pinned, f_ext ->
- * x_out, v_out after one substep: v += dt (F/m + g), x += dt v; pinned nodes stay.
+ * x_out, v_out after one substep: v += dt (F/m + g), x += dt v; pinned nodes at pin_x0 + pin_d, moving
+ * at pin_v (pin_x0 = x without moving pins, pin_d = pin_v = 0).
  * F_i = f_ext_i (the fluid's, held for the step) + sum_j k (|x_ij| - L) x_ij/|x_ij| + c ((v_j - v_i) . e) e with x_ij = x_j - x_i, e = x_ij/|x_ij|,
  * minus air damping d v_i (per unit mass). */
 __kernel void cloth_substep(__global const float4* x, __global const float4* v, __global const float* m_solid,
@@ -13,14 +14,15 @@ __kernel void cloth_substep(__global const float4* x, __global const float4* v, 
                             __global const uint* adj_node, __global const float* adj_rest,
                             __global const float* adj_k, __global const uint* pinned,
                             __global const float4* f_ext, uint n, float4 g,
+                            __global const float4* pin_x0, float4 pin_d, float4 pin_v,
                             float spring_damping, float air_damping, float dt, __global float4* x_out,
                             __global float4* v_out) {
   uint i = get_global_id(0);
   if (i >= n) return;
   float4 xi = x[i], vi = v[i];
   if (pinned[i]) {
-    x_out[i] = xi;
-    v_out[i] = (float4)(0.0f);
+    x_out[i] = pin_x0[i] + pin_d;
+    v_out[i] = pin_v;
     return;
   }
   float4 f = f_ext[i];
@@ -73,16 +75,19 @@ __kernel void cloth_health(__global const float4* x, __global const float4* v, _
  * iterations make the cloth softer, never unstable. */
 
 /* x, v, pinned, f_ext, inverse mass -> x_prev = x, v += h (g + w f_ext - air v), x += h v
- * (pinned nodes stay). */
+ * (pinned nodes: v = pin_v, x = pin_x0 + pin_d, where their inverse mass 0 keeps them). */
 __kernel void cloth_xpbd_predict(__global float4* x, __global float4* v, __global float4* x_prev,
                                  __global const uint* pinned, __global const float4* f_ext,
-                                 __global const float* inv_mass, uint n, float4 g, float air_damping, float h) {
+                                 __global const float* inv_mass, uint n, float4 g,
+                                 __global const float4* pin_x0, float4 pin_d, float4 pin_v, float air_damping,
+                                 float h) {
   uint i = get_global_id(0);
   if (i >= n) return;
   float4 xi = x[i];
   x_prev[i] = xi;
   if (pinned[i]) {
-    v[i] = (float4)(0.0f);
+    v[i] = pin_v;
+    x[i] = pin_x0[i] + pin_d;
     return;
   }
   float4 vi = v[i];
@@ -424,4 +429,12 @@ __kernel void cloth_liquid_mass(__global const uint* quanta, __global const floa
   float ml = (float)quanta[i] * quantum;
   m_liquid[i] = ml;
   if (xpbd) inv_mass[i] = pinned[i] ? 0.0f : 1.0f / (m_solid[i] + ml);
+}
+
+/* pinned, pin_v -> v = pin_v on the pinned nodes (the step's pin velocity, before its first
+ * substep: the springs' dashpots and the implicit solve see the pins as they will move). */
+__kernel void cloth_pin_velocity(__global float4* v, __global const uint* pinned, uint n, float4 pin_v) {
+  uint i = get_global_id(0);
+  if (i >= n || !pinned[i]) return;
+  v[i] = pin_v;
 }

@@ -197,10 +197,12 @@ __kernel void cloth_implicit_momentum(__global const float4* r, __global const f
   s[CG_SHIFT] = t.x / t.w, s[CG_SHIFT + 1] = t.y / t.w, s[CG_SHIFT + 2] = t.z / t.w;
 }
 
-/* dv, pinned (, the momentum shift when `shift`) -> v += dv, x += h v (pinned nodes stay, at rest);
- * work-item 0 keeps the substeps' largest relative residual sqrt(rz / rz0) in s. */
+/* dv, pinned (, the momentum shift when `shift`) -> v += dv, x += h v (pinned nodes: v = pin_v,
+ * x = pin_x0 + pin_d); work-item 0 keeps the substeps' largest relative residual sqrt(rz / rz0) in s. */
 __kernel void cloth_implicit_commit(__global const float4* dv, __global const uint* pinned, uint n, float h,
-                                    uint shift, __global float4* x, __global float4* v, __global float* s) {
+                                    uint shift, __global const float4* pin_x0, float4 pin_d, float4 pin_v,
+                                    __global float4* x, __global float4* v,
+                                    __global float* s) {
   uint i = get_global_id(0);
   if (i >= n) return;
   if (i == 0u) {
@@ -209,7 +211,8 @@ __kernel void cloth_implicit_commit(__global const float4* dv, __global const ui
     s[CG_RES] = fmax(s[CG_RES], res);
   }
   if (pinned[i]) {
-    v[i] = (float4)(0.0f);
+    v[i] = pin_v;
+    x[i] = pin_x0[i] + pin_d;
     return;
   }
   float4 vi = v[i] + dv[i];

@@ -295,6 +295,17 @@ __kernel void emission_place(__global const float4* xp, __global const uint* per
       gather_s[k] = emission_gather(k, off + d, xp, perm_p, offer, drop, pp_off, pp_idx, blocked_s, 0u, h);
     return;
   }
+  float4 fl = flow_s[k];
+  float fn = length(fl.xyz);
+  if (fn > 0.0f && dot(fl.xyz, g.xyz) < 0.0f && target_s[k] == EMISSION_NONE) {
+    /* the flow points up (fluid below, as under a cloth on a pool): nothing can fall, so the
+     * nodes keep their excess and only merges leave, drawing on the drop first; else a cloth on
+     * a pool took its excess into drops every step, absorbed again, and held 0.027 kg of drops
+     * where its nodes hold 0.016 kg (EmissionTest.ASoakedClothLiftedOutOfWaterDrains) */
+    give_s[k] = emission_sub0(merged, d);
+    rest_s[k] = emission_sub0(d, merged);
+    return;
+  }
   give_s[k] = off;
   uint rest = emission_sub0(off + d, merged);
   rest_s[k] = rest;
@@ -307,8 +318,6 @@ __kernel void emission_place(__global const float4* xp, __global const uint* per
     return;
   }
   uint s = min(rest, q_pmax);
-  float4 fl = flow_s[k];
-  float fn = length(fl.xyz);
   /* a drop falls: not against gravity (fluid that fell from here pushes the flow back up) */
   if (fn <= 0.0f || dot(fl.xyz, g.xyz) < 0.0f) return;
   float4 at = xp[p] + fl * (0.5f * h / fn);
@@ -392,12 +401,13 @@ __kernel void emission_resolve(__global const uint* perm_p, uint np, __global co
 }
 
 /* spawn flags, their exclusive scan dst, points, quanta, u_s -> the new fluid particles at n + dst
- * (x, v at the liquid's velocity, m, quanta, rho0, ids from first_id, fresh for N_b steps, the
- * speed cap |v| + |g| dt); every other attribute gets its fresh value from the registry. */
+ * (x, v at the liquid's velocity, m, quanta, rho0, ids from first_id, fresh = fresh_word (N_b
+ * steps low, the near window high: emission_age), the speed cap |v| + |g| dt); every other
+ * attribute gets its fresh value from the registry. */
 __kernel void emission_spawn(__global const uint* spawn_flag_s, __global const uint* dst, uint np,
                              __global const float4* spawn_s, __global const uint* spawn_q_s,
                              __global const float4* u_s, uint n, float quantum, float rho0, uint first_id,
-                             uint fresh_steps, float g_dt, __global float4* x, __global float4* v, __global float* m,
+                             uint fresh_word, float g_dt, __global float4* x, __global float4* v, __global float* m,
                              __global float* rho, __global uint* id, __global uint* quanta, __global uint* fresh,
                              __global float* cap) {
   uint k = get_global_id(0);
@@ -413,7 +423,7 @@ __kernel void emission_spawn(__global const uint* spawn_flag_s, __global const u
   m[o] = (float)spawn_q_s[k] * quantum;
   rho[o] = rho0;
   id[o] = first_id + dst[k];
-  fresh[o] = fresh_steps;
+  fresh[o] = fresh_word;
   cap[o] = length(u.xyz) + g_dt;
 }
 
@@ -435,12 +445,31 @@ __kernel void emission_nodes(__global const uint4* loss, __global const uint4* c
   if (out > 0u && out <= (ulong)q) node_q[n] = q - (uint)out;
 }
 
-/* fresh counters -> one step older (the refractory window and the speed limit's). */
-__kernel void emission_age(__global uint* fresh, uint n) {
+/* active_s, the active particles' porous-porous lists -> near_s = 1 for them and every particle
+ * in their lists (the lists are symmetric: these are the particles whose own list an active one's
+ * drop may need, emission_resolve); near_s zeroed before.  Writes of 1 only: atomic_or keeps it
+ * race-free and the result does not depend on the order. */
+__kernel void emission_near(__global const uint* active_s, __global const uint* pa_off, __global const uint* pa_idx,
+                            uint np, __global uint* near_s) {
+  uint k = get_global_id(0);
+  if (k >= np || !active_s[k]) return;
+  atomic_or(&near_s[k], 1u);
+  for (uint o = pa_off[k]; o < pa_off[k + 1u]; ++o) atomic_or(&near_s[pa_idx[o]], 1u);
+}
+
+/* fresh counters, the step's fluid -> porous lists -> one step older: the low 16 bits (the speed
+ * limit's window and the first part of the refractory one) count down; the high 16 (the rest of
+ * the refractory window: until the particle has left the cloth's reach) count down too, and drop
+ * to 0 once no porous particle is within h (a falling drop is not taken back on its way down). */
+__kernel void emission_age(__global uint* fresh, __global const uint* fp_off, uint n) {
   uint i = get_global_id(0);
   if (i >= n) return;
   uint f = fresh[i];
-  if (f > 0u) fresh[i] = f - 1u;
+  if (f == 0u) return;
+  uint lo = f & 0xffffu, hi = f >> 16;
+  if (lo > 0u) --lo;
+  if (hi > 0u) hi = fp_off[i + 1u] == fp_off[i] ? 0u : hi - 1u;
+  fresh[i] = (hi << 16) | lo;
 }
 
 /* fluid v, fresh, cap -> a fresh particle's speed is at most its cap (its birth speed and what
@@ -449,7 +478,7 @@ __kernel void emission_age(__global uint* fresh, uint n) {
 __kernel void emission_limit(__global float4* v, __global const uint* fresh, __global float* cap, uint n,
                              float g_dt) {
   uint i = get_global_id(0);
-  if (i >= n || fresh[i] == 0u) return;
+  if (i >= n || (fresh[i] & 0xffffu) == 0u) return; /* the low bits: the speed limit's window */
   float4 vi = v[i];
   float s = length(vi.xyz), c = cap[i];
   if (s > c && s > 0.0f) vi.xyz *= c / s;

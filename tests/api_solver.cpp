@@ -640,6 +640,71 @@ TEST_F(SolverTest, ClothOnlySceneHangsFromItsPinsAndCheckpoints) {
   EXPECT_TRUE(contains(err(), "cloths[0]") && contains(err(), "node 500 does not exist")) << err();
 }
 
+// Moving pins through the ABI: a sheet hung from its top corners is carried
+// by two windows (soak_scene_add_cloth_pin_motion), its pins end exactly
+// velocity x window away however the steps fall, a checkpoint taken inside a
+// window continues bitwise, and bad windows or a cloth without pins are
+// refused by name.
+TEST_F(SolverTest, MovingPinsCarryAClothAndACheckpointResumesMidMotion) {
+  soak_scene* s = scene(1.0f / 300, 0.0f);
+  const float o[3] = {-0.25f, 0, 0}, u[3] = {0.5f, 0, 0}, vv[3] = {0, 0.5f, 0};
+  soak_cloth_desc c = sheet_11x11(o, u, vv);
+  ASSERT_EQ(soak_scene_add_cloth(s, &c), SOAK_OK) << err();
+  soak_pin_motion_desc m;
+  soak_pin_motion_desc_init(&m);
+  m.start = 0.1f, m.end = 0.35f, m.velocity[2] = 0.4f;  // lift 0.1 m
+  ASSERT_EQ(soak_scene_add_cloth_pin_motion(s, 0, &m), SOAK_OK) << err();
+  m.start = 0.2f, m.end = 0.3f, m.velocity[2] = 0, m.velocity[0] = -0.5f;  // and 0.05 m aside
+  ASSERT_EQ(soak_scene_add_cloth_pin_motion(s, 0, &m), SOAK_OK) << err();
+  auto nodes = [&](soak_solver* sv) {
+    std::vector<float> x(3 * 121);
+    soak_cloth_state cs;
+    soak_cloth_state_init(&cs);
+    cs.capacity = 121, cs.positions = x.data();
+    EXPECT_EQ(soak_solver_get_cloth(sv, 0, &cs), SOAK_OK) << err();
+    return x;
+  };
+  soak_solver* v = solver(s);
+  const std::vector<float> x0 = nodes(v);
+  for (int i = 0; i < 75; ++i) ASSERT_EQ(soak_solver_step(v, nullptr), SOAK_OK) << err();  // t = 0.25: inside both
+  size_t size = 0;
+  ASSERT_EQ(soak_solver_checkpoint_size(v, &size), SOAK_OK);
+  std::vector<uint8_t> blob(size);
+  ASSERT_EQ(soak_solver_save_checkpoint(v, blob.data(), size), SOAK_OK);
+  for (int i = 0; i < 75; ++i) ASSERT_EQ(soak_solver_step(v, nullptr), SOAK_OK) << err();  // t = 0.5
+  const std::vector<float> x1 = nodes(v);
+  for (int k : {110, 120}) {  // the pinned top corners (sheet_11x11)
+    EXPECT_NEAR(x1[3 * k + 0] - x0[3 * k + 0], -0.05, 1e-6);
+    EXPECT_NEAR(x1[3 * k + 1] - x0[3 * k + 1], 0.0, 1e-6);
+    EXPECT_NEAR(x1[3 * k + 2] - x0[3 * k + 2], 0.1, 1e-6);
+  }
+  soak_solver* w = solver(s);
+  ASSERT_EQ(soak_solver_load_checkpoint(w, blob.data(), size), SOAK_OK) << err();
+  for (int i = 0; i < 75; ++i) ASSERT_EQ(soak_solver_step(w, nullptr), SOAK_OK) << err();
+  const std::vector<float> x2 = nodes(w);
+  EXPECT_EQ(std::memcmp(x1.data(), x2.data(), x1.size() * sizeof(float)), 0) << "the resumed run differs";
+
+  Expect e;
+  soak_pin_motion_desc bad = m;
+  bad.end = bad.start;
+  EXPECT_EQ(soak_scene_add_cloth_pin_motion(s, 0, &bad), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "cloths[0].pin_motion[2]: end must be finite and after start")) << err();
+  bad = m;
+  bad.velocity[1] = NAN;
+  EXPECT_EQ(soak_scene_add_cloth_pin_motion(s, 0, &bad), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "velocity must be finite")) << err();
+  EXPECT_EQ(soak_scene_add_cloth_pin_motion(s, 1, &m), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "no such cloth")) << err();
+  soak_scene* t = scene(1.0f / 300, 0.0f);
+  soak_cloth_desc loose = c;
+  loose.pin_preset = SOAK_CLOTH_PIN_NONE;
+  ASSERT_EQ(soak_scene_add_cloth(t, &loose), SOAK_OK) << err();
+  ASSERT_EQ(soak_scene_add_cloth_pin_motion(t, 0, &m), SOAK_OK) << err();
+  soak_solver* none = nullptr;
+  EXPECT_EQ(soak_solver_create(ctx_, t, &none), SOAK_ERROR_SCENE);
+  EXPECT_TRUE(contains(err(), "cloths[0].pin_motion: moving pins need pinned nodes")) << err();
+}
+
 // A caller compiled against the first published soak_scene_desc (0.1, before
 // max_particles) keeps working: its smaller struct_size is accepted and the
 // later field takes its default (10 000 000, which then refuses a block of

@@ -343,6 +343,68 @@ TEST_F(ClothTest, PinnedSheetSettlesAtTheNewtonEquilibrium) {
   EXPECT_LT(worst, 0.01 * sag) << "sag " << sag;
 }
 
+// Moving pins (ClothParams::pin_motion): two overlapping windows move the
+// pins of a sagging sheet by exactly velocity x window, though the steps
+// (1.7 ms) straddle the windows' edges; the pinned nodes move at the windows'
+// velocity inside them; settled, the sheet is its unmoved twin translated.
+// Every integrator.
+TEST_F(ClothTest, MovingPinsCarryTheSheetByTheirWindowsWhateverTheStep) {
+  const float o[3] = {0, 0, 0}, u[3] = {0.5f, 0, 0}, v[3] = {0, 0.5f, 0};
+  ClothMesh mesh = make_grid_mesh(o, u, v, 11, 11);
+  const std::vector<uint32_t> pins = pin_preset(mesh, "all_edges");
+  const double D[3] = {0.2 * 0.15, 0, 0.4 * 0.1};  // the windows below
+  for (ClothIntegrator integ : {ClothIntegrator::Explicit, ClothIntegrator::Xpbd, ClothIntegrator::Implicit}) {
+    ClothParams p;
+    p.integrator = integ;
+    p.areal_density = 1.0f;
+    p.k_stretch = 200, p.k_shear = 20, p.k_bend = 2;
+    p.air_damping = 8.0f;
+    p.substeps = 10;
+    Cloth still(ctx(), mesh, p, pins);
+    ClothParams::PinWindow up, side;
+    up.start = 0.05, up.end = 0.15, up.v[2] = 0.4f;
+    side.start = 0.1, side.end = 0.25, side.v[0] = 0.2f;
+    p.pin_motion = {up, side};
+    Cloth moving(ctx(), mesh, p, pins);
+    const std::vector<Point> x0 = moving.positions();
+    const float dt = 1.7e-3f;
+    double t = 0, worst_v = 0;
+    for (int s = 0; s < 700; ++s) {  // 1.19 s
+      moving.set_time(t);
+      moving.step(dt);
+      still.step(dt);
+      t += dt;
+      if (s == 45) {  // t in [0.0765, 0.078]: inside `up` only
+        const std::vector<Point> vel = moving.velocities();
+        for (uint32_t i : pins)
+          worst_v = std::max({worst_v, std::fabs(vel[i][2] - 0.4), std::fabs(double(vel[i][0])), std::fabs(double(vel[i][1]))});
+      }
+    }
+    const std::vector<Point> x = moving.positions(), xs = still.positions();
+    double pin_err = 0, shape_err = 0, sag = 0, mean[3] = {0, 0, 0};
+    for (uint32_t i : pins)
+      for (int a = 0; a < 3; ++a) pin_err = std::max(pin_err, std::fabs(x[i][a] - x0[i][a] - D[a]));
+    for (size_t i = 0; i < x.size(); ++i) {
+      sag = std::max(sag, -double(xs[i][2]));
+      for (int a = 0; a < 3; ++a)
+        shape_err = std::max(shape_err, std::fabs(x[i][a] - D[a] - xs[i][a])), mean[a] += (x[i][a] - xs[i][a]) / x.size();
+    }
+    const double mean_err = std::sqrt(std::pow(mean[0] - D[0], 2) + std::pow(mean[1] - D[1], 2) + std::pow(mean[2] - D[2], 2));
+    std::printf("integrator %d: pins off their displacement by %.2e m, pin speed off by %.2e m/s; settled, the sheet "
+                "off its still twin moved by D: %.2e m at worst, %.2e m on average (sag %.4f m)\n",
+                int(integ), pin_err, worst_v, shape_err, mean_err, sag);
+    EXPECT_LT(pin_err, 2e-5);  // placed from where they were built: a sum of substeps' moves drifted 2.2e-5 m here
+    EXPECT_LT(worst_v, 1e-5);
+    ASSERT_GT(sag, 0.01) << "the sheet does not sag: not a test";
+    // XPBD's under-iterated solve leaves in-plane modes that relax over seconds: its moved sheet stays
+    // 1.5-2.4 mm (up to 5 % of the sag) off the still one from 1 s to 4 s, so only its mean is held
+    if (integ != ClothIntegrator::Xpbd) {  // 0.60 % (explicit), 0.47 % (implicit) measured
+      EXPECT_LT(shape_err, 0.02 * sag);
+    }
+    EXPECT_LT(mean_err, 0.01 * sag);
+  }
+}
+
 // The pins' force (Cloth::pin_force) on a settled sheet pinned on all
 // edges is its weight, with either integrator and however few XPBD
 // iterations: XPBD's multipliers are what moved the free nodes, so they
@@ -852,7 +914,7 @@ namespace {
 // No gravity: a force on the lower sheet's nodes first presses it against the
 // upper one (0.2 s), then pulls it away with its wet weight (0.3 s).  Returns
 // how far the lower sheet's centre moved away after the press.
-double pull_apart(soak::Context& ctx, float adhesion, float saturation) {
+double pull_apart(soak::Context& ctx, float adhesion, float saturation, bool lift = false) {
   const float d = 0.015f, a = 0.02f;
   const float u[3] = {0.2f, 0, 0}, v[3] = {0, 0.2f, 0};
   const float top[3] = {-0.1f, -0.1f, 0.5f}, low[3] = {-0.1f, -0.1f, 0.5f - 3 * d};
@@ -867,9 +929,14 @@ double pull_apart(soak::Context& ctx, float adhesion, float saturation) {
   p.k_stretch = 500, p.k_shear = 50, p.k_bend = 1;
   p.substeps = 10;
   p.thickness = 0.005f;
-  p.gravity[2] = 0;
+  p.gravity[2] = lift ? -9.81f : 0.0f;
   p.self_distance = d;
   p.adhesion = adhesion;
+  if (lift) {  // after the press the upper sheet rises 1.5 cm at 5 cm/s
+    ClothParams::PinWindow w;
+    w.start = 0.2, w.end = 0.5, w.v[2] = 0.05f;
+    p.pin_motion.push_back(w);
+  }
   std::vector<uint32_t> pins(n0);
   for (uint32_t k = 0; k < n0; ++k) pins[k] = k;
   Cloth c(ctx, mesh, p, pins);
@@ -887,12 +954,17 @@ double pull_apart(soak::Context& ctx, float adhesion, float saturation) {
     c.external_force().write(f);
   };
   const uint32_t centre = n0 + 60;
-  push(+1.0f);
-  for (int s = 0; s < 200; ++s) c.step(1e-3f);
+  push(lift ? 2.0f : 1.0f);  // with gravity: its weight up, net
+  double t = 0;
+  auto run = [&](int steps) {
+    for (int s = 0; s < steps; ++s, t += 1e-3) c.set_time(t), c.step(1e-3f);
+  };
+  run(200);
   const double pressed = c.positions()[centre][2];
   EXPECT_NEAR(0.5 - pressed, d, 0.2 * d) << "the press did not bring the sheets together";
-  push(-1.0f);
-  for (int s = 0; s < 300; ++s) c.step(1e-3f);
+  push(lift ? 0.0f : -1.0f);  // lifted: only its weight pulls it off
+  run(300);
+  if (lift) return c.positions()[60][2] - c.positions()[centre][2];  // the gap between the centres
   return pressed - c.positions()[centre][2];
 }
 
@@ -910,4 +982,19 @@ TEST_F(ClothTest, TwoWetSheetsStayTogetherWhereAdhesionBeatsTheirPull) {
   EXPECT_GT(weak, 0.05);
   EXPECT_GT(off, 0.3);
   EXPECT_GT(dry, 0.3);
+}
+
+// The form of it: the upper sheet's pins lift it slowly (1.5 cm at
+// 5 cm/s, pin_motion) under gravity; the wet lower sheet (4.9 Pa of weight)
+// pressed under it rises with it at 6 Pa of adhesion and is left behind
+// without; dry, it is left behind at 6 Pa too.
+TEST_F(ClothTest, AWetSheetLiftedSlowlyCarriesTheOneStuckUnderIt) {
+  const double d = 0.015;
+  const double holds = pull_apart(ctx(), 6.0f, 1.0f, true), off = pull_apart(ctx(), 0.0f, 1.0f, true);
+  const double dry = pull_apart(ctx(), 6.0f, 0.0f, true);
+  std::printf("gap between the centres after the lift: 6 Pa wet %.4f m, no adhesion %.4f m, 6 Pa dry %.4f m "
+              "(d = %.3f)\n", holds, off, dry, d);
+  EXPECT_NEAR(holds, d, 0.2 * d);
+  EXPECT_GT(off, 10 * d);
+  EXPECT_GT(dry, 10 * d);
 }

@@ -17,6 +17,7 @@
 #include <cstdio>
 #include <cstring>
 #include <map>
+#include <numeric>
 
 using namespace soak;
 
@@ -255,6 +256,112 @@ TEST_F(EmissionTest, TheDripRateRisesWithSMax) {
       last = released;
     }
   }
+}
+
+// A soaked cloth lifted out of water drains (issue 12): a 2 mm sheet
+// (1.2 kg/m^2 at s = 1) soaked to s = 1.3 lies on a pool in a tank for 0.2 s,
+// then its pins lift it 5 cm clear (0.25 m/s for 0.2 s) and hold it there.
+// Once clear, its liquid (nodes and hanging drops) only falls: every quantum
+// it loses is in a particle born below it, and it ends at saturation 1 with
+// less than a drop's worth per particle left hanging.
+TEST_F(EmissionTest, ASoakedClothLiftedOutOfWaterDrains) {
+  const float top = kZ - 0.2f * kR;  // the pool's top: the sheet starts 1.2 r above its top particles
+  SceneSpec s = sheet_scene({-0.06f, -0.06f, top - 0.024f}, {0.06f, 0.06f, top}, 1.18f, 0.002f);
+  s.cfl = 0.4f;
+  BoundarySpec tank;
+  tank.shape = Shape::Box, tank.container = true;
+  tank.min = {-0.06f, -0.06f, top - 0.024f}, tank.max = {0.06f, 0.06f, top + 0.1f};
+  tank.label = "boundaries[0]";
+  s.boundaries.push_back(tank);
+  ClothSpec& c = s.cloths[0];
+  c.areal_density = 0.5f;  // fabric weight
+  c.porous.initial_saturation = 1.3f;
+  PinMotionSpec lift;
+  lift.start = 0.2f, lift.end = 0.4f, lift.velocity = {0, 0, 0.25f};
+  c.pin_motion.push_back(lift);
+  Pipeline p(ctx(), s);
+  const size_t n0 = p.fluid()->count();
+  const double q = p.cloth(0).quantum(), m0 = s.fluid.rest_density * std::pow(2.0 * kR, 3);
+  const std::vector<float>& cap = p.diffusion(0)->capacity();
+  auto held = [&] {  // the cloth's liquid, quanta: its nodes and the drops hanging on it
+    uint64_t k = 0;
+    for (cl_uint v : p.cloth(0).liquid_quanta().to_vector(p.cloth(0).nodes())) k += v;
+    for (cl_uint d : p.emission()->drops()) k += d;
+    return k;
+  };
+  const uint64_t soaked = held();
+  uint64_t clear = 0, last = 0, released_clear = 0, absorbed_clear = 0, rose = 0;
+  int64_t cloths_quanta = 0;  // in the particles that came from the cloth (ids from n0): at the end less at clearing
+  auto from_cloth = [&] {
+    std::vector<uint32_t> id = p.fluid()->ids();
+    std::sort(id.begin(), id.end());  // quanta_by_id's order
+    const std::vector<cl_uint> qi = p.fluid()->quanta_by_id();
+    int64_t k = 0;
+    for (size_t i = 0; i < id.size(); ++i)
+      if (id[i] >= n0) k += qi[i];
+    return k;
+  };
+  size_t born = 0, born_above = 0;
+  std::map<uint32_t, bool> seen;
+  double clear_t = -1, worst_above = -1e9;
+  while (p.time() < 0.7) {
+    p.step();
+    ASSERT_TRUE(p.ledger().report().exact) << "t " << p.time();
+    const std::vector<uint32_t> id = p.fluid()->ids();
+    const std::vector<Point> x = p.fluid()->positions();
+    const std::vector<Point> cx = p.cloth(0).positions();
+    double lowest_node = 1e9;
+    for (const Point& n : cx) lowest_node = std::min(lowest_node, double(n[2]));
+    double pool_top = -1e9;
+    for (size_t i = 0; i < id.size(); ++i)
+      if (id[i] < n0) pool_top = std::max(pool_top, double(x[i][2]));
+    const uint64_t now = held();
+    if (clear_t < 0 && p.time() > 0.2 && lowest_node - pool_top > 4 * kR * 1.5) {  // beyond h (4 r) and a margin
+      clear_t = p.time(), clear = now, last = now, released_clear = p.totals().released_quanta;
+      absorbed_clear = p.totals().absorbed_quanta, cloths_quanta = -from_cloth();
+      for (uint32_t i : id) seen[i] = true;
+      continue;
+    }
+    if (clear_t < 0) continue;
+    if (now > last) ++rose;
+    last = now;
+    if (std::fabs(p.time() - 0.5) < 5e-4 || std::fabs(p.time() - 0.6) < 5e-4)
+      std::printf("t %.3f: %.5g kg\n", p.time(), now * q);
+    for (size_t i = 0; i < id.size(); ++i) {
+      if (seen.count(id[i])) continue;
+      seen[id[i]] = false;  // born after clearing
+      ++born;
+      const double zc = sheet_height(cx, x[i][0], x[i][1]);
+      const double above = std::isnan(zc) ? double(x[i][2]) - lowest_node : double(x[i][2]) - zc;
+      worst_above = std::max(worst_above, above);
+      if (above >= 0) ++born_above;
+    }
+  }
+  ASSERT_GT(clear_t, 0) << "the sheet never cleared the pool";
+  cloths_quanta += from_cloth();  // new particles, and drops merged into those that fell before
+  const std::vector<float> liquid = p.cloth(0).liquid_mass();
+  double s_end = 0;
+  for (size_t n = 0; n < liquid.size(); ++n) s_end = std::max(s_end, double(liquid[n]) / cap[n]);
+  uint64_t drops = 0;
+  size_t hanging = 0;
+  for (cl_uint d : p.emission()->drops()) drops += d, hanging += d > 0;
+  const double cap_total = std::accumulate(cap.begin(), cap.end(), 0.0);
+  std::printf("soaked %.4g kg (s = 1.3: %.4g kg), clear of the pool at t = %.3f s holding %.4g kg; at 0.7 s %.4g kg "
+              "(%.4g kg in %zu drops); %zu particles born after clearing; the cloth's particles gained %.4g kg, it released "
+              "%.4g kg; the highest "
+              "%.2f r below the sheet; saturation at most %.6f\n",
+              soaked * q, 1.3 * cap_total, clear_t, clear * q, last * q, drops * q, hanging, born, cloths_quanta * q,
+              (p.totals().released_quanta - released_clear) * q, -worst_above / kR, s_end);
+  EXPECT_EQ(rose, 0u) << "the lifted cloth's liquid grew";
+  const double full = cap_total / q;  // quanta at s = 1
+  EXPECT_GT(double(clear) - full, 4 * s.cloths[0].porous.min_mass * m0 / q) << "too little to drain: not a test";
+  EXPECT_LT(double(last) - full, 0.1 * (double(clear) - full)) << "it did not drain";
+  EXPECT_EQ(clear - last, p.totals().released_quanta - released_clear) << "what it lost is what it released";
+  EXPECT_EQ(p.totals().absorbed_quanta, absorbed_clear) << "the lifted cloth absorbed";
+  EXPECT_EQ(cloths_quanta, int64_t(clear - last)) << "what it lost is not in the particles that came from it";
+  EXPECT_EQ(born_above, 0u) << "a particle was born above the sheet";
+  EXPECT_LE(s_end, 1.0 + 2e-5);  // whole quanta: 1.000006 measured
+  EXPECT_LT(double(drops) * q, hanging * s.cloths[0].porous.min_mass * m0 + 1e-9);
 }
 
 // A checkpoint in the middle of dripping resumes bitwise: the fluid, the

@@ -561,6 +561,13 @@ TEST_F(SceneFileTest, EveryClothKeyReachesTheSceneSpec) {
   EXPECT_TRUE(g.pin_box);
   expect_vec(g.pin_box_min, -0.6f, -0.5f, 0.9f, "pin box min");
   expect_vec(g.pin_box_max, -0.45f, 0.5f, 1.1f, "pin box max");
+  ASSERT_EQ(g.pin_motion.size(), 2u);
+  EXPECT_FLOAT_EQ(g.pin_motion[0].start, 0.5f);
+  EXPECT_FLOAT_EQ(g.pin_motion[0].end, 1.5f);
+  expect_vec(g.pin_motion[0].velocity, 0, 0, 0.1f, "pin motion 0");
+  EXPECT_FLOAT_EQ(g.pin_motion[1].start, 1.0f);
+  EXPECT_FLOAT_EQ(g.pin_motion[1].end, 2.0f);
+  expect_vec(g.pin_motion[1].velocity, 0.2f, -0.1f, 0, "pin motion 1");
 
   const soak::ClothSpec& m = sp.cloths[1];
   EXPECT_EQ(m.label, "cloths[1]");
@@ -579,6 +586,7 @@ TEST_F(SceneFileTest, EveryClothKeyReachesTheSceneSpec) {
   EXPECT_EQ(m.pin_preset, uint32_t(SOAK_CLOTH_PIN_NONE));
   EXPECT_EQ(m.pins, (std::vector<uint32_t>{0}));
   EXPECT_TRUE(m.pin_box);
+  EXPECT_TRUE(m.pin_motion.empty());
 
   const auto text = nlohmann::json::parse(s.text);
   EXPECT_EQ(text["cloths"].size(), 2u);
@@ -717,6 +725,11 @@ TEST_F(SceneFileTest, BadClothValuesNameTheirKey) {
             "the box is empty"},
            {"cloths[0].pins.nodes=[1, -1]", "cloths[0].pins.nodes[1]", "expected a whole number >= 0"},
            {"cloths[0].pins.nodes=3", "cloths[0].pins.nodes", "expected an array, found the number 3"},
+           {"cloths[0].pin_motion={}", "cloths[0].pin_motion", "expected an array, found an object"},
+           {"cloths[0].pin_motion=[{\"start\": 0, \"end\": 1}]", "cloths[0].pin_motion[0].velocity",
+            "required key missing"},
+           {"cloths[0].pin_motion=[{\"start\": 0, \"end\": 1, \"velocity\": [0, 0, 1], \"speed\": 1}]",
+            "cloths[0].pin_motion[0].speed", "unknown key (cloths[0].pin_motion[0] takes start, end, velocity)"},
            {"cloths={}", "cloths", "expected an array, found an object"},
            {"cloths=[]", "fluid", "the scene has neither fluid nor cloth"},
            {"cloths[0].porous={\"thickness\": 0}", "cloths[0].porous.thickness", "must be > 0, found 0"},
@@ -782,6 +795,15 @@ TEST_F(SceneFileTest, CoreRejectionsOfAClothNameTheirKey) {
     EXPECT_TRUE(contains(e.what(), c.says)) << e.what();
     EXPECT_TRUE(contains(e.what(), std::string("(set by the override '") + c.set + "')")) << e.what();
     EXPECT_EQ(log_.errors.size() - logged, 1u) << "the core logged its rejection";
+  }
+  // a pin motion's window the core refuses names its key
+  {
+    const SceneError e = error_of(kData + "/cloth_only.json",
+                                  {"cloths[0].pin_motion=[{\"start\": 1, \"end\": 0.5, \"velocity\": [0, 0, 1]}]"});
+    EXPECT_EQ(e.key, "cloths[0].pin_motion[0].end") << e.what();
+    EXPECT_TRUE(contains(e.what(), "soak_scene_add_cloth_pin_motion: cloths[0].pin_motion[0]: end must be finite and "
+                                   "after start"))
+        << e.what();
   }
   // a porous cloth's numbers the core refuses name their key too
   const SceneError e = error_of(kData + "/cloth_only.json", {"cloths[0].porous={\"pore_fraction\": 2}"});

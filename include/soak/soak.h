@@ -647,6 +647,27 @@ static inline void soak_cloth_desc_init(soak_cloth_desc* d) {
 
 SOAK_API soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc);
 
+/* Moving pins (docs/scene-format.md "pin_motion"): over [start, end) s, every
+ * pinned node of cloth `cloth` moves at `velocity`, m/s (a kinematic pin: it
+ * drags the cloth, and the fluid sees it moving).  Windows add where they
+ * overlap; outside them the pins stay.  A step that straddles a window's edge
+ * moves the pins by the part of it inside, so the pins' displacement is
+ * velocity x (end - start) whatever the steps.  The cloth needs pinned nodes
+ * (SOAK_ERROR_SCENE at solver creation otherwise). */
+typedef struct soak_pin_motion_desc {
+  uint32_t struct_size;
+  float start, end;   /* s, finite, start >= 0, end > start */
+  float velocity[3];  /* m/s, finite */
+} soak_pin_motion_desc;
+
+static inline void soak_pin_motion_desc_init(soak_pin_motion_desc* d) {
+  memset(d, 0, sizeof(*d));
+  d->struct_size = (uint32_t)sizeof(*d);
+}
+
+SOAK_API soak_status soak_scene_add_cloth_pin_motion(soak_scene* scene, uint32_t cloth,
+                                                     const soak_pin_motion_desc* desc);
+
 /* Liquid inside a cloth (docs/porous.md): how much it holds, how liquid
  * spreads in it and how it soaks in from the fluid.  Attached to cloth
  * `cloth` (in the order added); a cloth without one is dry and builds no
@@ -741,14 +762,17 @@ SOAK_API soak_status soak_scene_add_cloth_reservoir(soak_scene* scene, uint32_t 
  * falls as a new particle of min_mass_fraction (the porous desc's) to
  * max_mass_fraction once it is heavy enough, unless a wall lies in the cone.
  * A new particle is "fresh" for fresh_steps steps: not absorbed, and no
- * faster than its birth speed plus what gravity adds.  The cloth needs a
+ * faster than its birth speed plus what gravity adds; it is not absorbed
+ * either until it has left the cloth's reach (h).  The cloth needs a
  * soak_porous_desc and must be the cloth coupled to the fluid (cloth 0 of a
  * scene with fluid): SOAK_ERROR_SCENE at solver creation otherwise.  Off
  * unless this is called; with s_max = 1 nothing ever exceeds saturation 1, so
  * nothing is emitted (a bucket). */
 typedef struct soak_emission_desc {
   uint32_t struct_size;
-  uint32_t fresh_steps;       /* >= 1 (10): the refractory and speed-limit window of a new particle, in steps */
+  uint32_t fresh_steps;       /* [1, 4096] (10): the speed-limit window of a new particle, in steps; it is not
+                                 absorbed for as long, and after that until it has left the cloth's reach (at most
+                                 16 x fresh_steps more steps) */
   float cone_angle;           /* degrees, (0, 90) (the paper's 80) */
   float max_mass_fraction;    /* [min_mass_fraction, 1] (1): merges fill a fluid particle to it; a new one is at most it */
 } soak_emission_desc;

@@ -81,6 +81,7 @@ SOAK_FIRST_LAYOUT(soak_reservoir_desc, reserved1);
 SOAK_FIRST_LAYOUT(soak_emission_desc, max_mass_fraction);
 SOAK_FIRST_LAYOUT(soak_wet_contact_desc, adhesion_reach);
 SOAK_FIRST_LAYOUT(soak_darcy_desc, viscosity);
+SOAK_FIRST_LAYOUT(soak_pin_motion_desc, velocity);
 #undef SOAK_FIRST_LAYOUT
 
 // Copies a caller's input struct: struct_size from the first published layout

@@ -360,7 +360,7 @@ soak_status soak_scene_set_cloth_emission(soak_scene* scene, uint32_t cloth, con
       bad(w, "cone_angle must be in (0, 90) degrees (got " + std::to_string(d.cone_angle) + ")");
     if (!(d.max_mass_fraction > 0.0f && d.max_mass_fraction <= 1.0f))
       bad(w, "max_mass_fraction must be in (0, 1] (got " + std::to_string(d.max_mass_fraction) + ")");
-    if (d.fresh_steps < 1) bad(w, "fresh_steps must be at least 1");
+    if (d.fresh_steps < 1 || d.fresh_steps > 4096) bad(w, "fresh_steps must be in [1, 4096]");
     c.porous.emission = true;
     c.porous.cone_angle = d.cone_angle, c.porous.max_mass = d.max_mass_fraction;
     c.porous.fresh_steps = d.fresh_steps;
@@ -407,6 +407,23 @@ soak_status soak_scene_set_cloth_wet_contact(soak_scene* scene, uint32_t cloth, 
     c.porous.wet_contact = true;
     c.porous.friction_wet = d.friction_wet, c.porous.wet_half = d.saturation_half;
     c.porous.adhesion = d.adhesion_pressure, c.porous.adhesion_reach = d.adhesion_reach;
+    return soak_status(SOAK_OK);
+  });
+}
+
+soak_status soak_scene_add_cloth_pin_motion(soak_scene* scene, uint32_t cloth, const soak_pin_motion_desc* desc) {
+  return guard(scene ? scene->ctx : nullptr, "soak_scene_add_cloth_pin_motion", [&] {
+    soak_pin_motion_desc d = copy_in(desc, soak_pin_motion_desc_init, "desc");
+    if (cloth >= scene->spec.cloths.size())
+      bad("cloth " + std::to_string(cloth), "no such cloth (the scene has " +
+                                                std::to_string(scene->spec.cloths.size()) + "; add it first)");
+    ClothSpec& c = scene->spec.cloths[cloth];
+    const std::string w = c.label + ".pin_motion[" + std::to_string(c.pin_motion.size()) + "]";
+    if (!std::isfinite(d.start) || !(d.start >= 0.0f)) bad(w, "start must be finite and >= 0 s");
+    if (!std::isfinite(d.end) || !(d.end > d.start))
+      bad(w, "end must be finite and after start (" + std::to_string(d.start) + " s)");
+    need_finite3(w, "velocity", d.velocity);
+    c.pin_motion.push_back({d.start, d.end, vec(d.velocity)});
     return soak_status(SOAK_OK);
   });
 }

@@ -324,6 +324,7 @@ class Parser {
     soak_wet_contact_desc wet_desc;
     bool darcy = false;  // porous.darcy given (soak_scene_set_cloth_darcy)
     soak_darcy_desc darcy_desc;
+    std::vector<Labeled<soak_pin_motion_desc>> pin_motion{};  // pin_motion[i]
   };
   soak_scene_desc scene_{};
   bool has_fluid_ = false;
@@ -570,7 +571,7 @@ size_t Parser::choice(const json& j, const std::string& path, std::initializer_l
 
 void Parser::parse_cloth(const json& c, const std::string& cp) {
   object(c, cp, {"integrator", "coupling", "grid", "mesh", "areal_density", "stiffness", "damping", "substeps", "xpbd_iterations",
-                 "thickness", "friction", "self_collision", "pins", "porous"});
+                 "thickness", "friction", "self_collision", "pins", "pin_motion", "porous"});
   Cloth x{cp, {}, {}, {}, {}, false, {}, {}, {}, false, {}, false, {}, false, {}};
   soak_cloth_desc& d = x.desc;
   soak_cloth_desc_init(&d);
@@ -667,6 +668,20 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
   get(c, cp, "friction", [&](const json& j, const std::string& p) { d.friction = nonnegative(j, p); });
   get(c, cp, "self_collision", [&](const json& j, const std::string& p) { d.self_distance = nonnegative(j, p); });
 
+  get(c, cp, "pin_motion", [&](const json& arr, const std::string& ap) {
+    for (size_t i = 0; i < array(arr, ap).size(); ++i) {
+      const std::string mp = item(ap, i);
+      const json& m = arr[i];
+      object(m, mp, {"start", "end", "velocity"});
+      Labeled<soak_pin_motion_desc> d;
+      d.label = mp;
+      soak_pin_motion_desc_init(&d.desc);
+      d.desc.start = real(req(m, mp, "start", "s"), sub(mp, "start"));
+      d.desc.end = real(req(m, mp, "end", "s"), sub(mp, "end"));
+      vec3(req(m, mp, "velocity", "an array of 3 numbers, m/s"), sub(mp, "velocity"), d.desc.velocity);
+      x.pin_motion.push_back(d);
+    }
+  });
   get(c, cp, "pins", [&](const json& pj, const std::string& pp) {
     object(pj, pp, {"preset", "nodes", "box"});
     get(pj, pp, "preset", [&](const json& j, const std::string& p) {
@@ -975,6 +990,9 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
       check(soak_scene_set_cloth_darcy(out.scene, uint32_t(&c - cloths_.data()), &c.darcy_desc), dp,
             {{"permeability", sub(dp, "permeability")}, {"viscosity", sub(dp, "viscosity")}});
     }
+    for (const auto& m : c.pin_motion)
+      check(soak_scene_add_cloth_pin_motion(out.scene, uint32_t(&c - cloths_.data()), &m.desc), m.label,
+            {{"start", sub(m.label, "start")}, {"end", sub(m.label, "end")}, {"velocity", sub(m.label, "velocity")}});
     for (const auto& r : c.reservoirs)
       check(soak_scene_add_cloth_reservoir(out.scene, uint32_t(&c - cloths_.data()), &r.desc), r.label,
             {{"box_min", sub(sub(r.label, "box"), "min")},

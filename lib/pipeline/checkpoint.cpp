@@ -68,6 +68,7 @@ uint64_t fingerprint(const SceneSpec& s) {
     f.pod(c.substeps), f.pod(c.xpbd_iterations), f.pod(c.pin_preset), f.pod(c.pin_box), f.pod(c.pin_box_min),
         f.pod(c.pin_box_max), f.pod(c.coupling);
     f.bytes(c.pins.data(), c.pins.size() * sizeof(uint32_t));
+    for (const PinMotionSpec& m : c.pin_motion) f.pod(m.start), f.pod(m.end), f.pod(m.velocity);  // none: as before
     f.pod(c.porous.on);
     const PorousSpec& q = c.porous;
     for (float v : {q.thickness, q.pore_fraction, q.k_d, q.drift_speed, q.initial_saturation, q.k_a, q.s_max, q.k_p,

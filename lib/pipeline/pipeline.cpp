@@ -80,6 +80,8 @@ void Pipeline::build_cloth(uint32_t i) {
     return 0;
   });
   const std::vector<uint32_t> pins = cloth_pins(c, mesh);
+  if (!c.pin_motion.empty() && pins.empty())
+    fail(SOAK_ERROR_SCENE, c.label + ".pin_motion: moving pins need pinned nodes, and the cloth has none (pins)");
   const ClothParams p = cloth_params(scene_, c);
   ClothTopology topo;
   topo.triangles = mesh.triangles;
@@ -337,11 +339,18 @@ std::string Pipeline::would_hold(double tried, double floor, const std::function
 StepReport Pipeline::attempt(double cap, bool refuse_capped, double& tried) {
   StepReport rep;
   clock_.start();
+  double cloth_speed = cloth_speed_;  // the last step's, or moving pins' now when faster
+  for (auto& c : cloths_) {
+    c->set_time(time_);  // where moving pins are
+    const cl_float4 u = c->pin_velocity(float(scene_.dt));
+    cloth_speed = std::max(cloth_speed, std::sqrt(double(u.s[0]) * u.s[0] + double(u.s[1]) * u.s[1] +
+                                                  double(u.s[2]) * u.s[2]));
+  }
   if (lifecycle_) fluid_->raise_speed(lifecycle_->speed_at(time_));
-  if (fluid_) fluid_->raise_speed(cloth_speed_);
+  if (fluid_) fluid_->raise_speed(cloth_speed);
   if (coupling_ && scene_.cfl > 0) {
     // the CFL step also keeps within the no-leak reach at the last speeds
-    const double v = fluid_->last_speed() + cloth_speed_;
+    const double v = fluid_->last_speed() + cloth_speed;
     if (v > 0) cap = cap > 0 ? std::min(cap, coupling_->dt_cap(v)) : coupling_->dt_cap(v);
   }
   if (fluid_) fluid_->cap_dt(float(cap)), fluid_->refuse_capped(refuse_capped);

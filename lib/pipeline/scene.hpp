@@ -74,6 +74,12 @@ struct PorousSpec {
   std::vector<ReservoirSpec> reservoirs;
 };
 
+// Pinned nodes moving at `velocity` over [start, end) (soak_pin_motion_desc).
+struct PinMotionSpec {
+  float start = 0, end = 0;
+  Vec3f velocity{};
+};
+
 struct ClothSpec {
   uint32_t integrator = 0;  // 0 explicit, 1 XPBD, 2 implicit (soak_cloth_integrator)
   bool grid = true;
@@ -89,6 +95,7 @@ struct ClothSpec {
   bool pin_box = false;
   uint32_t coupling = 2;  // soak_cloth_coupling: 0 weak, 1 strong (the cloth in the pressure solve), 2 auto
   Vec3f pin_box_min{}, pin_box_max{};
+  std::vector<PinMotionSpec> pin_motion;  // windows; they add where they overlap
   PorousSpec porous;
   std::string label;
 };

@@ -78,6 +78,12 @@ ClothParams cloth_params(const SceneSpec& scene, const ClothSpec& c) {
     p.friction_wet = c.porous.friction_wet, p.wet_half = c.porous.wet_half, p.adhesion = c.porous.adhesion,
     p.adhesion_reach = c.porous.adhesion_reach;
   p.self_distance = c.self_distance;
+  for (const PinMotionSpec& m : c.pin_motion) {
+    ClothParams::PinWindow w;
+    w.start = m.start, w.end = m.end;
+    for (int a = 0; a < 3; ++a) w.v[a] = m.velocity[a];
+    p.pin_motion.push_back(w);
+  }
   // the scene's analytic shapes, as the cloth's collision shapes
   for (const BoundarySpec& b : scene.boundaries) {
     if (b.shape == Shape::Box) {

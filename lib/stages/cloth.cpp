@@ -157,6 +157,14 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
   if (!(p.areal_density > 0.0f) || !std::isfinite(p.areal_density))
     fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: areal density must be > 0");
   if (p.substeps < 1) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: substeps must be >= 1");
+  for (const ClothParams::PinWindow& w : p.pin_motion)
+    if (!(std::isfinite(w.start) && std::isfinite(w.end) && w.end > w.start && std::isfinite(w.v[0]) &&
+          std::isfinite(w.v[1]) && std::isfinite(w.v[2])))
+      fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: a pin motion needs a finite window, end after start, and a finite velocity");
+  if (!p.pin_motion.empty()) {
+    if (pinned.empty()) fail(SOAK_ERROR_SCENE, "cloth: moving pins need pinned nodes (the cloth has none)");
+    pin_velocity_ = Kernel(ctx, "cloth", "cloth_pin_velocity");
+  }
   std::vector<cl_uint> pin(n_, 0);
   for (uint32_t i : pinned) {
     if (i >= n_)
@@ -222,6 +230,10 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
   v2_ = Buffer<cl_float4>(ctx, n_, "cloth.v2");
   x_.write(x);
   v_.fill(cl_float4{{0, 0, 0, 0}}, n_);
+  if (!p.pin_motion.empty()) {  // moving pins are placed from here (a state set later keeps them on their path)
+    pin_x0_ = Buffer<cl_float4>(ctx, n_, "cloth.pin_x0");
+    pin_x0_.write(x);
+  }
   f_ext_ = Buffer<cl_float4>(ctx, n_, "cloth.external_force");
   f_ext_.fill(cl_float4{{0, 0, 0, 0}}, n_);
   up1(m_solid_, solid_, "cloth.m_solid");
@@ -495,13 +507,44 @@ void Cloth::build_self_lists() {
 constexpr float kXpbdChebyshevRho = 0.9f;
 constexpr uint32_t kXpbdChebyshevStart = 2;
 
+cl_float4 Cloth::pin_offset(double t) const {
+  double d[3] = {0, 0, 0};
+  for (const ClothParams::PinWindow& w : p_.pin_motion) {
+    const double inside = std::min(t, w.end) - w.start;
+    if (inside > 0)
+      for (int a = 0; a < 3; ++a) d[a] += double(w.v[a]) * inside;
+  }
+  return cl_float4{{float(d[0]), float(d[1]), float(d[2]), 0.0f}};
+}
+
+cl_float4 Cloth::pin_velocity(float dt) const {
+  cl_float4 u{};
+  const double t0 = time_, t1 = time_ + double(dt);
+  for (const ClothParams::PinWindow& w : p_.pin_motion) {
+    const double inside = std::min(t1, w.end) - std::max(t0, w.start);
+    if (inside > 0)
+      for (int a = 0; a < 3; ++a) u.s[a] += float(double(w.v[a]) * inside / double(dt));
+  }
+  return u;
+}
+
 void Cloth::integrate(float dt, const Buffer<cl_float4>& f, bool trial) {
   const float h = dt / float(p_.substeps);
   last_h_ = h;
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
+  const bool moving = !p_.pin_motion.empty();
+  const cl_float4 pin_v = moving ? pin_velocity(dt) : cl_float4{};
+  // the pins at the end of substep s: where they were built + their motion to then (else they stay)
+  auto pin_d = [&](uint32_t s) {
+    return moving ? pin_offset(time_ + double(dt) * double(s + 1) / double(p_.substeps)) : cl_float4{};
+  };
+  if (!p_.pin_motion.empty()) {  // the pins' velocity for the whole step, before its first substep
+    pin_velocity_.args(v_, pinned_, cl_uint(n_), pin_v).run(n_);
+  }
   const cl_uint S = cl_uint(springs_.size());
   for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Xpbd; ++s) {
-    predict_.args(x_, v_, x2_, pinned_, f, inv_mass_, cl_uint(n_), g, p_.air_damping, h).run(n_);
+    predict_.args(x_, v_, x2_, pinned_, f, inv_mass_, cl_uint(n_), g, moving ? pin_x0_ : x_, pin_d(s), pin_v,
+                  p_.air_damping, h).run(n_);
     lambda_.fill(0.0f, std::max<size_t>(S, 1));
     moved_sum_.fill(cl_float4{}, std::max<size_t>(S, 1));
     const float rho = kXpbdChebyshevRho;
@@ -535,13 +578,14 @@ void Cloth::integrate(float dt, const Buffer<cl_float4>& f, bool trial) {
     const ClothImplicitArgs a{&x_, &v_, &m_solid_, &m_liquid_, &adj_off_, &adj_node_, &adj_rest_, &adj_k_, &pinned_};
     // warm-started trials take a quarter of the iterations; a cold solve and the committed step all of them
     const uint32_t its = implicit_warm_ && trial ? std::max(1u, p_.xpbd_iterations / kImplicitTrialFraction) : 0u;
-    implicit_->substep(a, f, g, p_.spring_damping, p_.air_damping, h, !any_pinned_, implicit_warm_, its);
+    implicit_->substep(a, f, g, p_.spring_damping, p_.air_damping, h, !any_pinned_, implicit_warm_, its,
+                       ClothPinMove{moving ? &pin_x0_ : nullptr, pin_d(s), pin_v});
     collide();
     self_collide();
   }
   for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Explicit; ++s) {
     substep_.args(x_, v_, m_solid_, m_liquid_, adj_off_, adj_node_, adj_rest_, adj_k_, pinned_, f, cl_uint(n_), g,
-                  p_.spring_damping, p_.air_damping, h, x2_, v2_)
+                  moving ? pin_x0_ : x_, pin_d(s), pin_v, p_.spring_damping, p_.air_damping, h, x2_, v2_)
         .run(n_);
     x_.swap(x2_);
     v_.swap(v2_);

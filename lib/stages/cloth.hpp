@@ -96,6 +96,13 @@ struct ClothParams {
   // A step fails (SOAK_ERROR_NUMERICAL) past these: non-finite state, a
   // spring strained beyond max_strain, a node faster than max_speed.
   float max_strain = 10.0f, max_speed = 100.0f;
+  // Moving pins: over [start, end) s every pinned node moves at v, m/s; windows add where they
+  // overlap (set_time gives the step's start).
+  struct PinWindow {
+    double start = 0, end = 0;
+    float v[3] = {0, 0, 0};
+  };
+  std::vector<PinWindow> pin_motion;
 };
 
 struct ClothStepStats {
@@ -115,6 +122,14 @@ class Cloth : public Stage {
 
   // dt split into `substeps` explicit substeps.
   ClothStepStats step(float dt);
+  // The time the next step (and its trials) starts at, s: where the pins are in their motion.
+  void set_time(double t) { time_ = t; }
+  // The pins' velocity over a step of dt from set_time's t: each window's velocity times the part
+  // of the step inside it over dt, so the pins move velocity x (end - start) whatever the steps.
+  cl_float4 pin_velocity(float dt) const;
+  // Where moving pins are at time t, from where they were built (t = 0): sum of v x the part of
+  // [0, t] in each window, in double (a float sum of substeps' moves drifts: 2e-5 m in 4 cm).
+  cl_float4 pin_offset(double t) const;
   // The largest stable substep now: 2 / omega_max with the Gershgorin bound.
   double stable_substep() const;
 
@@ -199,6 +214,9 @@ class Cloth : public Stage {
   std::vector<uint32_t> adj_off_host_;
   std::vector<float> adj_k_host_;
   Kernel substep_, health_;
+  Kernel pin_velocity_;  // with moving pins only
+  Buffer<cl_float4> pin_x0_;  // with moving pins only: where the nodes were built
+  double time_ = 0;
   Buffer<cl_float4> trial_x_, trial_v_;
   // the substeps of a step under node forces f, no checks (`trial`: a strong coupling's trial step)
   void integrate(float dt, const Buffer<cl_float4>& f, bool trial = false);

@@ -28,7 +28,7 @@ void ClothImplicit::begin_step() { s_.fill(0.0f, 8); }
 
 void ClothImplicit::substep(const ClothImplicitArgs& a, const Buffer<cl_float4>& f, cl_float4 g,
                             float spring_damping, float air_damping, float h, bool free_cloth, bool warm,
-                            uint32_t iterations) {
+                            uint32_t iterations, const ClothPinMove& pin) {
   const cl_uint n = cl_uint(n_);
   const LocalMem tmp{reduce_.local() * sizeof(cl_float)};
   setup_.args(*a.x, *a.v, *a.m_solid, *a.m_liquid, *a.adj_off, *a.adj_node, *a.adj_rest, *a.adj_k, *a.pinned, f, n,
@@ -57,7 +57,8 @@ void ClothImplicit::substep(const ClothImplicitArgs& a, const Buffer<cl_float4>&
   if (free_cloth)
     momentum_.args(r_, *a.m_solid, *a.m_liquid, n, h, air_damping, s_, LocalMem{momentum_.local() * sizeof(cl_float4)})
         .run_one_group();
-  commit_.args(dv_, *a.pinned, n, h, cl_uint(free_cloth ? 1 : 0), *a.x, *a.v, s_).run(n_);
+  commit_.args(dv_, *a.pinned, n, h, cl_uint(free_cloth ? 1 : 0), pin.x0 ? *pin.x0 : *a.x, pin.d, pin.v, *a.x,
+               *a.v, s_).run(n_);
 }
 
 double ClothImplicit::residual() const { return s_.to_vector(8)[4]; }

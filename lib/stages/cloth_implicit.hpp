@@ -25,6 +25,12 @@ struct ClothImplicitArgs {  // the cloth's buffers, node order
   const Buffer<cl_uint>* pinned;
 };
 
+// Moving pins in a substep: pinned nodes end at x0 + d, moving at v; x0 NULL: they stay.
+struct ClothPinMove {
+  const Buffer<cl_float4>* x0 = nullptr;
+  cl_float4 d{}, v{};
+};
+
 class ClothImplicit {
  public:
   // Stop iterating (on the device, without a readback) once the
@@ -39,9 +45,11 @@ class ClothImplicit {
   // that makes its momentum change exact, whatever the CG residual left.
   // `warm`: CG starts from the last solve's velocity change (valid when that
   // solve was from the same x, v: a strong coupling's trial steps), and
-  // `iterations` (0: the constructor's) bounds this solve.
+  // `iterations` (0: the constructor's) bounds this solve.  Pinned nodes end at pin.x0 + pin.d,
+  // moving at pin.v (their velocities already pin.v: Cloth::integrate); x0 NULL: they stay.
   void substep(const ClothImplicitArgs& a, const Buffer<cl_float4>& f, cl_float4 g, float spring_damping,
-               float air_damping, float h, bool free_cloth, bool warm = false, uint32_t iterations = 0);
+               float air_damping, float h, bool free_cloth, bool warm = false, uint32_t iterations = 0,
+               const ClothPinMove& pin = ClothPinMove{});
   // The largest relative residual sqrt(r.Pr / r0.Pr0) of the substeps since
   // begin_step() (a readback).
   double residual() const;

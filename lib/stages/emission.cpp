@@ -38,7 +38,8 @@ Emission::Emission(Context& ctx, NeighborSearch& ns, Dfsph& fluid, const Boundar
       nodes_k_(ctx, "emission", "emission_nodes"),
       age_k_(ctx, "emission", "emission_age"),
       limit_k_(ctx, "emission", "emission_limit"),
-      keep_k_(ctx, "emission", "emission_keep") {
+      keep_k_(ctx, "emission", "emission_keep"),
+      near_k_(ctx, "emission", "emission_near") {
   if (!attrs.fresh || !attrs.cap) fail(SOAK_ERROR_INTERNAL, "emission: its fluid attributes were not registered");
   // the fluid's first particles are not fresh
   attrs.fresh->fill(0u, attrs.fresh->size());
@@ -88,6 +89,8 @@ Emission::Emission(Context& ctx, NeighborSearch& ns, Dfsph& fluid, const Boundar
   spawn_s_ = Buffer<cl_float4>(ctx, npa, "emission.spawn_point");
   active_s_ = Buffer<cl_uint>(ctx, np + 1, "emission.active");
   act_off_ = Buffer<cl_uint>(ctx, np + 1, "emission.active_offsets");
+  near_s_ = Buffer<cl_uint>(ctx, np + 1, "emission.near");
+  near_off_ = Buffer<cl_uint>(ctx, np + 1, "emission.near_offsets");
   blocked_s_ = Buffer<cl_uint>(ctx, npa, "emission.blocked");
   target_s_ = Buffer<cl_uint>(ctx, npa, "emission.target");
   merged_s_ = Buffer<cl_uint>(ctx, npa, "emission.merged");
@@ -136,7 +139,6 @@ EmissionStepStats Emission::step(float dt, bool removal_pending) {
     return st;
   }
   Dfsph::State f = fluid_.state();
-  if (n > 0) age_k_.args(*attrs_.fresh, cl_uint(n)).run(n);
   const size_t ps = porous_.set();
   const Buffer<cl_uint>& perm = ns_.set(ps).perm;
   Buffer<cl_uint>& nq = cloth_.liquid_quanta();
@@ -155,11 +157,22 @@ EmissionStepStats Emission::step(float dt, bool removal_pending) {
   const size_t fs = fluid_.set();
   const NeighborLists* pf = fluid ? &ns_.lists(ps, fs) : nullptr;
   const NeighborLists* fp = fluid ? &ns_.lists(fs, ps) : nullptr;
+  // new particles age; the refractory part clears for those that left the cloth's reach
+  if (fluid) age_k_.args(*attrs_.fresh, fp->offsets, cl_uint(n)).run(n);
   const Buffer<cl_uint>& pf_off = fluid ? pf->offsets : no_off_;
   const Buffer<cl_uint>& pf_idx = fluid ? pf->indices : no_off_;
   const PorousWalls w = porous_.walls(boundary_, &act_off_);  // the active particles' walls
-  // every porous particle's neighbours: a forwarded drop's target gathers it
-  const NeighborLists& pp = ns_.build_lists(ps, ps);
+  // porous-porous lists where they are read: the active particles' (their cones, drops, spawns) and
+  // their neighbours' (a forwarded drop's target gathers it).  The relation is symmetric, so the
+  // active particles' own lists say who is near; all 62k of the wet sphere's every step cost
+  // 22 ms a step (docs/benchmarks.md "What emission costs")
+  {
+    const NeighborLists& pa = ns_.build_lists(ps, ps, &act_off_);
+    near_s_.fill(0u, np + 1);
+    near_k_.args(active_s_, pa.offsets, pa.indices, cl_uint(np), near_s_).run(np);
+    scan_.exclusive(near_s_, near_off_, np + 1);
+  }
+  const NeighborLists& pp = ns_.build_lists(ps, ps, &near_off_);
   const cl_float4 g{{p_.gravity[0], p_.gravity[1], p_.gravity[2], 0.0f}};
   direction_k_
       .args(porous_.positions(), perm, cl_uint(np), active_s_, f.x, f.m, f.quanta, pf_off, pf_idx, w.x, w.psi,
@@ -197,7 +210,7 @@ EmissionStepStats Emission::step(float dt, bool removal_pending) {
   if (spawned > 0) {
     spawn_k_
         .args(spawn_flag_s_, spawn_dst_, cl_uint(np), spawn_s_, spawn_q_s_, u_s_, cl_uint(n), q, rho0_,
-              cl_uint(fluid_.next_id()), p_.fresh_steps, g_ * dt, f.x, f.v, f.m, f.rho, f.id, f.quanta,
+              cl_uint(fluid_.next_id()), fresh_word(p_.fresh_steps), g_ * dt, f.x, f.v, f.m, f.rho, f.id, f.quanta,
               *attrs_.fresh, *attrs_.cap)
         .run(np);
     f.attributes.append(n, spawned, {&f.x, &f.v, &f.m, &f.rho, &f.id, &f.quanta, attrs_.fresh, attrs_.cap});
@@ -226,7 +239,7 @@ std::vector<cl_uint> Emission::fresh_by_id() const {
   const size_t n = fluid_.count();
   const std::vector<cl_uint> f = attrs_.fresh->to_vector(n), id = fluid_.state().id.to_vector(n);
   std::vector<std::pair<cl_uint, cl_uint>> by(n);
-  for (size_t i = 0; i < n; ++i) by[i] = {id[i], f[i]};
+  for (size_t i = 0; i < n; ++i) by[i] = {id[i], f[i] & 0xffffu};  // the N_b window's count
   std::sort(by.begin(), by.end());
   std::vector<cl_uint> out(n);
   for (size_t i = 0; i < n; ++i) out[i] = by[i].second;

@@ -26,6 +26,8 @@
 // books still close exactly; they are in the checkpoint.
 #pragma once
 
+#include <algorithm>
+
 #include "core/attributes.hpp"
 #include "core/scan.hpp"
 #include "core/stage.hpp"
@@ -42,7 +44,7 @@ struct EmissionParams {
   float cone_angle = 80.0f;  // degrees: theta_e, the emission and blocking cone's half-angle (paper 80)
   float min_mass = 0.25f;    // m_min / m0: the smallest particle a drop spawns (porous.min_mass_fraction)
   float max_mass = 1.0f;     // m_max / m0: merges fill a particle to it, and a spawn is at most it
-  uint32_t fresh_steps = 10; // N_b: a new particle's refractory and speed-limit window, in steps
+  uint32_t fresh_steps = 10; // N_b: a new particle's refractory and speed-limit window, in steps (<= 4096)
   float k_p = 16.8f;         // the pore-flow direction's virtual-pressure coefficient (eq. 5)
   float gravity[3] = {0.0f, 0.0f, -9.81f};
 };
@@ -81,6 +83,13 @@ class Emission : public Stage {
   // With Darcy's rate: absorption's (n, share) per porous particle (sorted), so the liquid
   // leaves on the side away from the one that gave (Absorption::darcy_buffer).
   void set_darcy(const Buffer<cl_float4>* darcy) { darcy_ = darcy; }
+  // A new particle's counters (cl/emission.cl emission_age): N_b steps in the low 16 bits; in the high
+  // 16, up to 16 N_b more steps of refractory window that end once it has left the cloth's reach (h):
+  // a drop born 2 r below a sheet is within h for ~40 ms, and without them 14 % of what a lifted sheet
+  // released was taken back (EmissionTest.ASoakedClothLiftedOutOfWaterDrains).
+  static cl_uint fresh_word(uint32_t fresh_steps) {
+    return cl_uint(std::min<uint32_t>(fresh_steps, 0xffffu)) | (cl_uint(std::min<uint32_t>(16u * fresh_steps, 0xffffu)) << 16);
+  }
   std::vector<cl_uint> fresh_by_id() const;  // steps left in each particle's window, in id order (tests)
   void mark_start();
   void restore_start();
@@ -106,10 +115,11 @@ class Emission : public Stage {
   bool warned_full_ = false;
   mutable Scan scan_;
   Kernel offer_k_, direction_k_, merge_k_, place_k_, resolve_k_, spawn_k_, nodes_k_, age_k_, limit_k_, keep_k_;
+  Kernel near_k_;  // the active particles and their neighbours: who needs a porous-porous list
   Buffer<cl_uint> cap_q_, drop_, drop_start_;
   Buffer<cl_uint4> share_, offer_, loss_;
   Buffer<cl_float4> u_s_, flow_s_, spawn_s_;
-  Buffer<cl_uint> active_s_, act_off_, blocked_s_, target_s_, merged_s_, rest_s_, give_s_, cand_s_, gather_s_;
+  Buffer<cl_uint> active_s_, act_off_, near_s_, near_off_, blocked_s_, target_s_, merged_s_, rest_s_, give_s_, cand_s_, gather_s_;
   Buffer<cl_uint> spawn_flag_s_, spawn_dst_, spawn_q_s_, bad_;
   Buffer<cl_float> room_s_;
   Buffer<cl_uint> pair_q_, keep_, dst_, no_off_;
