@@ -364,6 +364,55 @@ TEST_F(EmissionTest, ASoakedClothLiftedOutOfWaterDrains) {
   EXPECT_LT(double(drops) * q, hanging * s.cloths[0].porous.min_mass * m0 + 1e-9);
 }
 
+// A settled bucket (s_max = 1) hangs its whole weight on its pins: a soft
+// sheet (k_stretch 100 N/m, implicit) pinned on its edges sags into a bowl
+// under a block of water dropped into it (0.05 kg at r = 4 mm, 1 cm up);
+// nothing passes it or spills, and once the water has settled the pins'
+// vertical force (averaged over 1.6-2 s) is the weight of the cloth, the
+// liquid in it and the water on it.  Two resolutions.
+TEST_F(EmissionTest, ASettledBucketHangsItsWholeWeightOnItsPins) {
+  for (float r : {kR, 0.0032f}) {
+    SceneSpec s = sheet_scene({-0.024f, -0.024f, kZ + 0.01f}, {0.024f, 0.024f, kZ + 0.058f}, 1.0f, 0.0005f, r);
+    s.cfl = 0.4f;
+    ClothSpec& c = s.cloths[0];
+    c.integrator = 2;  // implicit, one substep
+    c.substeps = 1;
+    c.areal_density = 0.2f;
+    c.k_stretch = 100, c.k_shear = 10, c.k_bend = 0.5f;
+    c.spring_damping = 2.0f, c.air_damping = 2.0f;
+    Pipeline p(ctx(), s);
+    const double g = 9.81;
+    double fz = 0, weight = 0, lowest = 1e9;
+    int samples = 0;
+    while (p.time() < 2.0) {
+      p.step();
+      const std::vector<Point> cx = p.cloth(0).positions();
+      for (const Point& x : p.fluid()->positions()) {
+        const double zc = sheet_height(cx, x[0], x[1]);
+        if (!std::isnan(zc)) lowest = std::min(lowest, double(x[2]) - zc);
+      }
+      if (p.time() < 1.6) continue;
+      const std::array<double, 3> f = p.cloth(0).pin_force();
+      double m = p.fluid()->total_mass();
+      for (float mi : p.cloth(0).masses()) m += mi;
+      fz += f[2], weight += m * g, ++samples;
+    }
+    fz /= samples, weight /= samples;
+    size_t off = 0;  // spilled past the pinned edges: not on the pins
+    const std::vector<Point> cx = p.cloth(0).positions();
+    for (const Point& x : p.fluid()->positions()) off += std::isnan(sheet_height(cx, x[0], x[1]));
+    ASSERT_EQ(off, 0u) << "water spilled off the bucket: not a test of its pins";
+    std::printf("r = %.1f mm: pins carry %.5f N, the weight is %.5f N (%+.3f %%); %llu particles from the cloth, the "
+                "lowest fluid %.2f r above it\n",
+                1e3 * r, fz, weight, 100 * (fz / weight - 1), (unsigned long long)p.totals().spawned, lowest / r);
+    EXPECT_EQ(p.totals().spawned, 0u);
+    EXPECT_GT(lowest, 0.0) << "fluid below the cloth";
+    // the issue asks for 1 %; measured -0.004 % (r = 4 mm) and -0.000 % (3.2 mm)
+    EXPECT_NEAR(fz / weight, 1.0, 5e-4);
+    EXPECT_TRUE(p.ledger().report().exact);
+  }
+}
+
 // A checkpoint in the middle of dripping resumes bitwise: the fluid, the
 // cloth's liquid and the hanging drops.
 TEST_F(EmissionTest, ACheckpointResumesBitwise) {
