@@ -376,18 +376,26 @@ inline float4 cloth_closest_on_triangle(float4 p, float4 a, float4 b, float4 c) 
 /* x, v, pinned; static triangles (three float4 each) in a uniform grid (origin, cell, dims;
  * cell -> triangles CSR, each triangle in every cell its box grown by `thickness` touches)
  * -> a node closer than `thickness` to a triangle (a two-sided shell: planes and meshes)
- * is moved out to that distance on its own side, with cloth_collide's velocity filter.
- * Each node reads its own cell only. */
+ * is moved out to that distance on its own side, with cloth_collide's velocity filter; wet,
+ * a node within `reach` beyond the thickness of the nearest triangle and touching none is
+ * pulled toward it, once (one film, as against an analytic shape; the grid's cells then hold
+ * the triangles within the thickness and the reach).  Each node reads its own cell only. */
 __kernel void cloth_collide_mesh(__global float4* x, __global float4* v, __global const uint* pinned, uint n,
                                  __global const float4* tri, __global const uint* cell_off,
                                  __global const uint* cell_tri, float4 origin, float cell, uint4 dims,
                                  float thickness, float mu0, uint wet, __global const float* m_liq,
                                  __global const float* m_solid, __global const float* cap,
-                                 __global const float* area, float mu_wet, float s_half) {
+                                 __global const float* area, float mu_wet, float s_half, float p_adh, float reach,
+                                 float h) {
   uint i = get_global_id(0);
   if (i >= n || pinned[i]) return;
   float4 xi = x[i], vi = v[i];
-  float mu = cloth_wet(i, wet, m_liq, m_solid, cap, area, mu0, mu_wet, s_half, 0.0f).x; /* wet friction */
+  float2 w = cloth_wet(i, wet, m_liq, m_solid, cap, area, mu0, mu_wet, s_half, p_adh); /* wet friction, pull */
+  float mu = w.x, pull = w.y > 0.0f ? w.y * h : 0.0f;
+  float r = pull > 0.0f ? reach : 0.0f;
+  float near_len = thickness + r;
+  float4 near_n = (float4)(0.0f);
+  uint touched = 0u;
   float4 g = (xi - origin) / cell;
   /* written so that a NaN coordinate fails it too */
   if (!(g.x >= 0.0f && g.y >= 0.0f && g.z >= 0.0f && g.x < (float)dims.x && g.y < (float)dims.y && g.z < (float)dims.z))
@@ -399,7 +407,11 @@ __kernel void cloth_collide_mesh(__global float4* x, __global float4* v, __globa
     float4 q = cloth_closest_on_triangle((float4)(xi.xyz, 0.0f), a, b, cc);
     float4 d = (float4)(xi.xyz - q.xyz, 0.0f);
     float len = length(d.xyz);
-    if (len >= thickness) continue;
+    if (len >= thickness) {
+      if (len < near_len) near_len = len, near_n = d / len; /* the nearest film, beyond contact */
+      continue;
+    }
+    touched = 1u;
     float4 nrm;
     if (len > 1e-7f * thickness) {
       nrm = d / len;
@@ -412,6 +424,7 @@ __kernel void cloth_collide_mesh(__global float4* x, __global float4* v, __globa
     xi = (float4)(q.xyz + thickness * nrm.xyz, 0.0f);
     vi = cloth_contact_filter(vi, nrm, mu);
   }
+  if (!touched && near_len < thickness + r) vi -= pull * near_n; /* wet, near: the capillary pull */
   xi.w = 0.0f;
   vi.w = 0.0f;
   x[i] = xi;

@@ -837,7 +837,8 @@ struct WetRun {
   double moved;  // m, the centre node's displacement
 };
 WetRun wet_run(soak::Context& ctx, const float o[3], const float u[3], const float v[3], std::vector<cl_float4> shapes,
-               float mu_dry, float mu_wet, float adhesion, float saturation, double t) {
+               float mu_dry, float mu_wet, float adhesion, float saturation, double t,
+               std::vector<std::array<Point, 3>> triangles = {}) {
   ClothMesh mesh = make_grid_mesh(o, u, v, 11, 11);
   ClothParams p;
   p.integrator = ClothIntegrator::Xpbd;
@@ -846,6 +847,7 @@ WetRun wet_run(soak::Context& ctx, const float o[3], const float u[3], const flo
   p.thickness = 0.005f;
   p.friction = mu_dry, p.friction_wet = mu_wet, p.adhesion = adhesion;
   p.shapes = std::move(shapes);
+  p.triangles = std::move(triangles);
   Cloth c(ctx, mesh, p, {});
   std::vector<float> cap(c.nodes(), 0.0f);
   for (const auto& tri : mesh.triangles) {
@@ -900,6 +902,28 @@ TEST_F(ClothTest, AWetSheetClingsToACeilingWhenAdhesionBeatsItsWeight) {
   const WetRun weak = wet_run(ctx(), o, u, v, ceiling, 0.3f, -1.0f, 4.0f, 1.0f, 0.3);
   const WetRun dry = wet_run(ctx(), o, u, v, ceiling, 0.3f, -1.0f, 6.0f, 0.0f, 0.3);
   std::printf("under the ceiling for 0.3 s: 6 Pa wet %.5f m, 4 Pa wet %.4f m, 6 Pa dry %.4f m (free fall 0.441)\n",
+              holds.moved, weak.moved, dry.moved);
+  EXPECT_LT(holds.moved, 1e-3);
+  EXPECT_GT(weak.moved, 0.05);
+  EXPECT_GT(dry.moved, 0.3);
+}
+
+// The same under a ceiling of mesh triangles (z = 0.5, 8 x 8 quads of 5 cm:
+// the sheet's nodes lie under edges and corners shared by up to six
+// triangles, and each is pulled once, toward the nearest).
+TEST_F(ClothTest, AWetSheetClingsToAMeshCeilingWhenAdhesionBeatsItsWeight) {
+  const float o[3] = {-0.1f, -0.1f, 0.495f}, u[3] = {0.2f, 0, 0}, v[3] = {0, 0.2f, 0};
+  std::vector<std::array<Point, 3>> ceiling;
+  for (int j = 0; j < 8; ++j)
+    for (int i = 0; i < 8; ++i) {
+      const float x0 = -0.2f + 0.05f * i, y0 = -0.2f + 0.05f * j, x1 = x0 + 0.05f, y1 = y0 + 0.05f;
+      ceiling.push_back({Point{x0, y0, 0.5f}, Point{x1, y0, 0.5f}, Point{x1, y1, 0.5f}});
+      ceiling.push_back({Point{x0, y0, 0.5f}, Point{x1, y1, 0.5f}, Point{x0, y1, 0.5f}});
+    }
+  const WetRun holds = wet_run(ctx(), o, u, v, {}, 0.3f, -1.0f, 6.0f, 1.0f, 0.3, ceiling);
+  const WetRun weak = wet_run(ctx(), o, u, v, {}, 0.3f, -1.0f, 4.0f, 1.0f, 0.3, ceiling);
+  const WetRun dry = wet_run(ctx(), o, u, v, {}, 0.3f, -1.0f, 6.0f, 0.0f, 0.3, ceiling);
+  std::printf("under the mesh ceiling for 0.3 s: 6 Pa wet %.5f m, 4 Pa wet %.4f m, 6 Pa dry %.4f m (free fall 0.441)\n",
               holds.moved, weak.moved, dry.moved);
   EXPECT_LT(holds.moved, 1e-3);
   EXPECT_GT(weak.moved, 0.05);

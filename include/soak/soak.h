@@ -818,9 +818,9 @@ SOAK_API soak_status soak_scene_set_cloth_darcy(soak_scene* scene, uint32_t clot
  * the scene's static shapes depends on its nodes' saturation s (0..1).  Its
  * Coulomb friction goes from soak_cloth_desc.friction (dry) to friction_wet
  * at s = 1 along Chen et al. 2012's logistic about saturation_half; a wet
- * node within adhesion_reach beyond the thickness of a box, sphere, plane
- * (half-space) or container is pulled toward it by adhesion_pressure x s x
- * its rest area (capillary adhesion; not mesh shapes), and with the cloth's
+ * node within adhesion_reach beyond the thickness of a box, sphere,
+ * container, plane or mesh (the nearest triangle, once) is pulled toward it
+ * by adhesion_pressure x s x its rest area (capillary adhesion), and with the cloth's
  * self_distance set, a wet node within adhesion_reach beyond self_distance of
  * another layer of the same cloth toward it by adhesion_pressure x the smaller
  * saturation x its area (two wet layers stick).

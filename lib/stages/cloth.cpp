@@ -374,7 +374,7 @@ void Cloth::collide() {
     collide_mesh_
         .args(x_, v_, pinned_, cl_uint(n_), tri_, tri_cell_off_, tri_cell_idx_, tri_origin_, tri_cell_, tri_dims_,
               p_.thickness, p_.friction, cl_uint(wet_ ? 1 : 0), m_liquid_, m_solid_, cap_, area_, mu_wet,
-              p_.wet_half)
+              p_.wet_half, p_.adhesion, reach, last_h_)
         .run(n_);
 }
 
@@ -394,7 +394,8 @@ void Cloth::build_triangle_grid() {
       for (int a = 0; a < 3; ++a) e += double(t[(k + 1) % 3][a] - t[k][a]) * (t[(k + 1) % 3][a] - t[k][a]);
       edges += std::sqrt(e);
     }
-  const double pad = p_.thickness;
+  // grown by the adhesion's reach too, when wet adhesion pulls toward them
+  const double pad = p_.thickness + (p_.adhesion > 0.0f ? (p_.adhesion_reach > 0.0f ? p_.adhesion_reach : p_.thickness) : 0.0);
   double cell = std::max({double(p_.thickness), edges / (3.0 * T.size()), 1e-6});
   uint64_t dims[3];
   for (;;) {
