@@ -214,8 +214,8 @@ TEST_F(SceneFileTest, PaperSizeScenesHaveThePapersSizes) {
   const std::string dir = kScenes + "/paper";
   std::set<std::string> names;
   for (const auto& f : json_files(dir)) names.insert(fs::path(f).stem().string());
-  EXPECT_EQ(names, (std::set<std::string>{"cloth_hammock", "cloth_side_jet", "cloth_sphere", "cloth_wet_hammock",
-                                          "cloth_wet_sphere"}));
+  EXPECT_EQ(names, (std::set<std::string>{"cloth_drip_hammock", "cloth_hammock", "cloth_side_jet", "cloth_sphere",
+                                          "cloth_wet_hammock", "cloth_wet_side_jet", "cloth_wet_sphere"}));
   EXPECT_EQ(cloth_nodes(spec(load(dir + "/cloth_sphere.json"))), 14641u);
   EXPECT_EQ(cloth_nodes(spec(load(dir + "/cloth_wet_sphere.json"))), 14641u);
   LoadedScene wet3 = load(dir + "/cloth_wet_hammock.json");
@@ -224,6 +224,13 @@ TEST_F(SceneFileTest, PaperSizeScenesHaveThePapersSizes) {
   LoadedScene jet = load(dir + "/cloth_side_jet.json");
   EXPECT_EQ(cloth_nodes(spec(jet)), 18225u);
   EXPECT_NEAR(particle_estimate(spec(jet)), 405224, 0.02 * 405224);
+  LoadedScene drip = load(dir + "/cloth_drip_hammock.json"), wet5 = load(dir + "/cloth_wet_side_jet.json");
+  EXPECT_EQ(cloth_nodes(spec(drip)), 14641u);
+  EXPECT_TRUE(spec(drip).cloths[0].porous.emission);
+  EXPECT_EQ(spec(drip).blocks.size(), 1u);
+  EXPECT_EQ(cloth_nodes(spec(wet5)), 18225u);
+  EXPECT_NEAR(particle_estimate(spec(wet5)), 405224, 0.02 * 405224);
+  EXPECT_TRUE(spec(wet5).cloths[0].porous.emission);
   LoadedScene fig3 = load(dir + "/cloth_hammock.json");
   EXPECT_EQ(cloth_nodes(spec(fig3)), 14641u);
   soak_solver* solver = nullptr;
