@@ -26,6 +26,13 @@ void need_positive(const std::string& where, const char* field, float x) {
 void need_nonnegative(const std::string& where, const char* field, float x) {
   if (!(x >= 0.0f) || !std::isfinite(x)) bad(where, std::string(field) + " must be >= 0 (got " + std::to_string(x) + ")");
 }
+// Cloth `cloth` of the scene (in the order added), or a named refusal.
+ClothSpec& cloth_of(soak_scene* scene, uint32_t cloth) {
+  if (cloth >= scene->spec.cloths.size())
+    bad("cloth " + std::to_string(cloth),
+        "no such cloth (the scene has " + std::to_string(scene->spec.cloths.size()) + "; add it first)");
+  return scene->spec.cloths[cloth];
+}
 void need_box(const std::string& where, const float* lo, const float* hi) {
   need_finite3(where, "min", lo);
   need_finite3(where, "max", hi);
@@ -317,10 +324,7 @@ soak_status soak_scene_add_cloth(soak_scene* scene, const soak_cloth_desc* desc)
 soak_status soak_scene_set_cloth_porous(soak_scene* scene, uint32_t cloth, const soak_porous_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_set_cloth_porous", [&] {
     soak_porous_desc d = copy_in(desc, soak_porous_desc_init, "desc");
-    if (cloth >= scene->spec.cloths.size())
-      bad("cloth " + std::to_string(cloth), "no such cloth (the scene has " +
-                                                std::to_string(scene->spec.cloths.size()) + "; add it first)");
-    const std::string w = scene->spec.cloths[cloth].label + ".porous";
+    const std::string w = cloth_of(scene, cloth).label + ".porous";
     need_positive(w, "thickness", d.thickness);
     need_positive(w, "pore_fraction", d.pore_fraction);
     if (d.pore_fraction > 1.0f) bad(w, "pore_fraction must be at most 1 (got " + std::to_string(d.pore_fraction) + ")");
@@ -351,10 +355,7 @@ soak_status soak_scene_set_cloth_porous(soak_scene* scene, uint32_t cloth, const
 soak_status soak_scene_set_cloth_emission(soak_scene* scene, uint32_t cloth, const soak_emission_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_set_cloth_emission", [&] {
     soak_emission_desc d = copy_in(desc, soak_emission_desc_init, "desc");
-    if (cloth >= scene->spec.cloths.size())
-      bad("cloth " + std::to_string(cloth), "no such cloth (the scene has " +
-                                                std::to_string(scene->spec.cloths.size()) + "; add it first)");
-    ClothSpec& c = scene->spec.cloths[cloth];
+    ClothSpec& c = cloth_of(scene, cloth);
     const std::string w = c.label + ".porous.emission";
     if (!(d.cone_angle > 0.0f && d.cone_angle < 90.0f))
       bad(w, "cone_angle must be in (0, 90) degrees (got " + std::to_string(d.cone_angle) + ")");
@@ -371,10 +372,7 @@ soak_status soak_scene_set_cloth_emission(soak_scene* scene, uint32_t cloth, con
 soak_status soak_scene_set_cloth_darcy(soak_scene* scene, uint32_t cloth, const soak_darcy_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_set_cloth_darcy", [&] {
     soak_darcy_desc d = copy_in(desc, soak_darcy_desc_init, "desc");
-    if (cloth >= scene->spec.cloths.size())
-      bad("cloth " + std::to_string(cloth), "no such cloth (the scene has " +
-                                                std::to_string(scene->spec.cloths.size()) + "; add it first)");
-    ClothSpec& c = scene->spec.cloths[cloth];
+    ClothSpec& c = cloth_of(scene, cloth);
     const std::string w = c.label + ".porous.darcy";
     auto g = [](float v) {
       char b[32];
@@ -393,10 +391,7 @@ soak_status soak_scene_set_cloth_darcy(soak_scene* scene, uint32_t cloth, const 
 soak_status soak_scene_set_cloth_wet_contact(soak_scene* scene, uint32_t cloth, const soak_wet_contact_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_set_cloth_wet_contact", [&] {
     soak_wet_contact_desc d = copy_in(desc, soak_wet_contact_desc_init, "desc");
-    if (cloth >= scene->spec.cloths.size())
-      bad("cloth " + std::to_string(cloth), "no such cloth (the scene has " +
-                                                std::to_string(scene->spec.cloths.size()) + "; add it first)");
-    ClothSpec& c = scene->spec.cloths[cloth];
+    ClothSpec& c = cloth_of(scene, cloth);
     const std::string w = c.label + ".porous.wet_contact";
     if (!std::isfinite(d.friction_wet)) bad(w, "friction_wet must be finite");
     if (!(d.saturation_half > 0.0f && d.saturation_half < 1.0f))
@@ -414,10 +409,7 @@ soak_status soak_scene_set_cloth_wet_contact(soak_scene* scene, uint32_t cloth, 
 soak_status soak_scene_add_cloth_pin_motion(soak_scene* scene, uint32_t cloth, const soak_pin_motion_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_add_cloth_pin_motion", [&] {
     soak_pin_motion_desc d = copy_in(desc, soak_pin_motion_desc_init, "desc");
-    if (cloth >= scene->spec.cloths.size())
-      bad("cloth " + std::to_string(cloth), "no such cloth (the scene has " +
-                                                std::to_string(scene->spec.cloths.size()) + "; add it first)");
-    ClothSpec& c = scene->spec.cloths[cloth];
+    ClothSpec& c = cloth_of(scene, cloth);
     const std::string w = c.label + ".pin_motion[" + std::to_string(c.pin_motion.size()) + "]";
     if (!std::isfinite(d.start) || !(d.start >= 0.0f)) bad(w, "start must be finite and >= 0 s");
     if (!std::isfinite(d.end) || !(d.end > d.start))
@@ -431,10 +423,7 @@ soak_status soak_scene_add_cloth_pin_motion(soak_scene* scene, uint32_t cloth, c
 soak_status soak_scene_add_cloth_reservoir(soak_scene* scene, uint32_t cloth, const soak_reservoir_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_add_cloth_reservoir", [&] {
     soak_reservoir_desc d = copy_in(desc, soak_reservoir_desc_init, "desc");
-    if (cloth >= scene->spec.cloths.size())
-      bad("cloth " + std::to_string(cloth), "no such cloth (the scene has " +
-                                                std::to_string(scene->spec.cloths.size()) + "; add it first)");
-    ClothSpec& c = scene->spec.cloths[cloth];
+    ClothSpec& c = cloth_of(scene, cloth);
     const std::string w = c.label + ".porous.reservoirs[" + std::to_string(c.porous.reservoirs.size()) + "]";
     need_finite3(w, "box_min", d.box_min);
     need_finite3(w, "box_max", d.box_max);
