@@ -140,6 +140,9 @@ EmissionStepStats Emission::step(float dt, bool removal_pending) {
   }
   Dfsph::State f = fluid_.state();
   const size_t ps = porous_.set();
+  // new particles age every step, whether or not anything is offered; the refractory part clears for
+  // those with no porous particle in the step's lists (built at its start)
+  if (n > 0) age_k_.args(*attrs_.fresh, ns_.lists(fluid_.set(), ps).offsets, cl_uint(n)).run(n);
   const Buffer<cl_uint>& perm = ns_.set(ps).perm;
   Buffer<cl_uint>& nq = cloth_.liquid_quanta();
   offer_k_
@@ -157,8 +160,6 @@ EmissionStepStats Emission::step(float dt, bool removal_pending) {
   const size_t fs = fluid_.set();
   const NeighborLists* pf = fluid ? &ns_.lists(ps, fs) : nullptr;
   const NeighborLists* fp = fluid ? &ns_.lists(fs, ps) : nullptr;
-  // new particles age; the refractory part clears for those that left the cloth's reach
-  if (fluid) age_k_.args(*attrs_.fresh, fp->offsets, cl_uint(n)).run(n);
   const Buffer<cl_uint>& pf_off = fluid ? pf->offsets : no_off_;
   const Buffer<cl_uint>& pf_idx = fluid ? pf->indices : no_off_;
   const PorousWalls w = porous_.walls(boundary_, &act_off_);  // the active particles' walls
