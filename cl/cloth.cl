@@ -431,15 +431,17 @@ __kernel void cloth_collide_mesh(__global float4* x, __global float4* v, __globa
   v[i] = vi;
 }
 
-/* liquid quanta, m_solid, pinned, quantum -> m_liquid_i = quanta_i * quantum and, for XPBD,
- * inv_mass_i = 0 if pinned else 1 / (m_solid_i + m_liquid_i): node mass = dry + liquid in
+/* liquid quanta, hanging drops' mass, m_solid, pinned, quantum -> m_liquid_i = quanta_i * quantum
+ * (+ hang_i with emission: the drops hanging from i's triangles, by their barycentric weights) and,
+ * for XPBD, inv_mass_i = 0 if pinned else 1 / (m_solid_i + m_liquid_i): node mass = dry + liquid in
  * every kernel of both integrators, computed where the liquid lives (node order). */
-__kernel void cloth_liquid_mass(__global const uint* quanta, __global const float* m_solid,
-                                __global const uint* pinned, uint n, float quantum, uint xpbd,
-                                __global float* m_liquid, __global float* inv_mass) {
+__kernel void cloth_liquid_mass(__global const uint* quanta, __global const float* hang, uint hanging,
+                                __global const float* m_solid, __global const uint* pinned, uint n, float quantum,
+                                uint xpbd, __global float* m_liquid, __global float* inv_mass) {
   uint i = get_global_id(0);
   if (i >= n) return;
   float ml = (float)quanta[i] * quantum;
+  if (hanging) ml += hang[i];
   m_liquid[i] = ml;
   if (xpbd) inv_mass[i] = pinned[i] ? 0.0f : 1.0f / (m_solid[i] + ml);
 }

@@ -32,13 +32,14 @@ inline float emission_cos(float4 d, float4 f) {
 inline float emission_radius(uint q, float r) { return r * cbrt((float)q * (1.0f / 16777216.0f)); }
 
 /* node quanta, capacity quanta (s = 1), shares (w_pc / w'_c in 2^-24, eq. 9), corners, node v,
- * porous v, drops (sampling order) -> per porous particle: offer[p] = each corner's share of its
+ * barycentric weights, drops (sampling order) -> per porous particle: offer[p] = each corner's share of its
  * node's excess max(0, q_c - cap_c) (eq. 10, floored: the shares of a node never exceed its
  * excess) and .w their sum; u_s[k] the velocity the liquid leaves with (the corners' by their
- * parts, the drop's at the particle's); active_s[k] = 1 where it has any liquid to place. */
+ * parts, the drop's at sum_c w_c v_c, as its mass sits on them: emission_hang); active_s[k] = 1
+ * where it has any liquid to place. */
 __kernel void emission_offer(__global const uint* node_q, __global const uint* cap_q, __global const uint4* share,
                              __global const uint4* corner, __global const float4* node_v,
-                             __global const float4* vp, __global const uint* drop, __global const uint* perm_p,
+                             __global const float4* weight, __global const float4* vp_dbg, __global const uint* drop, __global const uint* perm_p,
                              uint np, __global uint4* offer, __global float4* u_s, __global uint* active_s) {
   uint k = get_global_id(0);
   if (k > np) return;
@@ -56,9 +57,11 @@ __kernel void emission_offer(__global const uint* node_q, __global const uint* c
   uint o = (uint)min(sum, (ulong)0x7FFFFFFFu);
   offer[p] = (uint4)(o0, o1, o2, o);
   uint d = drop[p];
-  float4 u = (float)o0 * node_v[c.x] + (float)o1 * node_v[c.y] + (float)o2 * node_v[c.z] + (float)d * vp[p];
+  float4 b = weight[p];
+  float4 vd = vp_dbg[p];
+  float4 u = (float)o0 * node_v[c.x] + (float)o1 * node_v[c.y] + (float)o2 * node_v[c.z] + (float)d * vd;
   float all = (float)o + (float)d;
-  u = all > 0.0f ? u / all : vp[p];
+  u = all > 0.0f ? u / all : vd;
   u.w = 0.0f;
   u_s[k] = u;
   active_s[k] = (o > 0u || d > 0u) ? 1u : 0u;
@@ -297,11 +300,13 @@ __kernel void emission_place(__global const float4* xp, __global const uint* per
   }
   float4 fl = flow_s[k];
   float fn = length(fl.xyz);
-  if (fn > 0.0f && dot(fl.xyz, g.xyz) < 0.0f && target_s[k] == EMISSION_NONE) {
+  if (fn > 0.0f && dot(fl.xyz, g.xyz) < 0.0f) {
     /* the flow points up (fluid below, as under a cloth on a pool): nothing can fall, so the
-     * nodes keep their excess and only merges leave, drawing on the drop first; else a cloth on
-     * a pool took its excess into drops every step, absorbed again, and held 0.027 kg of drops
-     * where its nodes hold 0.016 kg (EmissionTest.ASoakedClothLiftedOutOfWaterDrains) */
+     * nodes keep their excess and only merges leave, drawing on the drop first; nor is it
+     * forwarded up the cloth to a porous particle in the cone.  Else a cloth on a pool took
+     * its excess into drops every step, absorbed again, and held 0.027 kg of drops where its
+     * nodes hold 0.016 kg (EmissionTest.ASoakedClothLiftedOutOfWaterDrains; with a target in
+     * the cone still 0.0134 kg, found once the drops weighed on the sheet) */
     give_s[k] = emission_sub0(merged, d);
     rest_s[k] = emission_sub0(d, merged);
     return;
@@ -340,15 +345,22 @@ __kernel void emission_place(__global const float4* xp, __global const uint* per
  * whose point lies closer than 0.8 (r_k + r_j) has a larger mass, or the same and a lower index),
  * the drop each particle keeps (sampling order: what stays unplaced, plus the drops forwarded or
  * gathered to it; a 2-cycle of targets forwards nothing), loss[p] (each corner's part of give: the corners'
- * offers, or in proportion where less is given) and the spawn's quanta in spawn_q_s. */
+ * offers, or in proportion where less is given), the spawn's quanta in spawn_q_s, and dp[p] = the new
+ * drop's momentum (k's own part: what its pool got less what left at u_s; each forwarded part at
+ * the u_s of the particle it came from) less its mass at sum_c w_c v_c, where it hangs, over the
+ * weights of its free corners (emission_hang gives dp to them: momentum is conserved when liquid
+ * moves within the cloth), in quanta m/s. */
 __kernel void emission_resolve(__global const uint* perm_p, uint np, __global const uint* active_s,
                                __global const uint4* offer, __global const uint* blocked_s,
                                __global const uint* target_s, __global const uint* rest_s,
                                __global const uint* give_s, __global const uint* cand_s,
                                __global const float4* spawn_s, __global const uint* pp_off,
                                __global const uint* pp_idx, __global const uint* gather_s, float r,
-                               uint allow_spawn, __global uint* drop,
-                               __global uint4* loss, __global uint* spawn_flag_s, __global uint* spawn_q_s) {
+                               uint allow_spawn, __global const float4* u_s, __global const float4* node_v,
+                               __global const uint4* corner, __global const float4* weight,
+                               __global const uint* pinned, __global uint* drop,
+                               __global uint4* loss, __global uint* spawn_flag_s, __global uint* spawn_q_s,
+                               __global float4* dp) {
   uint k = get_global_id(0);
   if (k > np) return;
   if (k == np) {
@@ -358,10 +370,14 @@ __kernel void emission_resolve(__global const uint* perm_p, uint np, __global co
   uint p = perm_p[k];
   /* drops forwarded here (rule 3: blocked by a porous particle, the liquid travels inside the cloth) */
   ulong in = 0;
+  float4 pin = (float4)(0.0f);  /* their momentum */
   for (uint o = pp_off[k]; o < pp_off[k + 1u]; ++o) {
     uint j = pp_idx[o];
     if (j == k || !active_s[j]) continue;
-    if ((!blocked_s[j] && target_s[j] == k && target_s[k] != j) || gather_s[j] == k) in += rest_s[j];
+    if ((!blocked_s[j] && target_s[j] == k && target_s[k] != j) || gather_s[j] == k) {
+      in += rest_s[j];
+      pin += (float)rest_s[j] * u_s[j];
+    }
   }
   uint keep = 0u, spawn = 0u;
   if (active_s[k]) {
@@ -387,7 +403,8 @@ __kernel void emission_resolve(__global const uint* perm_p, uint np, __global co
   }
   spawn_flag_s[k] = spawn > 0u ? 1u : 0u;
   spawn_q_s[k] = spawn;
-  drop[p] = (uint)min((ulong)keep + in, (ulong)0xFFFFFFFFu);
+  uint d_old = drop[p], dk = (uint)min((ulong)keep + in, (ulong)0xFFFFFFFFu);
+  drop[p] = dk;
   uint4 of = offer[p];
   uint give = active_s[k] ? give_s[k] : 0u;
   uint4 l = (uint4)(0u);
@@ -398,6 +415,21 @@ __kernel void emission_resolve(__global const uint* perm_p, uint np, __global co
     l = (uint4)(l0, l1, give - l0 - l1, 0u);
   }
   loss[p] = l;
+  /* the kept part's momentum: what k's pool got (its drop at sum_c w_c v_c, the nodes' parts at
+   * theirs) less what left it at u_s (merged, spawned, forwarded: the parts others count) */
+  uint4 c = corner[p];
+  float4 b = weight[p];
+  float4 vk = b.x * node_v[c.x] + b.y * node_v[c.y] + b.z * node_v[c.z]; /* as emission_offer's vd */
+  float4 d = pin - (float)dk * vk;
+  if (active_s[k]) {
+    float4 pool = (float)d_old * vk + (float)l.x * node_v[c.x] + (float)l.y * node_v[c.y] + (float)l.z * node_v[c.z];
+    d += pool - (float)((ulong)d_old + give - keep) * u_s[k];
+  }
+  /* over the free corners' weights (the pins take a pinned corner's part otherwise) */
+  float wf = (pinned[c.x] ? 0.0f : b.x) + (pinned[c.y] ? 0.0f : b.y) + (pinned[c.z] ? 0.0f : b.z);
+  d = wf > 0.0f ? d / wf : (float4)(0.0f);
+  d.w = 0.0f;
+  dp[p] = (active_s[k] || in > 0u) ? d : (float4)(0.0f);
 }
 
 /* spawn flags, their exclusive scan dst, points, quanta, u_s -> the new fluid particles at n + dst
@@ -443,6 +475,33 @@ __kernel void emission_nodes(__global const uint4* loss, __global const uint4* c
   uint q = node_q[n];
   bad[n] = out > (ulong)q ? 1u : 0u;
   if (out > 0u && out <= (ulong)q) node_q[n] = q - (uint)out;
+}
+
+/* drops, dp (sampling order; emission_resolve); node -> (particle, barycentric weight) CSR; node
+ * quanta, m_solid, pinned -> hang_n = quantum sum_p w_pn drop_p: the hanging drops' mass on the
+ * nodes (their weight; a drop falls at sum_c w_c v_c, so the nodes lose the momentum it carries),
+ * and with kick != 0 a free node's v += quantum sum_p w_pn dp_p / m_n (m_n with the new hang: the
+ * momentum liquid brought where it now hangs); gathered. */
+__kernel void emission_hang(__global const uint* drop, __global const float4* dp, uint kick,
+                            __global const uint* off, __global const uint* part, __global const float* w,
+                            uint nodes, float quantum, __global const uint* node_q, __global const float* m_solid,
+                            __global const uint* pinned, __global float4* v, __global float* hang) {
+  uint n = get_global_id(0);
+  if (n >= nodes) return;
+  float s = 0.0f;
+  float4 d = (float4)(0.0f);
+  for (uint o = off[n]; o < off[n + 1u]; ++o) {
+    uint p = part[o];
+    s += w[o] * (float)drop[p];
+    if (kick) d += w[o] * dp[p];
+  }
+  float hn = s * quantum;
+  hang[n] = hn;
+  if (kick && !pinned[n]) {
+    float4 vn = v[n] + (quantum / (m_solid[n] + (float)node_q[n] * quantum + hn)) * d;
+    vn.w = 0.0f;
+    v[n] = vn;
+  }
 }
 
 /* active_s, the active particles' porous-porous lists -> near_s = 1 for them and every particle

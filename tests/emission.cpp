@@ -71,8 +71,8 @@ SceneSpec pool(float s_max, float r = kR) {
 // A fluid block well away from the sheet (it falls beside it) and a thick
 // sheet (1 cm, 6 kg/m^2 at s = 1) filled to s0 > 1: what the nodes give is
 // eq. 10 alone, with no fluid in reach to merge into.
-SceneSpec oversaturated(float s0) {
-  SceneSpec s = sheet_scene({0.2f, 0.2f, kZ}, {0.216f, 0.216f, kZ + 0.016f}, 1.18f, 0.01f);
+SceneSpec oversaturated(float s0, float r = kR) {
+  SceneSpec s = sheet_scene({0.2f, 0.2f, kZ}, {0.216f, 0.216f, kZ + 0.016f}, 1.18f, 0.01f, r);
   s.cloths[0].porous.initial_saturation = s0;
   return s;
 }
@@ -260,7 +260,8 @@ TEST_F(EmissionTest, TheDripRateRisesWithSMax) {
 
 // A soaked cloth lifted out of water drains (issue 12): a 2 mm sheet
 // (1.2 kg/m^2 at s = 1) soaked to s = 1.3 lies on a pool in a tank for 0.2 s,
-// then its pins lift it 5 cm clear (0.25 m/s for 0.2 s) and hold it there.
+// then its pins lift it 5 cm clear (0.5 m/s for 0.1 s) and hold it there.
+// Most of the excess runs back into the pool as it rises (merges).
 // Once clear, its liquid (nodes and hanging drops) only falls: every quantum
 // it loses is in a particle born below it, and it ends at saturation 1 with
 // less than a drop's worth per particle left hanging.
@@ -276,8 +277,9 @@ TEST_F(EmissionTest, ASoakedClothLiftedOutOfWaterDrains) {
   ClothSpec& c = s.cloths[0];
   c.areal_density = 0.5f;  // fabric weight
   c.porous.initial_saturation = 1.3f;
+  c.porous.min_mass = 0.1f;  // drops of 0.05 g fall: most of the excess runs back into the pool as it rises
   PinMotionSpec lift;
-  lift.start = 0.2f, lift.end = 0.4f, lift.velocity = {0, 0, 0.25f};
+  lift.start = 0.2f, lift.end = 0.3f, lift.velocity = {0, 0, 0.5f};
   c.pin_motion.push_back(lift);
   Pipeline p(ctx(), s);
   const size_t n0 = p.fluid()->count();
@@ -354,14 +356,100 @@ TEST_F(EmissionTest, ASoakedClothLiftedOutOfWaterDrains) {
               (p.totals().released_quanta - released_clear) * q, -worst_above / kR, s_end);
   EXPECT_EQ(rose, 0u) << "the lifted cloth's liquid grew";
   const double full = cap_total / q;  // quanta at s = 1
-  EXPECT_GT(double(clear) - full, 4 * s.cloths[0].porous.min_mass * m0 / q) << "too little to drain: not a test";
-  EXPECT_LT(double(last) - full, 0.1 * (double(clear) - full)) << "it did not drain";
+  const double m_min_q = s.cloths[0].porous.min_mass * m0 / q;
+  EXPECT_GT(double(clear) - full, 3 * m_min_q) << "too little to drain: not a test";  // 4.6 m_min measured
+  // it drains to s = 1 but for drops below m_min (nothing more reaches them to fall): 89 % of the
+  // excess it cleared the pool with fell (4.1 m_min)
+  EXPECT_GE(double(p.totals().released_quanta - released_clear), 2 * m_min_q) << "nothing fell";
+  EXPECT_LE(double(last) - full, hanging * m_min_q + 1e-5 * full) << "it did not drain";  // s = 1: to 6e-6
   EXPECT_EQ(clear - last, p.totals().released_quanta - released_clear) << "what it lost is what it released";
   EXPECT_EQ(p.totals().absorbed_quanta, absorbed_clear) << "the lifted cloth absorbed";
   EXPECT_EQ(cloths_quanta, int64_t(clear - last)) << "what it lost is not in the particles that came from it";
   EXPECT_EQ(born_above, 0u) << "a particle was born above the sheet";
   EXPECT_LE(s_end, 1.0 + 2e-5);  // whole quanta: 1.000006 measured
   EXPECT_LT(double(drops) * q, hanging * s.cloths[0].porous.min_mass * m0 + 1e-9);
+}
+
+// Momentum through emission (issue 12): what the liquid carries out, the
+// nodes lose.  The oversaturated sheet sags (its nodes move at 0 to ~0.5 m/s,
+// each its own speed) while its excess hangs as drops, coalesces and falls;
+// around every emission pass the total momentum of the nodes (dry mass,
+// liquid and the drops hanging on them, from the ledger's quanta) and the
+// fluid changes only by what the liquid moving within the cloth carries from
+// node to node: the drops hang on their particle's corners by barycentric
+// weights, while a node offers its excess by eq. 9's shares, and a drop that
+// coalesces moves to another particle's corners.  Two sizes.
+TEST_F(EmissionTest, TheNodesLoseTheMomentumTheirLiquidCarriesOut) {
+  for (float r : {kR, 0.0032f}) {
+    SceneSpec sc = oversaturated(1.2f, r);
+    sc.cloths[0].pin_preset = 3;  // its top edge: the sheet swings down from it
+    Pipeline p(ctx(), sc);
+    const double q = p.cloth(0).quantum();
+    const Cloth& c = p.cloth(0);
+    const std::vector<float> dry = c.solid_mass().to_vector(c.nodes());
+    const std::vector<PorousSample>& ps = p.porous()->samples();
+    struct M {
+      double f[3] = {0, 0, 0}, c[3] = {0, 0, 0};
+    };
+    auto momentum = [&] {
+      M m;
+      const std::vector<cl_uint> qf = p.fluid()->quanta_by_id();
+      std::vector<Point> vf = p.fluid()->velocities();  // user order, as quanta_by_id
+      for (size_t i = 0; i < qf.size(); ++i)
+        for (int a = 0; a < 3; ++a) m.f[a] += double(qf[i]) * q * vf[i][a];
+      std::vector<double> node(c.nodes());
+      const std::vector<cl_uint> qc = c.liquid_quanta().to_vector(c.nodes());
+      for (size_t n = 0; n < node.size(); ++n) node[n] = double(dry[n]) + double(qc[n]) * q;
+      const std::vector<cl_uint> d = p.emission()->drops();
+      for (size_t k = 0; k < ps.size(); ++k)
+        for (int e = 0; e < 3; ++e) node[ps[k].corner[e]] += double(ps[k].weight[e]) * double(d[k]) * q;
+      const std::vector<Point> vc = c.velocities();
+      for (size_t n = 0; n < node.size(); ++n)
+        for (int a = 0; a < 3; ++a) m.c[a] += node[n] * vc[n][a];
+      return m;
+    };
+    M before;
+    std::vector<std::array<double, 3>> passes;  // carried to the fluid, the total's change, the total
+    p.set_probe([&](StageId, bool after) {
+      if (!after) {
+        before = momentum();
+        return;
+      }
+      const M now = momentum();
+      double carried = 0, change = 0, total = 0;
+      for (int a = 0; a < 3; ++a) {
+        const double df = now.f[a] - before.f[a], dc = now.c[a] - before.c[a], t = before.f[a] + before.c[a];
+        carried += df * df, change += (df + dc) * (df + dc), total += t * t;
+      }
+      passes.push_back({std::sqrt(carried), std::sqrt(change), std::sqrt(total)});
+    });
+    double fastest = 0;
+    for (int k = 0; k < 150; ++k) {
+      p.step();
+      for (const Point& v : c.velocities()) fastest = std::max(fastest, double(std::hypot(v[0], v[1], v[2])));
+    }
+    double largest = 0, worst = 0, worst_total = 0, carried_sum = 0;
+    for (const auto& e : passes) largest = std::max(largest, e[0]), carried_sum += e[0];
+    size_t counted = 0;
+    for (const auto& e : passes) {
+      worst_total = std::max(worst_total, e[1] / e[2]);
+      if (e[0] < 0.01 * largest) continue;  // a pass that gave the fluid (almost) nothing: its rounding alone
+      worst = std::max(worst, e[1] / e[0]), ++counted;
+    }
+    std::printf("r = %.1f mm: %zu emission passes gave the fluid %.3g kg m/s (%llu particles), nodes up to %.2f m/s; "
+                "the total changed by at most %.3g of what a pass gave (%zu passes of 1 %% of the largest or more) "
+                "and %.3g of the total\n",
+                1e3 * r, passes.size(), carried_sum, (unsigned long long)p.totals().spawned, fastest, worst, counted,
+                worst_total);
+    EXPECT_GT(counted, 10u);
+    EXPECT_GT(fastest, 1.0) << "the nodes hardly move: not a test";
+    // float32 rounding of the kicked nodes' velocities: measured 2.5e-6 / 2.9e-6 of what a pass gave,
+    // 2.8e-9 / 3.2e-9 of the total (before the drops weighed and the nodes took their momentum: up to
+    // 6.3e-4 kg m/s in a pass that gave the fluid nothing, on this sheet pinned on all its edges)
+    EXPECT_LT(worst, 1e-5);
+    EXPECT_LT(worst_total, 1e-8);
+    EXPECT_TRUE(p.ledger().report().exact);
+  }
 }
 
 // A settled bucket (s_max = 1) hangs its whole weight on its pins: a soft

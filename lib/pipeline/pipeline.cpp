@@ -434,7 +434,9 @@ void Pipeline::step_coupled(StepReport& rep) {
   }
   if (emission_) {  // the excess back out, on the step's lists (stages/emission.hpp)
     if (absorption_ && absorption_->darcy()) emission_->set_darcy(darcy_now ? &absorption_->darcy_buffer() : nullptr);
+    if (probe_) probe_(StageId::Emission, false);
     const EmissionStepStats e = emission_->step(float(rep.fluid.dt), rep.absorbed > 0);
+    if (probe_) probe_(StageId::Emission, true);
     rep.released_quanta = e.merged + e.spawned_quanta;
     rep.spawned = e.spawned;
     clock_.lap(kPorous);

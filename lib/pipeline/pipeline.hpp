@@ -99,6 +99,10 @@ class Pipeline {
   }
   Absorption* absorption_stage() { return absorption_.get(); }  // tests: one more absorption pass
   const Emission* emission() const { return emission_.get(); }  // null without porous.emission
+  // Tests and tracing: called just before (after = false) and after (true) the emission stage of
+  // every step, to look at the state it changes alone (its momentum balance).  Empty: not called.
+  using StageProbe = std::function<void(StageId, bool after)>;
+  void set_probe(StageProbe probe) { probe_ = std::move(probe); }
   // PIPE section: time, totals, cloth speed, dt ceiling, stage times (2: the porous stage's time,
   // absorbed totals; 3: the strong coupling's trial steps; 4: the dt ceiling after a redone step;
   // 5: emission's totals)
@@ -145,6 +149,7 @@ class Pipeline {
   // redone at dt again next step, and a refused try costs a capped solve.
   double dt_ceiling_ = 0;
   StageClock<kStageCount> clock_;
+  StageProbe probe_;
   double time_ = 0;
   RunTotals totals_;
   Ledger ledger_;

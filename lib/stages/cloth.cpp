@@ -239,6 +239,7 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
   up1(m_solid_, solid_, "cloth.m_solid");
   m_liquid_ = Buffer<cl_float>(ctx, n_, "cloth.m_liquid");
   m_liquid_.fill(0.0f, n_);
+  hang_ = Buffer<cl_float>(ctx, 1, "cloth.hang_unused");
   up1(area_, area, "cloth.area");
   cap_ = Buffer<cl_float>(ctx, n_, "cloth.capacity");
   cap_.fill(0.0f, n_);
@@ -342,7 +343,8 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
 
 void Cloth::liquid_changed() {
   liquid_mass_
-      .args(liquid_quanta_, m_solid_, pinned_, cl_uint(n_), float(quantum_),
+      .args(liquid_quanta_, hang_, cl_uint(hang_.size() == n_ ? 1 : 0), m_solid_, pinned_, cl_uint(n_),
+            float(quantum_),
             cl_uint(p_.integrator == ClothIntegrator::Xpbd ? 1 : 0), m_liquid_, inv_mass_)
       .run(n_);
 }
@@ -450,7 +452,7 @@ void Cloth::self_collide() {
 
 double Cloth::stable_substep() const {
   // omega_max^2 <= max_i 2 sum_j k_ij / m_i (Gershgorin on M^-1 K; method.md section 5)
-  const std::vector<float> liquid = liquid_mass();  // a readback: tests and failure messages only
+  const std::vector<float> liquid = m_liquid_.to_vector(n_);  // a readback: tests and failure messages only
   double w2 = 0;
   for (size_t i = 0; i < n_; ++i) {
     double k = 0;
@@ -707,12 +709,26 @@ std::array<double, 3> Cloth::pin_force() const {
 
 std::vector<float> Cloth::masses() const {
   std::vector<float> m(n_);
-  const std::vector<float> liquid = liquid_mass();
+  const std::vector<float> liquid = m_liquid_.to_vector(n_);  // with the hanging drops
   for (size_t i = 0; i < n_; ++i) m[i] = solid_[i] + liquid[i];
   return m;
 }
 
-std::vector<float> Cloth::liquid_mass() const { return m_liquid_.to_vector(n_); }
+std::vector<float> Cloth::liquid_mass() const {
+  // the node's own quanta, as cloth_liquid_mass converts them (float q * float quantum)
+  const std::vector<cl_uint> q = liquid_quanta_.to_vector(n_);
+  std::vector<float> m(n_);
+  for (size_t i = 0; i < n_; ++i) m[i] = float(q[i]) * float(quantum_);
+  return m;
+}
+
+Buffer<cl_float>& Cloth::hang_buffer() {
+  if (hang_.size() != n_) {
+    hang_ = Buffer<cl_float>(ctx_, n_, "cloth.hang");
+    hang_.fill(0.0f, n_);
+  }
+  return hang_;
+}
 
 void Cloth::set_liquid_mass(const std::vector<float>& m) {
   if (m.size() != n_) fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: liquid masses and nodes differ in count");

@@ -161,7 +161,7 @@ class Cloth : public Stage {
   const std::vector<Spring>& springs() const { return springs_; }
   std::vector<Point> positions() const;
   std::vector<Point> velocities() const;
-  std::vector<float> masses() const;  // solid + liquid (a readback)
+  std::vector<float> masses() const;  // solid + liquid, hanging drops included (a readback)
   // Liquid held by each node, in whole quanta of the liquid ledger (on the
   // device: porous stages move quanta there); m_liquid = quanta * quantum()
   // and every kernel's node mass is m_solid + m_liquid.  After changing the
@@ -170,6 +170,11 @@ class Cloth : public Stage {
   Buffer<cl_uint>& liquid_quanta() { return liquid_quanta_; }
   const Buffer<cl_uint>& liquid_quanta() const { return liquid_quanta_; }
   void liquid_changed();
+  // Emission's hanging drops, kg per node by the barycentric weights of the porous
+  // particles they hang from: part of every kernel's node mass (their weight is on
+  // the cloth, and a drop that falls takes its momentum from these nodes), not of
+  // the node's liquid (liquid_mass, saturation).  Allocated on the first call.
+  Buffer<cl_float>& hang_buffer();
   // For the porous stages' kernels: velocities (a stage that gives a node
   // mass also gives it momentum), the solid and liquid masses, pinned flags.
   Buffer<cl_float4>& velocity_buffer() { return v_; }
@@ -186,7 +191,7 @@ class Cloth : public Stage {
   void set_liquid_mass(const std::vector<float>& m);
   // A porous cloth's node capacities (kg at s = 1), for wet contact (a dry cloth has none).
   void set_capacity(const std::vector<float>& capacity);
-  std::vector<float> liquid_mass() const;  // a readback
+  std::vector<float> liquid_mass() const;  // the nodes' own quanta in kg, no drops (a readback)
   void set_state(const std::vector<Point>& x, const std::vector<Point>& v);
   // The start of a step, kept on the device, for a redo with a smaller dt
   // (as Dfsph::mark_start).
@@ -208,6 +213,7 @@ class Cloth : public Stage {
   std::vector<float> solid_;
   double quantum_ = kDefaultQuantum;
   Buffer<cl_uint> liquid_quanta_, start_quanta_;
+  Buffer<cl_float> hang_;  // hang_buffer(); size 1 without emission
   Buffer<cl_float> cap_, area_;  // wet contact: capacities (set_capacity) and rest areas per node
   bool wet_ = false;
   Kernel liquid_mass_;

@@ -39,7 +39,8 @@ Emission::Emission(Context& ctx, NeighborSearch& ns, Dfsph& fluid, const Boundar
       age_k_(ctx, "emission", "emission_age"),
       limit_k_(ctx, "emission", "emission_limit"),
       keep_k_(ctx, "emission", "emission_keep"),
-      near_k_(ctx, "emission", "emission_near") {
+      near_k_(ctx, "emission", "emission_near"),
+      hang_k_(ctx, "emission", "emission_hang") {
   if (!attrs.fresh || !attrs.cap) fail(SOAK_ERROR_INTERNAL, "emission: its fluid attributes were not registered");
   // the fluid's first particles are not fresh
   attrs.fresh->fill(0u, attrs.fresh->size());
@@ -85,6 +86,7 @@ Emission::Emission(Context& ctx, NeighborSearch& ns, Dfsph& fluid, const Boundar
   offer_ = Buffer<cl_uint4>(ctx, npa, "emission.offer");
   loss_ = Buffer<cl_uint4>(ctx, npa, "emission.loss");
   u_s_ = Buffer<cl_float4>(ctx, npa, "emission.velocity");
+  dp_ = Buffer<cl_float4>(ctx, npa, "emission.drop_momentum");
   flow_s_ = Buffer<cl_float4>(ctx, npa, "emission.flow");
   spawn_s_ = Buffer<cl_float4>(ctx, npa, "emission.spawn_point");
   active_s_ = Buffer<cl_uint>(ctx, np + 1, "emission.active");
@@ -107,6 +109,17 @@ Emission::Emission(Context& ctx, NeighborSearch& ns, Dfsph& fluid, const Boundar
   no_off_ = Buffer<cl_uint>(ctx, np + 1, "emission.no_lists");
   no_off_.fill(0u, np + 1);
   if (boundary_) ns_.link(porous.set(), boundary_->set());
+  cloth_.hang_buffer();  // the drops' weight is part of the node masses from now on
+  hang(false);
+}
+
+void Emission::hang(bool kick) {
+  hang_k_
+      .args(drop_, dp_, cl_uint(kick ? 1 : 0), porous_.map_offsets_buffer(), porous_.map_particles_buffer(),
+            porous_.map_weights_buffer(), cl_uint(cloth_.nodes()), float(cloth_.quantum()), cloth_.liquid_quanta(),
+            cloth_.solid_mass(), cloth_.pinned_buffer(), cloth_.velocity_buffer(), cloth_.hang_buffer())
+      .run(cloth_.nodes());
+  cloth_.liquid_changed();
 }
 
 void Emission::limit_fresh(float dt) {
@@ -146,7 +159,7 @@ EmissionStepStats Emission::step(float dt, bool removal_pending) {
   const Buffer<cl_uint>& perm = ns_.set(ps).perm;
   Buffer<cl_uint>& nq = cloth_.liquid_quanta();
   offer_k_
-      .args(nq, cap_q_, share_, porous_.corners(), cloth_.velocity_buffer(), porous_.velocities(), drop_, perm,
+      .args(nq, cap_q_, share_, porous_.corners(), cloth_.velocity_buffer(), porous_.weights(), porous_.velocities(), drop_, perm,
             cl_uint(np), offer_, u_s_, active_s_)
       .run(np + 1);
   scan_.exclusive(active_s_, act_off_, np + 1);
@@ -204,7 +217,9 @@ EmissionStepStats Emission::step(float dt, bool removal_pending) {
   }
   resolve_k_
       .args(perm, cl_uint(np), active_s_, offer_, blocked_s_, target_s_, rest_s_, give_s_, cand_s_, spawn_s_,
-            pp.offsets, pp.indices, gather_s_, r_, cl_uint(room ? 1 : 0), drop_, loss_, spawn_flag_s_, spawn_q_s_)
+            pp.offsets, pp.indices, gather_s_, r_, cl_uint(room ? 1 : 0), u_s_, cloth_.velocity_buffer(),
+            porous_.corners(), porous_.weights(), cloth_.pinned_buffer(), drop_, loss_, spawn_flag_s_, spawn_q_s_,
+            dp_)
       .run(np + 1);
   scan_.exclusive(spawn_flag_s_, spawn_dst_, np + 1);
   const cl_uint spawned = spawn_dst_.read_one(np);
@@ -224,7 +239,7 @@ EmissionStepStats Emission::step(float dt, bool removal_pending) {
       .args(loss_, porous_.corners(), porous_.map_offsets_buffer(), porous_.map_particles_buffer(), cl_uint(nodes),
             nq, bad_)
       .run(nodes);
-  cloth_.liquid_changed();
+  hang(true);  // and liquid_changed
   const uint64_t bad = scan_.sum64(bad_, nodes);
   if (bad)
     fail(SOAK_ERROR_INTERNAL, "porous: emission took more liquid than " + std::to_string(bad) + " nodes held; " +
@@ -251,7 +266,10 @@ std::vector<cl_uint> Emission::drops() const { return drop_.to_vector(porous_.co
 
 void Emission::mark_start() { drop_start_.copy_from(drop_, std::max<size_t>(porous_.count(), 1)); }
 
-void Emission::restore_start() { drop_.copy_from(drop_start_, std::max<size_t>(porous_.count(), 1)); }
+void Emission::restore_start() {
+  drop_.copy_from(drop_start_, std::max<size_t>(porous_.count(), 1));
+  hang(false);
+}
 
 void Emission::save_section(std::vector<uint8_t>& out) const {
   bytes::put(out, uint64_t(porous_.count()));
@@ -264,6 +282,7 @@ void Emission::load_section(const uint8_t*& p, const uint8_t* end) {
   bytes::check_value(np == porous_.count(), "emission: porous particle count");
   std::vector<cl_uint> d = bytes::take_vector<cl_uint>(p, end, size_t(np));
   if (np) drop_.write(d);
+  hang(false);
 }
 
 }  // namespace soak

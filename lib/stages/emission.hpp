@@ -116,9 +116,12 @@ class Emission : public Stage {
   mutable Scan scan_;
   Kernel offer_k_, direction_k_, merge_k_, place_k_, resolve_k_, spawn_k_, nodes_k_, age_k_, limit_k_, keep_k_;
   Kernel near_k_;  // the active particles and their neighbours: who needs a porous-porous list
+  Kernel hang_k_;  // the drops' mass on their nodes (Cloth::hang_buffer)
+  void hang(bool kick);  // recompute it from drop_ (kick: and give the nodes dp_), then Cloth::liquid_changed
   Buffer<cl_uint> cap_q_, drop_, drop_start_;
   Buffer<cl_uint4> share_, offer_, loss_;
   Buffer<cl_float4> u_s_, flow_s_, spawn_s_;
+  Buffer<cl_float4> dp_;  // each new drop's momentum less its hanging part (emission_resolve)
   Buffer<cl_uint> active_s_, act_off_, near_s_, near_off_, blocked_s_, target_s_, merged_s_, rest_s_, give_s_, cand_s_, gather_s_;
   Buffer<cl_uint> spawn_flag_s_, spawn_dst_, spawn_q_s_, bad_;
   Buffer<cl_float> room_s_;
