@@ -855,9 +855,9 @@ typedef struct soak_cloth_state {
   uint32_t reserved0;
   float* positions;             /* capacity * 3 */
   float* velocities;            /* capacity * 3 */
-  float* masses;                /* capacity: solid + held liquid, kg */
+  float* masses;                /* capacity: solid + held liquid + the drops hanging on it (emission), kg */
   uint32_t* triangles;          /* triangle_capacity * 3 */
-  float* liquid_masses;         /* capacity: the liquid each node holds, kg (0 for a dry cloth) */
+  float* liquid_masses;         /* capacity: the liquid each node holds, kg, drops not included (0 for a dry cloth) */
   float* saturations;           /* capacity: liquid / capacity (soak_porous_desc; 0 for a dry cloth) */
   /* out: the force the pins exert on the cloth, N (minus everything else on
    * the pinned nodes; settled, the weight it carries); XPBD: from the last
