@@ -274,7 +274,7 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
       fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth: self_distance must be > 0 and self_skin >= 0");
     if (p_.self_skin == 0.0f) p_.self_skin = 0.5f * p.self_distance;
     // cloth-cloth adhesion reaches its partners through the step's pairs
-    if (p_.adhesion > 0.0f) p_.self_skin = std::max(p_.self_skin, p_.adhesion_reach > 0.0f ? p_.adhesion_reach : p_.thickness);
+    if (p_.adhesion > 0.0f) p_.self_skin = std::max(p_.self_skin, adhesion_reach());
     // a grid around the rest shape, grown generously; nodes that leave it
     // are clamped into its border cells, which stays exact
     float lo[3], hi[3];
@@ -365,7 +365,7 @@ void Cloth::set_capacity(const std::vector<float>& capacity) {
 
 void Cloth::collide() {
   const float mu_wet = p_.friction_wet >= 0.0f ? p_.friction_wet : p_.friction;
-  const float reach = p_.adhesion_reach > 0.0f ? p_.adhesion_reach : p_.thickness;
+  const float reach = adhesion_reach();
   if (!p_.shapes.empty())
     collide_
         .args(x_, v_, pinned_, cl_uint(n_), shapes_, cl_uint(p_.shapes.size() / 2), p_.thickness, p_.friction,
@@ -397,7 +397,7 @@ void Cloth::build_triangle_grid() {
       edges += std::sqrt(e);
     }
   // grown by the adhesion's reach too, when wet adhesion pulls toward them
-  const double pad = p_.thickness + (p_.adhesion > 0.0f ? (p_.adhesion_reach > 0.0f ? p_.adhesion_reach : p_.thickness) : 0.0);
+  const double pad = p_.thickness + (p_.adhesion > 0.0f ? adhesion_reach() : 0.0f);
   double cell = std::max({double(p_.thickness), edges / (3.0 * T.size()), 1e-6});
   uint64_t dims[3];
   for (;;) {
@@ -441,7 +441,7 @@ void Cloth::build_triangle_grid() {
 void Cloth::self_collide() {
   if (!self_ns_) return;
   const NeighborLists& l = self_ns_->lists(self_set_, self_set_);
-  const float reach = p_.adhesion_reach > 0.0f ? p_.adhesion_reach : p_.thickness;
+  const float reach = adhesion_reach();
   self_.args(x_, v_, rest_x_, pinned_, self_ns_->set(self_set_).perm, l.offsets, l.indices, cl_uint(n_),
              p_.self_distance, cl_uint(wet_ ? 1 : 0), m_liquid_, m_solid_, cap_, area_, p_.adhesion, reach, last_h_,
              x2_, v2_)
@@ -510,25 +510,24 @@ void Cloth::build_self_lists() {
 constexpr float kXpbdChebyshevRho = 0.9f;
 constexpr uint32_t kXpbdChebyshevStart = 2;
 
-cl_float4 Cloth::pin_offset(double t) const {
-  double d[3] = {0, 0, 0};
+std::array<double, 3> Cloth::pin_displacement(double t0, double t1) const {
+  std::array<double, 3> d{0, 0, 0};
   for (const ClothParams::PinWindow& w : p_.pin_motion) {
-    const double inside = std::min(t, w.end) - w.start;
+    const double inside = std::min(t1, double(w.end)) - std::max(t0, double(w.start));
     if (inside > 0)
       for (int a = 0; a < 3; ++a) d[a] += double(w.v[a]) * inside;
   }
+  return d;
+}
+
+cl_float4 Cloth::pin_offset(double t) const {
+  const std::array<double, 3> d = pin_displacement(-INFINITY, t);
   return cl_float4{{float(d[0]), float(d[1]), float(d[2]), 0.0f}};
 }
 
 cl_float4 Cloth::pin_velocity(float dt) const {
-  cl_float4 u{};
-  const double t0 = time_, t1 = time_ + double(dt);
-  for (const ClothParams::PinWindow& w : p_.pin_motion) {
-    const double inside = std::min(t1, w.end) - std::max(t0, w.start);
-    if (inside > 0)
-      for (int a = 0; a < 3; ++a) u.s[a] += float(double(w.v[a]) * inside / double(dt));
-  }
-  return u;
+  const std::array<double, 3> d = pin_displacement(time_, time_ + double(dt));
+  return cl_float4{{float(d[0] / dt), float(d[1] / dt), float(d[2] / dt), 0.0f}};
 }
 
 void Cloth::integrate(float dt, const Buffer<cl_float4>& f, bool trial) {

@@ -130,6 +130,10 @@ class Cloth : public Stage {
   // Where moving pins are at time t, from where they were built (t = 0): sum of v x the part of
   // [0, t] in each window, in double (a float sum of substeps' moves drifts: 2e-5 m in 4 cm).
   cl_float4 pin_offset(double t) const;
+  // sum over the windows of v x the part of [t0, t1] inside each (m), in double
+  std::array<double, 3> pin_displacement(double t0, double t1) const;
+  // wet adhesion's reach: adhesion_reach, or the thickness when it is 0
+  float adhesion_reach() const { return p_.adhesion_reach > 0.0f ? p_.adhesion_reach : p_.thickness; }
   // The largest stable substep now: 2 / omega_max with the Gershgorin bound.
   double stable_substep() const;
 
