@@ -391,7 +391,7 @@ struct DamBreak {
     ns = std::make_unique<NeighborSearch>(ctx, make_grid(dlo, dhi, h));
     walls = std::make_unique<Boundary>(ctx, *ns, 1000.0f);
     walls->set_points(sample_box(lo, hi, r));
-    p.xsph = std::getenv("XSPH") ? float(std::atof(std::getenv("XSPH"))) : 0.1f;  // the hydrostatic tank's setting
+    p.xsph = 0.1f;  // the hydrostatic tank's setting
     p.has_container = true;  // leaving the tank is tunnelling through its walls
     std::copy(lo, lo + 3, p.container_min);
     std::copy(hi, hi + 3, p.container_max);
@@ -664,64 +664,3 @@ TEST_F(DfsphTest, TinyFixedStepsStayQuiet) {
   }
 }
 
-// TEMP experiment: front estimators against dt
-TEST_F(DfsphTest, DISABLED_FrontEstimators) {
-  const float r = 0.0025f;
-  std::vector<std::vector<std::vector<std::pair<double, double>>>> runs;  // [dt][estimator]
-  const std::vector<float> dts = {5e-4f, 2.5e-4f, 1.25e-4f};
-  for (float dt : dts) {
-    DfsphParams p;
-    p.dt = dt;
-    if (const char* e = std::getenv("TOL_DEN")) p.density_tolerance = std::atof(e);
-    if (const char* e = std::getenv("TOL_DIV")) p.divergence_tolerance = std::atof(e);
-    if (const char* e = std::getenv("TOL_DIV_RATE")) p.divergence_tolerance = std::atof(e) * dt / 1e-3f;
-    if (const char* e = std::getenv("TOL_DEN_BETA")) p.density_tolerance = std::atof(e) * std::min(1.0f, dt / 1e-3f);
-    if (std::getenv("NOWARM")) p.warm_start = false;
-    DamBreak db(ctx(), r, p);
-    Dfsph& f = *db.fluid;
-    const double Tscale = std::sqrt(2 * 9.81 / DamBreak::a);
-    std::vector<std::vector<std::pair<double, double>>> est(5);
-    int steps = 0;
-    for (double t = 0; t * Tscale < 3.2; t += dt) {
-      f.step();
-      if (++steps % 10) continue;
-      std::vector<float> xs;
-      for (const Point& q : f.positions()) xs.push_back(q[0]);
-      std::sort(xs.begin(), xs.end());
-      const size_t n = xs.size();
-      auto lead_mean = [&](double frac) {
-        size_t k = std::max<size_t>(1, size_t(n * frac));
-        double s = 0;
-        for (size_t i = n - k; i < n; ++i) s += xs[i];
-        return s / k;
-      };
-      const double T = (t + dt) * Tscale, A = DamBreak::a;
-      est[0].push_back({T, xs[n - 1 - size_t(n * 0.01)] / A});
-      est[1].push_back({T, lead_mean(0.02) / A});
-      est[2].push_back({T, lead_mean(0.05) / A});
-      est[3].push_back({T, xs[n - 1 - size_t(n * 0.03)] / A});
-      est[4].push_back({T, lead_mean(0.10) / A});
-    }
-    runs.push_back(est);
-  }
-  const char* names[] = {"p99", "lead2%", "lead5%", "p97", "lead10%"};
-  for (int e = 0; e < 5; ++e) {
-    auto differ = [&](int i, int j) {
-      double worst = 0, mean = 0;
-      int c = 0;
-      for (double T = 0.5; T <= 3.0 + 1e-9; T += 0.05) {
-        double d = std::fabs(z_at(runs[i][e], T) - z_at(runs[j][e], T)) / z_at(runs[j][e], T);
-        worst = std::max(worst, d), mean += d, ++c;
-      }
-      return std::make_pair(worst, mean / c);
-    };
-    auto ab = differ(0, 1), bc = differ(1, 2);
-    std::printf("EST %-8s ab max %.2f%% mean %.2f%%  bc max %.2f%% mean %.2f%%\n", names[e], 100 * ab.first,
-                100 * ab.second, 100 * bc.first, 100 * bc.second);
-  }
-  for (int i = 0; i < 3; ++i) {
-    std::printf("RUN %d:", i);
-    for (double T = 0.5; T <= 3.01; T += 0.5) std::printf(" %.4f", z_at(runs[i][0], T));
-    std::printf("\n");
-  }
-}
