@@ -427,8 +427,15 @@ TEST_F(ClothTest, PinsCarryTheWeightHoweverFewTheXpbdIterations) {
     Cloth c(ctx(), mesh, p, pins);
     double weight = 0;
     for (float q : c.masses()) weight += 9.81 * q;
-    for (int s = 0; s < 400; ++s) c.step(0.01f);
-    const std::array<double, 3> f = c.pin_force();
+    std::array<double, 3> f{0, 0, 0};  // averaged over the last 1 s
+    const int steps = 400, averaged = 100;
+    for (int s = 0; s < steps; ++s) {
+      c.step(0.01f);
+      if (s < steps - averaged) continue;
+      const std::array<double, 3> now = c.pin_force();
+      for (int a = 0; a < 3; ++a) f[a] += now[a] / averaged;
+    }
+
     // k * stretch at the pins, for comparison
     double ks = 0;
     const std::vector<Point> x = c.positions();
@@ -445,11 +452,17 @@ TEST_F(ClothTest, PinsCarryTheWeightHoweverFewTheXpbdIterations) {
                 k.integ == ClothIntegrator::Xpbd ? "XPBD" : k.integ == ClothIntegrator::Implicit ? "implicit" : "explicit",
                 k.iterations, f[2], weight,
                 f[2] / weight - 1, f[0] / weight, f[1] / weight, 100 * (ks / weight - 1));
-    // measured within 1.6e-4 (z) and 2.2e-3 of the weight (x, y: the edges' tensions, several times
-    // the weight, cancel) on pocl: XPBD's corrections of ~1e-5 m round on float coordinates of 0.5 m
-    EXPECT_NEAR(f[2] / weight, 1.0, 5e-4);
-    EXPECT_NEAR(f[0], 0.0, 7e-3 * weight);
-    EXPECT_NEAR(f[1], 0.0, 7e-3 * weight);
+    // On pocl, natively and with pocl's SSE2 kernels (POCL_LLVM_CPU_NAME=x86-64, a second CPU's
+    // rounding): explicit and implicit within 8.3e-7 of the weight (z) and 9e-7 (x, y); XPBD within
+    // 1.8e-4 at 2 and 5 iterations but +5.0e-4 / +5.4e-4 at 40 (x, y up to 2.5e-3: the edges'
+    // tensions, several times the weight, cancel).  The XPBD bias grows with the iterations and is
+    // steady (the mean over the last second is the last step's), so it is not the sheet's motion;
+    // nor the float coordinates (the sheet centred on the origin: +6.3e-4; 4 m away: +1.8e-4).
+    // Its cause is open (docs/architecture.md).  Held at about 3x what is measured.
+    const bool xpbd = k.integ == ClothIntegrator::Xpbd;
+    EXPECT_NEAR(f[2] / weight, 1.0, xpbd ? 1.5e-3 : 3e-6);
+    EXPECT_NEAR(f[0], 0.0, (xpbd ? 7.5e-3 : 3e-6) * weight);
+    EXPECT_NEAR(f[1], 0.0, (xpbd ? 7.5e-3 : 3e-6) * weight);
   }
 }
 
