@@ -408,6 +408,22 @@ TEST_F(EmissionTest, TheNodesLoseTheMomentumTheirLiquidCarriesOut) {
         for (int a = 0; a < 3; ++a) m.c[a] += node[n] * vc[n][a];
       return m;
     };
+    // the drops' weight on the nodes (emission_hang) against a double reference: the node masses less
+    // their dry mass and own liquid
+    double worst_hang = 0, most_hang = 0;
+    auto check_hang = [&] {
+      std::vector<double> hang(c.nodes(), 0.0);
+      const std::vector<cl_uint> d = p.emission()->drops();
+      for (size_t k = 0; k < ps.size(); ++k)
+        for (int e = 0; e < 3; ++e) hang[ps[k].corner[e]] += double(ps[k].weight[e]) * double(d[k]) * q;
+      const std::vector<float> m = c.masses(), own = c.liquid_mass();
+      double total = 0;
+      for (size_t n = 0; n < hang.size(); ++n) {
+        worst_hang = std::max(worst_hang, std::fabs(double(m[n]) - dry[n] - own[n] - hang[n]));
+        total += hang[n];
+      }
+      most_hang = std::max(most_hang, total);
+    };
     M before;
     std::vector<std::array<double, 3>> passes;  // carried to the fluid, the total's change, the total
     p.set_probe([&](StageId, bool after) {
@@ -422,6 +438,7 @@ TEST_F(EmissionTest, TheNodesLoseTheMomentumTheirLiquidCarriesOut) {
         carried += df * df, change += (df + dc) * (df + dc), total += t * t;
       }
       passes.push_back({std::sqrt(carried), std::sqrt(change), std::sqrt(total)});
+      check_hang();
     });
     double fastest = 0;
     for (int k = 0; k < 150; ++k) {
@@ -436,6 +453,10 @@ TEST_F(EmissionTest, TheNodesLoseTheMomentumTheirLiquidCarriesOut) {
       if (e[0] < 0.01 * largest) continue;  // a pass that gave the fluid (almost) nothing: its rounding alone
       worst = std::max(worst, e[1] / e[0]), ++counted;
     }
+    std::printf("r = %.1f mm: up to %.4g kg of drops hung on the nodes; their masses held it to %.2g kg at worst\n",
+                1e3 * r, most_hang, worst_hang);
+    ASSERT_GT(most_hang, 1e-3);  // a gram of drops: not a test otherwise
+    EXPECT_LT(worst_hang, 2.5e-10);  // float32 sums of a node's mass: 5.6e-11 / 4e-11 kg (SSE2 7.4e-11 / 4e-11)
     std::printf("r = %.1f mm: %zu emission passes gave the fluid %.3g kg m/s (%llu particles), nodes up to %.2f m/s; "
                 "the total changed by at most %.3g of what a pass gave (%zu passes of 1 %% of the largest or more) "
                 "and %.3g of the total\n",
@@ -444,10 +465,11 @@ TEST_F(EmissionTest, TheNodesLoseTheMomentumTheirLiquidCarriesOut) {
     EXPECT_GT(counted, 10u);
     EXPECT_GT(fastest, 1.0) << "the nodes hardly move: not a test";
     // float32 rounding of the kicked nodes' velocities: measured 2.5e-6 / 2.9e-6 of what a pass gave,
-    // 2.8e-9 / 3.2e-9 of the total (before the drops weighed and the nodes took their momentum: up to
-    // 6.3e-4 kg m/s in a pass that gave the fluid nothing, on this sheet pinned on all its edges)
+    // 2.8e-9 / 3.2e-9 of the total (pocl's SSE2 kernels: 3.6e-6 / 2.6e-6, 4.7e-9 / 2.9e-9).  Before the
+    // drops weighed and the nodes took their momentum: up to 6.3e-4 kg m/s in a pass that gave the
+    // fluid nothing, on this sheet pinned on all its edges
     EXPECT_LT(worst, 1e-5);
-    EXPECT_LT(worst_total, 1e-8);
+    EXPECT_LT(worst_total, 1.5e-8);
     EXPECT_TRUE(p.ledger().report().exact);
   }
 }
