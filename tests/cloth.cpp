@@ -457,8 +457,10 @@ TEST_F(ClothTest, PinsCarryTheWeightHoweverFewTheXpbdIterations) {
     // 1.8e-4 at 2 and 5 iterations but +5.0e-4 / +5.4e-4 at 40 (x, y up to 2.5e-3: the edges'
     // tensions, several times the weight, cancel).  The XPBD bias grows with the iterations and is
     // steady (the mean over the last second is the last step's), so it is not the sheet's motion;
-    // nor the float coordinates (the sheet centred on the origin: +6.3e-4; 4 m away: +1.8e-4).
-    // Its cause is open (docs/architecture.md).  Held at about 3x what is measured.
+    // nor the float coordinates alone (the sheet centred on the origin: +6.3e-4; 4 m away: +1.8e-4).
+    // Most of it comes with the Chebyshev extrapolation (plain Jacobi at 40: +1.9e-4), whose float
+    // positions and extrapolated sums part by their rounding (docs/architecture.md).  Held at about
+    // 3x what is measured.
     const bool xpbd = k.integ == ClothIntegrator::Xpbd;
     EXPECT_NEAR(f[2] / weight, 1.0, xpbd ? 1.5e-3 : 3e-6);
     EXPECT_NEAR(f[0], 0.0, (xpbd ? 7.5e-3 : 3e-6) * weight);
