@@ -185,6 +185,10 @@ TEST_F(SolverTest, SceneInputIsCheckedFieldByField) {
   EXPECT_EQ(soak_scene_set_fluid(s, &f), SOAK_ERROR_INVALID_ARGUMENT);
   EXPECT_TRUE(contains(err(), "particle_radius")) << err();
   f = fluid();
+  f.divergence_rate = -1.0f;
+  EXPECT_EQ(soak_scene_set_fluid(s, &f), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "divergence_rate")) << err();
+  f = fluid();
   ASSERT_EQ(soak_scene_set_fluid(s, &f), SOAK_OK) << err();
 
   b.label = "fluid.blocks[3]";

@@ -406,9 +406,12 @@ struct DamBreak {
 
 // `tail`: the fraction of particles ahead of the front (1/1000 leaves out a
 // few splashed ones; 1/100 is less noisy at 1,320 particles)
-std::vector<std::pair<double, double>> dam_break_front(Context& ctx, float r, float dt, double tail = 1e-3) {
+// div_rate > 0: the divergence solve's tolerance as a rate (DfsphParams::divergence_rate, 1/s).
+std::vector<std::pair<double, double>> dam_break_front(Context& ctx, float r, float dt, double tail = 1e-3,
+                                                       float div_rate = 0) {
   DfsphParams p;
   p.dt = dt;
+  p.divergence_rate = div_rate;
   DamBreak db(ctx, r, p);
   Dfsph& f = *db.fluid;
   const float a = DamBreak::a;
@@ -621,8 +624,12 @@ TEST_F(DfsphTest, SloshingAndDamBreakConvergeAsDtHalves) {
   EXPECT_LT(std::fabs(b.period - c.period) / c.period, 0.01);
   EXPECT_LT(std::fabs(b.period - c.period), std::fabs(a.period - b.period));
   EXPECT_NEAR(c.period / T0, 1.0, 0.1);  // the first mode, not some other motion
-  auto fa = dam_break_front(ctx(), 0.0025f, 5e-4f, 0.01), fb = dam_break_front(ctx(), 0.0025f, 2.5e-4f, 0.01),
-       fc = dam_break_front(ctx(), 0.0025f, 1.25e-4f, 0.01);
+  // the divergence solve's tolerance as a rate (divergence_rate 0.1 / s: 1e-4 a step at 1 ms): per
+  // step (the default 1e-3) it is a looser rate at each halving, and the front moved 1.07 % / 1.01 %
+  // forward per halving, not converging; ten times tighter per step did not help at the finer dt,
+  // nor did a rate of 1 / s (docs/architecture.md)
+  auto fa = dam_break_front(ctx(), 0.0025f, 5e-4f, 0.01, 0.1f), fb = dam_break_front(ctx(), 0.0025f, 2.5e-4f, 0.01, 0.1f),
+       fc = dam_break_front(ctx(), 0.0025f, 1.25e-4f, 0.01, 0.1f);
   auto differ = [](const auto& f, const auto& g) {
     double worst = 0;
     for (double T = 0.5; T <= 3.0 + 1e-9; T += 0.05)
@@ -632,11 +639,11 @@ TEST_F(DfsphTest, SloshingAndDamBreakConvergeAsDtHalves) {
   const double ab = differ(fa, fb), bc = differ(fb, fc);
   std::printf("dam break (99th percentile of x): fronts at dt 0.5 / 0.25 ms differ by at most %.2f %%, at 0.25 / 0.125 ms by %.2f %%\n",
               100 * ab, 100 * bc);
-  // measured 1.07 % and 1.01 %: the front does not converge below ~1 % as
-  // dt halves (a per-step effect left, not XSPH: open, docs/architecture.md);
-  // held at 3x what is measured so a regression fails
-  EXPECT_LT(ab, 0.03);
-  EXPECT_LT(bc, 0.03);
+  // measured 0.55 % and 0.44 % (99th percentile; the mean of the leading 5 %: 0.36 % / 0.26 %):
+  // within the 1 %, and closer for the finer pair
+  EXPECT_LT(ab, 0.01);
+  EXPECT_LT(bc, 0.01);
+  EXPECT_LT(bc, ab);
 }
 
 // A tiny fixed step stays quiet: the compression a step starts with is

@@ -314,6 +314,9 @@ typedef struct soak_fluid_desc {
   float max_speed;             /* m/s; a faster particle is a numerical failure; 0: 10 sqrt(2 |g| L) */
   uint32_t max_unconverged_steps; /* consecutive capped density solves that fail the run; _init(): 10 */
   float viscosity;             /* kinematic viscosity nu, m^2/s (Morris et al. 1997 Laplacian; water: 1e-6); 0: off */
+  float divergence_rate;       /* > 0: the divergence solve stops at an average Drho/Dt / rho0 of this, 1/s (its
+                                  tolerance per step this x dt), instead of divergence_tolerance per step, so
+                                  results converge as dt -> 0; 0: off (_init()) */
 } soak_fluid_desc;
 
 static inline void soak_fluid_desc_init(soak_fluid_desc* d) {

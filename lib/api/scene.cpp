@@ -104,6 +104,7 @@ soak_status soak_scene_set_fluid(soak_scene* scene, const soak_fluid_desc* desc)
     need_nonnegative(w, "xsph", d.xsph);
     if (d.xsph > 1.0f) bad(w, "xsph must be at most 1 (it blends a particle's velocity with its neighbours')");
     need_nonnegative(w, "viscosity", d.viscosity);
+    need_nonnegative(w, "divergence_rate", d.divergence_rate);
     need_nonnegative(w, "surface_tension", d.surface_tension);
     need_nonnegative(w, "adhesion", d.adhesion);
     need_nonnegative(w, "boundary_viscosity", d.boundary_viscosity);
@@ -119,6 +120,7 @@ soak_status soak_scene_set_fluid(soak_scene* scene, const soak_fluid_desc* desc)
     f.rest_density = d.rest_density;
     f.density_tolerance = d.density_tolerance;
     f.divergence_tolerance = d.divergence_tolerance;
+    f.divergence_rate = d.divergence_rate;
     f.min_iterations = d.min_iterations;
     f.max_iterations = d.max_iterations;
     f.xsph = d.xsph;

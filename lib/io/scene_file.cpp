@@ -433,10 +433,11 @@ void Parser::parse_fluid(const json& f, double end_time) {
   get_real(f, P, "boundary_spacing", d.boundary_spacing);
   get_count(f, P, "capacity", d.capacity);
   get(f, P, "solver", [&](const json& s, const std::string& sp) {
-    object(s, sp, {"density_tolerance", "divergence_tolerance", "min_iterations", "max_iterations",
-                   "divergence_solve", "warm_start", "max_unconverged_steps", "max_speed"});
+    object(s, sp, {"density_tolerance", "divergence_tolerance", "divergence_rate", "min_iterations",
+                   "max_iterations", "divergence_solve", "warm_start", "max_unconverged_steps", "max_speed"});
     get_real(s, sp, "density_tolerance", d.density_tolerance);
     get_real(s, sp, "divergence_tolerance", d.divergence_tolerance);
+    get_real(s, sp, "divergence_rate", d.divergence_rate);
     get_count(s, sp, "min_iterations", d.min_iterations);
     get_count(s, sp, "max_iterations", d.max_iterations);
     get_count(s, sp, "max_unconverged_steps", d.max_unconverged_steps);
@@ -929,6 +930,7 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
            {"rest_density", "fluid.rest_density"},
            {"density_tolerance", "fluid.solver.density_tolerance"},
            {"divergence_tolerance", "fluid.solver.divergence_tolerance"},
+           {"divergence_rate", "fluid.solver.divergence_rate"},
            {"max_speed", "fluid.solver.max_speed"},
            {"max_unconverged_steps", "fluid.solver.max_unconverged_steps"},
            {"xsph", "fluid.viscosity.xsph"},

@@ -49,6 +49,7 @@ uint64_t fingerprint(const SceneSpec& s) {
                   x.adhesion, x.boundary_viscosity, x.boundary_spacing, x.max_speed})
     f.pod(v);
   for (uint32_t v : {x.min_iterations, x.max_iterations, x.capacity, x.max_unconverged_steps}) f.pod(v);
+  if (x.divergence_rate != 0) f.pod(x.divergence_rate);  // only when set: older checkpoints keep their fingerprint
   for (const BlockSpec& b : s.blocks) f.pod(b.min), f.pod(b.max), f.pod(b.velocity);
   for (const BoundarySpec& b : s.boundaries) {
     f.pod(b.shape), f.pod(b.container), f.pod(b.min), f.pod(b.max), f.pod(b.center), f.pod(b.radius);

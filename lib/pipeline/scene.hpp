@@ -22,6 +22,7 @@ struct FluidSpec {
   uint32_t capacity = 0;       // 0: initial + emitters
   float max_speed = 0;
   uint32_t max_unconverged_steps = 10;
+  float divergence_rate = 0;  // 1/s; 0: divergence_tolerance per step (DfsphParams)
 };
 
 struct BlockSpec {

@@ -37,6 +37,7 @@ DfsphParams dfsph_params(const SceneSpec& scene, const BoundarySpec* container, 
   p.cfl = scene.cfl;
   p.density_tolerance = fs.density_tolerance;
   p.divergence_tolerance = fs.divergence_tolerance;
+  p.divergence_rate = fs.divergence_rate;
   p.min_iterations = fs.min_iterations;
   p.max_iterations = fs.max_iterations;
   p.divergence_solve = fs.divergence_solve;

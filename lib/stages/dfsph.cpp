@@ -242,7 +242,9 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
   const Neighbours nb = neighbours();
   Buffer<cl_float>& ksum = mode == 0 ? kappa_sum_div_ : kappa_sum_den_;
   const float h = ns_.grid().cell, dt = dt_;
-  const float tol = mode == 0 ? p_.divergence_tolerance : p_.density_tolerance;
+  const float tol = mode == 1                    ? p_.density_tolerance
+                    : p_.divergence_rate > 0.0f ? p_.divergence_rate * dt
+                                                : p_.divergence_tolerance;
   DfsphStepStats st;
   uint32_t& iters = mode == 0 ? st.divergence_iterations : st.density_iterations;
   double& error = mode == 0 ? st.divergence_error : st.density_error;

@@ -33,6 +33,10 @@ struct DfsphParams {
   // error e becomes a velocity e / dt, unbounded as dt -> 0.
   float density_relaxation_time = 1e-3f;
   float divergence_tolerance = 1e-3f;  // average dt Drho/Dt / rho0 (0.1 %)
+  // > 0: the divergence solve's tolerance as a rate instead, average Drho/Dt / rho0 in 1/s (a
+  // step's tolerance divergence_rate * dt): a tolerance per step is a looser rate at every
+  // halving of dt, and the dam-break front did not converge with it (docs/architecture.md)
+  float divergence_rate = 0.0f;
   uint32_t min_iterations = 2, max_iterations = 100;  // min: of the density solve; the divergence solve needs 1
   bool divergence_solve = true;
   // XSPH smoothing c per reference step: each step blends min(1, c dt / xsph_reference_dt)
