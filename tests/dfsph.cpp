@@ -644,6 +644,16 @@ TEST_F(DfsphTest, SloshingAndDamBreakConvergeAsDtHalves) {
   EXPECT_LT(ab, 0.01);
   EXPECT_LT(bc, 0.01);
   EXPECT_LT(bc, ab);
+  // a second size: r = 1.8 mm (3,906 particles) at dt 0.35 / 0.175 / 0.0875 ms: measured 0.41 % /
+  // 0.30 % (per step: 0.97 % / 0.66 %)
+  auto ga = dam_break_front(ctx(), 0.0018f, 3.5e-4f, 0.01, 0.1f), gb = dam_break_front(ctx(), 0.0018f, 1.75e-4f, 0.01, 0.1f),
+       gc = dam_break_front(ctx(), 0.0018f, 8.75e-5f, 0.01, 0.1f);
+  const double fine_ab = differ(ga, gb), fine_bc = differ(gb, gc);
+  std::printf("dam break at r = 1.8 mm: %.2f %% between dt 0.35 / 0.175 ms, %.2f %% between 0.175 / 0.0875 ms\n",
+              100 * fine_ab, 100 * fine_bc);
+  EXPECT_LT(fine_ab, 0.01);
+  EXPECT_LT(fine_bc, 0.01);
+  EXPECT_LT(fine_bc, fine_ab);
 }
 
 // A tiny fixed step stays quiet: the compression a step starts with is
@@ -670,4 +680,5 @@ TEST_F(DfsphTest, TinyFixedStepsStayQuiet) {
     EXPECT_LT(vmax, 0.05) << dt;
   }
 }
+
 
