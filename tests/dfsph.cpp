@@ -628,32 +628,26 @@ TEST_F(DfsphTest, SloshingAndDamBreakConvergeAsDtHalves) {
   // step (the default 1e-3) it is a looser rate at each halving, and the front moved 1.07 % / 1.01 %
   // forward per halving, not converging; ten times tighter per step did not help at the finer dt,
   // nor did a rate of 1 / s (docs/architecture.md)
-  auto fa = dam_break_front(ctx(), 0.0025f, 5e-4f, 0.01, 0.1f), fb = dam_break_front(ctx(), 0.0025f, 2.5e-4f, 0.01, 0.1f),
-       fc = dam_break_front(ctx(), 0.0025f, 1.25e-4f, 0.01, 0.1f);
   auto differ = [](const auto& f, const auto& g) {
     double worst = 0;
     for (double T = 0.5; T <= 3.0 + 1e-9; T += 0.05)
       worst = std::max(worst, std::fabs(z_at(f, T) - z_at(g, T)) / z_at(g, T));
     return worst;
   };
-  const double ab = differ(fa, fb), bc = differ(fb, fc);
-  std::printf("dam break (99th percentile of x): fronts at dt 0.5 / 0.25 ms differ by at most %.2f %%, at 0.25 / 0.125 ms by %.2f %%\n",
-              100 * ab, 100 * bc);
-  // measured 0.55 % and 0.44 % (99th percentile; the mean of the leading 5 %: 0.36 % / 0.26 %):
-  // within the 1 %, and closer for the finer pair
-  EXPECT_LT(ab, 0.01);
-  EXPECT_LT(bc, 0.01);
-  EXPECT_LT(bc, ab);
-  // a second size: r = 1.8 mm (3,906 particles) at dt 0.35 / 0.175 / 0.0875 ms: measured 0.41 % /
-  // 0.30 % (per step: 0.97 % / 0.66 %)
-  auto ga = dam_break_front(ctx(), 0.0018f, 3.5e-4f, 0.01, 0.1f), gb = dam_break_front(ctx(), 0.0018f, 1.75e-4f, 0.01, 0.1f),
-       gc = dam_break_front(ctx(), 0.0018f, 8.75e-5f, 0.01, 0.1f);
-  const double fine_ab = differ(ga, gb), fine_bc = differ(gb, gc);
-  std::printf("dam break at r = 1.8 mm: %.2f %% between dt 0.35 / 0.175 ms, %.2f %% between 0.175 / 0.0875 ms\n",
-              100 * fine_ab, 100 * fine_bc);
-  EXPECT_LT(fine_ab, 0.01);
-  EXPECT_LT(fine_bc, 0.01);
-  EXPECT_LT(fine_bc, fine_ab);
+  // two sizes, each at dt0, dt0 / 2, dt0 / 4; measured 0.55 % / 0.44 % (r = 2.5 mm, 1,320 particles,
+  // 0.5 ms; the mean of the leading 5 %: 0.36 % / 0.26 %) and 0.41 % / 0.30 % (r = 1.8 mm, 3,906
+  // particles, 0.35 ms; per step: 0.97 % / 0.66 %): within the 1 %, the finer pair closer
+  for (const auto& [r, dt0] : {std::pair{0.0025f, 5e-4f}, std::pair{0.0018f, 3.5e-4f}}) {
+    auto fa = dam_break_front(ctx(), r, dt0, 0.01, 0.1f), fb = dam_break_front(ctx(), r, dt0 / 2, 0.01, 0.1f),
+         fc = dam_break_front(ctx(), r, dt0 / 4, 0.01, 0.1f);
+    const double ab = differ(fa, fb), bc = differ(fb, fc);
+    std::printf("dam break (99th percentile of x), r = %.1f mm: fronts at dt %.3g / %.3g ms differ by at most %.2f %%, "
+                "at %.3g / %.3g ms by %.2f %%\n",
+                1e3 * r, 1e3 * dt0, 5e2 * dt0, 100 * ab, 5e2 * dt0, 2.5e2 * dt0, 100 * bc);
+    EXPECT_LT(ab, 0.01) << r;
+    EXPECT_LT(bc, 0.01) << r;
+    EXPECT_LT(bc, ab) << r;
+  }
 }
 
 // A tiny fixed step stays quiet: the compression a step starts with is
