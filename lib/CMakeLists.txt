@@ -14,7 +14,7 @@ add_custom_command(
 add_library(soak_internal STATIC
   core/error.cpp core/device.cpp core/context.cpp core/kernel.cpp core/scan.cpp core/sort.cpp core/attributes.cpp
   stages/neighbor_search.cpp stages/boundary.cpp stages/dfsph.cpp stages/akinci_forces.cpp
-  stages/lifecycle.cpp stages/cloth.cpp stages/cloth_implicit.cpp stages/cloth_porous.cpp stages/coupling.cpp stages/diffusion.cpp stages/absorption.cpp stages/emission.cpp stages/reservoir.cpp
+  stages/lifecycle.cpp stages/cloth.cpp stages/cloth_implicit.cpp stages/cloth_porous.cpp stages/cloth_contact.cpp stages/coupling.cpp stages/diffusion.cpp stages/absorption.cpp stages/emission.cpp stages/reservoir.cpp
   pipeline/plan.cpp pipeline/seeding.cpp pipeline/translate.cpp pipeline/budget.cpp pipeline/checkpoint.cpp
   pipeline/ledger.cpp pipeline/pipeline.cpp
   ${SOAK_EMBEDDED})

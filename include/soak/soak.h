@@ -847,6 +847,34 @@ static inline void soak_wet_contact_desc_init(soak_wet_contact_desc* d) {
 SOAK_API soak_status soak_scene_set_cloth_wet_contact(soak_scene* scene, uint32_t cloth,
                                                       const soak_wet_contact_desc* desc);
 
+/* Contact between the scene's separate cloths (docs/scene-format.md
+ * "cloth_contact"): after every step, nodes of different cloths closer than
+ * `distance` are pushed apart (mass-weighted) and lose their approaching
+ * velocity, with Coulomb friction sqrt(mu_a mu_b) of the cloths' dry
+ * coefficients; wet cloths with adhesion (soak_scene_set_cloth_wet_contact)
+ * pull each other within the smaller adhesion_reach beyond it, by the
+ * smaller adhesion_pressure x the smaller saturation, as the layers of one
+ * cloth do.  Off unless this is called: separate cloths pass through each
+ * other.  It needs two cloths or more and no fluid (a scene with fluid
+ * couples one cloth): SOAK_ERROR_SCENE at soak_solver_create otherwise.
+ * The distance must cover each cloth's largest triangle's circumradius
+ * (0.71 of a grid's spacing; a node would slip between the nodes of the
+ * other cloth), else SOAK_ERROR_INVALID_ARGUMENT at soak_solver_create
+ * naming cloth_contact.  A step whose two fastest cloths' speeds x dt
+ * exceed the distance is redone with a smaller dt (time.cfl > 0), or fails
+ * saying which dt would have held. */
+typedef struct soak_cloth_contact_desc {
+  uint32_t struct_size;
+  float distance; /* m, > 0 and finite (the init's 0 is refused: choose one) */
+} soak_cloth_contact_desc;
+
+static inline void soak_cloth_contact_desc_init(soak_cloth_contact_desc* d) {
+  memset(d, 0, sizeof(*d));
+  d->struct_size = (uint32_t)sizeof(*d);
+}
+
+SOAK_API soak_status soak_scene_set_cloth_contact(soak_scene* scene, const soak_cloth_contact_desc* desc);
+
 /* Cloth `index` (in the order added): its triangles (written once) and its
  * nodes now.  Any pointer may be NULL; SOAK_TRUNCATED when capacity is short. */
 typedef struct soak_cloth_state {

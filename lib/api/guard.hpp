@@ -82,6 +82,7 @@ SOAK_FIRST_LAYOUT(soak_emission_desc, max_mass_fraction);
 SOAK_FIRST_LAYOUT(soak_wet_contact_desc, adhesion_reach);
 SOAK_FIRST_LAYOUT(soak_darcy_desc, viscosity);
 SOAK_FIRST_LAYOUT(soak_pin_motion_desc, velocity);
+SOAK_FIRST_LAYOUT(soak_cloth_contact_desc, distance);
 #undef SOAK_FIRST_LAYOUT
 
 // Copies a caller's input struct: struct_size from the first published layout

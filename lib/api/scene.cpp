@@ -390,6 +390,15 @@ soak_status soak_scene_set_cloth_darcy(soak_scene* scene, uint32_t cloth, const 
   });
 }
 
+soak_status soak_scene_set_cloth_contact(soak_scene* scene, const soak_cloth_contact_desc* desc) {
+  return guard(scene ? scene->ctx : nullptr, "soak_scene_set_cloth_contact", [&] {
+    soak_cloth_contact_desc d = copy_in(desc, soak_cloth_contact_desc_init, "desc");
+    need_positive("cloth_contact", "distance", d.distance);
+    scene->spec.cloth_contact = d.distance;
+    return soak_status(SOAK_OK);
+  });
+}
+
 soak_status soak_scene_set_cloth_wet_contact(soak_scene* scene, uint32_t cloth, const soak_wet_contact_desc* desc) {
   return guard(scene ? scene->ctx : nullptr, "soak_scene_set_cloth_wet_contact", [&] {
     soak_wet_contact_desc d = copy_in(desc, soak_wet_contact_desc_init, "desc");

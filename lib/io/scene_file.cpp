@@ -849,7 +849,7 @@ void Parser::parse_cloth(const json& c, const std::string& cp) {
 LoadedScene Parser::build(const json& root, const std::string& path) {
   dir_ = fs::path(path).parent_path();
   object(root, "", {"name", "description", "gravity", "domain", "time", "run", "max_particles", "fluid", "boundaries",
-                    "cloths"});
+                    "cloths", "cloth_contact"});
   LoadedScene out;
   out.path = path;
   out.name = fs::path(path).stem().string();
@@ -898,6 +898,14 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
   if (!has_fluid_ && cloths_.empty())
     fail("fluid", "required key missing: the scene has neither fluid nor cloth (give \"fluid\" with blocks or "
                   "emitters, or \"cloths\" with at least one element)");
+  bool contact = false;
+  soak_cloth_contact_desc contact_desc;
+  soak_cloth_contact_desc_init(&contact_desc);
+  get(root, "", "cloth_contact", [&](const json& j, const std::string& p) {
+    object(j, p, {"distance"});
+    contact_desc.distance = positive(req(j, p, "distance", "a number > 0, m"), sub(p, "distance"));
+    contact = true;
+  });
   get(root, "", "boundaries", [&](const json& arr, const std::string& ap) {
     for (size_t i = 0; i < array(arr, ap).size(); ++i) parse_boundary(arr[i], item(ap, i));
   });
@@ -1001,6 +1009,7 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
              {"box_max", sub(sub(r.label, "box"), "max")},
              {"saturation", sub(r.label, "saturation")}});
   }
+  if (contact) check(soak_scene_set_cloth_contact(out.scene, &contact_desc), "cloth_contact", {{"distance", "cloth_contact.distance"}});
   out.text = root.dump(2, ' ', false, json::error_handler_t::replace);  // overrides may hold any bytes
   return out;
 }

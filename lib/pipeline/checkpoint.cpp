@@ -83,6 +83,7 @@ uint64_t fingerprint(const SceneSpec& s) {
     if (q.wet_contact)
       f.pod(q.wet_contact), f.pod(q.friction_wet), f.pod(q.wet_half), f.pod(q.adhesion), f.pod(q.adhesion_reach);
   }
+  if (s.cloth_contact > 0) f.pod(s.cloth_contact);  // only when on: older checkpoints keep their fingerprint
   return f.h;
 }
 

@@ -32,6 +32,14 @@ Pipeline::Pipeline(Context& ctx, const SceneSpec& scene)
   }
   for (const PlannedStage& s : plan_.stages)
     if (s.id == StageId::Cloth) build_cloth(s.cloth);
+  if (plan_.has(StageId::ClothContact)) {
+    std::vector<ClothMesh> meshes;
+    for (const ClothSpec& c : scene.cloths) meshes.push_back(cloth_mesh(c));
+    std::vector<Cloth*> cs;
+    std::vector<const ClothMesh*> ms;
+    for (size_t i = 0; i < cloths_.size(); ++i) cs.push_back(cloths_[i].get()), ms.push_back(&meshes[i]);
+    contact_ = std::make_unique<ClothContact>(ctx_, cs, ms, ClothContactParams{scene.cloth_contact});
+  }
   // the books open with what the solver holds (docs/porous.md)
   ledger_.open(fluid_ ? fluid_->quantum() : cloth_quantum_, fluid_ ? fluid_->total_quanta() : 0,
                cloth_quanta());
@@ -57,6 +65,7 @@ void Pipeline::list_stages() {
       case StageId::Diffusion: st = at(diffusions_, s.cloth); break;
       case StageId::Lifecycle: st = lifecycle_.get(); break;
       case StageId::Reservoir: st = at(reservoirs_, s.cloth); break;
+      case StageId::ClothContact: st = contact_.get(); break;
     }
     if (!st || std::string(st->name()) != stage_name(s.id))
       fail(SOAK_ERROR_INTERNAL, std::string("pipeline: the plan names ") + stage_name(s.id) + " and the pipeline " +
@@ -369,11 +378,14 @@ StepReport Pipeline::attempt(double cap, bool refuse_capped, double& tried) {
     } else {
       rep.fluid.dt = dt;
     }
+    std::vector<double> speeds;
     for (auto& c : cloths_) {
       ClothStepStats cs = c->step(float(dt));
       rep.cloth_max_speed = std::max(rep.cloth_max_speed, cs.max_speed);
       rep.cloth_max_strain = std::max(rep.cloth_max_strain, cs.max_strain);
+      speeds.push_back(cs.max_speed);
     }
+    if (contact_) contact_->step(float(dt), speeds);  // separate cloths, after every cloth's step
     if (!cloths_.empty()) clock_.lap(kCloth);
   }
   // liquid spreading inside each porous cloth, over the step's dt (its

@@ -14,6 +14,7 @@
 #include "stages/absorption.hpp"
 #include "stages/boundary.hpp"
 #include "stages/cloth.hpp"
+#include "stages/cloth_contact.hpp"
 #include "stages/cloth_porous.hpp"
 #include "stages/coupling.hpp"
 #include "stages/dfsph.hpp"
@@ -137,6 +138,7 @@ class Pipeline {
   std::unique_ptr<Lifecycle> lifecycle_;
   std::vector<Point> boundary_points_;
   std::vector<std::unique_ptr<Cloth>> cloths_;
+  std::unique_ptr<ClothContact> contact_;  // between separate cloths: cloth_contact
   std::vector<ClothTopology> cloth_meshes_;
   std::unique_ptr<ClothPorous> porous_;  // of cloth 0, with fluid
   std::unique_ptr<Coupling> coupling_;

@@ -24,6 +24,7 @@ const char* stage_name(StageId id) {
     case StageId::Diffusion: return "diffusion";
     case StageId::Lifecycle: return "lifecycle";
     case StageId::Reservoir: return "reservoir";
+    case StageId::ClothContact: return "cloth_contact";
   }
   return "?";
 }
@@ -66,6 +67,12 @@ Plan plan(const SceneSpec& scene) {
     if (AkinciForces::needed(akinci_params(scene.fluid))) add(StageId::AkinciForces);
   }
   for (uint32_t i = 0; i < scene.cloths.size(); ++i) add(StageId::Cloth, i);
+  if (scene.cloth_contact > 0) {  // after every cloth's step
+    if (scene.cloths.size() < 2)
+      fail(SOAK_ERROR_SCENE, "cloth_contact: contact between separate cloths needs two cloths or more (the scene has " +
+                                 std::to_string(scene.cloths.size()) + "; a cloth's own layers: its self_collision)");
+    add(StageId::ClothContact);
+  }
   if (fluid && !scene.cloths.empty()) {  // two-way coupling of cloth 0 through its porous particles
     add(StageId::ClothPorous, 0);
     add(StageId::Coupling, 0);

@@ -27,6 +27,7 @@ enum class StageId : uint8_t {
   Diffusion,       // liquid spreading inside a cloth: one per cloth with a porous desc
   Lifecycle,       // outflow and nozzles: fluid with emitters or an open domain (no container)
   Reservoir,       // nodes held at a saturation: one per porous cloth with reservoirs
+  ClothContact,    // contact between separate cloths: cloth_contact set, two cloths or more, no fluid
 };
 
 const char* stage_name(StageId id);  // "neighbor_search", "boundary", ...

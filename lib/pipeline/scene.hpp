@@ -117,6 +117,9 @@ struct SceneSpec {
   std::vector<BoundarySpec> boundaries;
   std::vector<EmitterSpec> emitters;
   std::vector<ClothSpec> cloths;
+  // Contact between separate cloths (soak_cloth_contact_desc): the distance
+  // nodes of different cloths keep, m (0: off, they pass through each other).
+  float cloth_contact = 0;
 };
 
 // Its fingerprint, for checkpoints: pipeline/checkpoint.hpp.

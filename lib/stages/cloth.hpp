@@ -182,6 +182,12 @@ class Cloth : public Stage {
   // For the porous stages' kernels: velocities (a stage that gives a node
   // mass also gives it momentum), the solid and liquid masses, pinned flags.
   Buffer<cl_float4>& velocity_buffer() { return v_; }
+  Buffer<cl_float4>& position_buffer() { return x_; }  // contact between cloths moves them apart
+  // Wet contact's per-node capacities (0 on a dry cloth) and rest areas; wet(): set_capacity was
+  // given with wet friction or adhesion set.
+  const Buffer<cl_float>& capacity_buffer() const { return cap_; }
+  const Buffer<cl_float>& area_buffer() const { return area_; }
+  bool wet() const { return wet_; }
   const Buffer<cl_float>& solid_mass() const { return m_solid_; }
   const Buffer<cl_float>& liquid_mass_buffer() const { return m_liquid_; }
   const Buffer<cl_uint>& pinned_buffer() const { return pinned_; }
