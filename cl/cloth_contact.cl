@@ -56,9 +56,9 @@ __kernel void cloth_contact_count(__global const float4* X, __global const float
  * contacts_j), and the tangential relative velocity in the same shares up to Coulomb's
  * bound; for each wet film (closer than d + the smaller reach) an impulse J toward each
  * other, v_i -= w_i J n: what stops their separation and closes the gap beyond d within the
- * step, over (w_i + w_j) max(f_i, f_j), at most h p min(s_i, s_j) min(A_i / f_i, A_j / f_j)
+ * step, over (w_i + w_j) max(f_i, f_j), at most h p min(s_i, s_j) (A_i / f_i + A_j / f_j) / 2
  * (the capillary force over the step), p the smaller of the two cloths' adhesion pressures, f
- * the films counts. */
+ * the films counts, and the tangential relative velocity in the films' shares up to mu J. */
 __kernel void cloth_contact_resolve(__global const float4* X, __global const float4* V, __global const float4* P,
                                     __global const uint* owner, __global const uint2* count,
                                     __global const uint* perm, __global const uint* off, __global const uint* idx,
@@ -98,11 +98,17 @@ __kernel void cloth_contact_resolve(__global const float4* X, __global const flo
         /* a film holds the pair at d: the impulse that stops their separation and closes the gap
          * beyond d within the step, shared by the films of both ends, at most the capillary
          * force x h */
-        float a = fmin(pi.y / (float)ci.y, pj.y / (float)cj.y);
+        float a = 0.5f * (pi.y / (float)ci.y + pj.y / (float)cj.y);
         float cap = h * fmin(pi.z, pj.z) * fmin(vi.w, vj.w) * a;
         float sep = dot(vi.xyz - vj.xyz, nrm);
-        float need = (fmax(sep, 0.0f) + fmax(len - d, 0.0f) / h) / ((pi.x + pj.x) * (float)max(ci.y, cj.y));
-        dv -= (pi.x * fmin(need, cap)) * nrm;
+        float c = (float)max(ci.y, cj.y);
+        float need = (fmax(sep, 0.0f) + fmax(len - d, 0.0f) / h) / ((pi.x + pj.x) * c);
+        float J = fmin(need, cap);
+        dv -= (pi.x * J) * nrm;
+        /* the film's pull presses the pair together: Coulomb friction against it */
+        float3 vt = vi.xyz - vj.xyz - sep * nrm;
+        float t = length(vt);
+        if (t > 0.0f) dv -= fmin(pi.x / (pi.x + pj.x) / c * t, sqrt(xi.w * X[j].w) * pi.x * J) * (vt / t);
       }
     }
   }

@@ -1076,3 +1076,80 @@ TEST_F(SolverTest, OverlappingBlocksAreRefused) {
   EXPECT_TRUE(contains(err(), "third: overlaps fluid block 0: two blocks would put particles on top of each other"))
       << err();
 }
+
+// Contact between separate cloths through the ABI: a free sheet dropped on
+// one pinned on its edges rests on it with soak_scene_set_cloth_contact and
+// falls through without; bad descs, one cloth, and a distance a node would
+// slip through are refused by name; a checkpoint of a scene without contact
+// is not one of the scene with it.
+TEST_F(SolverTest, SeparateClothsCollideWithClothContact) {
+  const float lo[3] = {-0.25f, -0.25f, 0}, U[3] = {0.5f, 0, 0}, V[3] = {0, 0.5f, 0};
+  const float up[3] = {-0.1f, -0.1f, 0.05f}, u[3] = {0.2f, 0, 0}, v[3] = {0, 0.2f, 0};
+  auto two = [&](bool contact, float distance = 0.04f) {
+    soak_scene* s = scene(1e-3f, 0.4f);
+    soak_cloth_desc a = pinned_sheet(SOAK_CLOTH_IMPLICIT, 1);  // 3 cm spacing: circumradius 2.1 cm
+    for (int k = 0; k < 3; ++k) a.origin[k] = lo[k], a.u[k] = U[k], a.v[k] = V[k];
+    a.grid_nu = a.grid_nv = 17;
+    soak_cloth_desc b = sheet_11x11(up, u, v);  // 2 cm spacing, free
+    b.integrator = SOAK_CLOTH_IMPLICIT, b.substeps = 1;
+    b.pin_preset = SOAK_CLOTH_PIN_NONE;
+    b.label = "cloths[1]";
+    EXPECT_EQ(soak_scene_add_cloth(s, &a), SOAK_OK) << err();
+    EXPECT_EQ(soak_scene_add_cloth(s, &b), SOAK_OK) << err();
+    if (contact) {
+      soak_cloth_contact_desc d;
+      soak_cloth_contact_desc_init(&d);
+      d.distance = distance;
+      EXPECT_EQ(soak_scene_set_cloth_contact(s, &d), SOAK_OK) << err();
+    }
+    return s;
+  };
+  auto centre_gap = [&](soak_solver* sv) {
+    std::vector<float> xa(3 * 289), xb(3 * 121);
+    soak_cloth_state cs;
+    soak_cloth_state_init(&cs);
+    cs.capacity = 289, cs.positions = xa.data();
+    EXPECT_EQ(soak_solver_get_cloth(sv, 0, &cs), SOAK_OK) << err();
+    cs.capacity = 121, cs.positions = xb.data();
+    EXPECT_EQ(soak_solver_get_cloth(sv, 1, &cs), SOAK_OK) << err();
+    return double(xb[3 * 60 + 2]) - xa[3 * 144 + 2];
+  };
+  soak_solver* on = solver(two(true));
+  soak_solver* off = solver(two(false));
+  for (int i = 0; i < 400; ++i) {
+    ASSERT_EQ(soak_solver_step(on, nullptr), SOAK_OK) << err();
+    ASSERT_EQ(soak_solver_step(off, nullptr), SOAK_OK) << err();
+  }
+  EXPECT_NEAR(centre_gap(on), 0.04, 0.008) << "the upper sheet does not rest on the lower one";
+  EXPECT_LT(centre_gap(off), -0.2) << "without contact the sheets pass through each other";
+
+  size_t size = 0;
+  ASSERT_EQ(soak_solver_checkpoint_size(off, &size), SOAK_OK);
+  std::vector<uint8_t> blob(size);
+  ASSERT_EQ(soak_solver_save_checkpoint(off, blob.data(), size), SOAK_OK);
+  Expect e;
+  EXPECT_EQ(soak_solver_load_checkpoint(on, blob.data(), size), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "made from a different scene")) << err();
+
+  soak_scene* s = two(false);
+  soak_cloth_contact_desc d;
+  soak_cloth_contact_desc_init(&d);
+  EXPECT_EQ(soak_scene_set_cloth_contact(s, &d), SOAK_ERROR_INVALID_ARGUMENT);  // the init's 0
+  EXPECT_TRUE(contains(err(), "cloth_contact: distance must be > 0")) << err();
+  d.distance = NAN;
+  EXPECT_EQ(soak_scene_set_cloth_contact(s, &d), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_EQ(soak_scene_set_cloth_contact(s, nullptr), SOAK_ERROR_INVALID_ARGUMENT);
+  d.distance = 0.04f, d.struct_size = 2;
+  EXPECT_EQ(soak_scene_set_cloth_contact(s, &d), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "struct_size")) << err();
+  soak_solver* none = nullptr;
+  EXPECT_EQ(soak_solver_create(ctx_, two(true, 0.015f), &none), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "cloth_contact: distance 0.015 m is below the 0.0221 m circumradius of cloths[0]")) << err();
+  soak_scene* one = scene(1e-3f, 0.4f);
+  soak_cloth_desc c = sheet_11x11(up, u, v);
+  ASSERT_EQ(soak_scene_add_cloth(one, &c), SOAK_OK) << err();
+  d.struct_size = sizeof d;
+  ASSERT_EQ(soak_scene_set_cloth_contact(one, &d), SOAK_OK) << err();
+  EXPECT_EQ(soak_solver_create(ctx_, one, &none), SOAK_ERROR_SCENE);
+  EXPECT_TRUE(contains(err(), "cloth_contact: contact between separate cloths needs two cloths or more")) << err();
+}

@@ -85,12 +85,17 @@ void reference(std::vector<Node>& n, double d, double h) {
         if (t > 0) out[i].v -= std::min(share * t, std::sqrt(n[i].mu * n[j].mu) * normal) * vt / t;
       }
       if (film(i, j, len)) {
-        const double a = std::min(n[i].area / films[i], n[j].area / films[j]);
+        const double a = 0.5 * (n[i].area / films[i] + n[j].area / films[j]);
         const double cap = h * std::min(n[i].p, n[j].p) * std::min(n[i].s, n[j].s) * a;
         const double sep = (n[i].v - n[j].v).dot(nrm);
-        const double need = (std::max(sep, 0.0) + std::max(len - d, 0.0) / h) /
-                            ((n[i].w + n[j].w) * std::max(films[i], films[j]));
-        out[i].v -= n[i].w * std::min(need, cap) * nrm;
+        const double c = std::max(films[i], films[j]);
+        const double need = (std::max(sep, 0.0) + std::max(len - d, 0.0) / h) / ((n[i].w + n[j].w) * c);
+        const double J = std::min(need, cap);
+        out[i].v -= n[i].w * J * nrm;
+        const Vec vt = n[i].v - n[j].v - sep * nrm;
+        const double t = vt.norm();
+        if (t > 0)
+          out[i].v -= std::min(n[i].w / (n[i].w + n[j].w) / c * t, std::sqrt(n[i].mu * n[j].mu) * n[i].w * J) * vt / t;
       }
     }
   }
@@ -378,7 +383,7 @@ TEST_F(ClothContactTest, BadDistancesAndTooFastStepsAreRefused) {
   refused({&c0, &c1}, {&m0, &m1}, 0.0f, "distance must be finite and > 0");
   refused({&c0, &c1}, {&m0, &m1}, -0.01f, "distance must be finite and > 0");
   refused({&c0, &c1}, {&m0, &m1}, NAN, "distance must be finite and > 0");
-  refused({&c0, &c1}, {&m0, &m1}, 0.012f, "circumradius of cloth 1's largest triangle");  // 2 cm grid: 1.41 cm
+  refused({&c0, &c1}, {&m0, &m1}, 0.012f, "circumradius of cloths[1]'s largest triangle");  // 2 cm grid: 1.41 cm
   refused({&c0}, {&m0}, 0.02f, "two cloths or more");
   ClothContact ok(ctx(), {&c0, &c1}, {&m0, &m1}, ClothContactParams{0.015f});
   ok.step(1e-3f, {5.0, 9.0});  // 1.4 cm in the step: within 1.5 cm

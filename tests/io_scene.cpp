@@ -773,6 +773,11 @@ TEST_F(SceneFileTest, BadClothValuesNameTheirKey) {
            {"cloths[0].porous={\"absorb_side\": \"sideways\"}", "cloths[0].porous.absorb_side",
             "must be \"literal\" or \"inflow\", found \"sideways\""},
            {"cloths[0].porous={\"absorption_rate\": -1}", "cloths[0].porous.absorption_rate", "must be >= 0, found -1"},
+           {"cloth_contact={}", "cloth_contact.distance", "required key missing"},
+           {"cloth_contact={\"distance\": 0}", "cloth_contact.distance", "must be > 0, found 0"},
+           {"cloth_contact={\"distance\": 0.01, \"gap\": 1}", "cloth_contact.gap",
+            "unknown key (cloth_contact takes distance)"},
+           {"cloth_contact=0.01", "cloth_contact", "expected an object"},
        }) {
     SCOPED_TRACE(c.set);
     const SceneError e = error_of(kData + "/cloth_only.json", {c.set});

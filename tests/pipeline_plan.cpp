@@ -104,6 +104,25 @@ TEST(PipelinePlanTest, DryClothBuildsTheClothOnly) {
   EXPECT_EQ(p.describe(), "cloth[0], cloth[1]");
 }
 
+// Contact between separate cloths: one stage after every cloth's, only when
+// set, and refused with one cloth (a cloth's own layers: its self-collision).
+TEST(PipelinePlanTest, ClothContactComesAfterEveryClothAndNeedsTwo) {
+  SceneSpec s = dry_cloth();
+  s.cloths.push_back(sheet(0.3f));
+  s.cloth_contact = 0.012f;
+  EXPECT_EQ(plan(s).describe(), "cloth[0], cloth[1], cloth_contact");
+  SceneSpec one = dry_cloth();
+  one.cloth_contact = 0.012f;
+  try {
+    plan(one);
+    ADD_FAILURE() << "cloth_contact with one cloth was planned";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.status(), SOAK_ERROR_SCENE);
+    EXPECT_EQ(std::string(e.what()).rfind("cloth_contact: contact between separate cloths needs two cloths or more", 0),
+              0u) << e.what();
+  }
+}
+
 TEST(PipelinePlanTest, FluidAndClothBuildPorousParticlesAndCouplingInStepOrder) {
   SceneSpec s = tank();
   s.fluid.surface_tension = 0.1f;
@@ -191,7 +210,10 @@ TEST_F(PipelinePlanBuildTest, EveryPlannedStageIsBuiltInOrderWithItsName) {
   r.saturation = 0.5f;
   r.label = "cloths[0].porous.reservoirs[0]";
   wet.cloths[0].porous.reservoirs.push_back(r);
-  for (const SceneSpec& s : {tank(), dry_cloth(), wet}) {
+  SceneSpec two = dry_cloth();
+  two.cloths.push_back(sheet(0.48f));
+  two.cloth_contact = 0.012f;
+  for (const SceneSpec& s : {tank(), dry_cloth(), wet, two}) {
     Pipeline p(ctx(), s);
     SCOPED_TRACE(p.plan().describe());
     ASSERT_EQ(p.stages().size(), p.plan().stages.size());

@@ -41,7 +41,7 @@ ClothContact::ClothContact(Context& ctx, std::vector<Cloth*> cloths, const std::
     if (p.distance < R) {
       char msg[320];
       std::snprintf(msg, sizeof msg,
-                    "cloth_contact: distance %.4g m is below the %.4g m circumradius of cloth %zu's largest "
+                    "cloth_contact: distance %.4g m is below the %.4g m circumradius of cloths[%zu]'s largest "
                     "triangle: a node of another cloth would pass between its nodes (take the distance >= %.4g m, "
                     "or a finer mesh)",
                     double(p.distance), double(R), c, double(R));

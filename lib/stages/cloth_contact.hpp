@@ -3,17 +3,21 @@
 // cloth do through its self-collision: docs/porous.md "Wet contact").
 // After every cloth's step, nodes of different cloths closer than `distance`
 // are pushed apart (mass-weighted, a position projection) and lose their
-// approaching normal velocity (inelastic); two wet nodes within the pair's
-// adhesion reach beyond it pull each other by the smaller adhesion pressure
-// x the smaller saturation x the smaller of their areas per film.  Each
-// pair's share is divided by the larger of its two nodes' counts, so every
-// pair's impulse is equal and opposite (momentum kept) and no node moves by
-// more than its deepest contact (Jacobi without overshoot).  Node against
-// node: a node reaches the other cloth's surface between its nodes unless
-// `distance` covers that cloth's largest triangle's circumradius (0.71 of
-// a grid's spacing), which the constructor requires.  Coulomb friction
-// between them, sqrt(mu_a mu_b) of their dry coefficients, against the
-// normal change (the approach removed plus the push over the step).
+// approaching normal velocity (inelastic), with Coulomb friction
+// sqrt(mu_a mu_b) of their dry coefficients against that normal change.
+// Two wet nodes within the distance plus the pair's adhesion reach are held
+// by a film: the impulse that stops their separation and closes the gap
+// beyond the distance within the step, at most the capillary force (the
+// smaller adhesion pressure x the smaller saturation x the mean of their
+// areas per film) x dt, with friction against it (a film cannot be slid
+// along for free: without it the lower of two hanging sheets slid off the
+// upper one's sag).  Each pair's share is divided by the larger of its two
+// nodes' counts, so every pair's impulse is equal and opposite (momentum
+// kept) and no node moves by more than its deepest contact (Jacobi without
+// overshoot).  Node against node: a node reaches the other cloth's surface
+// between its nodes unless `distance` covers that cloth's largest
+// triangle's circumradius (0.71 of a grid's spacing), which the constructor
+// requires.
 #pragma once
 
 #include "core/buffer.hpp"
