@@ -85,8 +85,8 @@ __kernel void dfsph_residual(__global const float4* x, __global const float4* v,
                              __global const uint* ff_off, __global const uint* ff_idx,
                              __global const float4* gb, __global const float* gbv,
                              __global const uint* fb_off, __global const uint* fp_off, float h, float dt,
-                             float rho0, float beta, uint mode, uint min_neighbours, __global float* kappa,
-                             __global float* err) {
+                             float rho0, float beta, uint mode, uint min_neighbours, float omega,
+                             __global const float* ksum, __global float* kappa, __global float* err) {
   uint i = get_global_id(0);
   if (i >= n) return;
   /* neighbours other than i itself: a particle short of them (at a free
@@ -106,6 +106,7 @@ __kernel void dfsph_residual(__global const float4* x, __global const float4* v,
   float e = isnan(raw) ? raw : fmax(raw, 0.0f);
   if (neighbours < min_neighbours) e = 0.0f;
   float k = e * alpha[i] / (dt * dt);
+  if (omega > 0.0f) k = fmax(ksum[i] + omega * raw * alpha[i] / (dt * dt), 0.0f) - ksum[i];
   kappa[i] = k;
   err[i] = e;
 }
@@ -243,7 +244,8 @@ __kernel void dfsph_residual_cached(__global const float4* v, __global const flo
                                     __global const uint* ff_idx, __global const float4* G,
                                     __global const float4* gb, __global const float* gbv,
                                     __global const uint* fb_off, __global const uint* fp_off, float dt, float rho0,
-                                    float beta, uint mode, uint min_neighbours, __global float* kappa, __global float* err) {
+                                    float beta, uint mode, uint min_neighbours, float omega,
+                                    __global const float* ksum, __global float* kappa, __global float* err) {
   uint i = get_global_id(0);
   if (i >= n) return;
   uint neighbours = ff_off[i + 1u] - ff_off[i] - 1u + fb_off[i + 1u] - fb_off[i] + fp_off[i + 1u] - fp_off[i];
@@ -254,7 +256,9 @@ __kernel void dfsph_residual_cached(__global const float4* v, __global const flo
   float raw = mode == 0u ? rate * dt : beta * (rho[i] - rho0) + dt * rate;
   float e = isnan(raw) ? raw : fmax(raw, 0.0f);
   if (neighbours < min_neighbours) e = 0.0f;
-  kappa[i] = e * alpha[i] / (dt * dt);
+  float k = e * alpha[i] / (dt * dt);
+  if (omega > 0.0f) k = fmax(ksum[i] + omega * raw * alpha[i] / (dt * dt), 0.0f) - ksum[i];
+  kappa[i] = k;
   err[i] = e;
 }
 

@@ -189,6 +189,14 @@ TEST_F(SolverTest, SceneInputIsCheckedFieldByField) {
   EXPECT_EQ(soak_scene_set_fluid(s, &f), SOAK_ERROR_INVALID_ARGUMENT);
   EXPECT_TRUE(contains(err(), "divergence_rate")) << err();
   f = fluid();
+  f.projected_jacobi = 1.5f;
+  EXPECT_EQ(soak_scene_set_fluid(s, &f), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "projected_jacobi must be in [0, 1]")) << err();
+  f = fluid();
+  f.warm_start_scale = -0.1f;
+  EXPECT_EQ(soak_scene_set_fluid(s, &f), SOAK_ERROR_INVALID_ARGUMENT);
+  EXPECT_TRUE(contains(err(), "warm_start_scale must be in [0, 1]")) << err();
+  f = fluid();
   ASSERT_EQ(soak_scene_set_fluid(s, &f), SOAK_OK) << err();
 
   b.label = "fluid.blocks[3]";

@@ -9,8 +9,12 @@
 
 #include <Eigen/Dense>
 
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <fstream>
 #include <memory>
 #include <random>
 
@@ -130,8 +134,10 @@ TEST_F(DfsphTest, DensityAndAlphaMatchDoubleReference) {
 
 namespace {
 
-// One iteration of solve(mode) from random velocities against the reference.
-void check_one_iteration(Context& ctx, uint32_t mode, bool cache_gradients = true) {
+// One iteration of solve(mode) from random velocities against the reference;
+// with omega > 0 (the density solve's projected Jacobi), two, so the second
+// may lower a pressure the first set.
+void check_one_iteration(Context& ctx, uint32_t mode, bool cache_gradients = true, float omega = 0.0f) {
   Scene s;
   NeighborSearch ns(ctx, make_grid(s.dlo, s.dhi, s.h));
   Boundary b(ctx, ns, 1000.0f);
@@ -139,53 +145,74 @@ void check_one_iteration(Context& ctx, uint32_t mode, bool cache_gradients = tru
   DfsphParams p;
   p.dt = 1e-3f;
   p.min_iterations = 1;
-  p.max_iterations = 1;
+  const uint32_t iterations = omega > 0.0f ? 2 : 1;
+  p.max_iterations = iterations;
   p.warm_start = false;
   p.cache_gradients = cache_gradients;
+  p.projected_jacobi = omega;
   Dfsph f(ctx, ns, &b, p);
   f.set_particles(s.x, s.v, s.m);
   f.sort_and_list();
   f.density_alpha();
   DfsphStepStats st = f.solve(mode);
-  EXPECT_EQ(mode ? st.density_iterations : st.divergence_iterations, 1u);
+  EXPECT_EQ(mode ? st.density_iterations : st.divergence_iterations, iterations);
   EXPECT_FALSE(mode ? st.density_converged : st.divergence_converged);  // random velocities: far beyond tolerance
   // reference: kappa_i = e_i alpha_i / dt^2 with e_i = max(rho_i + dt Drho_i/Dt - rho0, 0)
   // (density) or max(Drho_i/Dt, 0) dt for particles with >= 20 neighbours (divergence), then
-  // v_i -= dt [sum_j m_j (k_i/rho_i + k_j/rho_j) gW_ij + (k_i/rho_i) sum_k psi_k gW_ik]
+  // v_i -= dt [sum_j m_j (k_i/rho_i + k_j/rho_j) gW_ij + (k_i/rho_i) sum_k psi_k gW_ik];
+  // projected: kappa_i = max(K_i + omega e_i alpha_i / dt^2, 0) - K_i with the signed e_i
+  // and K_i the kappa applied so far
   Reference ref = reference(s);
   const double dt = p.dt, h = s.h;
   const size_t n = s.x.size();
-  std::vector<double> kappa(n);
-  for (size_t i = 0; i < n; ++i) {
-    double rate = 0;
-    int neighbours = -1;  // i itself is not counted
-    for (size_t j = 0; j < n; ++j) {
-      Vec d = vec(s.x[i]) - vec(s.x[j]);
-      if (d.norm() < h) rate += s.m[j] * (vec(s.v[i]) - vec(s.v[j])).dot(grad_w(d, h)), ++neighbours;
+  std::vector<Vec> v(n);
+  for (size_t i = 0; i < n; ++i) v[i] = vec(s.v[i]);
+  std::vector<double> K(n, 0.0);
+  double scale = 0;
+  size_t lowered = 0;  // the second iteration's negative increments: the projection at work
+  for (uint32_t it = 0; it < iterations; ++it) {
+    std::vector<double> kappa(n);
+    for (size_t i = 0; i < n; ++i) {
+      double rate = 0;
+      int neighbours = -1;  // i itself is not counted
+      for (size_t j = 0; j < n; ++j) {
+        Vec d = vec(s.x[i]) - vec(s.x[j]);
+        if (d.norm() < h) rate += s.m[j] * (v[i] - v[j]).dot(grad_w(d, h)), ++neighbours;
+      }
+      for (size_t k = 0; k < s.xb.size(); ++k) {
+        Vec d = vec(s.x[i]) - vec(s.xb[k]);
+        if (d.norm() < h) rate += ref.psi[k] * v[i].dot(grad_w(d, h)), ++neighbours;
+      }
+      const double raw = ref.rho[i] + dt * rate - 1000.0;
+      double e = mode ? std::max(raw, 0.0) : (neighbours >= 20 ? std::max(rate, 0.0) * dt : 0);
+      kappa[i] = e * ref.alpha[i] / (dt * dt);
+      if (omega > 0) kappa[i] = std::max(K[i] + omega * raw * ref.alpha[i] / (dt * dt), 0.0) - K[i];
+      lowered += kappa[i] < 0;
     }
-    for (size_t k = 0; k < s.xb.size(); ++k) {
-      Vec d = vec(s.x[i]) - vec(s.xb[k]);
-      if (d.norm() < h) rate += ref.psi[k] * vec(s.v[i]).dot(grad_w(d, h)), ++neighbours;
+    std::vector<Vec> next = v;
+    for (size_t i = 0; i < n; ++i) {
+      Vec a = Vec::Zero(), gb = Vec::Zero();
+      for (size_t j = 0; j < n; ++j) {
+        Vec d = vec(s.x[i]) - vec(s.x[j]);
+        if (d.norm() < h) a += s.m[j] * (kappa[i] / ref.rho[i] + kappa[j] / ref.rho[j]) * grad_w(d, h);
+      }
+      for (size_t k = 0; k < s.xb.size(); ++k) {
+        Vec d = vec(s.x[i]) - vec(s.xb[k]);
+        if (d.norm() < h) gb += ref.psi[k] * grad_w(d, h);
+      }
+      a += kappa[i] / ref.rho[i] * gb;
+      next[i] = v[i] - dt * a;
+      scale = std::max(scale, (dt * a).norm());
+      K[i] += kappa[i];
     }
-    double e = mode ? std::max(ref.rho[i] + dt * rate - 1000.0, 0.0) : (neighbours >= 20 ? std::max(rate, 0.0) * dt : 0);
-    kappa[i] = e * ref.alpha[i] / (dt * dt);
+    v = next;
   }
   std::vector<Point> got = f.velocities();
-  double worst = 0, scale = 0;
-  for (size_t i = 0; i < n; ++i) {
-    Vec a = Vec::Zero(), gb = Vec::Zero();
-    for (size_t j = 0; j < n; ++j) {
-      Vec d = vec(s.x[i]) - vec(s.x[j]);
-      if (d.norm() < h) a += s.m[j] * (kappa[i] / ref.rho[i] + kappa[j] / ref.rho[j]) * grad_w(d, h);
-    }
-    for (size_t k = 0; k < s.xb.size(); ++k) {
-      Vec d = vec(s.x[i]) - vec(s.xb[k]);
-      if (d.norm() < h) gb += ref.psi[k] * grad_w(d, h);
-    }
-    a += kappa[i] / ref.rho[i] * gb;
-    Vec want = vec(s.v[i]) - dt * a;
-    worst = std::max(worst, (vec(got[i]) - want).norm());
-    scale = std::max(scale, (dt * a).norm());
+  double worst = 0;
+  for (size_t i = 0; i < n; ++i) worst = std::max(worst, (vec(got[i]) - v[i]).norm());
+  if (omega > 0) {
+    std::printf("projected (%.2f): the second iteration lowered %zu of %zu pressures\n", double(omega), lowered, n);
+    EXPECT_GT(lowered, 0u) << "the projection was not exercised";
   }
   ASSERT_GT(scale, 0.01) << "the iteration changed nothing: not a test";
   EXPECT_LT(worst, 1e-3 * scale) << "mode " << mode;  // float32 over ~40-term sums of large kappas
@@ -194,6 +221,11 @@ void check_one_iteration(Context& ctx, uint32_t mode, bool cache_gradients = tru
 }  // namespace
 
 TEST_F(DfsphTest, OneDensityIterationMatchesDoubleReference) { check_one_iteration(ctx(), 1); }
+// two iterations of the projected solve (fluid.solver.projected_jacobi), cached and not
+TEST_F(DfsphTest, ProjectedDensityIterationsMatchDoubleReference) {
+  check_one_iteration(ctx(), 1, true, 0.5f);
+  check_one_iteration(ctx(), 1, false, 0.5f);
+}
 
 TEST_F(DfsphTest, XsphAndGravityMatchDoubleReference) {
   // v_i' = v_i + c sum_j (m_j / rho_j) W_ij (v_j - v_i) + dt g (XSPH over the
@@ -676,3 +708,105 @@ TEST_F(DfsphTest, TinyFixedStepsStayQuiet) {
 }
 
 
+
+namespace {
+
+// A tank settled for 1 s through the pipeline, as `soak run` fills it (the
+// first layer 2.2r from the wall samples), at dt = 1 ms with CFL 0.4 and
+// XSPH 0.1; over its last 0.2 s (every step): the largest speed, the 99th
+// percentile of the speeds, and the part of the motion above ~30 Hz (minus
+// each particle's 33-step moving average) as a share of its kinetic power.
+struct Settled {
+  double max, p99, hf_share, density_iterations;
+};
+Settled settle(Context& ctx, float r, float side, float fill, float height, float omega, float warm) {
+  SceneSpec s;
+  s.has_fluid = true;
+  s.dt = 1e-3f, s.cfl = 0.4f;
+  s.fluid.radius = r;
+  s.fluid.xsph = 0.1f;
+  s.fluid.projected_jacobi = omega, s.fluid.warm_start_scale = warm;
+  BoundarySpec box;
+  box.container = true;
+  box.min = {0, 0, 0}, box.max = {side, side, height};
+  box.label = "boundaries[0]";
+  s.boundaries.push_back(box);
+  BlockSpec b;
+  b.min = {0, 0, 0}, b.max = {side, side, fill}, b.label = "fluid.blocks[0]";
+  s.blocks.push_back(b);
+  Pipeline p(ctx, s);
+  const int steps = 1000, from = 800, window = 33;
+  std::vector<std::vector<Vec>> v;  // the last 0.2 s, by id
+  double iterations = 0;
+  for (int k = 1; k <= steps; ++k) {
+    const StepReport rep = p.step();
+    iterations += rep.fluid.density_iterations;
+    if (k <= from) continue;
+    std::vector<Vec> row;
+    for (const Point& q : p.fluid()->velocities()) row.push_back(vec(q));
+    v.push_back(row);
+  }
+  const double sq = std::sqrt(9.81 * fill);
+  Settled out{0, 0, 0, iterations / steps};
+  std::vector<double> speeds;
+  double hf = 0, all = 0;
+  const size_t T = v.size(), N = v.front().size();
+  for (size_t t = 0; t < T; ++t)
+    for (size_t i = 0; i < N; ++i) {
+      speeds.push_back(v[t][i].norm());
+      out.max = std::max(out.max, v[t][i].norm() / sq);
+      if (t < size_t(window / 2) || t + window / 2 >= T) continue;
+      Vec mean = Vec::Zero();
+      for (size_t u = t - window / 2; u <= t + window / 2; ++u) mean += v[u][i];
+      mean /= window;
+      hf += (v[t][i] - mean).squaredNorm(), all += v[t][i].squaredNorm();
+    }
+  std::sort(speeds.begin(), speeds.end());
+  out.p99 = speeds[size_t(0.99 * double(speeds.size()))] / sq;
+  out.hf_share = hf / all;
+  return out;
+}
+
+}  // namespace
+
+// The hydrostatic claim (docs/architecture.md "DFSPH"), on the shipped
+// hydrostatic_tank.json (its numbers read from the file) and at two other
+// sizes: with the projected solve the shipped tank uses (relaxation 0.5,
+// warm start 0.8) the lowest rows no longer buzz against the walls (above
+// ~30 Hz 9 / 11 / 5 % of the kinetic power, against 84 / 48 / 84 % with
+// DFSPH's solve, which this test also runs on the shipped tank); the largest
+// speed of the last 0.2 s is 2.2 / 2.6 / 4.0 % of sqrt(gH) (6.0 / 5.9 / 5.7 %
+// before; SPlisHSPlasH on the shipped tank's particles: 1.5 %), the 99th
+// percentile 1.0 / 1.2 / 1.1 % (2.1 / 1.6 / 1.7 %).
+TEST_F(DfsphTest, SettledTanksDoNotBuzzAgainstTheirWallsWithTheProjectedSolve) {
+  std::ifstream in(SOAK_SCENES "/hydrostatic_tank.json");
+  ASSERT_TRUE(in) << SOAK_SCENES "/hydrostatic_tank.json";
+  const nlohmann::json j = nlohmann::json::parse(in);
+  const auto& f = j.at("fluid");
+  const float r = f.at("particle_radius"), omega = f.at("solver").at("projected_jacobi"),
+              warm = f.at("solver").at("warm_start_scale");
+  const float side = j.at("boundaries")[0].at("max")[0], height = j.at("boundaries")[0].at("max")[2],
+              fill = f.at("blocks")[0].at("max")[2];
+  ASSERT_EQ(float(j.at("time").at("dt")), 1e-3f);
+  ASSERT_EQ(float(f.at("viscosity").at("xsph")), 0.1f);
+  struct Tank {
+    const char* name;
+    float r, side, fill, height;
+    double hf_share;  // measured on pocl here (AVX-512): the bound is 3x
+  };
+  for (const Tank& t : {Tank{"shipped", r, side, fill, height, 0.09}, Tank{"5 mm", 0.005f, 0.12f, 0.15f, 0.2f, 0.11},
+                        Tank{"3 mm", 0.003f, 0.06f, 0.12f, 0.16f, 0.05}}) {
+    const Settled s = settle(ctx(), t.r, t.side, t.fill, t.height, omega, warm);
+    std::printf("%s tank (r %.0f mm, %.2f m, fill %.2f m): max %.2f %%, p99 %.2f %% of sqrt(gH), above 30 Hz %.1f %% "
+                "of the power, %.1f density iterations\n",
+                t.name, 1e3 * t.r, t.side, t.fill, 100 * s.max, 100 * s.p99, 100 * s.hf_share, s.density_iterations);
+    EXPECT_LT(s.hf_share, 3 * t.hf_share) << t.name;
+    EXPECT_LT(s.p99, 0.02) << t.name;  // DFSPH's solve: 1.6-2.1 %
+    EXPECT_LT(s.max, 0.06) << t.name;
+  }
+  const Settled before = settle(ctx(), r, side, fill, height, 0.0f, 0.5f);
+  std::printf("shipped tank with DFSPH's solve: max %.2f %%, p99 %.2f %%, above 30 Hz %.1f %% of the power, %.1f "
+              "density iterations\n",
+              100 * before.max, 100 * before.p99, 100 * before.hf_share, before.density_iterations);
+  EXPECT_GT(before.hf_share, 0.5) << "the buzz this test is about";
+}

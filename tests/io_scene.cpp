@@ -382,6 +382,8 @@ TEST_F(SceneFileTest, EveryKeyReachesTheSceneSpec) {
   EXPECT_FLOAT_EQ(f.density_tolerance, 2e-4f);
   EXPECT_FLOAT_EQ(f.divergence_tolerance, 2e-3f);
   EXPECT_FLOAT_EQ(f.divergence_rate, 0.5f);
+  EXPECT_FLOAT_EQ(f.projected_jacobi, 0.5f);
+  EXPECT_FLOAT_EQ(f.warm_start_scale, 0.7f);
   EXPECT_EQ(f.min_iterations, 3u);
   EXPECT_EQ(f.max_iterations, 50u);
   EXPECT_FALSE(f.divergence_solve);

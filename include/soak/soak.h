@@ -317,6 +317,13 @@ typedef struct soak_fluid_desc {
   float divergence_rate;       /* > 0: the divergence solve stops at an average Drho/Dt / rho0 of this, 1/s (its
                                   tolerance per step this x dt), instead of divergence_tolerance per step, so
                                   results converge as dt -> 0; 0: off (_init()) */
+  float projected_jacobi;      /* (0, 1]: the density solve as a projected Jacobi iteration relaxed by this
+                                  (SPlisHSPlasH's TimeStepDFSPH: 0.5): a particle's pressure may also fall, to 0,
+                                  so one pushed too hard by the warm start is taken back (a settled tank no longer
+                                  buzzes against its walls; docs/architecture.md "DFSPH"); 0: DFSPH's, where each
+                                  iteration only adds pressure (_init()) */
+  float warm_start_scale;      /* [0, 1]: the density solve starts from this x last step's pressure, where
+                                  compressed; _init(): 0.5 (SPlisHSPlasH's) */
 } soak_fluid_desc;
 
 static inline void soak_fluid_desc_init(soak_fluid_desc* d) {
@@ -330,6 +337,7 @@ static inline void soak_fluid_desc_init(soak_fluid_desc* d) {
   d->max_iterations = 100;
   d->xsph = 0.1f;
   d->max_unconverged_steps = 10;
+  d->warm_start_scale = 0.5f;
 }
 
 /* A box of fluid, sampled on a lattice of spacing 2r (mass rho0 (2r)^3 each);

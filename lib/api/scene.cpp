@@ -105,6 +105,9 @@ soak_status soak_scene_set_fluid(soak_scene* scene, const soak_fluid_desc* desc)
     if (d.xsph > 1.0f) bad(w, "xsph must be at most 1 (it blends a particle's velocity with its neighbours')");
     need_nonnegative(w, "viscosity", d.viscosity);
     need_nonnegative(w, "divergence_rate", d.divergence_rate);
+    if (!(d.projected_jacobi >= 0.0f && d.projected_jacobi <= 1.0f))
+      bad(w, "projected_jacobi must be in [0, 1] (0: off; SPlisHSPlasH's relaxation is 0.5)");
+    if (!(d.warm_start_scale >= 0.0f && d.warm_start_scale <= 1.0f)) bad(w, "warm_start_scale must be in [0, 1]");
     need_nonnegative(w, "surface_tension", d.surface_tension);
     need_nonnegative(w, "adhesion", d.adhesion);
     need_nonnegative(w, "boundary_viscosity", d.boundary_viscosity);
@@ -121,6 +124,8 @@ soak_status soak_scene_set_fluid(soak_scene* scene, const soak_fluid_desc* desc)
     f.density_tolerance = d.density_tolerance;
     f.divergence_tolerance = d.divergence_tolerance;
     f.divergence_rate = d.divergence_rate;
+    f.projected_jacobi = d.projected_jacobi;
+    f.warm_start_scale = d.warm_start_scale;
     f.min_iterations = d.min_iterations;
     f.max_iterations = d.max_iterations;
     f.xsph = d.xsph;

@@ -434,7 +434,10 @@ void Parser::parse_fluid(const json& f, double end_time) {
   get_count(f, P, "capacity", d.capacity);
   get(f, P, "solver", [&](const json& s, const std::string& sp) {
     object(s, sp, {"density_tolerance", "divergence_tolerance", "divergence_rate", "min_iterations",
-                   "max_iterations", "divergence_solve", "warm_start", "max_unconverged_steps", "max_speed"});
+                   "max_iterations", "divergence_solve", "warm_start", "warm_start_scale", "projected_jacobi",
+                   "max_unconverged_steps", "max_speed"});
+    get_real(s, sp, "warm_start_scale", d.warm_start_scale);
+    get_real(s, sp, "projected_jacobi", d.projected_jacobi);
     get_real(s, sp, "density_tolerance", d.density_tolerance);
     get_real(s, sp, "divergence_tolerance", d.divergence_tolerance);
     get_real(s, sp, "divergence_rate", d.divergence_rate);
@@ -939,6 +942,8 @@ LoadedScene Parser::build(const json& root, const std::string& path) {
            {"density_tolerance", "fluid.solver.density_tolerance"},
            {"divergence_tolerance", "fluid.solver.divergence_tolerance"},
            {"divergence_rate", "fluid.solver.divergence_rate"},
+           {"projected_jacobi", "fluid.solver.projected_jacobi"},
+           {"warm_start_scale", "fluid.solver.warm_start_scale"},
            {"max_speed", "fluid.solver.max_speed"},
            {"max_unconverged_steps", "fluid.solver.max_unconverged_steps"},
            {"xsph", "fluid.viscosity.xsph"},

@@ -50,6 +50,8 @@ uint64_t fingerprint(const SceneSpec& s) {
     f.pod(v);
   for (uint32_t v : {x.min_iterations, x.max_iterations, x.capacity, x.max_unconverged_steps}) f.pod(v);
   if (x.divergence_rate != 0) f.pod(x.divergence_rate);  // only when set: older checkpoints keep their fingerprint
+  if (x.projected_jacobi != 0) f.pod(x.projected_jacobi);
+  if (x.warm_start_scale != 0.5f) f.pod(x.warm_start_scale);
   for (const BlockSpec& b : s.blocks) f.pod(b.min), f.pod(b.max), f.pod(b.velocity);
   for (const BoundarySpec& b : s.boundaries) {
     f.pod(b.shape), f.pod(b.container), f.pod(b.min), f.pod(b.max), f.pod(b.center), f.pod(b.radius);

@@ -23,6 +23,8 @@ struct FluidSpec {
   float max_speed = 0;
   uint32_t max_unconverged_steps = 10;
   float divergence_rate = 0;  // 1/s; 0: divergence_tolerance per step (DfsphParams)
+  float projected_jacobi = 0;    // the density solve's relaxation (DfsphParams); 0: DFSPH's
+  float warm_start_scale = 0.5f;
 };
 
 struct BlockSpec {

@@ -38,6 +38,8 @@ DfsphParams dfsph_params(const SceneSpec& scene, const BoundarySpec* container, 
   p.density_tolerance = fs.density_tolerance;
   p.divergence_tolerance = fs.divergence_tolerance;
   p.divergence_rate = fs.divergence_rate;
+  p.projected_jacobi = fs.projected_jacobi;
+  p.warm_start_scale = fs.warm_start_scale;
   p.min_iterations = fs.min_iterations;
   p.max_iterations = fs.max_iterations;
   p.divergence_solve = fs.divergence_solve;

@@ -43,6 +43,10 @@ Dfsph::Dfsph(Context& ctx, NeighborSearch& ns, const Boundary* boundary, const D
   if (!(p_.cfl >= 0.0f) || !std::isfinite(p_.cfl)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: cfl must be >= 0");
   if (!(p_.max_speed >= 0.0f)) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: max_speed must be >= 0");
   if (p_.max_unconverged_steps < 1) fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: max_unconverged_steps must be >= 1");
+  if (!(p_.projected_jacobi >= 0.0f && p_.projected_jacobi <= 1.0f))
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: projected_jacobi must be in [0, 1]");
+  if (!(p_.warm_start_scale >= 0.0f && p_.warm_start_scale <= 1.0f))
+    fail(SOAK_ERROR_INVALID_ARGUMENT, "fluid: warm_start_scale must be in [0, 1]");
   if (p_.has_container)
     for (int a = 0; a < 3; ++a)
       if (!(p_.container_min[a] < p_.container_max[a]))
@@ -256,27 +260,30 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
   // error / dt (cl/dfsph.cl, dfsph_residual)
   const float tau = p_.density_relaxation_time;
   const float beta = mode == 1 && tau > 0.0f && dt < tau ? dt / tau : 1.0f;
+  float omega = 0.0f;  // the projection's relaxation, per residual call below (the warm start's is plain)
   auto residual = [&] {
     if (p_.cache_gradients)
       residual_
           .args(v_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, pair_grad_, gb_, gbv_, *nb.fb_off,
-                *nb.fp_off, dt, p_.rest_density, beta, mode, min_neighbours, kappa_, err_)
+                *nb.fp_off, dt, p_.rest_density, beta, mode, min_neighbours, omega, ksum, kappa_, err_)
           .run(n_);
     else
       residual_
           .args(x_, v_, m_, rho_, alpha_, cl_uint(n_), nb.ff->offsets, nb.ff->indices, gb_, gbv_, *nb.fb_off,
-                *nb.fp_off, h, dt, p_.rest_density, beta, mode, min_neighbours, kappa_, err_)
+                *nb.fp_off, h, dt, p_.rest_density, beta, mode, min_neighbours, omega, ksum, kappa_, err_)
           .run(n_);
   };
   if (p_.warm_start) {
+    omega = 0.0f;
     residual();
-    warm_.args(ksum, err_, cl_uint(n_), p_.warm_start_scale, kappa_).run(n_);
+    warm_.args(ksum, err_, cl_uint(n_), mode == 1 ? p_.warm_start_scale : 0.5f, kappa_).run(n_);
     correct(nb, ksum);
     if (hook_) hook_(mode);
   } else {
     ksum.fill(0.0f, n_);
   }
   for (uint32_t it = 0;; ++it) {
+    omega = mode == 1 ? p_.projected_jacobi : 0.0f;
     residual();
     // the one readback of an iteration: the average error
     error = n_ ? scan_.sum(err_, n_) / double(n_) / p_.rest_density : 0.0;

@@ -51,6 +51,15 @@ struct DfsphParams {
   // whose scale is 0.5).
   bool warm_start = true;
   float warm_start_scale = 0.5f;
+  // The density solve: 0, DFSPH's Jacobi iteration, where each iteration only
+  // adds pressure (kappa increments >= 0, Bender & Koschier 2017); (0, 1], a
+  // projected Jacobi iteration on the step's kappa sum relaxed by this,
+  // kappa_sum <- max(kappa_sum + omega e alpha / dt^2, 0) with the signed error
+  // e, as SPlisHSPlasH's TimeStepDFSPH (omega 0.5): a particle's pressure may
+  // fall too, so one the warm start pushed too hard is taken back.  With
+  // positive increments only, a settled tank's lowest rows buzz against its
+  // walls at ~75 Hz (97 % of the kinetic power above 30 Hz; docs/architecture.md).
+  float projected_jacobi = 0.0f;
   // The divergence solve leaves alone particles with fewer neighbours
   // (fluid and boundary, i excluded): free-surface particles.
   uint32_t divergence_min_neighbours = 20;
