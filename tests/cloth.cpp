@@ -7,6 +7,7 @@
 #include "core/error.hpp"
 #include "fixture.hpp"
 #include "spring_reference.hpp"
+#include "wet_pull.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -947,14 +948,11 @@ TEST_F(ClothTest, AWetSheetClingsToAMeshCeilingWhenAdhesionBeatsItsWeight) {
 
 namespace {
 
-// Two wet 11 x 11 sheets (0.2 m, 2 cm spacing, 0.2 kg/m^2 + 0.3 kg/m^2 of
-// water at s = 1), one mesh: the upper pinned, the lower 3d below it (so no
-// node pair counts as fabric neighbours), self-collision at d = 1.5 cm.
-// No gravity: a force on the lower sheet's nodes first presses it against the
-// upper one (0.2 s), then pulls it away with its wet weight (0.3 s).  Returns
-// how far the lower sheet's centre moved away after the press.
+// soak_test::press_and_pull (wet_pull.hpp) on two layers of one mesh: the
+// upper pinned, the lower 3d below it (so no node pair counts as fabric
+// neighbours), self-collision at d = 1.5 cm.
 double pull_apart(soak::Context& ctx, float adhesion, float saturation, bool lift = false) {
-  const float d = 0.015f, a = 0.02f;
+  const float d = soak_test::kWetPullDistance, a = 0.02f;
   const float u[3] = {0.2f, 0, 0}, v[3] = {0, 0.2f, 0};
   const float top[3] = {-0.1f, -0.1f, 0.5f}, low[3] = {-0.1f, -0.1f, 0.5f - 3 * d};
   ClothMesh up = make_grid_mesh(top, u, v, 11, 11), down = make_grid_mesh(low, u, v, 11, 11);
@@ -963,19 +961,8 @@ double pull_apart(soak::Context& ctx, float adhesion, float saturation, bool lif
   mesh.vertices.insert(mesh.vertices.end(), down.vertices.begin(), down.vertices.end());
   for (auto t : down.triangles) mesh.triangles.push_back({t[0] + n0, t[1] + n0, t[2] + n0});
   mesh.nu = mesh.nv = 0;
-  ClothParams p;
-  p.integrator = ClothIntegrator::Xpbd;
-  p.k_stretch = 500, p.k_shear = 50, p.k_bend = 1;
-  p.substeps = 10;
-  p.thickness = 0.005f;
-  p.gravity[2] = lift ? -9.81f : 0.0f;
+  ClothParams p = soak_test::wet_pull_params(adhesion, lift, true);
   p.self_distance = d;
-  p.adhesion = adhesion;
-  if (lift) {  // after the press the upper sheet rises 1.5 cm at 5 cm/s
-    ClothParams::PinWindow w;
-    w.start = 0.2, w.end = 0.5, w.v[2] = 0.05f;
-    p.pin_motion.push_back(w);
-  }
   std::vector<uint32_t> pins(n0);
   for (uint32_t k = 0; k < n0; ++k) pins[k] = k;
   Cloth c(ctx, mesh, p, pins);
@@ -992,19 +979,15 @@ double pull_apart(soak::Context& ctx, float adhesion, float saturation, bool lif
     for (size_t k = n0; k < f.size(); ++k) f[k].s[2] = sign * (0.2f + 0.3f * saturation) * area[k] * 9.81f;
     c.external_force().write(f);
   };
-  const uint32_t centre = n0 + 60;
-  push(lift ? 2.0f : 1.0f);  // with gravity: its weight up, net
   double t = 0;
   auto run = [&](int steps) {
     for (int s = 0; s < steps; ++s, t += 1e-3) c.set_time(t), c.step(1e-3f);
   };
-  run(200);
-  const double pressed = c.positions()[centre][2];
-  EXPECT_NEAR(0.5 - pressed, d, 0.2 * d) << "the press did not bring the sheets together";
-  push(lift ? 0.0f : -1.0f);  // lifted: only its weight pulls it off
-  run(300);
-  if (lift) return c.positions()[60][2] - c.positions()[centre][2];  // the gap between the centres
-  return pressed - c.positions()[centre][2];
+  auto centres = [&] {
+    const std::vector<Point> x = c.positions();
+    return std::pair<double, double>(x[60][2], x[n0 + 60][2]);
+  };
+  return soak_test::press_and_pull(push, run, centres, lift);
 }
 
 }  // namespace
@@ -1013,14 +996,7 @@ double pull_apart(soak::Context& ctx, float adhesion, float saturation, bool lif
 // sheet pressed under another stays with 6 Pa of adhesion, comes off with
 // 4 Pa or none; dry, it comes off even with 6 Pa (docs/porous.md "Wet contact").
 TEST_F(ClothTest, TwoWetSheetsStayTogetherWhereAdhesionBeatsTheirPull) {
-  const double holds = pull_apart(ctx(), 6.0f, 1.0f), weak = pull_apart(ctx(), 4.0f, 1.0f);
-  const double off = pull_apart(ctx(), 0.0f, 1.0f), dry = pull_apart(ctx(), 6.0f, 0.0f);
-  std::printf("pulled for 0.3 s after the press: 6 Pa wet %.5f m, 4 Pa wet %.4f m, no adhesion %.4f m, 6 Pa dry %.4f m "
-              "(free 0.441)\n", holds, weak, off, dry);
-  EXPECT_LT(holds, 1e-3);
-  EXPECT_GT(weak, 0.05);
-  EXPECT_GT(off, 0.3);
-  EXPECT_GT(dry, 0.3);
+  soak_test::expect_pulled([&](float adhesion, float s, bool lift) { return pull_apart(ctx(), adhesion, s, lift); });
 }
 
 // The form of it: the upper sheet's pins lift it slowly (1.5 cm at
@@ -1028,12 +1004,5 @@ TEST_F(ClothTest, TwoWetSheetsStayTogetherWhereAdhesionBeatsTheirPull) {
 // pressed under it rises with it at 6 Pa of adhesion and is left behind
 // without; dry, it is left behind at 6 Pa too.
 TEST_F(ClothTest, AWetSheetLiftedSlowlyCarriesTheOneStuckUnderIt) {
-  const double d = 0.015;
-  const double holds = pull_apart(ctx(), 6.0f, 1.0f, true), off = pull_apart(ctx(), 0.0f, 1.0f, true);
-  const double dry = pull_apart(ctx(), 6.0f, 0.0f, true);
-  std::printf("gap between the centres after the lift: 6 Pa wet %.4f m, no adhesion %.4f m, 6 Pa dry %.4f m "
-              "(d = %.3f)\n", holds, off, dry, d);
-  EXPECT_NEAR(holds, d, 0.2 * d);
-  EXPECT_GT(off, 10 * d);
-  EXPECT_GT(dry, 10 * d);
+  soak_test::expect_lifted([&](float adhesion, float s, bool lift) { return pull_apart(ctx(), adhesion, s, lift); });
 }

@@ -9,6 +9,7 @@
 
 #include "core/error.hpp"
 #include "fixture.hpp"
+#include "wet_pull.hpp"
 
 #include <Eigen/Dense>
 
@@ -289,30 +290,17 @@ TEST_F(ClothContactTest, ASheetDroppedOnAnotherRestsOnIt) {
 
 namespace {
 
-// ClothTest's pull_apart with two cloths: two wet 11 x 11 sheets (0.2 m, 2 cm
-// spacing, 0.2 kg/m^2 + 0.3 kg/m^2 of water at s = 1), the upper pinned, the
-// lower 3d below it, contact at d = 1.5 cm.  No gravity: a force on the lower
-// sheet first presses it against the upper one (0.2 s), then pulls it away
-// with its wet weight (4.9 Pa, 0.3 s); returns how far its centre moved away
-// after the press.  lift: gravity, and after the press the upper sheet's pins
-// rise 1.5 cm at 5 cm/s; returns the gap between the centres.
+// soak_test::press_and_pull (wet_pull.hpp) with two cloths, in contact at
+// d = 1.5 cm.
 double pull_apart(Context& ctx, float adhesion, float saturation, bool lift = false) {
-  const float d = 0.015f;
+  const float d = soak_test::kWetPullDistance;
   const float u[3] = {0.2f, 0, 0}, v[3] = {0, 0.2f, 0};
   const float top[3] = {-0.1f, -0.1f, 0.5f}, low[3] = {-0.1f, -0.1f, 0.5f - 3 * d};
   ClothMesh up = make_grid_mesh(top, u, v, 11, 11), down = make_grid_mesh(low, u, v, 11, 11);
-  ClothParams p = sheet_params(adhesion);
-  p.substeps = 10;
-  p.gravity[2] = lift ? -9.81f : 0.0f;
-  ClothParams pu = p;
-  if (lift) {
-    ClothParams::PinWindow w;
-    w.start = 0.2, w.end = 0.5, w.v[2] = 0.05f;
-    pu.pin_motion.push_back(w);
-  }
   std::vector<uint32_t> pins(up.vertices.size());
   for (uint32_t k = 0; k < pins.size(); ++k) pins[k] = k;
-  Cloth a(ctx, up, pu, pins), b(ctx, down, p, {});
+  Cloth a(ctx, up, soak_test::wet_pull_params(adhesion, lift, true), pins);
+  Cloth b(ctx, down, soak_test::wet_pull_params(adhesion, lift, false), {});
   wet(a, up, saturation);
   wet(b, down, saturation);
   const std::vector<float> area = node_areas(down);
@@ -323,15 +311,9 @@ double pull_apart(Context& ctx, float adhesion, float saturation, bool lift = fa
   };
   ClothContact contact(ctx, {&a, &b}, {&up, &down}, ClothContactParams{d});
   Pair pr{a, b, &contact};
-  const uint32_t centre = 60;
-  push(lift ? 2.0f : 1.0f);  // with gravity: its weight up, net
-  pr.run(200, 1e-3f);
-  const double pressed = b.positions()[centre][2];
-  EXPECT_NEAR(0.5 - pressed, d, 0.2 * d) << "the press did not bring the sheets together";
-  push(lift ? 0.0f : -1.0f);  // lifted: only its weight pulls it off
-  pr.run(300, 1e-3f);
-  if (lift) return a.positions()[centre][2] - b.positions()[centre][2];
-  return pressed - b.positions()[centre][2];
+  auto run = [&](int steps) { pr.run(steps, 1e-3f); };
+  auto centres = [&] { return std::pair<double, double>(a.positions()[60][2], b.positions()[60][2]); };
+  return soak_test::press_and_pull(push, run, centres, lift);
 }
 
 }  // namespace
@@ -340,27 +322,13 @@ double pull_apart(Context& ctx, float adhesion, float saturation, bool lift = fa
 // wet weight (4.9 Pa), the lower sheet stays at 6 Pa of adhesion, comes off
 // at 4 Pa or none, and dry at 6 Pa.
 TEST_F(ClothContactTest, TwoSeparateWetSheetsStayTogetherWhereAdhesionBeatsTheirPull) {
-  const double holds = pull_apart(ctx(), 6.0f, 1.0f), weak = pull_apart(ctx(), 4.0f, 1.0f);
-  const double off = pull_apart(ctx(), 0.0f, 1.0f), dry = pull_apart(ctx(), 6.0f, 0.0f);
-  std::printf("pulled for 0.3 s after the press: 6 Pa wet %.5f m, 4 Pa wet %.4f m, no adhesion %.4f m, 6 Pa dry %.4f m "
-              "(free 0.441)\n", holds, weak, off, dry);
-  EXPECT_LT(holds, 1e-3);
-  EXPECT_GT(weak, 0.05);
-  EXPECT_GT(off, 0.3);
-  EXPECT_GT(dry, 0.3);
+  soak_test::expect_pulled([&](float adhesion, float s, bool lift) { return pull_apart(ctx(), adhesion, s, lift); });
 }
 
 // Lifted slowly by the upper sheet's pins, the wet lower one rises with it at
 // 6 Pa and is left behind without adhesion or dry.
 TEST_F(ClothContactTest, AWetSheetLiftedSlowlyCarriesASeparateOneStuckUnderIt) {
-  const double d = 0.015;
-  const double holds = pull_apart(ctx(), 6.0f, 1.0f, true), off = pull_apart(ctx(), 0.0f, 1.0f, true);
-  const double dry = pull_apart(ctx(), 6.0f, 0.0f, true);
-  std::printf("gap between the centres after the lift: 6 Pa wet %.4f m, no adhesion %.4f m, 6 Pa dry %.4f m "
-              "(d = %.3f)\n", holds, off, dry, d);
-  EXPECT_NEAR(holds, d, 0.2 * d);
-  EXPECT_GT(off, 10 * d);
-  EXPECT_GT(dry, 10 * d);
+  soak_test::expect_lifted([&](float adhesion, float s, bool lift) { return pull_apart(ctx(), adhesion, s, lift); });
 }
 
 // A distance that is not > 0, one a node of the other cloth would slip

@@ -275,18 +275,7 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
     if (p_.self_skin == 0.0f) p_.self_skin = 0.5f * p.self_distance;
     // cloth-cloth adhesion reaches its partners through the step's pairs
     if (p_.adhesion > 0.0f) p_.self_skin = std::max(p_.self_skin, adhesion_reach());
-    // a grid around the rest shape, grown generously; nodes that leave it
-    // are clamped into its border cells, which stays exact
-    float lo[3], hi[3];
-    for (int a = 0; a < 3; ++a) lo[a] = INFINITY, hi[a] = -INFINITY;
-    for (const Point& q : mesh.vertices)
-      for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], q[a]), hi[a] = std::max(hi[a], q[a]);
-    const float h = p_.self_distance + p_.self_skin;
-    for (int a = 0; a < 3; ++a) {
-      const float grow = std::max(4 * h, 0.5f * (hi[a] - lo[a]));
-      lo[a] -= grow, hi[a] += grow;
-    }
-    self_ns_ = std::make_unique<NeighborSearch>(ctx, make_grid(lo, hi, h));
+    self_ns_ = std::make_unique<NeighborSearch>(ctx, grid_around(mesh.vertices, p_.self_distance + p_.self_skin));
     self_set_ = self_ns_->add_set("cloth_nodes");
     self_ns_->link(self_set_, self_set_);
     self_ = Kernel(ctx, "cloth", "cloth_self_repel");
@@ -668,6 +657,18 @@ std::vector<Point> Cloth::external_forces() const {
   std::vector<Point> out;
   for (const cl_float4& p : f_ext_.to_vector(n_)) out.push_back({p.s[0], p.s[1], p.s[2]});
   return out;
+}
+
+Grid grid_around(const std::vector<Point>& points, float h) {
+  float lo[3], hi[3];
+  for (int a = 0; a < 3; ++a) lo[a] = INFINITY, hi[a] = -INFINITY;
+  for (const Point& q : points)
+    for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], q[a]), hi[a] = std::max(hi[a], q[a]);
+  for (int a = 0; a < 3; ++a) {
+    const float grow = std::max(4 * h, 0.5f * (hi[a] - lo[a]));
+    lo[a] -= grow, hi[a] += grow;
+  }
+  return make_grid(lo, hi, h);
 }
 
 std::array<double, 3> Cloth::pin_force() const {

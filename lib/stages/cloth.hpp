@@ -282,6 +282,11 @@ class Cloth : public Stage {
   Buffer<cl_float4> start_x_, start_v_;
 };
 
+// A neighbour grid of cell h around points (a cloth's rest shape), grown by
+// max(4h, half its extent) each way: nodes that leave it are clamped into its
+// border cells, which stays exact (self-collision, contact between cloths).
+Grid grid_around(const std::vector<Point>& points, float h);
+
 // Pin presets of a grid: "corners" (4), "top_corners" (the 2 of the last
 // row), "top_edge" (the last row), "all_edges"; any mesh: nodes inside a box.
 std::vector<uint32_t> pin_preset(const ClothMesh& mesh, const std::string& name);

@@ -35,7 +35,7 @@ ClothContact::ClothContact(Context& ctx, std::vector<Cloth*> cloths, const std::
     fail(SOAK_ERROR_INTERNAL, "cloth_contact: two cloths or more, one mesh each");
   if (!(p.distance > 0.0f) || !std::isfinite(p.distance))
     fail(SOAK_ERROR_INVALID_ARGUMENT, "cloth_contact: distance must be finite and > 0 m");
-  float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+  std::vector<Point> rest;  // every cloth's rest shape
   for (size_t c = 0; c < cloths_.size(); ++c) {
     const float R = max_circumradius(*meshes[c]);
     if (p.distance < R) {
@@ -51,17 +51,9 @@ ClothContact::ClothContact(Context& ctx, std::vector<Cloth*> cloths, const std::
     n_ += cloths_[c]->nodes();
     const ClothParams& q = cloths_[c]->params();
     if (cloths_[c]->wet() && q.adhesion > 0.0f) reach_ = std::max(reach_, cloths_[c]->adhesion_reach());
-    for (const Point& v : meshes[c]->vertices)
-      for (int a = 0; a < 3; ++a) lo[a] = std::min(lo[a], v[a]), hi[a] = std::max(hi[a], v[a]);
+    rest.insert(rest.end(), meshes[c]->vertices.begin(), meshes[c]->vertices.end());
   }
-  // a grid around the rest shapes, grown generously; nodes that leave it are
-  // clamped into its border cells, which stays exact (as self-collision's)
-  const float h = p.distance + reach_;
-  for (int a = 0; a < 3; ++a) {
-    const float grow = std::max(4 * h, 0.5f * (hi[a] - lo[a]));
-    lo[a] -= grow, hi[a] += grow;
-  }
-  ns_ = std::make_unique<NeighborSearch>(ctx, make_grid(lo, hi, h));
+  ns_ = std::make_unique<NeighborSearch>(ctx, grid_around(rest, p.distance + reach_));
   set_ = ns_->add_set("cloth_contact_nodes");
   ns_->link(set_, set_);
   X_ = Buffer<cl_float4>(ctx, n_, "cloth_contact.x");
