@@ -45,7 +45,8 @@ __kernel void cloth_contact_count(__global const float4* X, __global const float
     float4 pj = P[j];
     float len = length(xi.xyz - X[j].xyz);
     if (len < d && pi.x + pj.x > 0.0f) ++contacts;
-    if (len < d + fmin(pi.w, pj.w) && fmin(si, V[j].w) > 0.0f && fmin(pi.z, pj.z) > 0.0f) ++films;
+    if (len < d + fmin(pi.w, pj.w) && pi.x + pj.x > 0.0f && fmin(si, V[j].w) > 0.0f && fmin(pi.z, pj.z) > 0.0f)
+      ++films;
   }
   count[i] = (uint2)(contacts, films);
 }
@@ -58,7 +59,8 @@ __kernel void cloth_contact_count(__global const float4* X, __global const float
  * other, v_i -= w_i J n: what stops their separation and closes the gap beyond d within the
  * step, over (w_i + w_j) max(f_i, f_j), at most h p min(s_i, s_j) (A_i / f_i + A_j / f_j) / 2
  * (the capillary force over the step), p the smaller of the two cloths' adhesion pressures, f
- * the films counts, and the tangential relative velocity in the films' shares up to mu J. */
+ * the films counts, and (apart, not touching: the contact's friction acts there) the tangential
+ * relative velocity in the films' shares up to mu J. */
 __kernel void cloth_contact_resolve(__global const float4* X, __global const float4* V, __global const float4* P,
                                     __global const uint* owner, __global const uint2* count,
                                     __global const uint* perm, __global const uint* off, __global const uint* idx,
@@ -94,7 +96,7 @@ __kernel void cloth_contact_resolve(__global const float4* X, __global const flo
           dv -= fmin(share * t, sqrt(xi.w * X[j].w) * normal) * (vt / t);
         }
       }
-      if (len < d + fmin(pi.w, pj.w) && fmin(vi.w, vj.w) > 0.0f && fmin(pi.z, pj.z) > 0.0f) {
+      if (len < d + fmin(pi.w, pj.w) && fmin(vi.w, vj.w) > 0.0f && fmin(pi.z, pj.z) > 0.0f) {  /* pi.x > 0 here */
         /* a film holds the pair at d: the impulse that stops their separation and closes the gap
          * beyond d within the step, shared by the films of both ends, at most the capillary
          * force x h */
@@ -105,10 +107,11 @@ __kernel void cloth_contact_resolve(__global const float4* X, __global const flo
         float need = (fmax(sep, 0.0f) + fmax(len - d, 0.0f) / h) / ((pi.x + pj.x) * c);
         float J = fmin(need, cap);
         dv -= (pi.x * J) * nrm;
-        /* the film's pull presses the pair together: Coulomb friction against it */
+        /* the film's pull presses the pair together: Coulomb friction against it, where the
+         * contact's own (above) does not already act on the same slip */
         float3 vt = vi.xyz - vj.xyz - sep * nrm;
         float t = length(vt);
-        if (t > 0.0f) dv -= fmin(pi.x / (pi.x + pj.x) / c * t, sqrt(xi.w * X[j].w) * pi.x * J) * (vt / t);
+        if (len >= d && t > 0.0f) dv -= fmin(pi.x / (pi.x + pj.x) / c * t, sqrt(xi.w * X[j].w) * pi.x * J) * (vt / t);
       }
     }
   }

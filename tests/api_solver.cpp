@@ -1153,6 +1153,8 @@ TEST_F(SolverTest, SeparateClothsCollideWithClothContact) {
   soak_solver* none = nullptr;
   EXPECT_EQ(soak_solver_create(ctx_, two(true, 0.015f), &none), SOAK_ERROR_INVALID_ARGUMENT);
   EXPECT_TRUE(contains(err(), "cloth_contact: distance 0.015 m is below the 0.0221 m circumradius of cloths[0]")) << err();
+  EXPECT_EQ(soak_solver_create(ctx_, two(true, 1.0f), &none), SOAK_ERROR_SCENE);  // a distance of 33 spacings
+  EXPECT_TRUE(contains(err(), "cloth_contact: distance 1 m") && contains(err(), "each node would test about")) << err();
   soak_scene* one = scene(1e-3f, 0.4f);
   soak_cloth_desc c = sheet_11x11(up, u, v);
   ASSERT_EQ(soak_scene_add_cloth(one, &c), SOAK_OK) << err();

@@ -57,7 +57,7 @@ void reference(std::vector<Node>& n, double d, double h) {
   const size_t N = n.size();
   std::vector<uint32_t> contacts(N, 0), films(N, 0);
   auto film = [&](size_t i, size_t j, double len) {
-    return len < d + std::min(n[i].reach, n[j].reach) && std::min(n[i].s, n[j].s) > 0 &&
+    return len < d + std::min(n[i].reach, n[j].reach) && n[i].w + n[j].w > 0 && std::min(n[i].s, n[j].s) > 0 &&
            std::min(n[i].p, n[j].p) > 0;
   };
   for (size_t i = 0; i < N; ++i)
@@ -95,7 +95,7 @@ void reference(std::vector<Node>& n, double d, double h) {
         out[i].v -= n[i].w * J * nrm;
         const Vec vt = n[i].v - n[j].v - sep * nrm;
         const double t = vt.norm();
-        if (t > 0)
+        if (len >= d && t > 0)
           out[i].v -= std::min(n[i].w / (n[i].w + n[j].w) / c * t, std::sqrt(n[i].mu * n[j].mu) * n[i].w * J) * vt / t;
       }
     }
@@ -168,8 +168,8 @@ TEST_F(ClothContactTest, OnePassMatchesTheDoubleReference) {
               ev / dv_max);
   EXPECT_GT(st.contacts, 20u);
   EXPECT_GT(st.films, 20u);
-  EXPECT_LT(ex, 1e-4 * dx_max);
-  EXPECT_LT(ev, 1e-4 * dv_max);
+  EXPECT_LT(ex, 1e-5 * dx_max);  // measured 1.5e-6 (float positions)
+  EXPECT_LT(ev, 1e-6 * dv_max);  // measured 2.4e-7
 }
 
 // No pins: the pass changes neither the momentum nor the mass-weighted centre
@@ -218,7 +218,7 @@ TEST_F(ClothContactTest, MomentumAndTheCentreOfMassAreKept) {
               dmx.norm() / moved_x, moved_x);
   EXPECT_GT(st.contacts, 20u);
   EXPECT_GT(st.films, 20u);
-  EXPECT_LT(dp.norm(), 1e-7 * moved_v);  // measured 1.9e-8
+  EXPECT_LT(dp.norm(), 3e-8 * moved_v);  // measured 6.3e-9
   EXPECT_LT(dmx.norm(), 1e-6 * moved_x);  // measured 2.8e-7
 }
 
@@ -353,14 +353,21 @@ TEST_F(ClothContactTest, BadDistancesAndTooFastStepsAreRefused) {
   refused({&c0, &c1}, {&m0, &m1}, NAN, "distance must be finite and > 0");
   refused({&c0, &c1}, {&m0, &m1}, 0.012f, "circumradius of cloths[1]'s largest triangle");  // 2 cm grid: 1.41 cm
   refused({&c0}, {&m0}, 0.02f, "two cloths or more");
-  ClothContact ok(ctx(), {&c0, &c1}, {&m0, &m1}, ClothContactParams{0.015f});
+  ClothContact ok(ctx(), {&c0, &c1}, {&m0, &m1}, ClothContactParams{0.015f}, {"lower", "upper"});
   ok.step(1e-3f, {5.0, 9.0});  // 1.4 cm in the step: within 1.5 cm
   try {
     ok.step(1e-3f, {6.0, 9.5});  // 1.55 cm
     ADD_FAILURE() << "a step beyond the distance was accepted";
   } catch (const StepTooLarge& e) {
     EXPECT_EQ(e.check(), "cloth_contact");
+    EXPECT_NE(std::string(e.what()).find("lower and upper may have moved up to 0.0155 m past each other"),
+              std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("beyond the 0.015 m contact distance"), std::string::npos) << e.what();
   }
+  // the same speeds with the cloths 1 m apart: nothing to pass
+  std::vector<Point> far = m1.vertices;
+  for (Point& q : far) q[2] += 1.0f;
+  c1.set_state(far, std::vector<Point>(far.size(), Point{0, 0, 0}));
+  EXPECT_NO_THROW(ok.step(1e-3f, {6.0, 9.5}));
 }
 

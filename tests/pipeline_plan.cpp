@@ -4,6 +4,7 @@
 
 #include "core/error.hpp"
 #include "fixture.hpp"
+#include "pipeline/checkpoint.hpp"
 #include "pipeline/pipeline.hpp"
 
 #include <gtest/gtest.h>
@@ -302,3 +303,21 @@ TEST(PlanTest, AReservoirComesLastAndNeedsAPorousCloth) {
 }
 
 }  // namespace
+
+// The checkpoint fingerprint (pipeline/checkpoint.hpp) tells apart scenes that
+// differ only in which later option holds a value (each is tagged), and
+// leaves a scene that sets none of them as it was.
+TEST(PlanTest, LaterOptionsChangeTheFingerprintEachByItsOwnTag) {
+  const SceneSpec base = tank();
+  SceneSpec x = base, y = base, defaults = base;
+  x.fluid.divergence_rate = 0.5f, x.fluid.projected_jacobi = 0.7f;  // untagged, the same two floats as y's
+  y.fluid.divergence_rate = 0.5f, y.fluid.warm_start_scale = 0.7f;
+  EXPECT_NE(fingerprint(x), fingerprint(y));
+  EXPECT_NE(fingerprint(base), fingerprint(x));
+  defaults.fluid.projected_jacobi = 0.0f, defaults.fluid.warm_start_scale = 0.5f, defaults.cloth_contact = 0.0f;
+  EXPECT_EQ(fingerprint(base), fingerprint(defaults));
+  SceneSpec two = dry_cloth(), touching = dry_cloth();
+  two.cloths.push_back(sheet(0.3f)), touching.cloths.push_back(sheet(0.3f));
+  touching.cloth_contact = 0.012f;
+  EXPECT_NE(fingerprint(two), fingerprint(touching));
+}

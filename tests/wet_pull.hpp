@@ -63,7 +63,7 @@ void expect_pulled(Pull pull) {
   const double off = pull(0.0f, 1.0f, false), dry = pull(6.0f, 0.0f, false);
   std::printf("pulled for 0.3 s after the press: 6 Pa wet %.5f m, 4 Pa wet %.4f m, no adhesion %.4f m, 6 Pa dry %.4f m "
               "(free 0.441)\n", holds, weak, off, dry);
-  EXPECT_LT(holds, 1e-3);
+  EXPECT_LT(holds, 5e-5);  // measured 1e-5 (two cloths) and 0 (one cloth's layers)
   EXPECT_GT(weak, 0.05);
   EXPECT_GT(off, 0.3);
   EXPECT_GT(dry, 0.3);
@@ -74,7 +74,7 @@ void expect_lifted(Pull pull) {
   const double holds = pull(6.0f, 1.0f, true), off = pull(0.0f, 1.0f, true), dry = pull(6.0f, 0.0f, true);
   std::printf("gap between the centres after the lift: 6 Pa wet %.4f m, no adhesion %.4f m, 6 Pa dry %.4f m "
               "(d = %.3f)\n", holds, off, dry, d);
-  EXPECT_NEAR(holds, d, 0.2 * d);
+  EXPECT_NEAR(holds, d, 0.05 * d);  // measured d to 0.1 mm
   EXPECT_GT(off, 10 * d);
   EXPECT_GT(dry, 10 * d);
 }

@@ -868,9 +868,10 @@ SOAK_API soak_status soak_scene_set_cloth_wet_contact(soak_scene* scene, uint32_
  * The distance must cover each cloth's largest triangle's circumradius
  * (0.71 of a grid's spacing; a node would slip between the nodes of the
  * other cloth), else SOAK_ERROR_INVALID_ARGUMENT at soak_solver_create
- * naming cloth_contact.  A step whose two fastest cloths' speeds x dt
- * exceed the distance is redone with a smaller dt (time.cfl > 0), or fails
- * saying which dt would have held. */
+ * naming cloth_contact; one of more than ~18 node spacings is
+ * SOAK_ERROR_SCENE there.  A step whose two fastest cloths' speeds x dt
+ * exceed the distance, with the two near each other, is redone with a
+ * smaller dt (time.cfl > 0), or fails saying which dt would have held. */
 typedef struct soak_cloth_contact_desc {
   uint32_t struct_size;
   float distance; /* m, > 0 and finite (the init's 0 is refused: choose one) */

@@ -27,8 +27,8 @@ namespace {
 // each, 2 GB of lists), so more than kMaxSelfPairs each is refused.
 constexpr double kMaxSelfPairs = 1000;
 
-void check_self_pairs(const ClothSpec& c, double nodes) {
-  if (!(c.self_distance > 0)) return;
+// The mean node spacing of a cloth, sqrt(area per node); 0 for a degenerate mesh (build_cloth names the triangle).
+double node_spacing(const ClothSpec& c, double nodes) {
   auto tri_area = [](const Vec3f& p, const Vec3f& q, const Vec3f& r) {
     const double e1[3] = {double(q[0]) - p[0], double(q[1]) - p[1], double(q[2]) - p[2]};
     const double e2[3] = {double(r[0]) - p[0], double(r[1]) - p[1], double(r[2]) - p[2]};
@@ -43,8 +43,13 @@ void check_self_pairs(const ClothSpec& c, double nodes) {
       if (t[0] < c.vertices.size() && t[1] < c.vertices.size() && t[2] < c.vertices.size())
         area += tri_area(c.vertices[t[0]], c.vertices[t[1]], c.vertices[t[2]]);
   }
-  if (!(area > 0)) return;  // a degenerate mesh: build_cloth names the triangle
-  const double spacing = std::sqrt(area / nodes), reach = 1.5 * double(c.self_distance);
+  return area > 0 && nodes > 0 ? std::sqrt(area / nodes) : 0.0;
+}
+
+void check_self_pairs(const ClothSpec& c, double nodes) {
+  if (!(c.self_distance > 0)) return;
+  const double spacing = node_spacing(c, nodes), reach = 1.5 * double(c.self_distance);
+  if (!(spacing > 0)) return;
   const double pairs = 3.14159265358979 * reach * reach / (spacing * spacing);
   if (pairs > kMaxSelfPairs) {
     char msg[400];
@@ -53,6 +58,32 @@ void check_self_pairs(const ClothSpec& c, double nodes) {
                   "(at most %.0f); keep self_collision near the node spacing",
                   double(c.self_distance), double(c.self_distance) / spacing, spacing, pairs, kMaxSelfPairs);
     fail(SOAK_ERROR_SCENE, c.label + msg);
+  }
+}
+
+// Contact between cloths lists every node's neighbours within the distance +
+// the largest adhesion reach, of its own cloth too: the same bound per node.
+void check_contact_pairs(const SceneSpec& s) {
+  if (!(s.cloth_contact > 0)) return;
+  double reach = 0;
+  for (const ClothSpec& c : s.cloths)
+    if (c.porous.on && c.porous.wet_contact && c.porous.adhesion > 0)
+      reach = std::max(reach, double(c.porous.adhesion_reach > 0 ? c.porous.adhesion_reach : c.thickness));
+  const double h = double(s.cloth_contact) + reach;
+  for (const ClothSpec& c : s.cloths) {
+    const double nodes = c.grid ? double(c.nu) * c.nv : double(c.vertices.size());
+    const double spacing = node_spacing(c, nodes);
+    if (!(spacing > 0)) continue;
+    const double pairs = 3.14159265358979 * h * h / (spacing * spacing);
+    if (pairs > kMaxSelfPairs) {
+      char msg[400];
+      std::snprintf(msg, sizeof msg,
+                    "cloth_contact: distance %.3g m (+ %.3g m of adhesion reach) is %.0f node spacings of %s "
+                    "(%.3g m): each node would test about %.0f others (at most %.0f); keep the distance near the "
+                    "node spacing",
+                    double(s.cloth_contact), reach, h / spacing, c.label.c_str(), spacing, pairs, kMaxSelfPairs);
+      fail(SOAK_ERROR_SCENE, msg);
+    }
   }
 }
 
@@ -113,6 +144,7 @@ void check_budget(const SceneSpec& s, uint64_t device_bytes) {
       samples += n;
     }
   }
+  check_contact_pairs(s);
   for (const ClothSpec& c : s.cloths) {
     const double cn = c.grid ? double(c.nu) * c.nv : double(c.vertices.size());
     add(cn, c.label, "nodes", "give the cloth fewer nodes (grid.nodes or a coarser mesh)");

@@ -50,8 +50,10 @@ uint64_t fingerprint(const SceneSpec& s) {
     f.pod(v);
   for (uint32_t v : {x.min_iterations, x.max_iterations, x.capacity, x.max_unconverged_steps}) f.pod(v);
   if (x.divergence_rate != 0) f.pod(x.divergence_rate);  // only when set: older checkpoints keep their fingerprint
-  if (x.projected_jacobi != 0) f.pod(x.projected_jacobi);
-  if (x.warm_start_scale != 0.5f) f.pod(x.warm_start_scale);
+  // later options only when set, each after a tag of its own (untagged floats back to back would
+  // hash two scenes that differ in which option holds a value alike)
+  if (x.projected_jacobi != 0) f.pod(bytes::tag("PJAC")), f.pod(x.projected_jacobi);
+  if (x.warm_start_scale != 0.5f) f.pod(bytes::tag("WSTS")), f.pod(x.warm_start_scale);
   for (const BlockSpec& b : s.blocks) f.pod(b.min), f.pod(b.max), f.pod(b.velocity);
   for (const BoundarySpec& b : s.boundaries) {
     f.pod(b.shape), f.pod(b.container), f.pod(b.min), f.pod(b.max), f.pod(b.center), f.pod(b.radius);
@@ -85,7 +87,7 @@ uint64_t fingerprint(const SceneSpec& s) {
     if (q.wet_contact)
       f.pod(q.wet_contact), f.pod(q.friction_wet), f.pod(q.wet_half), f.pod(q.adhesion), f.pod(q.adhesion_reach);
   }
-  if (s.cloth_contact > 0) f.pod(s.cloth_contact);  // only when on: older checkpoints keep their fingerprint
+  if (s.cloth_contact > 0) f.pod(bytes::tag("CCON")), f.pod(s.cloth_contact);  // only when on, tagged
   return f.h;
 }
 

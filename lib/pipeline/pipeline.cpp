@@ -37,8 +37,10 @@ Pipeline::Pipeline(Context& ctx, const SceneSpec& scene)
     for (const ClothSpec& c : scene.cloths) meshes.push_back(cloth_mesh(c));
     std::vector<Cloth*> cs;
     std::vector<const ClothMesh*> ms;
-    for (size_t i = 0; i < cloths_.size(); ++i) cs.push_back(cloths_[i].get()), ms.push_back(&meshes[i]);
-    contact_ = std::make_unique<ClothContact>(ctx_, cs, ms, ClothContactParams{scene.cloth_contact});
+    std::vector<std::string> labels;
+    for (size_t i = 0; i < cloths_.size(); ++i)
+      cs.push_back(cloths_[i].get()), ms.push_back(&meshes[i]), labels.push_back(scene.cloths[i].label);
+    contact_ = std::make_unique<ClothContact>(ctx_, cs, ms, ClothContactParams{scene.cloth_contact}, labels);
   }
   // the books open with what the solver holds (docs/porous.md)
   ledger_.open(fluid_ ? fluid_->quantum() : cloth_quantum_, fluid_ ? fluid_->total_quanta() : 0,

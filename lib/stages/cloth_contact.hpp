@@ -27,6 +27,7 @@
 #include "stages/neighbor_search.hpp"
 
 #include <memory>
+#include <string>
 #include <vector>
 
 namespace soak {
@@ -44,15 +45,19 @@ class ClothContact : public Stage {
  public:
   const char* name() const override { return "cloth_contact"; }
   // cloths: at least two, alive as long as this stage; meshes: theirs (the
-  // distance must cover each one's max_circumradius).
+  // distance must cover each one's max_circumradius); labels: their names in
+  // messages (none: cloths[i]).
   ClothContact(Context& ctx, std::vector<Cloth*> cloths, const std::vector<const ClothMesh*>& meshes,
-               const ClothContactParams& p);
+               const ClothContactParams& p, const std::vector<std::string>& labels = {});
 
-  // After every cloth's step of dt: finds the pairs at the step's end,
-  // resolves them (four kernels, no readback).  A step that moved two
-  // nodes of different cloths past each other is beyond what it sees:
-  // with the cloths' largest speeds (ClothStepStats::max_speed) the
-  // relative motion (v_a + v_b) dt above the distance is StepTooLarge.
+  // After every cloth's step of dt (and its checks and shape collisions: a
+  // push here is seen by the shapes at the next step): finds the pairs at
+  // the step's end and resolves them (four kernels, no readback).  A step
+  // that moved two nodes of different cloths past each other is beyond what
+  // it sees: where the cloths' largest speeds (ClothStepStats::max_speed)
+  // give a relative motion (v_a + v_b) dt above the distance, their bounding
+  // boxes grown by it are read back, and if they meet the step is
+  // StepTooLarge (cloths far apart move as fast as they like).
   void step(float dt, const std::vector<double>& max_speeds);
   // The last step's pair counts (a readback; tests and diagnostics).
   ClothContactStats stats() const;
@@ -60,6 +65,7 @@ class ClothContact : public Stage {
 
  private:
   std::vector<Cloth*> cloths_;
+  std::vector<std::string> labels_;
   ClothContactParams p_;
   size_t n_ = 0;
   std::vector<uint32_t> offset_;

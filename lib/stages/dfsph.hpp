@@ -46,9 +46,10 @@ struct DfsphParams {
   // Kinematic viscosity nu, m^2/s (Morris et al. 1997 Laplacian, explicit:
   // dt <= 0.125 h^2 / nu, which the step size keeps); 0: off.
   float viscosity = 0.0f;
-  // Warm start: each solve begins with last step's kappa sum times the scale,
+  // Warm start: each solve begins with last step's kappa sum times a scale,
   // for particles compressed at the start of the solve only (as SPlisHSPlasH,
-  // whose scale is 0.5).
+  // whose scale is 0.5): the density solve's warm_start_scale, the divergence
+  // solve's 0.5 (its warm start makes no difference to a settled tank).
   bool warm_start = true;
   float warm_start_scale = 0.5f;
   // The density solve: 0, DFSPH's Jacobi iteration, where each iteration only
@@ -58,7 +59,8 @@ struct DfsphParams {
   // e, as SPlisHSPlasH's TimeStepDFSPH (omega 0.5): a particle's pressure may
   // fall too, so one the warm start pushed too hard is taken back.  With
   // positive increments only, a settled tank's lowest rows buzz against its
-  // walls at ~75 Hz (97 % of the kinetic power above 30 Hz; docs/architecture.md).
+  // walls at ~75 Hz (84 % of the shipped tank's kinetic power above 30 Hz, 9 %
+  // with 0.5 and a warm start of 0.8; docs/architecture.md).
   float projected_jacobi = 0.0f;
   // The divergence solve leaves alone particles with fewer neighbours
   // (fluid and boundary, i excluded): free-surface particles.
