@@ -1006,3 +1006,25 @@ TEST_F(ClothTest, TwoWetSheetsStayTogetherWhereAdhesionBeatsTheirPull) {
 TEST_F(ClothTest, AWetSheetLiftedSlowlyCarriesTheOneStuckUnderIt) {
   soak_test::expect_lifted([&](float adhesion, float s, bool lift) { return pull_apart(ctx(), adhesion, s, lift); });
 }
+
+// XPBD reads its velocities back from float positions: where a substep's fall
+// under gravity is a few float32 steps of the coordinates the sheet's sag and
+// pin force are rounding (a 17 x 17, 0.2 kg/m^2 sheet of k = 20000 N/m pinned
+// on its edges at z = 0.5 m, 10 substeps of 1 ms: pins at 6.2x its weight, 40
+// substeps 0.12x; at z = 0 -19 %; implicit +0.4 %), which the pipeline warns
+// about (xpbd_precision_warning); not for coarser substeps, another
+// integrator, or a cloth near the origin.
+TEST_F(ClothTest, XpbdSubstepsTooFineForTheFloatCoordinatesAreWarnedAbout) {
+  const float o[3] = {-0.1f, -0.1f, 0.5f}, u[3] = {0.2f, 0, 0}, v[3] = {0, 0.2f, 0}, o0[3] = {-0.1f, -0.1f, 0};
+  const ClothMesh high = make_grid_mesh(o, u, v, 17, 17), low = make_grid_mesh(o0, u, v, 17, 17);
+  ClothParams p;
+  p.integrator = ClothIntegrator::Xpbd;
+  p.substeps = 10;
+  const std::string w = xpbd_precision_warning("cloths[0]", high, p, 1e-3f);
+  EXPECT_NE(w.find("cloths[0]: an XPBD substep of 0.0001 s moves a node 9.81e-08 m under gravity, 1.6 float32 steps"),
+            std::string::npos) << w;
+  EXPECT_EQ(xpbd_precision_warning("cloths[0]", high, p, 4e-3f), "");  // 25 steps
+  EXPECT_EQ(xpbd_precision_warning("cloths[0]", low, p, 1e-3f), "");   // |x| <= 0.1 m: 8 steps
+  p.integrator = ClothIntegrator::Implicit;
+  EXPECT_EQ(xpbd_precision_warning("cloths[0]", high, p, 1e-3f), "");
+}

@@ -659,6 +659,24 @@ std::vector<Point> Cloth::external_forces() const {
   return out;
 }
 
+std::string xpbd_precision_warning(const std::string& label, const ClothMesh& mesh, const ClothParams& p, float dt) {
+  if (p.integrator != ClothIntegrator::Xpbd || p.substeps == 0) return "";
+  double big = 0, g = 0;
+  for (const Point& q : mesh.vertices)
+    for (int a = 0; a < 3; ++a) big = std::max(big, double(std::fabs(q[a])));
+  for (int a = 0; a < 3; ++a) g += double(p.gravity[a]) * p.gravity[a];
+  const double h = double(dt) / p.substeps, fall = h * h * std::sqrt(g), step = big * std::ldexp(1.0, -23);
+  if (!(g > 0) || !(step > 0) || fall >= 4 * step) return "";
+  char msg[480];
+  std::snprintf(msg, sizeof msg,
+                "%s: an XPBD substep of %.3g s moves a node %.3g m under gravity, %.1f float32 steps of its "
+                "coordinates (|x| up to %.3g m): the cloth's sag and its pins' force are then rounding as much as "
+                "physics (a stiff light sheet read 6x its weight); take fewer substeps, the implicit integrator, or "
+                "place the cloth nearer the origin",
+                label.c_str(), h, fall, fall / step, big);
+  return msg;
+}
+
 Grid grid_around(const std::vector<Point>& points, float h) {
   float lo[3], hi[3];
   for (int a = 0; a < 3; ++a) lo[a] = INFINITY, hi[a] = -INFINITY;

@@ -282,6 +282,15 @@ class Cloth : public Stage {
   Buffer<cl_float4> start_x_, start_v_;
 };
 
+// XPBD moves positions and reads velocities back from them, so a substep's
+// fall under gravity, h^2 |g|, must be many float32 steps of the coordinates
+// (2^-23 |x|): at |x| = 0.5 m and h = 0.1 ms it is 1.6 of them, and a stiff
+// light sheet's pins then read 6x its weight (its sag is rounding too).  A
+// warning naming the cloth where h^2 |g| < 4 steps at the mesh's largest
+// coordinate; "" otherwise (and for the other integrators, whose velocities
+// are their own).
+std::string xpbd_precision_warning(const std::string& label, const ClothMesh& mesh, const ClothParams& p, float dt);
+
 // A neighbour grid of cell h around points (a cloth's rest shape), grown by
 // max(4h, half its extent) each way: nodes that leave it are clamped into its
 // border cells, which stays exact (self-collision, contact between cloths).
