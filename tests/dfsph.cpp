@@ -773,11 +773,10 @@ Settled settle(Context& ctx, float r, float side, float fill, float height, floa
 // hydrostatic_tank.json (its numbers read from the file) and at two other
 // sizes: with the projected solve the shipped tank uses (relaxation 0.5,
 // warm start 0.8) the lowest rows no longer buzz against the walls (above
-// ~30 Hz 9 / 11 / 5 % of the kinetic power, against 84 / 48 / 84 % with
-// DFSPH's solve, which this test also runs on the shipped tank); the largest
-// speed of the last 0.2 s is 2.2 / 2.6 / 4.0 % of sqrt(gH) (6.0 / 5.9 / 5.7 %
-// before; SPlisHSPlasH on the shipped tank's particles: 1.5 %), the 99th
-// percentile 1.0 / 1.2 / 1.1 % (2.1 / 1.6 / 1.7 %).
+// ~30 Hz at most 13 % of the kinetic power on two CPU types, against
+// 48-84 % with DFSPH's solve, which this test also runs on the shipped
+// tank), and the 99th percentile of the speeds is at most 1.2 % of sqrt(gH)
+// (1.6-2.1 % before).
 TEST_F(DfsphTest, SettledTanksDoNotBuzzAgainstTheirWallsWithTheProjectedSolve) {
   std::ifstream in(SOAK_SCENES "/hydrostatic_tank.json");
   ASSERT_TRUE(in) << SOAK_SCENES "/hydrostatic_tank.json";
@@ -792,21 +791,24 @@ TEST_F(DfsphTest, SettledTanksDoNotBuzzAgainstTheirWallsWithTheProjectedSolve) {
   struct Tank {
     const char* name;
     float r, side, fill, height;
-    double hf_share;  // measured on pocl here (AVX-512): the bound is 3x
   };
-  for (const Tank& t : {Tank{"shipped", r, side, fill, height, 0.09}, Tank{"5 mm", 0.005f, 0.12f, 0.15f, 0.2f, 0.11},
-                        Tank{"3 mm", 0.003f, 0.06f, 0.12f, 0.16f, 0.05}}) {
+  for (const Tank& t : {Tank{"shipped", r, side, fill, height}, Tank{"5 mm", 0.005f, 0.12f, 0.15f, 0.2f},
+                        Tank{"3 mm", 0.003f, 0.06f, 0.12f, 0.16f}}) {
     const Settled s = settle(ctx(), t.r, t.side, t.fill, t.height, omega, warm);
     std::printf("%s tank (r %.0f mm, %.2f m, fill %.2f m): max %.2f %%, p99 %.2f %% of sqrt(gH), above 30 Hz %.1f %% "
                 "of the power, %.1f density iterations\n",
                 t.name, 1e3 * t.r, t.side, t.fill, 100 * s.max, 100 * s.p99, 100 * s.hf_share, s.density_iterations);
-    EXPECT_LT(s.hf_share, 3 * t.hf_share) << t.name;
-    EXPECT_LT(s.p99, 0.02) << t.name;  // DFSPH's solve: 1.6-2.1 %
-    EXPECT_LT(s.max, 0.06) << t.name;
+    // above 30 Hz: 9.4 / 10.9 / 5.0 % natively, 12.4 / 13.1 / 12.5 % with pocl's SSE2 kernels (DFSPH's:
+    // 48-84 %); the 99th percentile 1.0-1.2 % on both (DFSPH's 1.6-2.1 %); the max, a few particles of the
+    // lowest rows, moves with the rounding (2.2 / 2.6 / 4.0 % natively, 3.2 / 5.3 / 2.0 % SSE2): a bound
+    // against a blow-up only
+    EXPECT_LT(s.hf_share, 0.25) << t.name;
+    EXPECT_LT(s.p99, 0.02) << t.name;
+    EXPECT_LT(s.max, 0.1) << t.name;
   }
   const Settled before = settle(ctx(), r, side, fill, height, 0.0f, 0.5f);
   std::printf("shipped tank with DFSPH's solve: max %.2f %%, p99 %.2f %%, above 30 Hz %.1f %% of the power, %.1f "
               "density iterations\n",
               100 * before.max, 100 * before.p99, 100 * before.hf_share, before.density_iterations);
-  EXPECT_GT(before.hf_share, 0.5) << "the buzz this test is about";
+  EXPECT_GT(before.hf_share, 0.5) << "the buzz this test is about";  // 84 % natively, 80 % SSE2
 }
