@@ -3,6 +3,7 @@
 #include "core/error.hpp"
 #include "pipeline/seeding.hpp"
 #include "stages/boundary.hpp"
+#include "stages/cloth.hpp"
 #include "stages/cloth_porous.hpp"
 #include "stages/coupling.hpp"
 #include "stages/lifecycle.hpp"
@@ -68,7 +69,7 @@ void check_contact_pairs(const SceneSpec& s) {
   double reach = 0;
   for (const ClothSpec& c : s.cloths)
     if (c.porous.on && c.porous.wet_contact && c.porous.adhesion > 0)
-      reach = std::max(reach, double(c.porous.adhesion_reach > 0 ? c.porous.adhesion_reach : c.thickness));
+      reach = std::max(reach, double(adhesion_reach(c.porous.adhesion_reach, c.thickness)));
   const double h = double(s.cloth_contact) + reach;
   for (const ClothSpec& c : s.cloths) {
     const double nodes = c.grid ? double(c.nu) * c.nv : double(c.vertices.size());

@@ -54,6 +54,10 @@ struct Spring {
 // edge (the two opposite vertices), no shear.
 std::vector<Spring> build_springs(const ClothMesh& mesh);
 
+// Wet adhesion's reach beyond the thickness: the given reach, or the thickness when it is 0
+// (the cloth's stages and the budget's pair estimate alike).
+inline float adhesion_reach(float reach, float thickness) { return reach > 0.0f ? reach : thickness; }
+
 enum class ClothIntegrator : uint32_t {
   Explicit = 0,  // semi-implicit Euler substeps: stable below 2/omega_max only
   Xpbd = 1,      // XPBD with Jacobi iterations: stable at any step (softer when under-iterated)
@@ -133,7 +137,7 @@ class Cloth : public Stage {
   // sum over the windows of v x the part of [t0, t1] inside each (m), in double
   std::array<double, 3> pin_displacement(double t0, double t1) const;
   // wet adhesion's reach: adhesion_reach, or the thickness when it is 0
-  float adhesion_reach() const { return p_.adhesion_reach > 0.0f ? p_.adhesion_reach : p_.thickness; }
+  float adhesion_reach() const { return soak::adhesion_reach(p_.adhesion_reach, p_.thickness); }
   // The largest stable substep now: 2 / omega_max with the Gershgorin bound.
   double stable_substep() const;
 

@@ -260,7 +260,9 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
   // error / dt (cl/dfsph.cl, dfsph_residual)
   const float tau = p_.density_relaxation_time;
   const float beta = mode == 1 && tau > 0.0f && dt < tau ? dt / tau : 1.0f;
-  float omega = 0.0f;  // the projection's relaxation, per residual call below (the warm start's is plain)
+  // the projection's relaxation (density solve only); the warm start's residual is the plain one,
+  // whose error picks the particles it warms
+  float omega = 0.0f;
   auto residual = [&] {
     if (p_.cache_gradients)
       residual_
@@ -274,7 +276,6 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
           .run(n_);
   };
   if (p_.warm_start) {
-    omega = 0.0f;
     residual();
     warm_.args(ksum, err_, cl_uint(n_), mode == 1 ? p_.warm_start_scale : 0.5f, kappa_).run(n_);
     correct(nb, ksum);
@@ -282,8 +283,8 @@ DfsphStepStats Dfsph::solve(uint32_t mode) {
   } else {
     ksum.fill(0.0f, n_);
   }
+  if (mode == 1) omega = p_.projected_jacobi;
   for (uint32_t it = 0;; ++it) {
-    omega = mode == 1 ? p_.projected_jacobi : 0.0f;
     residual();
     // the one readback of an iteration: the average error
     error = n_ ? scan_.sum(err_, n_) / double(n_) / p_.rest_density : 0.0;
