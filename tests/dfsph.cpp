@@ -5,6 +5,7 @@
 #include "core/error.hpp"
 #include "fixture.hpp"
 #include "pipeline/pipeline.hpp"
+#include "pipeline/seeding.hpp"
 #include "sph_reference.hpp"
 
 #include <Eigen/Dense>
@@ -716,9 +717,53 @@ namespace {
 // XSPH 0.1; over its last 0.2 s (every step): the largest speed, the 99th
 // percentile of the speeds, and the part of the motion above ~30 Hz (minus
 // each particle's 33-step moving average) as a share of its kinetic power.
+// Where the fluid settled (every 10th step of that window): the free surface
+// (the top layer's mean z + r, away from the walls) below the fill, in r; the
+// bulk's number density x (2r)^3 (the fill's lattice: 1), counted with
+// smooth windows so that the layers' positions do not alias into the count;
+// and the floor's and a side wall's first layer from the wall samples, in r.
 struct Settled {
   double max, p99, hf_share, density_iterations;
+  double surface_deficit, bulk_number_density, floor_layer, side_layer;
 };
+
+// 1 on [a + T, b - T], 0 outside (a, b), cos^2 tapers of width T between:
+// a lattice of spacing below T sums to the window's integral, b - a - T.
+double smooth_window(double u, double a, double b, double T) {
+  if (u <= a || u >= b) return 0.0;
+  const double e = std::min(u - a, b - u);
+  if (e >= T) return 1.0;
+  const double c = std::sin(M_PI / 2 * e / T);
+  return c * c;
+}
+
+// The settled-position measures of one frame (see Settled), added to `out`.
+void add_settled_frame(const std::vector<Point>& x, float r, float side, float fill, Settled& out) {
+  const double wall = double(kWallOffset) * r;  // the samples sit this far outside the box
+  auto from_sides = [&](const Point& q) {
+    return std::min({double(q[0]), side - double(q[0]), double(q[1]), side - double(q[1])});
+  };
+  double top = -1;
+  for (const Point& q : x)
+    if (from_sides(q) > 3 * r) top = std::max(top, double(q[2]));
+  double zs = 0, fl = 0, sl = 0;
+  int ns = 0, nf = 0, nl = 0;
+  for (const Point& q : x) {
+    const double e = from_sides(q);
+    if (e > 3 * r && q[2] > top - r) zs += q[2], ++ns;
+    if (e > 4 * r && q[2] < 2 * r) fl += q[2], ++nf;
+    if (q[2] > 8 * r && q[2] < fill - 10 * r && e < 2 * r) sl += e, ++nl;
+  }
+  const double surface = zs / ns + r, T = 4.0 * r, lo = 4.0 * r, hi = side - 4.0 * r, zlo = 4.0 * r,
+               zhi = surface - 10.0 * r;
+  double n = 0;
+  for (const Point& q : x)
+    n += smooth_window(q[0], lo, hi, T) * smooth_window(q[1], lo, hi, T) * smooth_window(q[2], zlo, zhi, T);
+  out.surface_deficit += (fill - surface) / r;
+  out.bulk_number_density += n * std::pow(2.0 * r, 3) / ((hi - lo - T) * (hi - lo - T) * (zhi - zlo - T));
+  out.floor_layer += (fl / nf + wall) / r;
+  out.side_layer += (sl / nl + wall) / r;
+}
 Settled settle(Context& ctx, float r, float side, float fill, float height, float omega, float warm) {
   SceneSpec s;
   s.has_fluid = true;
@@ -738,16 +783,21 @@ Settled settle(Context& ctx, float r, float side, float fill, float height, floa
   const int steps = 1000, from = 800, window = 33;
   std::vector<std::vector<Vec>> v;  // the last 0.2 s, by id
   double iterations = 0;
+  Settled out{0, 0, 0, 0, 0, 0, 0, 0};
+  int frames = 0;
   for (int k = 1; k <= steps; ++k) {
     const StepReport rep = p.step();
     iterations += rep.fluid.density_iterations;
     if (k <= from) continue;
+    if (k % 10 == 0) add_settled_frame(p.fluid()->positions(), r, side, fill, out), ++frames;
     std::vector<Vec> row;
     for (const Point& q : p.fluid()->velocities()) row.push_back(vec(q));
     v.push_back(row);
   }
   const double sq = std::sqrt(9.81 * fill);
-  Settled out{0, 0, 0, iterations / steps};
+  out.density_iterations = iterations / steps;
+  out.surface_deficit /= frames, out.bulk_number_density /= frames, out.floor_layer /= frames,
+      out.side_layer /= frames;
   std::vector<double> speeds;
   double hf = 0, all = 0;
   const size_t T = v.size(), N = v.front().size();
@@ -765,6 +815,23 @@ Settled settle(Context& ctx, float r, float side, float fill, float height, floa
   out.p99 = speeds[size_t(0.99 * double(speeds.size()))] / sq;
   out.hf_share = hf / all;
   return out;
+}
+
+// Where a settled tank sits (docs/architecture.md "The settled surface"):
+// the bulk keeps the fill's lattice number density, the first layers settle
+// ~0.25 r nearer the wall samples than the quiet start's 2.2 r, and the free
+// surface ends about one radius below the fill.
+void expect_settled_where_it_was_filled(const Settled& s, const char* name) {
+  std::printf("%s: surface %.2f r below the fill, bulk number density x (2r)^3 %.4f, first layer %.3f r (floor) / "
+              "%.3f r (side) from the wall samples\n",
+              name, s.surface_deficit, s.bulk_number_density, s.floor_layer, s.side_layer);
+  EXPECT_NEAR(s.bulk_number_density, 1.0, 0.01) << name;  // measured within 0.3 %
+  EXPECT_GT(s.surface_deficit, 0.0) << name;
+  EXPECT_LT(s.surface_deficit, 1.5) << name;
+  EXPECT_GT(s.floor_layer, 1.8) << name;
+  EXPECT_LT(s.floor_layer, 2.1) << name;
+  EXPECT_GT(s.side_layer, 1.8) << name;
+  EXPECT_LT(s.side_layer, 2.1) << name;
 }
 
 }  // namespace
@@ -805,10 +872,28 @@ TEST_F(DfsphTest, SettledTanksDoNotBuzzAgainstTheirWallsWithTheProjectedSolve) {
     EXPECT_LT(s.hf_share, 0.25) << t.name;
     EXPECT_LT(s.p99, 0.02) << t.name;
     EXPECT_LT(s.max, 0.1) << t.name;
+    expect_settled_where_it_was_filled(s, t.name);
   }
   const Settled before = settle(ctx(), r, side, fill, height, 0.0f, 0.5f);
   std::printf("shipped tank with DFSPH's solve: max %.2f %%, p99 %.2f %%, above 30 Hz %.1f %% of the power, %.1f "
               "density iterations\n",
               100 * before.max, 100 * before.p99, 100 * before.hf_share, before.density_iterations);
   EXPECT_GT(before.hf_share, 0.5) << "the buzz this test is about";  // 84 % natively, 80 % SSE2
+}
+
+// The settled surface against the filled volume (docs/architecture.md "The
+// settled surface"): one tank at r = 3 mm and 1.5 mm (2,000 and 16,000
+// particles), the shipped tank's solver settings.  The surface sits about a
+// radius below the fill at both, so the relative gap shrinks as r does:
+// a discretization offset of the free surface and the walls' first layers,
+// not a fill or wall that holds the wrong volume.
+TEST_F(DfsphTest, SettledSurfaceSitsARadiusBelowTheFillAndConvergesAsTheRadiusHalves) {
+  const float side = 0.06f, fill = 0.12f, height = 0.16f;
+  const Settled coarse = settle(ctx(), 0.003f, side, fill, height, 0.5f, 0.8f);
+  expect_settled_where_it_was_filled(coarse, "r = 3 mm");
+  const Settled fine = settle(ctx(), 0.0015f, side, fill, height, 0.5f, 0.8f);
+  expect_settled_where_it_was_filled(fine, "r = 1.5 mm");
+  const double gap_coarse = coarse.surface_deficit * 0.003 / fill, gap_fine = fine.surface_deficit * 0.0015 / fill;
+  std::printf("surface below the fill: %.2f %% at 3 mm, %.2f %% at 1.5 mm\n", 100 * gap_coarse, 100 * gap_fine);
+  EXPECT_LT(gap_fine, 0.8 * gap_coarse);
 }

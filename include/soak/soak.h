@@ -368,8 +368,10 @@ enum {
 typedef uint32_t soak_boundary_flags;
 enum {
   /* Box only: the fluid lives inside (a container).  Its walls are sampled
-   * 1.2r outside [min, max], so the fluid fills exactly the box's volume, and
-   * a particle that leaves the box has tunnelled through a wall (an error). */
+   * 1.2r outside [min, max], so a block as large as the box fills exactly its
+   * volume (settled, the surface sits about r below the block's top: the
+   * first layers settle nearer the walls, the surface packs), and a particle
+   * that leaves the box has tunnelled through a wall (an error). */
   SOAK_BOUNDARY_CONTAINER = 1u << 0
 };
 
