@@ -74,51 +74,53 @@ __kernel void cloth_health(__global const float4* x, __global const float4* v, _
  * damping).  Unconditionally stable in h; too few
  * iterations make the cloth softer, never unstable. */
 
-/* x, v, pinned, f_ext, inverse mass -> x_prev = x, v += h (g + w f_ext - air v), x += h v
- * (pinned nodes: v = pin_v, x = pin_x0 + pin_d, where their inverse mass 0 keeps them). */
-__kernel void cloth_xpbd_predict(__global float4* x, __global float4* v, __global float4* x_prev,
+/* x, v, pinned, f_ext, inverse mass -> v += h (g + w f_ext - air v), the substep's displacement
+ * d = h v (pinned nodes: v = pin_v, d = pin_x0 + pin_d - x, where their inverse mass 0 keeps
+ * them).  The iterations move d, not x: a displacement keeps its float precision however far the
+ * cloth is from the origin, where x + h v would round it to the coordinates' float32 steps and
+ * v = (x - x_prev) / h divide that rounding by h (a stiff light sheet at z = 0.5 m with 0.1 ms
+ * substeps read 5.9x its weight on its pins; docs/benchmarks.md). */
+__kernel void cloth_xpbd_predict(__global const float4* x, __global float4* v, __global float4* d,
                                  __global const uint* pinned, __global const float4* f_ext,
                                  __global const float* inv_mass, uint n, float4 g,
                                  __global const float4* pin_x0, float4 pin_d, float4 pin_v, float air_damping,
                                  float h) {
   uint i = get_global_id(0);
   if (i >= n) return;
-  float4 xi = x[i];
-  x_prev[i] = xi;
   if (pinned[i]) {
     v[i] = pin_v;
-    x[i] = pin_x0[i] + pin_d;
+    d[i] = (pin_x0[i] + pin_d) - x[i];
     return;
   }
   float4 vi = v[i];
   vi += h * (g + inv_mass[i] * f_ext[i] - air_damping * vi);
   vi.w = 0.0f;
   v[i] = vi;
-  x[i] = xi + h * vi;
+  d[i] = h * vi;
 }
 
-/* Spring s's ends e, unit direction n (from b to a) and inverse-mass sum: false where it carries
- * nothing (coincident ends, both ends pinned, or k = 0: compliance inf, or 1/k over h^2 beyond a
- * float; inf * 0 would be NaN). */
-inline bool cloth_spring_geometry(__global const float4* x, __global const uint2* ends,
-                                  __global const float* inv_mass, float at, uint s, float4* n, float* len,
-                                  float* wsum) {
+/* Spring s's inverse-mass sum and, from the vector between its ends (a - b), its length and unit
+ * direction n: false where it carries nothing (coincident ends, both ends pinned, or k = 0:
+ * compliance inf, or 1/k over h^2 beyond a float; inf * 0 would be NaN). */
+inline bool cloth_spring_geometry(float4 ab, __global const uint2* ends, __global const float* inv_mass, float at,
+                                  uint s, float4* n, float* len, float* wsum) {
   uint2 e = ends[s];
-  float4 d = x[e.x] - x[e.y];
-  *len = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+  *len = sqrt(ab.x * ab.x + ab.y * ab.y + ab.z * ab.z);
   *wsum = inv_mass[e.x] + inv_mass[e.y];
   if (*len <= 0.0f || *wsum <= 0.0f || isinf(at)) return false;
-  *n = d / *len;
+  *n = ab / *len;
   return true;
 }
 
-/* x, springs (a, b, rest, compliance), inverse masses, lambda -> for spring s:
- * dl = (-C - at lambda_s) / (w_a + w_b + at) with at = compliance / h^2 (XPBD, Macklin et al.
+/* x (the substep's start), d, springs (a, b, rest, compliance), inverse masses, lambda -> for
+ * spring s, with its ends at x + d: dl = (-C - at lambda_s) / (w_a + w_b + at) with at = compliance / h^2 (XPBD, Macklin et al.
  * 2016 eq. 18), scaled by beta_s (1 / the larger spring count of its ends: under-relaxed
  * Jacobi, same fixed point); lambda_s += dl, corr_s = dl * (x_a - x_b) / |x_a - x_b|,
  * moved_s += corr_s (the substep's sum: its force on end a is moved_s / h^2, the pins'
- * measure).  The dashpots are not here (cloth_xpbd_dashpots). */
-__kernel void cloth_xpbd_springs(__global const float4* x, __global const uint2* ends, __global const float* rest,
+ * measure).  ab0: x_a - x_b, written when `first`, read after.  The dashpots are not here
+ * (cloth_xpbd_dashpots). */
+__kernel void cloth_xpbd_springs(__global const float4* x, __global const float4* d, __global float4* ab0,
+                                 uint first, __global const uint2* ends, __global const float* rest,
                                  __global const float* compliance, __global const float* beta,
                                  __global const float* inv_mass, __global float* lambda, __global float4* corr,
                                  __global float4* moved_sum, uint springs, float h, float omega,
@@ -132,7 +134,11 @@ __kernel void cloth_xpbd_springs(__global const float4* x, __global const uint2*
   float4 mk = moved_sum[s], mo = moved_km1[s];
   lambda_km1[s] = lk;
   moved_km1[s] = mk;
-  if (!cloth_spring_geometry(x, ends, inv_mass, at, s, &n, &len, &wsum)) {
+  uint2 e = ends[s];
+  /* x - x between the ends, once a substep (the first iteration; x does not move in it) */
+  float4 ab = first ? x[e.x] - x[e.y] : ab0[s];
+  if (first) ab0[s] = ab;
+  if (!cloth_spring_geometry(ab + (d[e.x] - d[e.y]), ends, inv_mass, at, s, &n, &len, &wsum)) {
     corr[s] = (float4)(0.0f);
     return;
   }
@@ -163,13 +169,13 @@ __kernel void cloth_xpbd_dashpots(__global const float4* x, __global const float
   if (s >= springs) return;
   float4 n;
   float len, wsum;
-  if (!cloth_spring_geometry(x, ends, inv_mass, compliance[s], s, &n, &len, &wsum)) {
+  uint2 e = ends[s];
+  if (!cloth_spring_geometry(x[e.x] - x[e.y], ends, inv_mass, compliance[s], s, &n, &len, &wsum)) {
     corr[s] = (float4)(0.0f); /* k = 0 springs carry no dashpot */
     jsum[s] = 0.0f;
     jsum_km1[s] = 0.0f;
     return;
   }
-  uint2 e = ends[s];
   float4 dv = v[e.x] - v[e.y];
   float r = n.x * dv.x + n.y * dv.y + n.z * dv.z;
   float hc = h * dashpot;
@@ -183,8 +189,8 @@ __kernel void cloth_xpbd_dashpots(__global const float4* x, __global const float
 }
 
 /* corr (per spring), node -> spring CSR (node_spring, with the node at end a or b) ->
- * x_i += w_i * sum of its springs' corrections (+ at end a, - at end b); with v for x, the
- * dashpots' impulses. */
+ * x_i += w_i * sum of its springs' corrections (+ at end a, - at end b); x is the springs'
+ * displacements d, or v for the dashpots' impulses. */
 __kernel void cloth_xpbd_gather(__global float4* x, __global const uint* adj_off,
                                 __global const uint* adj_spring, __global const uint2* ends,
                                 __global const float4* corr, __global const float* inv_mass, uint n,
@@ -205,11 +211,15 @@ __kernel void cloth_xpbd_gather(__global float4* x, __global const uint* adj_off
   x[i] = omega == 1.0f ? xk + w * dx : omega * (xk + w * dx - xo) + xo;
 }
 
-/* x, x_prev -> v = (x - x_prev) / h. */
-__kernel void cloth_xpbd_velocity(__global const float4* x, __global const float4* x_prev, __global float4* v,
-                                  uint n, float h) {
+/* x, d, pinned -> v = d / h, x += d (pinned nodes: x = pin_x0 + pin_d, exactly where they go). */
+__kernel void cloth_xpbd_velocity(__global float4* x, __global const float4* d, __global float4* v,
+                                  __global const uint* pinned, __global const float4* pin_x0, float4 pin_d, uint n,
+                                  float h) {
   uint i = get_global_id(0);
-  if (i < n) v[i] = (x[i] - x_prev[i]) / h;
+  if (i >= n) return;
+  float4 di = d[i];
+  v[i] = di / h;
+  x[i] = pinned[i] ? pin_x0[i] + pin_d : x[i] + di;
 }
 
 /* Velocity filter of a contact with outward normal nrm (Bridson et al. 2002, 7.2): an

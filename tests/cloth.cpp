@@ -454,18 +454,13 @@ TEST_F(ClothTest, PinsCarryTheWeightHoweverFewTheXpbdIterations) {
                 k.iterations, f[2], weight,
                 f[2] / weight - 1, f[0] / weight, f[1] / weight, 100 * (ks / weight - 1));
     // On pocl, natively and with pocl's SSE2 kernels (POCL_LLVM_CPU_NAME=x86-64, a second CPU's
-    // rounding): explicit and implicit within 8.3e-7 of the weight (z) and 9e-7 (x, y); XPBD within
-    // 1.8e-4 at 2 and 5 iterations but +5.0e-4 / +5.4e-4 at 40 (x, y up to 2.5e-3: the edges'
-    // tensions, several times the weight, cancel).  The XPBD bias grows with the iterations and is
-    // steady (the mean over the last second is the last step's), so it is not the sheet's motion;
-    // nor the float coordinates alone (the sheet centred on the origin: +6.3e-4; 4 m away: +1.8e-4).
-    // Most of it comes with the Chebyshev extrapolation (plain Jacobi at 40: +1.9e-4), whose float
-    // positions and extrapolated sums part by their rounding (docs/architecture.md).  Held at about
-    // 3x what is measured.
-    const bool xpbd = k.integ == ClothIntegrator::Xpbd;
-    EXPECT_NEAR(f[2] / weight, 1.0, xpbd ? 1.5e-3 : 3e-6);
-    EXPECT_NEAR(f[0], 0.0, (xpbd ? 7.5e-3 : 3e-6) * weight);
-    EXPECT_NEAR(f[1], 0.0, (xpbd ? 7.5e-3 : 3e-6) * weight);
+    // rounding): every integrator within 9.3e-7 of the weight (z) and 9e-7 (x, y).  XPBD's were
+    // +5.0e-4 at 40 iterations (x, y up to 2.5e-3) while it iterated on the float positions; on the
+    // substep's displacements (cloth_xpbd_predict) the rounding no longer builds up.  Held at
+    // about 3x what is measured.
+    EXPECT_NEAR(f[2] / weight, 1.0, 3e-6);
+    EXPECT_NEAR(f[0], 0.0, 3e-6 * weight);
+    EXPECT_NEAR(f[1], 0.0, 3e-6 * weight);
   }
 }
 
@@ -1007,24 +1002,46 @@ TEST_F(ClothTest, AWetSheetLiftedSlowlyCarriesTheOneStuckUnderIt) {
   soak_test::expect_lifted([&](float adhesion, float s, bool lift) { return pull_apart(ctx(), adhesion, s, lift); });
 }
 
-// XPBD reads its velocities back from float positions: where a substep's fall
-// under gravity is a few float32 steps of the coordinates the sheet's sag and
-// pin force are rounding (a 17 x 17, 0.2 kg/m^2 sheet of k = 20000 N/m pinned
-// on its edges at z = 0.5 m, 10 substeps of 1 ms: pins at 6.2x its weight, 40
-// substeps 0.12x; at z = 0 -19 %; implicit +0.4 %), which the pipeline warns
-// about (xpbd_precision_warning); not for coarser substeps, another
-// integrator, or a cloth near the origin.
-TEST_F(ClothTest, XpbdSubstepsTooFineForTheFloatCoordinatesAreWarnedAbout) {
-  const float o[3] = {-0.1f, -0.1f, 0.5f}, u[3] = {0.2f, 0, 0}, v[3] = {0, 0.2f, 0}, o0[3] = {-0.1f, -0.1f, 0};
-  const ClothMesh high = make_grid_mesh(o, u, v, 17, 17), low = make_grid_mesh(o0, u, v, 17, 17);
-  ClothParams p;
-  p.integrator = ClothIntegrator::Xpbd;
-  p.substeps = 10;
-  const std::string w = xpbd_precision_warning("cloths[0]", high, p, 1e-3f);
-  EXPECT_NE(w.find("cloths[0]: an XPBD substep of 0.0001 s moves a node 9.81e-08 m under gravity, 1.6 float32 steps"),
-            std::string::npos) << w;
-  EXPECT_EQ(xpbd_precision_warning("cloths[0]", high, p, 4e-3f), "");  // 25 steps
-  EXPECT_EQ(xpbd_precision_warning("cloths[0]", low, p, 1e-3f), "");   // |x| <= 0.1 m: 8 steps
-  p.integrator = ClothIntegrator::Implicit;
-  EXPECT_EQ(xpbd_precision_warning("cloths[0]", high, p, 1e-3f), "");
+// XPBD iterates on each substep's displacement (cloth_xpbd_predict), so its
+// velocities keep their precision far from the origin.  A 17 x 17, 0.2 kg/m^2
+// sheet of k = 20000 N/m pinned on its edges, 10 substeps of 0.1 ms, 40
+// iterations, settled for 0.6 s: while it iterated on the float positions
+// (v = (x - x_prev) / h) its pins read 5.9x its weight at z = 0.5 m, where a
+// substep's fall under gravity is 1.6 float32 steps of the coordinates, and its
+// centre sagged 3.66 mm against 1.93 mm at z = 0.
+TEST_F(ClothTest, XpbdKeepsItsPrecisionFarFromTheOrigin) {
+  struct Out {
+    double pins, sag;
+  };
+  auto settle = [&](float z) {
+    const float o[3] = {-0.1f, -0.1f, z}, u[3] = {0.2f, 0, 0}, v[3] = {0, 0.2f, 0};
+    const ClothMesh mesh = make_grid_mesh(o, u, v, 17, 17);
+    ClothParams p;
+    p.areal_density = 0.2f;
+    p.k_stretch = 20000, p.k_shear = 2000, p.k_bend = 200;
+    p.air_damping = 8.0f;
+    p.substeps = 10, p.xpbd_iterations = 40;
+    p.integrator = ClothIntegrator::Xpbd;
+    Cloth c(ctx(), mesh, p, pin_preset(mesh, "all_edges"));
+    double weight = 0;
+    for (float q : c.masses()) weight += 9.81 * q;
+    Out out{0, 0};
+    const int steps = 600, averaged = 200;
+    for (int s = 0; s < steps; ++s) {
+      c.step(1e-3f);
+      if (s < steps - averaged) continue;
+      out.pins += c.pin_force()[2] / weight / averaged;
+      out.sag += (z - c.positions()[8 * 17 + 8][2]) / averaged;
+    }
+    std::printf("z = %.1f m: pins carry %.5f x the weight, the centre sags %.4f mm\n", z, out.pins, 1e3 * out.sag);
+    return out;
+  };
+  const Out origin = settle(0.0f);
+  for (float z : {0.5f, 5.0f}) {
+    const Out far = settle(z);
+    // measured: the pins within 1.5e-4 of the sheet's at the origin, the sag within 5.7e-4 of its
+    EXPECT_NEAR(far.pins, origin.pins, 5e-4) << z;
+    EXPECT_NEAR(far.sag / origin.sag, 1.0, 2e-3) << z;
+  }
+  EXPECT_NEAR(origin.pins, 1.0, 5e-3);  // 0.9983: still settling (0.9999 after 1 s)
 }

@@ -94,8 +94,6 @@ void Pipeline::build_cloth(uint32_t i) {
   if (!c.pin_motion.empty() && pins.empty())
     fail(SOAK_ERROR_SCENE, c.label + ".pin_motion: moving pins need pinned nodes, and the cloth has none (pins)");
   const ClothParams p = cloth_params(scene_, c);
-  const std::string rounding = xpbd_precision_warning(c.label, mesh, p, scene_.dt);
-  if (!rounding.empty()) ctx_.log(SOAK_LOG_WARNING, rounding);
   ClothTopology topo;
   topo.triangles = mesh.triangles;
   cloth_meshes_.push_back(topo);

@@ -315,6 +315,7 @@ Cloth::Cloth(Context& ctx, const ClothMesh& mesh, const ClothParams& p, const st
     up1(beta_, beta, "cloth.xpbd_beta");
     lambda_ = Buffer<cl_float>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_lambda");
     corr_ = Buffer<cl_float4>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_corr");
+    spring_ab0_ = Buffer<cl_float4>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_ab0");
     moved_sum_ = Buffer<cl_float4>(ctx, std::max<size_t>(S, 1), "cloth.xpbd_moved_sum");
     upu(adj_spring_, adj_spring, "cloth.adj_spring");
     inv_mass_ = Buffer<cl_float>(ctx, n_, "cloth.inv_mass");
@@ -534,6 +535,7 @@ void Cloth::integrate(float dt, const Buffer<cl_float4>& f, bool trial) {
   }
   const cl_uint S = cl_uint(springs_.size());
   for (uint32_t s = 0; s < p_.substeps && p_.integrator == ClothIntegrator::Xpbd; ++s) {
+    // x stays the substep's start while the iterations move its displacement (x2_)
     predict_.args(x_, v_, x2_, pinned_, f, inv_mass_, cl_uint(n_), g, moving ? pin_x0_ : x_, pin_d(s), pin_v,
                   p_.air_damping, h).run(n_);
     lambda_.fill(0.0f, std::max<size_t>(S, 1));
@@ -545,12 +547,12 @@ void Cloth::integrate(float dt, const Buffer<cl_float4>& f, bool trial) {
       // converged, and extrapolating from the start would undo that), Chebyshev after
       const uint32_t k = it < kXpbdChebyshevStart ? 0u : it - kXpbdChebyshevStart;
       omega = k == 0 ? 1.0f : k == 1 ? 2.0f / (2.0f - rho * rho) : 4.0f / (4.0f - rho * rho * omega);
-      xpbd_springs_.args(x_, ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, moved_sum_, S, h,
+      xpbd_springs_.args(x_, x2_, spring_ab0_, cl_uint(it == 0), ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, moved_sum_, S, h,
                          omega, km1_lambda_, km1_moved_)
           .run(S);
-      xpbd_gather_.args(x_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_), omega, km1_x_).run(n_);
+      xpbd_gather_.args(x2_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_), omega, km1_x_).run(n_);
     }
-    xpbd_velocity_.args(x_, x2_, v_, cl_uint(n_), h).run(n_);
+    xpbd_velocity_.args(x_, x2_, v_, pinned_, moving ? pin_x0_ : x_, pin_d(s), cl_uint(n_), h).run(n_);
     // the dashpots: their backward-Euler solve on the velocities, as many iterations as the springs'
     for (uint32_t it = 0; p_.spring_damping > 0 && S > 0 && it < p_.xpbd_iterations; ++it) {
       const uint32_t k = it < kXpbdChebyshevStart ? 0u : it - kXpbdChebyshevStart;
@@ -657,24 +659,6 @@ std::vector<Point> Cloth::external_forces() const {
   std::vector<Point> out;
   for (const cl_float4& p : f_ext_.to_vector(n_)) out.push_back({p.s[0], p.s[1], p.s[2]});
   return out;
-}
-
-std::string xpbd_precision_warning(const std::string& label, const ClothMesh& mesh, const ClothParams& p, float dt) {
-  if (p.integrator != ClothIntegrator::Xpbd || p.substeps == 0) return "";
-  double big = 0, g = 0;
-  for (const Point& q : mesh.vertices)
-    for (int a = 0; a < 3; ++a) big = std::max(big, double(std::fabs(q[a])));
-  for (int a = 0; a < 3; ++a) g += double(p.gravity[a]) * p.gravity[a];
-  const double h = double(dt) / p.substeps, fall = h * h * std::sqrt(g), step = big * std::ldexp(1.0, -23);
-  if (!(g > 0) || !(step > 0) || fall >= 4 * step) return "";
-  char msg[480];
-  std::snprintf(msg, sizeof msg,
-                "%s: an XPBD substep of %.3g s moves a node %.3g m under gravity, %.1f float32 steps of its "
-                "coordinates (|x| up to %.3g m): the cloth's sag and its pins' force are then rounding as much as "
-                "physics (a stiff light sheet read 6x its weight); take fewer substeps, the implicit integrator, or "
-                "place the cloth nearer the origin",
-                label.c_str(), h, fall, fall / step, big);
-  return msg;
 }
 
 Grid grid_around(const std::vector<Point>& points, float h) {

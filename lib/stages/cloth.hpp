@@ -274,6 +274,7 @@ class Cloth : public Stage {
   Buffer<cl_float> spring_rest_, compliance_, beta_, inv_mass_, lambda_;
   Buffer<cl_float4> moved_sum_;  // XPBD: per spring, the last substep's corrections summed (pin_force)
   Buffer<cl_float4> corr_;
+  Buffer<cl_float4> spring_ab0_;  // XPBD: x_a - x_b at the substep's start (its iterations move displacements)
   Buffer<cl_uint> adj_spring_;
   std::vector<cl_uint> pinned_host_;
   Scan scan_;
@@ -285,15 +286,6 @@ class Cloth : public Stage {
   bool xpbd_forces_ = false;  // moved_sum_ is the committed last step's (not a trial's, nor before a restore)
   Buffer<cl_float4> start_x_, start_v_;
 };
-
-// XPBD moves positions and reads velocities back from them, so a substep's
-// fall under gravity, h^2 |g|, must be many float32 steps of the coordinates
-// (2^-23 |x|): at |x| = 0.5 m and h = 0.1 ms it is 1.6 of them, and a stiff
-// light sheet's pins then read 6x its weight (its sag is rounding too).  A
-// warning naming the cloth where h^2 |g| < 4 steps at the mesh's largest
-// coordinate; "" otherwise (and for the other integrators, whose velocities
-// are their own).
-std::string xpbd_precision_warning(const std::string& label, const ClothMesh& mesh, const ClothParams& p, float dt);
 
 // A neighbour grid of cell h around points (a cloth's rest shape), grown by
 // max(4h, half its extent) each way: nodes that leave it are clamped into its
