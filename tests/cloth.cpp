@@ -397,12 +397,13 @@ TEST_F(ClothTest, MovingPinsCarryTheSheetByTheirWindowsWhateverTheStep) {
     EXPECT_LT(pin_err, 2e-5);  // placed from where they were built: a sum of substeps' moves drifted 2.2e-5 m here
     EXPECT_LT(worst_v, 1e-5);
     ASSERT_GT(sag, 0.01) << "the sheet does not sag: not a test";
-    // XPBD's under-iterated solve leaves in-plane modes that relax over seconds: its moved sheet stays
-    // 1.5-2.4 mm (up to 5 % of the sag) off the still one from 1 s to 4 s, so only its mean is held
-    if (integ != ClothIntegrator::Xpbd) {  // 0.60 % (explicit), 0.47 % (implicit) measured
-      EXPECT_LT(shape_err, 0.02 * sag);
-    }
-    EXPECT_LT(mean_err, 0.01 * sag);
+    // measured (natively and with pocl's SSE2 kernels): 0.60 % (explicit), 0.46 % (XPBD), 0.47 %
+    // (implicit) at worst, 1.7e-4 / 7.8e-5 / 8.6e-5 of the sag on average.  XPBD's moved sheet stayed
+    // 1.5-2.4 mm (up to 5 % of the sag) off the still one from 1 s to 4 s while its iterations moved
+    // float positions, whose rounding ate their small late corrections; on displacements it settles
+    // as the others do
+    EXPECT_LT(shape_err, 0.02 * sag);
+    EXPECT_LT(mean_err, 5e-4 * sag);
   }
 }
 
