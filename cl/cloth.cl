@@ -68,11 +68,11 @@ __kernel void cloth_health(__global const float4* x, __global const float4* v, _
 }
 
 /* XPBD (Macklin, Mueller & Chentanez 2016) with Jacobi iterations: each spring is the
- * constraint C = |x_a - x_b| - L with compliance 1/k.  Substep: predict, iterate
- * (springs compute their own multiplier update, nodes gather their springs'
- * corrections), then v = (x - x_prev) / h, then the dashpots' velocity solve (with spring
- * damping).  Unconditionally stable in h; too few
- * iterations make the cloth softer, never unstable. */
+ * constraint C = |x_a - x_b| - L with compliance 1/k.  Substep: predict, iterate on the
+ * displacement d (springs compute their own multiplier update, nodes gather their springs'
+ * corrections), then v = d / h and x += d, then the dashpots' velocity solve (with spring
+ * damping).  Unconditionally stable in h; too few iterations make the cloth softer, never
+ * unstable. */
 
 /* x, v, pinned, f_ext, inverse mass -> v += h (g + w f_ext - air v), the substep's displacement
  * d = h v (pinned nodes: v = pin_v, d = pin_x0 + pin_d - x, where their inverse mass 0 keeps
@@ -113,10 +113,10 @@ inline bool cloth_spring_geometry(float4 ab, __global const uint2* ends, __globa
 }
 
 /* x (the substep's start), d, springs (a, b, rest, compliance), inverse masses, lambda -> for
- * spring s, with its ends at x + d: dl = (-C - at lambda_s) / (w_a + w_b + at) with at = compliance / h^2 (XPBD, Macklin et al.
- * 2016 eq. 18), scaled by beta_s (1 / the larger spring count of its ends: under-relaxed
- * Jacobi, same fixed point); lambda_s += dl, corr_s = dl * (x_a - x_b) / |x_a - x_b|,
- * moved_s += corr_s (the substep's sum: its force on end a is moved_s / h^2, the pins'
+ * spring s, with its ends at x + d: dl = (-C - at lambda_s) / (w_a + w_b + at) with
+ * at = compliance / h^2 (XPBD, Macklin et al. 2016 eq. 18), scaled by beta_s (1 / the larger
+ * spring count of its ends: under-relaxed Jacobi, same fixed point); lambda_s += dl,
+ * corr_s = dl * n with n the unit vector from end b to end a (at x + d), moved_s += corr_s (the substep's sum: its force on end a is moved_s / h^2, the pins'
  * measure).  ab0: x_a - x_b, written when `first`, read after.  The dashpots are not here
  * (cloth_xpbd_dashpots). */
 __kernel void cloth_xpbd_springs(__global const float4* x, __global const float4* d, __global float4* ab0,
@@ -135,7 +135,7 @@ __kernel void cloth_xpbd_springs(__global const float4* x, __global const float4
   lambda_km1[s] = lk;
   moved_km1[s] = mk;
   uint2 e = ends[s];
-  /* x - x between the ends, once a substep (the first iteration; x does not move in it) */
+  /* x_a - x_b, once a substep (the first iteration; x does not move during the iterations) */
   float4 ab = first ? x[e.x] - x[e.y] : ab0[s];
   if (first) ab0[s] = ab;
   if (!cloth_spring_geometry(ab + (d[e.x] - d[e.y]), ends, inv_mass, at, s, &n, &len, &wsum)) {
@@ -145,7 +145,7 @@ __kernel void cloth_xpbd_springs(__global const float4* x, __global const float4
   float dl = beta[s] * (-(len - rest[s]) - at * lk) / (wsum + at);
   corr[s] = dl * n;
   /* Chebyshev (cloth_xpbd_gather): the multipliers and the pins' sums are extrapolated as the
-   * positions are, so x = x~ + W sum(moved) holds at every iteration */
+   * displacements are, so d = d~ + W sum(moved) holds at every iteration */
   lambda[s] = omega == 1.0f ? lk + dl : omega * (lk + dl - lo) + lo;
   moved_sum[s] = omega == 1.0f ? mk + dl * n : omega * (mk + dl * n - mo) + mo;
 }
@@ -211,15 +211,22 @@ __kernel void cloth_xpbd_gather(__global float4* x, __global const uint* adj_off
   x[i] = omega == 1.0f ? xk + w * dx : omega * (xk + w * dx - xo) + xo;
 }
 
-/* x, d, pinned -> v = d / h, x += d (pinned nodes: x = pin_x0 + pin_d, exactly where they go). */
+/* x, d, pinned -> v = d / h, x += d (pinned nodes: x = pin_x0 + pin_d, exactly where they go, and
+ * v = pin_v, the step's, as the other integrators: d / h of a moving pin is a difference of float
+ * coordinates over h). */
 __kernel void cloth_xpbd_velocity(__global float4* x, __global const float4* d, __global float4* v,
-                                  __global const uint* pinned, __global const float4* pin_x0, float4 pin_d, uint n,
-                                  float h) {
+                                  __global const uint* pinned, __global const float4* pin_x0, float4 pin_d,
+                                  float4 pin_v, uint n, float h) {
   uint i = get_global_id(0);
   if (i >= n) return;
+  if (pinned[i]) {
+    v[i] = pin_v;
+    x[i] = pin_x0[i] + pin_d;
+    return;
+  }
   float4 di = d[i];
   v[i] = di / h;
-  x[i] = pinned[i] ? pin_x0[i] + pin_d : x[i] + di;
+  x[i] = x[i] + di;
 }
 
 /* Velocity filter of a contact with outward normal nrm (Bridson et al. 2002, 7.2): an

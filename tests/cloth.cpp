@@ -146,11 +146,12 @@ TEST_F(ClothTest, ChainSagsAsTheStaticSolutionAndTwiceWhenWet) {
 // dashpot adds to the undamped run's (0 explicit, XPBD's own numerical
 // damping, omega^2 h / 2, otherwise) is c / 2m, at damping ratios 0.05 and
 // 0.2.  Five times critical, the node creeps back without overshoot.  The
-// free node rests at the origin: XPBD's velocity (x - x_prev) / h is quantized
-// at ulp(x) / h (9e-6 m/s at 0.01 m for h = 0.1 ms), and once the ring-down's
-// velocity is 1e-3 m/s a dashpot's 0.4 % a substep falls below that and is
-// rounded away (the fit read -3.6 % with the node at -0.01 m; float rounding,
-// not the method: the same scheme in double reads +0.02 %).
+// free node rests at the origin: while XPBD read its velocity back as
+// (x - x_prev) / h it was quantized at ulp(x) / h (9e-6 m/s at 0.01 m for
+// h = 0.1 ms), and once the ring-down's velocity was 1e-3 m/s a dashpot's 0.4 %
+// a substep fell below that and was rounded away (the fit read -3.6 % with the
+// node at -0.01 m; the same scheme in double +0.02 %).  XPBD now iterates on
+// displacements (cl/cloth.cl), which keep that precision.
 TEST_F(ClothTest, SpringDashpotsDampAsTheirCoefficientSays) {
   const double m = 0.01, k = 100, A = 2e-3;
   ClothMesh mesh;
@@ -395,7 +396,7 @@ TEST_F(ClothTest, MovingPinsCarryTheSheetByTheirWindowsWhateverTheStep) {
                 "off its still twin moved by D: %.2e m at worst, %.2e m on average (sag %.4f m)\n",
                 int(integ), pin_err, worst_v, shape_err, mean_err, sag);
     EXPECT_LT(pin_err, 2e-5);  // placed from where they were built: a sum of substeps' moves drifted 2.2e-5 m here
-    EXPECT_LT(worst_v, 1e-5);
+    EXPECT_LT(worst_v, 2e-8);  // 6.0e-9 with each integrator (XPBD 2.4e-6 while it read a moving pin's v back as d / h)
     ASSERT_GT(sag, 0.01) << "the sheet does not sag: not a test";
     // measured (natively and with pocl's SSE2 kernels): 0.60 % (explicit), 0.46 % (XPBD), 0.47 %
     // (implicit) at worst, 1.7e-4 / 7.8e-5 / 8.6e-5 of the sag on average.  XPBD's moved sheet stayed
@@ -755,14 +756,14 @@ TEST_F(ClothTest, SmallXpbdRunWithEveryShapeAndSelfCollision) {
   p.integrator = ClothIntegrator::Xpbd;
   p.spring_damping = 0.1f;
   p.substeps = 2;
-  p.xpbd_iterations = 3;
+  p.xpbd_iterations = 4;  // past kXpbdChebyshevStart: the extrapolation's branches run too
   p.self_distance = 0.04f;
   p.adhesion = 3.0f;  // wet: the shapes' and the layers' adhesion paths too
   p.shapes = {cl_float4{{0, 0, 0.1f, 2.0f}}, cl_float4{{0.15f, 0, 0, 0}},         // sphere
               cl_float4{{0.3f, 0.3f, 0, 1.0f}}, cl_float4{{0.4f, 0.4f, 0.1f, 0}},  // box obstacle
               cl_float4{{0, 0, -0.05f, 3.0f}}, cl_float4{{0, 0, 1, 0}},            // floor
               cl_float4{{-1, -1, -1, 4.0f}}, cl_float4{{1, 1, 1, 0}}};             // container
-  Cloth c(ctx(), mesh, p, {});
+  Cloth c(ctx(), mesh, p, {0});  // one pin: the pinned branches of predict and velocity
   c.set_capacity(std::vector<float>(c.nodes(), 0.004f));
   c.set_liquid_mass(std::vector<float>(c.nodes(), 0.003f));
   for (int s = 0; s < 5; ++s) c.step(0.02f);

@@ -721,14 +721,17 @@ namespace {
 // (the top layer's mean z + r, away from the walls) below the fill, in r; the
 // bulk's number density x (2r)^3 (the fill's lattice: 1), counted with
 // smooth windows so that the layers' positions do not alias into the count;
-// and the floor's and a side wall's first layer from the wall samples, in r.
+// and the first layer on the floor and along the side walls from their wall
+// samples, in r.
 struct Settled {
   double max, p99, hf_share, density_iterations;
   double surface_deficit, bulk_number_density, floor_layer, side_layer;
 };
 
 // 1 on [a + T, b - T], 0 outside (a, b), cos^2 tapers of width T between:
-// a lattice of spacing below T sums to the window's integral, b - a - T.
+// its integral is b - a - T, and a lattice of spacing s = T / 2 sums, times s,
+// to that within about s / (15 L) (the taper's transform at 1 / s is 1/15 of
+// its value at 0), so the layers' positions do not alias into the count.
 double smooth_window(double u, double a, double b, double T) {
   if (u <= a || u >= b) return 0.0;
   const double e = std::min(u - a, b - u);
@@ -743,9 +746,19 @@ void add_settled_frame(const std::vector<Point>& x, float r, float side, float f
   auto from_sides = [&](const Point& q) {
     return std::min({double(q[0]), side - double(q[0]), double(q[1]), side - double(q[1])});
   };
-  double top = -1;
-  for (const Point& q : x)
-    if (from_sides(q) > 3 * r) top = std::max(top, double(q[2]));
+  // the top layer's height: the median over 2r columns of each column's highest particle (a few
+  // particles thrown up do not move it)
+  const int cols = int(std::ceil(side / (2 * r)));
+  std::vector<double> col_top(size_t(cols) * cols, -1);
+  for (const Point& q : x) {
+    if (from_sides(q) <= 3 * r) continue;
+    const int i = std::clamp(int(q[0] / (2 * r)), 0, cols - 1), j = std::clamp(int(q[1] / (2 * r)), 0, cols - 1);
+    double& t = col_top[size_t(i) * cols + j];
+    t = std::max(t, double(q[2]));
+  }
+  col_top.erase(std::remove(col_top.begin(), col_top.end(), -1.0), col_top.end());
+  std::nth_element(col_top.begin(), col_top.begin() + col_top.size() / 2, col_top.end());
+  const double top = col_top[col_top.size() / 2];
   double zs = 0, fl = 0, sl = 0;
   int ns = 0, nf = 0, nl = 0;
   for (const Point& q : x) {

@@ -494,8 +494,8 @@ void Cloth::build_self_lists() {
 // beta = 1 / M), where the scaled Chebyshev polynomial p stays within (-1, 1): no mode grows, and
 // a mode is at most 1 + 1 / T_n(1 / rho) times as stiff as converged (1.02 at 10 Chebyshev
 // iterations), never unstable.  A 0.2 kg/m^2 sheet under 7.75 N on its centre, 20 iterations
-// (bench/xpbd_sag.cpp): 11 x 11 +8.0 % sag beyond its springs without, +0.3 % with; 31 x 31
-// +18.6 % without, +4.0 % with.  Chebyshev from the first iteration on 31 x 31: +3.4 % at rho 0.9,
+// (bench/xpbd_sag.cpp): 11 x 11 +8.0 % sag beyond its springs without, +0.3 % with (+0.4 % on
+// displacements); 31 x 31 +18.6 % without, +4.0 % with.  Chebyshev from the first iteration on 31 x 31: +3.4 % at rho 0.9,
 // -0.3 % at 0.97, +1.7 % at 0.99 (nodes still moving at 8e-3 m/s): 0.9 leaves a resting sheet quiet.
 constexpr float kXpbdChebyshevRho = 0.9f;
 constexpr uint32_t kXpbdChebyshevStart = 2;
@@ -547,12 +547,12 @@ void Cloth::integrate(float dt, const Buffer<cl_float4>& f, bool trial) {
       // converged, and extrapolating from the start would undo that), Chebyshev after
       const uint32_t k = it < kXpbdChebyshevStart ? 0u : it - kXpbdChebyshevStart;
       omega = k == 0 ? 1.0f : k == 1 ? 2.0f / (2.0f - rho * rho) : 4.0f / (4.0f - rho * rho * omega);
-      xpbd_springs_.args(x_, x2_, spring_ab0_, cl_uint(it == 0), ends_, spring_rest_, compliance_, beta_, inv_mass_, lambda_, corr_, moved_sum_, S, h,
-                         omega, km1_lambda_, km1_moved_)
+      xpbd_springs_.args(x_, x2_, spring_ab0_, cl_uint(it == 0), ends_, spring_rest_, compliance_, beta_,
+                         inv_mass_, lambda_, corr_, moved_sum_, S, h, omega, km1_lambda_, km1_moved_)
           .run(S);
       xpbd_gather_.args(x2_, adj_off_, adj_spring_, ends_, corr_, inv_mass_, cl_uint(n_), omega, km1_x_).run(n_);
     }
-    xpbd_velocity_.args(x_, x2_, v_, pinned_, moving ? pin_x0_ : x_, pin_d(s), cl_uint(n_), h).run(n_);
+    xpbd_velocity_.args(x_, x2_, v_, pinned_, moving ? pin_x0_ : x_, pin_d(s), pin_v, cl_uint(n_), h).run(n_);
     // the dashpots: their backward-Euler solve on the velocities, as many iterations as the springs'
     for (uint32_t it = 0; p_.spring_damping > 0 && S > 0 && it < p_.xpbd_iterations; ++it) {
       const uint32_t k = it < kXpbdChebyshevStart ? 0u : it - kXpbdChebyshevStart;
