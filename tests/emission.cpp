@@ -390,13 +390,14 @@ TEST_F(EmissionTest, TheNodesLoseTheMomentumTheirLiquidCarriesOut) {
     const std::vector<PorousSample>& ps = p.porous()->samples();
     struct M {
       double f[3] = {0, 0, 0}, c[3] = {0, 0, 0};
+      double scale = 0;  // sum of m |v| over nodes and fluid: what float32 rounds the total against
     };
     auto momentum = [&] {
       M m;
       const std::vector<cl_uint> qf = p.fluid()->quanta_by_id();
       std::vector<Point> vf = p.fluid()->velocities();  // user order, as quanta_by_id
       for (size_t i = 0; i < qf.size(); ++i)
-        for (int a = 0; a < 3; ++a) m.f[a] += double(qf[i]) * q * vf[i][a];
+        for (int a = 0; a < 3; ++a) m.f[a] += double(qf[i]) * q * vf[i][a], m.scale += double(qf[i]) * q * std::fabs(vf[i][a]);
       std::vector<double> node(c.nodes());
       const std::vector<cl_uint> qc = c.liquid_quanta().to_vector(c.nodes());
       for (size_t n = 0; n < node.size(); ++n) node[n] = double(dry[n]) + double(qc[n]) * q;
@@ -405,7 +406,7 @@ TEST_F(EmissionTest, TheNodesLoseTheMomentumTheirLiquidCarriesOut) {
         for (int e = 0; e < 3; ++e) node[ps[k].corner[e]] += double(ps[k].weight[e]) * double(d[k]) * q;
       const std::vector<Point> vc = c.velocities();
       for (size_t n = 0; n < node.size(); ++n)
-        for (int a = 0; a < 3; ++a) m.c[a] += node[n] * vc[n][a];
+        for (int a = 0; a < 3; ++a) m.c[a] += node[n] * vc[n][a], m.scale += node[n] * std::fabs(vc[n][a]);
       return m;
     };
     // the drops' weight on the nodes (emission_hang) against a double reference: the node masses less
@@ -425,6 +426,7 @@ TEST_F(EmissionTest, TheNodesLoseTheMomentumTheirLiquidCarriesOut) {
       most_hang = std::max(most_hang, total);
     };
     M before;
+    double roundings = 0;  // the largest change of the total, in float32 steps of the momenta it holds
     std::vector<std::array<double, 3>> passes;  // carried to the fluid, the total's change, the total
     p.set_probe([&](StageId, bool after) {
       if (!after) {
@@ -438,6 +440,7 @@ TEST_F(EmissionTest, TheNodesLoseTheMomentumTheirLiquidCarriesOut) {
         carried += df * df, change += (df + dc) * (df + dc), total += t * t;
       }
       passes.push_back({std::sqrt(carried), std::sqrt(change), std::sqrt(total)});
+      roundings = std::max(roundings, std::sqrt(change) / (before.scale * std::ldexp(1.0, -24)));
       check_hang();
     });
     double fastest = 0;
@@ -462,14 +465,19 @@ TEST_F(EmissionTest, TheNodesLoseTheMomentumTheirLiquidCarriesOut) {
                 "and %.3g of the total\n",
                 1e3 * r, passes.size(), carried_sum, (unsigned long long)p.totals().spawned, fastest, worst, counted,
                 worst_total);
+    std::printf("r = %.1f mm: at most %.3g float32 steps (2^-24) of the momenta the total holds (sum m |v|)\n",
+                1e3 * r, roundings);
     EXPECT_GT(counted, 10u);
     EXPECT_GT(fastest, 1.0) << "the nodes hardly move: not a test";
-    // float32 rounding of the kicked nodes' velocities: measured 2.5e-6 / 2.9e-6 of what a pass gave,
-    // 2.8e-9 / 3.2e-9 of the total (pocl's SSE2 kernels: 3.6e-6 / 2.6e-6, 4.7e-9 / 2.9e-9).  Before the
-    // drops weighed and the nodes took their momentum: up to 6.3e-4 kg m/s in a pass that gave the
-    // fluid nothing, on this sheet pinned on all its edges
-    EXPECT_LT(worst, 1e-5);
-    EXPECT_LT(worst_total, 1.5e-8);
+    // Every pass changes the total by float32 rounding of the kicked nodes' velocities alone: at most
+    // 0.049 / 0.091 of one float32 step of the momenta it holds (pocl's SSE2 kernels: 0.080 / 0.115),
+    // 3.0e-9 / 5.4e-9 of the total (SSE2 4.7e-9 / 6.8e-9).  A spawn whose momentum the nodes kept would
+    // read ~1e4 steps.  Against what a pass gave the same rounding reads 3.9e-6 / 9.0e-6 (SSE2 4.0e-6 /
+    // 2.8e-5): a pass of 1 % of the largest is small against the sheet's momenta, so that ratio is no
+    // bound.  Before the drops weighed and the nodes took their momentum: up to 6.3e-4 kg m/s in a
+    // pass that gave the fluid nothing, on this sheet pinned on all its edges
+    EXPECT_LT(roundings, 0.35);
+    EXPECT_LT(worst_total, 2e-8);
     EXPECT_TRUE(p.ledger().report().exact);
   }
 }
