@@ -47,11 +47,14 @@ double node_spacing(const ClothSpec& c, double nodes) {
   return area > 0 && nodes > 0 ? std::sqrt(area / nodes) : 0.0;
 }
 
+// The nodes a node of a sheet at `spacing` finds within `reach` (a disc of them), the pair budget's count.
+double nodes_within(double reach, double spacing) { return 3.14159265358979 * reach * reach / (spacing * spacing); }
+
 void check_self_pairs(const ClothSpec& c, double nodes) {
   if (!(c.self_distance > 0)) return;
   const double spacing = node_spacing(c, nodes), reach = 1.5 * double(c.self_distance);
   if (!(spacing > 0)) return;
-  const double pairs = 3.14159265358979 * reach * reach / (spacing * spacing);
+  const double pairs = nodes_within(reach, spacing);
   if (pairs > kMaxSelfPairs) {
     char msg[400];
     std::snprintf(msg, sizeof msg,
@@ -75,7 +78,7 @@ void check_contact_pairs(const SceneSpec& s) {
     const double nodes = c.grid ? double(c.nu) * c.nv : double(c.vertices.size());
     const double spacing = node_spacing(c, nodes);
     if (!(spacing > 0)) continue;
-    const double pairs = 3.14159265358979 * h * h / (spacing * spacing);
+    const double pairs = nodes_within(h, spacing);
     if (pairs > kMaxSelfPairs) {
       char msg[400];
       std::snprintf(msg, sizeof msg,

@@ -278,6 +278,7 @@ class Cloth : public Stage {
   Buffer<cl_uint> adj_spring_;
   std::vector<cl_uint> pinned_host_;
   Scan scan_;
+  // x2_, v2_: the explicit and implicit steps' scratch; XPBD keeps each substep's displacement in x2_
   Buffer<cl_float4> x_, v_, x2_, v2_, partial_, f_ext_;
   Buffer<cl_float> m_solid_, m_liquid_, adj_rest_, adj_k_;
   Buffer<cl_uint> adj_off_, adj_node_, pinned_;
