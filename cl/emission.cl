@@ -39,7 +39,8 @@ inline float emission_radius(uint q, float r) { return r * cbrt((float)q * (1.0f
  * where it has any liquid to place. */
 __kernel void emission_offer(__global const uint* node_q, __global const uint* cap_q, __global const uint4* share,
                              __global const uint4* corner, __global const float4* node_v,
-                             __global const float4* weight, __global const float4* vp_dbg, __global const uint* drop, __global const uint* perm_p,
+                             __global const float4* weight, __global const float4* vp, __global const uint* drop,
+                             __global const uint* perm_p,
                              uint np, __global uint4* offer, __global float4* u_s, __global uint* active_s) {
   uint k = get_global_id(0);
   if (k > np) return;
@@ -58,7 +59,7 @@ __kernel void emission_offer(__global const uint* node_q, __global const uint* c
   offer[p] = (uint4)(o0, o1, o2, o);
   uint d = drop[p];
   float4 b = weight[p];
-  float4 vd = vp_dbg[p];
+  float4 vd = vp[p];
   float4 u = (float)o0 * node_v[c.x] + (float)o1 * node_v[c.y] + (float)o2 * node_v[c.z] + (float)d * vd;
   float all = (float)o + (float)d;
   u = all > 0.0f ? u / all : vd;
@@ -202,11 +203,16 @@ __kernel void emission_merge(__global const float4* x, __global float4* v, __glo
  * that one holds more than k; a local largest keeps its drop and grows.  Real fabric holds far
  * less than one SPH particle per porous particle, so without this the excess would spread in
  * drops that never reach m_min.  A drop that may fall (k unblocked) does not join one a wall
- * blocks (it would run back: a blocked drop escapes to its unblocked neighbours).  EMISSION_NONE:
+ * blocks (it would run back: a blocked drop escapes to its unblocked neighbours).  Nor does it
+ * join one that already holds a full particle (q_full = m_max): that one falls one particle a
+ * step at most, once the last has cleared its spawn point, so a local largest that kept
+ * gathering became a queue (the dripping hammock at K = 1e-10 held 0.15 kg of drops on ~80 of
+ * them, up to 10 m0 each; with this 5 g, as the small drops form more sites).  EMISSION_NONE:
  * k keeps it. */
 inline uint emission_gather(uint k, uint own, __global const float4* xp, __global const uint* perm_p,
                             __global const uint4* offer, __global const uint* drop, __global const uint* pp_off,
-                            __global const uint* pp_idx, __global const uint* blocked_s, uint skip_blocked, float h) {
+                            __global const uint* pp_idx, __global const uint* blocked_s, uint skip_blocked, float h,
+                            uint q_full) {
   float4 xk = xp[perm_p[k]];
   uint best = EMISSION_NONE, best_q = own;
   for (uint o = pp_off[k]; o < pp_off[k + 1u]; ++o) {
@@ -217,6 +223,7 @@ inline uint emission_gather(uint k, uint own, __global const float4* xp, __globa
     d.w = 0.0f;
     if (length(d.xyz) >= h) continue;
     uint qj = (uint)min((ulong)offer[pj].w + drop[pj], (ulong)0xFFFFFFFFu);
+    if (qj >= q_full) continue;
     if (qj > best_q || (qj == best_q && j < (best == EMISSION_NONE ? k : best))) best_q = qj, best = j;
   }
   return best;
@@ -295,7 +302,7 @@ __kernel void emission_place(__global const float4* xp, __global const uint* per
     uint rest = emission_sub0(d, merged);
     rest_s[k] = rest;
     if (rest > 0u && rest < q_min)
-      gather_s[k] = emission_gather(k, off + d, xp, perm_p, offer, drop, pp_off, pp_idx, blocked_s, 0u, h);
+      gather_s[k] = emission_gather(k, off + d, xp, perm_p, offer, drop, pp_off, pp_idx, blocked_s, 0u, h, q_pmax);
     return;
   }
   float4 fl = flow_s[k];
@@ -319,7 +326,7 @@ __kernel void emission_place(__global const float4* xp, __global const uint* per
   uint t = target_s[k];
   if (t != EMISSION_NONE && target_s[t] != k) return;
   if (rest < q_min) {
-    if (rest > 0u) gather_s[k] = emission_gather(k, off + d, xp, perm_p, offer, drop, pp_off, pp_idx, blocked_s, 1u, h);
+    if (rest > 0u) gather_s[k] = emission_gather(k, off + d, xp, perm_p, offer, drop, pp_off, pp_idx, blocked_s, 1u, h, q_pmax);
     return;
   }
   uint s = min(rest, q_pmax);
@@ -341,7 +348,8 @@ __kernel void emission_place(__global const float4* xp, __global const uint* per
   spawn_s[k] = at;
 }
 
-/* porous state after emission_place; pp lists -> spawn_flag_s (1: k spawns: no other candidate
+/* porous state after emission_place; pp lists; cand_off (the candidates' exclusive scan) and room
+ * -> spawn_flag_s (1: k spawns: among the first `room` candidates, and no other candidate
  * whose point lies closer than 0.8 (r_k + r_j) has a larger mass, or the same and a lower index),
  * the drop each particle keeps (sampling order: what stays unplaced, plus the drops forwarded or
  * gathered to it; a 2-cycle of targets forwards nothing), loss[p] (each corner's part of give: the corners'
@@ -356,7 +364,8 @@ __kernel void emission_resolve(__global const uint* perm_p, uint np, __global co
                                __global const uint* give_s, __global const uint* cand_s,
                                __global const float4* spawn_s, __global const uint* pp_off,
                                __global const uint* pp_idx, __global const uint* gather_s, float r,
-                               uint allow_spawn, __global const float4* u_s, __global const float4* node_v,
+                               __global const uint* cand_off, uint room, __global const float4* u_s,
+                               __global const float4* node_v,
                                __global const uint4* corner, __global const float4* weight,
                                __global const uint* pinned, __global uint* drop,
                                __global uint4* loss, __global uint* spawn_flag_s, __global uint* spawn_q_s,
@@ -384,7 +393,9 @@ __kernel void emission_resolve(__global const uint* perm_p, uint np, __global co
     uint t = target_s[k];
     uint forwards = !blocked_s[k] && t != EMISSION_NONE && target_s[t] != k;
     if (!forwards && gather_s[k] == EMISSION_NONE) keep = rest_s[k];
-    if (cand_s[k] && allow_spawn) {
+    /* the fluid's room: the first `room` candidates (the exclusive scan cand_off) may spawn, or all
+     * when room is 0xFFFFFFFF (more room than active particles); each spawn is a candidate */
+    if (cand_s[k] && (room == 0xFFFFFFFFu || cand_off[k] < room)) {
       float4 sk = spawn_s[k];
       uint qk = (uint)sk.w;
       float rk = emission_radius(qk, r);

@@ -19,6 +19,8 @@
 #include <fstream>
 #include <array>
 #include <memory>
+#include <string>
+#include <vector>
 
 namespace soak_cli {
 namespace fs = std::filesystem;
@@ -36,6 +38,20 @@ struct Ctx {
 struct Solver {
   soak_solver* s = nullptr;
   ~Solver() { soak_solver_destroy(s); }
+};
+
+// The library's warnings (a light cloth weakly coupled, a full fluid that keeps drops on the
+// cloth, ...): each said once on stderr as it comes and listed in --json's "warnings".
+struct Warnings {
+  std::vector<std::string> said;
+  bool bar = false;  // a progress bar is on the line: start a new one
+  static void log(void* user, soak_log_level level, const char* message) {
+    if (level != SOAK_LOG_WARNING || !message) return;  // errors come back as statuses
+    auto* w = static_cast<Warnings*>(user);
+    if (std::find(w->said.begin(), w->said.end(), message) != w->said.end() || w->said.size() >= 100) return;
+    w->said.emplace_back(message);
+    std::fprintf(stderr, "%ssoak run: warning: %s\n", w->bar ? "\n" : "", message);
+  }
 };
 
 struct Frame {
@@ -158,11 +174,14 @@ int run_scene(const RunOptions& o) {
     return code;
   };
 
+  Warnings warnings;  // outlives the context
   Ctx c;
   soak_context_desc cd;
   soak_context_desc_init(&cd);
   cd.device = o.device.empty() ? nullptr : o.device.c_str();
-  cd.log_level = SOAK_LOG_ERROR;
+  cd.log_callback = Warnings::log;
+  cd.log_user = &warnings;
+  cd.log_level = SOAK_LOG_WARNING;
   soak_status s = soak_context_create(&cd, &c.ctx);
   if (s < 0) return error_out(kExitInput, s, c.ctx ? soak_context_last_error(c.ctx) : "out of host memory");
   soak_device_info dev;
@@ -307,6 +326,7 @@ int run_scene(const RunOptions& o) {
   }
 
   const bool tty = isatty(fileno(stderr)) && !o.quiet;
+  warnings.bar = tty;
   double last_report = -1;
   size_t last_frame_printed = frames.size();
   uint64_t steps_at_start = stats().steps;
@@ -437,7 +457,8 @@ int run_scene(const RunOptions& o) {
       {"dt_min", st.dt_min},
       {"device_bytes", st.device_bytes},
       {"stable", stable},
-      {"status", status_name}};
+      {"status", status_name},
+      {"warnings", warnings.said}};
   if (!error_msg.empty()) r["error"] = error_msg;
   if (o.json) {
     std::printf("%s\n", dump(r).c_str());

@@ -279,6 +279,22 @@ TEST_F(SolverTest, ParticlesComeInIdOrderAndTruncationIsAWarning) {
   EXPECT_EQ(soak_solver_get_particles(v, &p), SOAK_TRUNCATED);
   EXPECT_EQ(p.count, s.id.size());
   EXPECT_EQ(few[2], 2u);
+  EXPECT_EQ(log_.warnings.size(), 1u) << "a short array is a warning";
+}
+
+// Asking for the count alone (capacity 0) is the idiom, not a mistake: SOAK_TRUNCATED with the
+// count, logged at debug, not as a warning (the fixture fails on one).  The CLI, which now shows
+// the library's warnings, asked so and printed three per run.
+TEST_F(SolverTest, ACountQueryIsNotAWarning) {
+  soak_solver* v = solver(tank());
+  soak_particles p;
+  soak_particles_init(&p);
+  EXPECT_EQ(soak_solver_get_particles(v, &p), SOAK_TRUNCATED);
+  EXPECT_GT(p.count, 0u);
+  uint32_t count = 0;
+  EXPECT_EQ(soak_solver_get_boundary(v, nullptr, 0, &count), SOAK_TRUNCATED);
+  EXPECT_GT(count, 0u);
+  EXPECT_TRUE(contains(err(), "soak_solver_get_boundary: capacity 0 < ")) << err();
 }
 
 // Radii for a renderer: r (m / m0)^(1/3), so r for the tank's full particles;

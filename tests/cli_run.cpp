@@ -140,6 +140,27 @@ TEST(CliRun, JsonSummaryHasTheStableKeys) {
   EXPECT_TRUE(fs::exists(out / "boundary.h5"));
 }
 
+// The library's warnings reach the user: on stderr as they come, once each, and in --json's
+// "warnings" (a tank's none); the run goes on.  Before, the CLI set no log callback, so a
+// fluid too full for a cloth's drops or a light cloth coupled weakly said nothing.
+TEST(CliRun, WarningsAreSaidOnceOnStderrAndListedInTheJson) {
+  const fs::path out = fresh("warn");
+  Result r = soak("run " + std::string(SOAK_TEST_DATA) + "/run_light_cloth.json --out " + out.string() + " --json");
+  ASSERT_EQ(r.code, 0) << stderr_text();
+  json j = json::parse(r.out);
+  ASSERT_TRUE(j["warnings"].is_array());
+  ASSERT_EQ(j["warnings"].size(), 1u) << j["warnings"].dump();
+  const std::string w = j["warnings"][0].get<std::string>();
+  EXPECT_NE(w.find("cloths[0]: areal density 0.2 kg/m^2"), std::string::npos) << w;
+  const std::string err = stderr_text();
+  EXPECT_NE(err.find("soak run: warning: " + w), std::string::npos) << err;
+  EXPECT_EQ(err.find("warning", err.find("warning") + 1), std::string::npos) << "said twice: " << err;
+  EXPECT_TRUE(j["stable"].get<bool>());
+  Result tank = soak("run " + kTank + " --out " + fresh("warn_tank").string() + " --frames 1 --json");
+  ASSERT_EQ(tank.code, 0) << stderr_text();
+  EXPECT_TRUE(json::parse(tank.out)["warnings"].empty());
+}
+
 TEST(CliRun, BadScenesExitWithOneAndNameTheKey) {
   Result r = soak("run " + std::string(SOAK_TEST_DATA) + "/bad_unknown_key.json --out " + fresh("bad").string());
   EXPECT_EQ(r.code, 1);

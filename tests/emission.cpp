@@ -201,6 +201,39 @@ TEST_F(EmissionTest, DropsCoalesceAndFallAsParticlesThatDoNotOverlap) {
   EXPECT_LE(dense, 1.05);
 }
 
+// A fluid with room for a few particles only: the first candidates spawn up
+// to the room and a warning says the others' drops wait; the ledger stays
+// exact.  Before, with fewer free places than active porous particles (every
+// wet one) nothing spawned at all, so a soaked hammock stopped dripping.
+TEST_F(EmissionTest, AFullFluidSpawnsUpToItsRoomAndSaysSo) {
+  SceneSpec s = oversaturated(1.2f);
+  Pipeline probe(ctx(), s);
+  const size_t n0 = probe.fluid()->count();
+  constexpr size_t kRoom = 3;
+  s.fluid.capacity = uint32_t(n0 + kRoom);
+  Pipeline p(ctx(), s);
+  ASSERT_EQ(p.fluid()->capacity(), n0 + kRoom);
+  bool warned = false;
+  {
+    soak_test::ExpectErrors expect;
+    for (int k = 0; k < 150; ++k) {
+      p.step();
+      ASSERT_LE(p.fluid()->count(), n0 + kRoom);
+      ASSERT_TRUE(p.ledger().report().exact) << "step " << k;
+    }
+    for (const std::string& w : soak_test::shared_log().warnings)
+      warned = warned || w.find("capacity of " + std::to_string(n0 + kRoom) + " particles is full") != std::string::npos;
+  }
+  uint64_t drops = 0;
+  for (cl_uint d : p.emission()->drops()) drops += d;
+  std::printf("%llu spawned with room for %zu (%zu porous particles, all wet); %.4g kg wait in drops\n",
+              (unsigned long long)p.totals().spawned, kRoom, p.porous()->count(), double(drops) * p.cloth(0).quantum());
+  EXPECT_EQ(p.totals().spawned, kRoom) << "the room was not filled (none spawned: every wet porous particle counted)";
+  EXPECT_EQ(p.fluid()->count(), n0 + kRoom);
+  EXPECT_TRUE(warned) << "no warning that the fluid is full";
+  EXPECT_GT(drops, 0u);
+}
+
 // s_max = 1 (a bucket): nothing ever exceeds saturation 1, so nothing is
 // emitted and no fluid gets below the cloth.
 TEST_F(EmissionTest, ABucketPassesNothing) {
@@ -357,9 +390,9 @@ TEST_F(EmissionTest, ASoakedClothLiftedOutOfWaterDrains) {
   EXPECT_EQ(rose, 0u) << "the lifted cloth's liquid grew";
   const double full = cap_total / q;  // quanta at s = 1
   const double m_min_q = s.cloths[0].porous.min_mass * m0 / q;
-  EXPECT_GT(double(clear) - full, 3 * m_min_q) << "too little to drain: not a test";  // 4.6 m_min measured
-  // it drains to s = 1 but for drops below m_min (nothing more reaches them to fall): 89 % of the
-  // excess it cleared the pool with fell (4.1 m_min)
+  EXPECT_GT(double(clear) - full, 3 * m_min_q) << "too little to drain: not a test";  // 7.6 m_min measured
+  // it drains to s = 1 but for drops below m_min (nothing more reaches them to fall): most of the
+  // excess it cleared the pool with fell (6.5 of 7.6 m_min; 85 %)
   EXPECT_GE(double(p.totals().released_quanta - released_clear), 2 * m_min_q) << "nothing fell";
   EXPECT_LE(double(last) - full, hanging * m_min_q + 1e-5 * full) << "it did not drain";  // s = 1: to 6e-6
   EXPECT_EQ(clear - last, p.totals().released_quanta - released_clear) << "what it lost is what it released";

@@ -56,7 +56,8 @@ enum {
   SOAK_OK = 0,
   /* warnings (> 0): the call did its work, but the result deserves a look */
   SOAK_NOT_CONVERGED = 1,
-  SOAK_TRUNCATED = 2, /* an output array was too small; the count says how many exist */
+  SOAK_TRUNCATED = 2, /* an output array was too small; the count says how many exist (logged as a
+                         warning, but at SOAK_LOG_DEBUG for a count query: capacity 0) */
   /* errors (< 0): the call had no effect unless documented otherwise */
   SOAK_ERROR_INVALID_ARGUMENT = -1,
   SOAK_ERROR_NO_DEVICE = -2,

@@ -30,7 +30,9 @@ struct soak_context {
   }
 
   // Never throws: it runs inside catch handlers of extern "C" functions.
-  soak_status record(const char* fn, soak_status status, const char* message) noexcept {
+  // `level`: what the log callback hears (an error status is always SOAK_LOG_ERROR; 0: a warning
+  // status is SOAK_LOG_WARNING, or the level given: a count query's SOAK_TRUNCATED is debug).
+  soak_status record(const char* fn, soak_status status, const char* message, soak_log_level level = 0) noexcept {
     last_status = status;
     try {
       last_error.assign(fn).append(": ").append(message);
@@ -39,13 +41,19 @@ struct soak_context {
       message_lost = true;
     }
     if (log_callback && status != SOAK_OK) {
-      soak_log_level lvl = status < 0 ? SOAK_LOG_ERROR : SOAK_LOG_WARNING;
+      soak_log_level lvl = status < 0 ? soak_log_level(SOAK_LOG_ERROR) : level ? level : soak_log_level(SOAK_LOG_WARNING);
       if (lvl <= log_level) log_callback(log_user, lvl, error_text());
     }
     return status;
   }
-  soak_status record(const char* fn, soak_status status, const std::string& message) noexcept {
-    return record(fn, status, message.c_str());
+  soak_status record(const char* fn, soak_status status, const std::string& message,
+                     soak_log_level level = 0) noexcept {
+    return record(fn, status, message.c_str(), level);
+  }
+  // SOAK_TRUNCATED: a short array is a warning; asking for the count alone (capacity 0, as
+  // Vulkan's vkEnumerate* with no array) is the documented idiom, logged at debug.
+  soak_status truncated(const char* fn, const std::string& message, bool count_query) noexcept {
+    return record(fn, SOAK_TRUNCATED, message, count_query ? SOAK_LOG_DEBUG : SOAK_LOG_WARNING);
   }
 };
 

@@ -194,8 +194,9 @@ soak_status soak_solver_get_particles(const soak_solver* solver, soak_particles*
       for (size_t i = 0; i < k; ++i) d.radii[i] = float(r * std::cbrt(double(q[i]) / 16777216.0));
     }
     if (d.capacity < n)
-      return solver->ctx->record("soak_solver_get_particles", SOAK_TRUNCATED,
-                                 "capacity " + std::to_string(d.capacity) + " < " + std::to_string(n) + " particles");
+      return solver->ctx->truncated("soak_solver_get_particles",
+                                    "capacity " + std::to_string(d.capacity) + " < " + std::to_string(n) + " particles",
+                                    d.capacity == 0);
     return soak_status(SOAK_OK);
   });
 }
@@ -209,8 +210,9 @@ soak_status soak_solver_get_boundary(const soak_solver* solver, float* positions
     for (size_t i = 0; i < std::min<size_t>(capacity, b.size()); ++i)
       std::memcpy(positions + 3 * i, b[i].data(), 3 * sizeof(float));
     if (capacity < b.size())
-      return solver->ctx->record("soak_solver_get_boundary", SOAK_TRUNCATED,
-                                 "capacity " + std::to_string(capacity) + " < " + std::to_string(b.size()));
+      return solver->ctx->truncated("soak_solver_get_boundary",
+                                    "capacity " + std::to_string(capacity) + " < " + std::to_string(b.size()),
+                                    capacity == 0);
     return soak_status(SOAK_OK);
   });
 }
@@ -285,7 +287,8 @@ soak_status soak_solver_get_cloth(const soak_solver* solver, uint32_t index, soa
       for (size_t t = 0; t < std::min<size_t>(tris.size(), d.triangle_capacity); ++t)
         std::memcpy(d.triangles + 3 * t, tris[t].data(), 3 * sizeof(uint32_t));
     if (d.capacity < n || (d.triangles && d.triangle_capacity < tris.size()))
-      return solver->ctx->record("soak_solver_get_cloth", SOAK_TRUNCATED, "capacity too small for the cloth");
+      return solver->ctx->truncated("soak_solver_get_cloth", "capacity too small for the cloth",
+                                    d.capacity == 0 && (!d.triangles || d.triangle_capacity == 0));
     return soak_status(SOAK_OK);
   });
 }

@@ -98,7 +98,7 @@ Emission::Emission(Context& ctx, NeighborSearch& ns, Dfsph& fluid, const Boundar
   merged_s_ = Buffer<cl_uint>(ctx, npa, "emission.merged");
   rest_s_ = Buffer<cl_uint>(ctx, npa, "emission.rest");
   give_s_ = Buffer<cl_uint>(ctx, npa, "emission.give");
-  cand_s_ = Buffer<cl_uint>(ctx, npa, "emission.candidate");
+  cand_s_ = Buffer<cl_uint>(ctx, np + 1, "emission.candidate");
   gather_s_ = Buffer<cl_uint>(ctx, npa, "emission.gather");
   spawn_flag_s_ = Buffer<cl_uint>(ctx, np + 1, "emission.spawn_flag");
   spawn_dst_ = Buffer<cl_uint>(ctx, np + 1, "emission.spawn_dst");
@@ -208,16 +208,26 @@ EmissionStepStats Emission::step(float dt, bool removal_pending) {
             f.quanta, pf_off, pf_idx, fp_off, fp_idx, pair_q_, cl_uint(fluid ? 1 : 0), r_, h_, q_min_, q_pmax_, g,
             pp.offsets, pp.indices, merged_s_, rest_s_, give_s_, cand_s_, spawn_s_, gather_s_)
       .run(np);
-  // at most one spawn per active particle: without room for all of them none spawns this step
-  const bool room = n + active <= fluid_.capacity();
-  if (!room && !warned_full_) {
-    warned_full_ = true;
-    ctx_.log(SOAK_LOG_WARNING, "porous emission: the fluid's capacity of " + std::to_string(fluid_.capacity()) +
-                                   " particles is full, so drops wait on the cloth; raise fluid.capacity");
+  // the fluid's room: every spawn is a candidate, and a candidate one per active particle at most, so
+  // with room for every active particle all may spawn; else the first candidates (in the porous
+  // set's sorted order) up to the room, and the others' drops wait (before, none spawned then: the
+  // dripping hammock at K = 1e-10 had 28,800 porous particles, 9,432 active and ~5,000 fluid in a
+  // capacity of 13,922, so from 0.41 s on nothing fell)
+  const size_t room = fluid_.capacity() - n;
+  cl_uint limit = 0xFFFFFFFFu;
+  if (room < active) {
+    cand_s_.fill(0u, 1, np);  // the scan's last element
+    scan_.exclusive(cand_s_, spawn_dst_, np + 1);
+    limit = cl_uint(room);
+    if (!warned_full_ && spawn_dst_.read_one(np) > room) {
+      warned_full_ = true;
+      ctx_.log(SOAK_LOG_WARNING, "porous emission: the fluid's capacity of " + std::to_string(fluid_.capacity()) +
+                                     " particles is full, so drops wait on the cloth; raise fluid.capacity");
+    }
   }
   resolve_k_
       .args(perm, cl_uint(np), active_s_, offer_, blocked_s_, target_s_, rest_s_, give_s_, cand_s_, spawn_s_,
-            pp.offsets, pp.indices, gather_s_, r_, cl_uint(room ? 1 : 0), u_s_, cloth_.velocity_buffer(),
+            pp.offsets, pp.indices, gather_s_, r_, spawn_dst_, limit, u_s_, cloth_.velocity_buffer(),
             porous_.corners(), porous_.weights(), cloth_.pinned_buffer(), drop_, loss_, spawn_flag_s_, spawn_q_s_,
             dp_)
       .run(np + 1);
