@@ -206,8 +206,8 @@ __kernel void emission_merge(__global const float4* x, __global float4* v, __glo
  * blocks (it would run back: a blocked drop escapes to its unblocked neighbours).  Nor does it
  * join one that already holds a full particle (q_full = m_max): that one falls one particle a
  * step at most, once the last has cleared its spawn point, so a local largest that kept
- * gathering became a queue (the dripping hammock at K = 1e-10 held 0.15 kg of drops on ~80 of
- * them, up to 10 m0 each; with this 5 g, as the small drops form more sites).  EMISSION_NONE:
+ * gathering became a queue (the dripping hammock at K = 1e-10 held 0.15 kg of drops on ~70-100
+ * of them, ~10 m0 each; with this 5 g, as the small drops form more sites).  EMISSION_NONE:
  * k keeps it. */
 inline uint emission_gather(uint k, uint own, __global const float4* xp, __global const uint* perm_p,
                             __global const uint4* offer, __global const uint* drop, __global const uint* pp_off,
@@ -394,7 +394,8 @@ __kernel void emission_resolve(__global const uint* perm_p, uint np, __global co
     uint forwards = !blocked_s[k] && t != EMISSION_NONE && target_s[t] != k;
     if (!forwards && gather_s[k] == EMISSION_NONE) keep = rest_s[k];
     /* the fluid's room: the first `room` candidates (the exclusive scan cand_off) may spawn, or all
-     * when room is 0xFFFFFFFF (more room than active particles); each spawn is a candidate */
+     * when room is 0xFFFFFFFF (room for every active particle); each spawn is a candidate.  One cut
+     * off by the room still keeps a lighter candidate near it from spawning (its drop waits too) */
     if (cand_s[k] && (room == 0xFFFFFFFFu || cand_off[k] < room)) {
       float4 sk = spawn_s[k];
       uint qk = (uint)sk.w;

@@ -41,16 +41,33 @@ struct Solver {
 };
 
 // The library's warnings (a light cloth weakly coupled, a full fluid that keeps drops on the
-// cloth, ...): each said once on stderr as it comes and listed in --json's "warnings".
+// cloth, ...): each said once on stderr as it comes and listed in --json's "warnings".  A step's
+// own warning (SOAK_NOT_CONVERGED, "soak_solver_step: step N: ...") is said the first time only:
+// the summary counts those steps (not_converged_steps).
 struct Warnings {
   std::vector<std::string> said;
-  bool bar = false;  // a progress bar is on the line: start a new one
-  static void log(void* user, soak_log_level level, const char* message) {
+  bool bar = false, step_said = false;  // bar: a progress bar is on the line: start a new one
+  static constexpr size_t kMost = 100;
+  static void log(void* user, soak_log_level level, const char* message) noexcept {
     if (level != SOAK_LOG_WARNING || !message) return;  // errors come back as statuses
     auto* w = static_cast<Warnings*>(user);
-    if (std::find(w->said.begin(), w->said.end(), message) != w->said.end() || w->said.size() >= 100) return;
-    w->said.emplace_back(message);
-    std::fprintf(stderr, "%ssoak run: warning: %s\n", w->bar ? "\n" : "", message);
+    try {
+      const bool step = std::strncmp(message, "soak_solver_step: ", 18) == 0;
+      if ((step && w->step_said) || w->said.size() > kMost ||
+          std::find(w->said.begin(), w->said.end(), message) != w->said.end())
+        return;
+      const char* nl = w->bar ? "\n" : "";
+      if (w->said.size() == kMost) {
+        w->said.emplace_back("further warnings not shown");
+        std::fprintf(stderr, "%ssoak run: warning: further warnings not shown\n", nl);
+        return;
+      }
+      w->said.emplace_back(message);
+      w->step_said = w->step_said || step;
+      std::fprintf(stderr, "%ssoak run: warning: %s%s\n", nl, message,
+                   step ? " (further steps like it are counted in the summary's not_converged_steps)" : "");
+    } catch (...) {  // out of host memory: the warning is lost, the run goes on
+    }
   }
 };
 
@@ -167,14 +184,16 @@ std::string fmt_time(double s) {
 int run_scene(const RunOptions& o) {
   const auto wall0 = std::chrono::steady_clock::now();
   auto wall = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count(); };
+  Warnings warnings;  // outlives the context
   auto error_out = [&](int code, soak_status s, const std::string& msg) {
     std::fprintf(stderr, "soak run: %s: %s\n", soak_status_name(s), msg.c_str());
     if (o.json)
-      std::printf("%s\n", dump({{"scene", o.scene}, {"status", soak_status_name(s)}, {"error", msg}, {"stable", false}}).c_str());
+      std::printf("%s\n", dump({{"scene", o.scene}, {"status", soak_status_name(s)}, {"error", msg}, {"stable", false},
+                                {"warnings", warnings.said}})
+                              .c_str());
     return code;
   };
 
-  Warnings warnings;  // outlives the context
   Ctx c;
   soak_context_desc cd;
   soak_context_desc_init(&cd);

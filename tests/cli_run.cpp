@@ -141,7 +141,7 @@ TEST(CliRun, JsonSummaryHasTheStableKeys) {
 }
 
 // The library's warnings reach the user: on stderr as they come, once each, and in --json's
-// "warnings" (a tank's none); the run goes on.  Before, the CLI set no log callback, so a
+// "warnings" (a tank's none; a step's own, once for the run); the run goes on.  Before, the CLI set no log callback, so a
 // fluid too full for a cloth's drops or a light cloth coupled weakly said nothing.
 TEST(CliRun, WarningsAreSaidOnceOnStderrAndListedInTheJson) {
   const fs::path out = fresh("warn");
@@ -159,6 +159,22 @@ TEST(CliRun, WarningsAreSaidOnceOnStderrAndListedInTheJson) {
   Result tank = soak("run " + kTank + " --out " + fresh("warn_tank").string() + " --frames 1 --json");
   ASSERT_EQ(tank.code, 0) << stderr_text();
   EXPECT_TRUE(json::parse(tank.out)["warnings"].empty());
+  // a solve capped every step (a fixed step: the CFL step would be redone smaller) warns every
+  // step: said the first time, the rest counted
+  Result capped = soak("run " + kTank + " --out " + fresh("warn_capped").string() +
+                       " --frames 2 --json --set time.cfl=0 --set fluid.solver.min_iterations=1"
+                       " --set fluid.solver.max_iterations=1"
+                       " --set fluid.solver.density_tolerance=1e-9 --set fluid.solver.max_unconverged_steps=1000");
+  ASSERT_EQ(capped.code, 0) << stderr_text();
+  json jc = json::parse(capped.out);
+  EXPECT_GT(jc["not_converged_steps"].get<int>(), 5) << capped.out;
+  ASSERT_EQ(jc["warnings"].size(), 1u) << jc["warnings"].dump();
+  EXPECT_NE(jc["warnings"][0].get<std::string>().find("soak_solver_step: step 1: the density solve stopped"),
+            std::string::npos)
+      << jc["warnings"].dump();
+  const std::string cerr = stderr_text();
+  EXPECT_NE(cerr.find("counted in the summary's not_converged_steps"), std::string::npos) << cerr;
+  EXPECT_EQ(cerr.find("warning", cerr.find("warning") + 1), std::string::npos) << "said twice: " << cerr;
 }
 
 TEST(CliRun, BadScenesExitWithOneAndNameTheKey) {
