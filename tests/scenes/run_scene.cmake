@@ -1,5 +1,6 @@
-# Runs one shipped scene to its own run.end and requires `stable: true` and
-# an exact mass budget and liquid ledger (soak run --json).  -DCLI= -DSCENE= -DOUT=
+# Runs one shipped scene to its own run.end and requires `stable: true`, an
+# exact mass budget and liquid ledger, and no warning (soak run --json).
+# -DCLI= -DSCENE= -DOUT=
 execute_process(COMMAND ${CLI} run ${SCENE} --out ${OUT} --json
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
 if(NOT rc EQUAL 0)
@@ -23,4 +24,11 @@ if(drift GREATER 1e-9 OR drift LESS -1e-9)
 endif()
 if(NOT exact)
   message(FATAL_ERROR "the liquid ledger does not close:\n${out}")
+endif()
+# a shipped scene runs without a warning from the library (a light cloth coupled weakly, a fluid
+# too full for a cloth's drops, a capped solve, ...): its numbers in the docs assume none
+string(JSON nwarn LENGTH "${out}" warnings)
+if(nwarn GREATER 0)
+  string(JSON warnings GET "${out}" warnings)
+  message(FATAL_ERROR "the library warned ${nwarn} time(s): ${warnings}")
 endif()
